@@ -95,3 +95,9 @@ pub fn batch_jacobian(y: &Tensor, x: &Tensor) -> Result<Tensor, ModelError> {
     }
     Ok(Tensor::stack(&rows, 1))
 }
+
+/// A tiny libtorch computation (trace of [[1, 2], [3, 4]]·I = 5) proving the library runs.
+pub fn tch_version_probe() -> f64 {
+    let a = Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0]).reshape([2, 2]);
+    a.matmul(&Tensor::eye(2, (Kind::Float, Device::Cpu))).trace().double_value(&[])
+}

@@ -1,1 +1,5 @@
+//! semmap's integration tests: one binary, a module per area.
 
+mod geodesics;
+mod malformed;
+mod shared_data;

@@ -7,5 +7,6 @@
 
 pub mod geodesic;
 pub mod mesh;
+pub mod renders;
 
 pub use mesh::{Mesh, MeshError, SurfacePoint};

@@ -40,8 +40,49 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         subdivisions: u32,
     },
+    /// Render a mesh from a set of views (coloured point lights, hard shadows) and write PNGs.
+    Render {
+        /// Mesh file (.obj, .ply, .off); must be a valid triangle mesh.
+        mesh: PathBuf,
+        /// View set: "alignment" (12 headings), "matching" (20 headings × 10 tilts), or "PxT".
+        #[arg(long, default_value = "matching")]
+        views: String,
+        /// Image size in pixels (square).
+        #[arg(long, default_value_t = 448)]
+        size: u32,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Light colours.
+        #[arg(long, value_enum, default_value_t = Lights::Colored)]
+        lights: Lights,
+        /// Samples per pixel (antialiasing).
+        #[arg(long, default_value_t = 4)]
+        spp: u32,
+        /// Field of view in degrees, or "auto" to fit the shape's bounding sphere.
+        #[arg(long, default_value = "auto")]
+        fov: String,
+        /// Camera distance from the origin (the shape fits a unit bounding box).
+        #[arg(long, default_value_t = 15.0)]
+        distance: f32,
+        /// Ray-tracing backend: embree or obvhs.
+        #[arg(long, default_value = "embree")]
+        backend: String,
+        /// No shadow rays.
+        #[arg(long)]
+        no_shadows: bool,
+        /// Also write each view's G-buffer face ids as a false-colour PNG.
+        #[arg(long)]
+        gbuffer: bool,
+    },
     /// Check that the engines are installed and load: Embree, ONNX Runtime + the default ViT, libtorch.
     Doctor,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Lights {
+    Colored,
+    White,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -89,8 +130,92 @@ fn run(cmd: Command) -> Result<ExitCode> {
             println!("wrote {} ({} vertices, {} faces)", out.display(), m.vertices.len(), m.faces.len());
             Ok(ExitCode::SUCCESS)
         }
+        Command::Render { mesh, views, size, out, lights, spp, fov, distance, backend, no_shadows, gbuffer } => {
+            let views = parse_views(&views)?;
+            let fov = if fov == "auto" {
+                semmap_render::Fov::FitSphere { margin: 0.05 }
+            } else {
+                semmap_render::Fov::Degrees(fov.parse().with_context(|| format!("--fov {fov}: not a number or 'auto'"))?)
+            };
+            let settings = semmap_render::RenderSettings {
+                size,
+                distance,
+                fov,
+                lights: match lights {
+                    Lights::Colored => semmap_render::LightColors::Colored,
+                    Lights::White => semmap_render::LightColors::White,
+                },
+                shadows: !no_shadows,
+                spp,
+                backend: backend.parse()?,
+                ..Default::default()
+            };
+            render(&mesh, &views, settings, &out, gbuffer)
+        }
         Command::Doctor => doctor(),
     }
+}
+
+fn parse_views(s: &str) -> Result<Vec<semmap_render::View>> {
+    Ok(match s {
+        "alignment" => semmap_render::alignment_views(12),
+        "matching" => semmap_render::matching_views(20, 10),
+        other => {
+            let (p, t) = other
+                .split_once('x')
+                .with_context(|| format!("--views {other}: expected alignment, matching or PxT (e.g. 8x4)"))?;
+            let p: usize = p.parse().with_context(|| format!("--views {other}: bad heading count"))?;
+            let t: usize = t.parse().with_context(|| format!("--views {other}: bad tilt count"))?;
+            if p == 0 || t == 0 {
+                bail!("--views {other}: counts must be positive");
+            }
+            if t == 1 {
+                semmap_render::alignment_views(p)
+            } else {
+                semmap_render::matching_views(p, t)
+            }
+        }
+    })
+}
+
+/// Load a mesh and check it is a usable triangle mesh for rendering (any genus; no NaN, no bad index).
+fn load_checked(path: &Path) -> Result<mesh::Mesh> {
+    let (m, _) = mesh::load_mesh(path)?;
+    Ok(m)
+}
+
+fn render(
+    path: &Path,
+    views: &[semmap_render::View],
+    settings: semmap_render::RenderSettings,
+    out: &Path,
+    gbuffer: bool,
+) -> Result<ExitCode> {
+    let m = load_checked(path)?;
+    let t0 = std::time::Instant::now();
+    let ren = semmap::renders::renderer(&m, settings).with_context(|| format!("{}", path.display()))?;
+    let bar = indicatif::ProgressBar::new(views.len() as u64).with_style(
+        indicatif::ProgressStyle::with_template("render {bar:40} {pos}/{len} views  {elapsed} (eta {eta})")
+            .expect("template"),
+    );
+    let rendered = ren.render_all(views, |i| bar.set_position(i as u64));
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    semmap::renders::write_views(out, &rendered, gbuffer)?;
+    let cover: f64 = rendered.iter().map(|r| r.gbuffer.coverage()).sum::<f64>() / rendered.len() as f64;
+    println!(
+        "rendered {} views of {} at {}² ({} spp, fov {:.2}°) in {:.2} s ({:.0} ms/view); mean coverage {:.1}%; wrote {}",
+        rendered.len(),
+        path.display(),
+        settings.size,
+        settings.spp,
+        ren.fov_degrees(),
+        secs,
+        1000.0 * secs / rendered.len() as f64,
+        100.0 * cover,
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 fn save_mesh(path: &Path, m: &mesh::Mesh) -> Result<()> {

@@ -77,6 +77,29 @@ enum Command {
     },
     /// Check that the engines are installed and load: Embree, ONNX Runtime + the default ViT, libtorch.
     Doctor,
+    /// Benchmarks (release build; medians of repeated runs).
+    Bench {
+        #[command(subcommand)]
+        what: Bench,
+    },
+}
+
+#[derive(Subcommand)]
+enum Bench {
+    /// Renderer: ms per view and rays per second on both backends, against the raw Embree ray rate.
+    Render {
+        /// Mesh to render (default: a generated 81,920-face sphere-like blob).
+        mesh: Option<PathBuf>,
+        #[arg(long, default_value_t = 448)]
+        size: u32,
+        /// Views rendered per repetition (taken from the 200-view matching set).
+        #[arg(long, default_value_t = 20)]
+        views: usize,
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+        #[arg(long, default_value_t = 4)]
+        spp: u32,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -153,6 +176,15 @@ fn run(cmd: Command) -> Result<ExitCode> {
             render(&mesh, &views, settings, &out, gbuffer)
         }
         Command::Doctor => doctor(),
+        Command::Bench { what: Bench::Render { mesh, size, views, repeat, spp } } => {
+            let m = match &mesh {
+                Some(p) => load_checked(p)?,
+                None => shapes::blob(6),
+            };
+            let name = mesh.as_ref().map_or("blob(6)".to_string(), |p| p.display().to_string());
+            semmap::bench::render(&m, &name, size, views, repeat, spp)?;
+            Ok(ExitCode::SUCCESS)
+        }
     }
 }
 

@@ -6,8 +6,6 @@
 //! camera and lights rotated by the inverse, so one acceleration structure serves every view and the
 //! G-buffer's face ids and barycentrics refer to the input mesh directly.
 
-use rayon::prelude::*;
-
 use crate::{build_tracer, Backend, Hit, Ray, RenderError, Tracer};
 
 pub type Mat3 = [[f32; 3]; 3];
@@ -311,7 +309,7 @@ impl Renderer {
     pub fn gbuffer(&self, view: &View) -> GBuffer {
         let n = (self.settings.size * self.settings.size) as usize;
         let mut rays = Vec::with_capacity(n);
-        self.primary_rays(view, 1, &mut rays);
+        self.primary_rays(view, &mut rays);
         let mut hits = vec![None; n];
         self.tracer.intersect(&rays, &mut hits);
         self.gbuffer_from(view, &hits)
@@ -356,35 +354,24 @@ impl Renderer {
         normalize(n)
     }
 
-    /// Rays in *mesh* coordinates for `spp` samples of every pixel (pixel-major: all samples of pixel 0,
-    /// then pixel 1, ...). With spp = 1 the ray goes through the pixel centre.
-    fn primary_rays(&self, view: &View, spp: u32, out: &mut Vec<Ray>) {
+    /// Pixel-centre rays in *mesh* coordinates, row-major.
+    fn primary_rays(&self, view: &View, out: &mut Vec<Ray>) {
         let inv = transpose(&view.rotation);
         let size = self.settings.size;
         let origin = apply(&inv, self.camera());
-        let grid = (spp as f32).sqrt() as u32;
-        let stratified = grid * grid == spp;
+        let s = size as f32;
+        // Camera-space direction (x·tan, y·tan, −1) rotated into mesh space, normalised per ray.
+        let (ax, ay, az) = ([inv[0][0], inv[1][0], inv[2][0]], [inv[0][1], inv[1][1], inv[2][1]], [inv[0][2], inv[1][2], inv[2][2]]);
         out.clear();
-        out.resize((size * size * spp) as usize, Ray::new([0.0; 3], [0.0; 3]));
-        out.par_chunks_mut((size * spp) as usize).enumerate().for_each(|(y, row)| {
+        out.reserve(size as usize * size as usize);
+        for y in 0..size {
+            let cy = (1.0 - 2.0 * (y as f32 + 0.5) / s) * self.tan_half;
             for x in 0..size {
-                for s in 0..spp {
-                    let (jx, jy) = if spp == 1 {
-                        (0.5, 0.5)
-                    } else {
-                        let seed = ((y as u32 * size + x) * spp + s).wrapping_mul(2);
-                        let (u, v) = (hash01(seed), hash01(seed + 1));
-                        if stratified {
-                            (((s % grid) as f32 + u) / grid as f32, ((s / grid) as f32 + v) / grid as f32)
-                        } else {
-                            (u, v)
-                        }
-                    };
-                    let d = self.ray_dir(x as f32 + jx, y as f32 + jy);
-                    row[(x * spp + s) as usize] = Ray::new(origin, apply(&inv, d));
-                }
+                let cx = (2.0 * (x as f32 + 0.5) / s - 1.0) * self.tan_half;
+                let d = [0, 1, 2].map(|k| ax[k] * cx + ay[k] * cy - az[k]);
+                out.push(Ray::new(origin, normalize(d)));
             }
-        });
+        }
     }
 
     /// Render one view.
@@ -394,6 +381,10 @@ impl Renderer {
     }
 
     /// Render one view reusing `scratch` buffers (no allocation after the first view of a size).
+    ///
+    /// Every pixel is shaded at its centre (the G-buffer ray); pixels on a silhouette or a depth
+    /// discontinuity (where aliasing shows) get `spp − 1` more jittered samples. Shadow rays are cast
+    /// only from hit samples towards lights on the lit side.
     pub fn render_with(&self, view: &View, scratch: &mut Scratch) -> RenderedView {
         let size = self.settings.size;
         let spp = self.settings.spp;
@@ -402,77 +393,115 @@ impl Renderer {
         let albedo = self.settings.albedo / std::f32::consts::PI;
         let colors = self.settings.lights.colors();
         let lights_mesh: [[f32; 3]; 5] = LIGHT_POSITIONS.map(|p| apply(&inv, p));
+        let origin = apply(&inv, self.camera());
 
-        // Centre rays for the G-buffer.
-        self.primary_rays(view, 1, &mut scratch.rays);
+        // 1. Centre rays: the G-buffer, and the first sample of every pixel.
+        self.primary_rays(view, &mut scratch.rays);
         scratch.hits.clear();
         scratch.hits.resize(npix, None);
+        scratch.trace_secs = 0.0;
+        let t = std::time::Instant::now();
         self.tracer.intersect(&scratch.rays, &mut scratch.hits);
+        scratch.trace_secs += t.elapsed().as_secs_f64();
         let gbuffer = self.gbuffer_from(view, &scratch.hits);
+        scratch.sample_pixel.clear();
+        scratch.sample_pixel.extend(0..npix as u32);
 
-        // Jittered rays for the image.
-        self.primary_rays(view, spp, &mut scratch.rays);
-        let nr = scratch.rays.len();
-        scratch.hits.clear();
-        scratch.hits.resize(nr, None);
-        self.tracer.intersect(&scratch.rays, &mut scratch.hits);
-
-        // Shadow rays: 5 per hit sample (a far-away dummy ray for misses keeps the indexing flat).
-        if self.settings.shadows {
-            scratch.shadow.clear();
-            scratch.shadow.resize(nr * 5, Ray { origin: [0.0; 3], dir: [0.0, 0.0, 1.0], tnear: 0.0, tfar: 0.0 });
-            let rays = &scratch.rays;
-            let hits = &scratch.hits;
-            scratch.shadow.par_chunks_mut(5 * 1024).enumerate().for_each(|(c, chunk)| {
-                for (k, group) in chunk.chunks_mut(5).enumerate() {
-                    let i = c * 1024 + k;
-                    if let Some(h) = &hits[i] {
-                        let r = &rays[i];
-                        let p = [0, 1, 2].map(|a| r.origin[a] + h.t * r.dir[a]);
-                        let n = self.facing_normal(h, r.dir);
-                        let eps = 1e-4 * self.settings.distance;
-                        let o = [0, 1, 2].map(|a| p[a] + eps * n[a]);
-                        for (l, s) in group.iter_mut().enumerate() {
-                            let d = sub(lights_mesh[l], o);
-                            *s = Ray { origin: o, dir: d, tnear: 0.0, tfar: 1.0 - 1e-4 };
-                        }
-                    }
-                }
-            });
-            scratch.occluded.clear();
-            scratch.occluded.resize(nr * 5, false);
-            self.tracer.occluded(&scratch.shadow, &mut scratch.occluded);
-        }
-
-        // Shade and average samples per pixel.
-        scratch.radiance.clear();
-        scratch.radiance.resize(npix, [0.0; 3]);
-        let (rays, hits, occ, shadows) = (&scratch.rays, &scratch.hits, &scratch.occluded, self.settings.shadows);
-        scratch.radiance.par_iter_mut().enumerate().for_each(|(px, out)| {
-            let mut acc = [0.0f32; 3];
-            for s in 0..spp as usize {
-                let i = px * spp as usize + s;
-                let Some(h) = &hits[i] else { continue };
-                let r = &rays[i];
-                let p = [0, 1, 2].map(|a| r.origin[a] + h.t * r.dir[a]);
-                let n = self.facing_normal(h, r.dir);
-                for l in 0..5 {
-                    if shadows && occ[i * 5 + l] {
+        // 2. Extra jittered samples on edge pixels.
+        if spp > 1 {
+            let depth_jump = 0.02 * self.settings.distance.min(1.0);
+            let edge = |x: u32, y: u32| {
+                let i = (y * size + x) as usize;
+                let (f0, d0) = (gbuffer.face[i], gbuffer.depth[i]);
+                let (x0, x1, y0, y1) = (x.saturating_sub(1), (x + 1).min(size - 1), y.saturating_sub(1), (y + 1).min(size - 1));
+                (y0..=y1).any(|yy| {
+                    (x0..=x1).any(|xx| {
+                        let j = (yy * size + xx) as usize;
+                        (gbuffer.face[j] == NO_FACE) != (f0 == NO_FACE)
+                            || (f0 != NO_FACE && (gbuffer.depth[j] - d0).abs() > depth_jump)
+                    })
+                })
+            };
+            let grid = (spp as f32).sqrt() as u32;
+            let stratified = grid * grid == spp;
+            for y in 0..size {
+                for x in 0..size {
+                    if !edge(x, y) {
                         continue;
                     }
-                    let d = sub(lights_mesh[l], p);
-                    let r2 = dot(d, d);
-                    let cos = dot(n, d) / r2.sqrt();
-                    if cos > 0.0 {
-                        let e = LIGHT_INTENSITY * cos / r2 * albedo;
-                        for c in 0..3 {
-                            acc[c] += e * colors[l][c];
-                        }
+                    for s in 1..spp {
+                        let seed = ((y * size + x) * spp + s).wrapping_mul(2);
+                        let (u, v) = (hash01(seed), hash01(seed + 1));
+                        let (jx, jy) = if stratified {
+                            (((s % grid) as f32 + u) / grid as f32, ((s / grid) as f32 + v) / grid as f32)
+                        } else {
+                            (u, v)
+                        };
+                        let d = self.ray_dir(x as f32 + jx, y as f32 + jy);
+                        scratch.rays.push(Ray::new(origin, apply(&inv, d)));
+                        scratch.sample_pixel.push(y * size + x);
                     }
                 }
             }
-            *out = acc.map(|a| a / spp as f32);
-        });
+            let extra = scratch.rays.len() - npix;
+            if extra > 0 {
+                scratch.hits.resize(npix + extra, None);
+                let (_, tail) = scratch.hits.split_at_mut(npix);
+                let t = std::time::Instant::now();
+                self.tracer.intersect(&scratch.rays[npix..], tail);
+                scratch.trace_secs += t.elapsed().as_secs_f64();
+            }
+        }
+
+        // 3. Shadow rays towards lit-side lights, compacted and grouped by light (coherent streams).
+        scratch.shade.clear();
+        scratch.shadow.clear();
+        let eps = 1e-4 * self.settings.distance;
+        for (l, &light) in lights_mesh.iter().enumerate() {
+            for (i, (r, h)) in scratch.rays.iter().zip(&scratch.hits).enumerate() {
+                let Some(h) = h else { continue };
+                let p = [0, 1, 2].map(|a| r.origin[a] + h.t * r.dir[a]);
+                let n = self.facing_normal(h, r.dir);
+                let d = sub(light, p);
+                let r2 = dot(d, d);
+                let cos = dot(n, d) / r2.sqrt();
+                if cos > 0.0 {
+                    scratch.shade.push((i as u32, l as u8, LIGHT_INTENSITY * cos / r2 * albedo));
+                    if self.settings.shadows {
+                        let o = [0, 1, 2].map(|a| p[a] + eps * n[a]);
+                        scratch.shadow.push(Ray { origin: o, dir: sub(light, o), tnear: 0.0, tfar: 1.0 - 1e-4 });
+                    }
+                }
+            }
+        }
+        scratch.occluded.clear();
+        scratch.occluded.resize(scratch.shadow.len(), false);
+        if self.settings.shadows {
+            let t = std::time::Instant::now();
+            self.tracer.occluded(&scratch.shadow, &mut scratch.occluded);
+            scratch.trace_secs += t.elapsed().as_secs_f64();
+        }
+
+        // 4. Accumulate: per-sample radiance, averaged per pixel over its samples.
+        scratch.radiance.clear();
+        scratch.radiance.resize(npix, [0.0; 3]);
+        scratch.count.clear();
+        scratch.count.resize(npix, 0);
+        for &p in &scratch.sample_pixel {
+            scratch.count[p as usize] += 1;
+        }
+        for (k, &(i, l, e)) in scratch.shade.iter().enumerate() {
+            if self.settings.shadows && scratch.occluded[k] {
+                continue;
+            }
+            let px = scratch.sample_pixel[i as usize] as usize;
+            for c in 0..3 {
+                scratch.radiance[px][c] += e * colors[l as usize][c];
+            }
+        }
+        for (r, &n) in scratch.radiance.iter_mut().zip(&scratch.count) {
+            *r = r.map(|a| a / n.max(1) as f32);
+        }
         let max = scratch.radiance.iter().flat_map(|c| c.iter().copied()).fold(0.0f32, f32::max);
         let scale = if max > 0.0 { 1.0 / max } else { 0.0 };
         let rgb = scratch
@@ -517,6 +546,18 @@ impl Renderer {
     }
 }
 
+impl Scratch {
+    /// Rays (camera + shadow) the last [`Renderer::render_with`] call cast.
+    pub fn rays_cast(&self) -> usize {
+        self.rays.len() + self.shadow.len()
+    }
+
+    /// Seconds the last [`Renderer::render_with`] call spent inside the tracer.
+    pub fn trace_secs(&self) -> f64 {
+        self.trace_secs
+    }
+}
+
 /// Reusable buffers for [`Renderer::render_with`].
 #[derive(Default)]
 pub struct Scratch {
@@ -525,4 +566,10 @@ pub struct Scratch {
     shadow: Vec<Ray>,
     occluded: Vec<bool>,
     radiance: Vec<[f32; 3]>,
+    /// Pixel of each sample (ray).
+    sample_pixel: Vec<u32>,
+    /// (sample, light, unshadowed irradiance × albedo) for every lit-side light of every hit sample.
+    shade: Vec<(u32, u8, f32)>,
+    count: Vec<u32>,
+    trace_secs: f64,
 }

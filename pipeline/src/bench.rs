@@ -1,0 +1,93 @@
+//! Benchmarks behind `semmap bench …` (never timed tests). Each prints medians of repeated runs
+//! measured in the same process, so ratios between rows are meaningful on a noisy machine.
+
+use std::time::Instant;
+
+use semmap_render::{matching_views, Backend, Ray, RenderSettings};
+
+use crate::mesh::Mesh;
+use crate::renders::renderer;
+
+fn median(mut xs: Vec<f64>) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    let n = xs.len();
+    if n % 2 == 1 {
+        xs[n / 2]
+    } else {
+        0.5 * (xs[n / 2 - 1] + xs[n / 2])
+    }
+}
+
+/// Renderer benchmark: per backend, ms per view, rays per view (camera + shadow), effective Mrays/s,
+/// the raw tracer rate on coherent pixel-centre camera rays, and the share of render time spent inside
+/// the tracer (the renderer's overhead is the rest: ray generation, shading, tone mapping).
+pub fn render(mesh: &Mesh, name: &str, size: u32, n_views: usize, repeat: usize, spp: u32) -> Result<(), semmap_render::RenderError> {
+    let all = matching_views(20, 10);
+    let step = (all.len() / n_views.max(1)).max(1);
+    let views: Vec<_> = all.iter().step_by(step).take(n_views).copied().collect();
+    println!(
+        "render benchmark: {name} ({} faces), {size}², {spp} spp, {} views × {repeat} repetitions, {} threads",
+        mesh.faces.len(),
+        views.len(),
+        rayon::current_num_threads()
+    );
+    println!(
+        "{:<8} {:>8} {:>12} {:>14} {:>14} {:>9} {:>12}",
+        "backend", "ms/view", "rays/view", "Mrays/s (eff)", "camera Mrays/s", "in tracer", "200 views s"
+    );
+    for backend in [Backend::Embree, Backend::Obvhs] {
+        let settings = RenderSettings { size, spp, backend, ..Default::default() };
+        let t = Instant::now();
+        let ren = renderer(mesh, settings)?;
+        let build_ms = t.elapsed().as_secs_f64() * 1e3;
+        let mut scratch = semmap_render::Scratch::default();
+        let mut per_view = Vec::with_capacity(repeat);
+        let mut rays = 0usize;
+        let mut trace_share = Vec::with_capacity(repeat);
+        for _ in 0..repeat {
+            let t = Instant::now();
+            rays = 0;
+            let mut traced = 0.0;
+            for v in &views {
+                std::hint::black_box(ren.render_with(v, &mut scratch));
+                rays += scratch.rays_cast();
+                traced += scratch.trace_secs();
+            }
+            let total = t.elapsed().as_secs_f64();
+            per_view.push(total / views.len() as f64);
+            trace_share.push(traced / total);
+        }
+        let trace_share = median(trace_share);
+        let rays_per_view = rays as f64 / views.len() as f64;
+        let ms = 1e3 * median(per_view);
+        // Raw tracer rate on the camera rays of the first view (pixel centres, coherent).
+        let rays: Vec<Ray> = (0..size * size)
+            .map(|i| {
+                let (x, y) = (i % size, i / size);
+                Ray::new(ren.camera(), ren.ray_dir(x as f32 + 0.5, y as f32 + 0.5))
+            })
+            .collect();
+        let mut hits = vec![None; rays.len()];
+        let mut raw = Vec::with_capacity(repeat);
+        for _ in 0..repeat.max(3) {
+            let t = Instant::now();
+            for _ in 0..8 {
+                ren.tracer().intersect(&rays, &mut hits);
+            }
+            raw.push(8.0 * rays.len() as f64 / t.elapsed().as_secs_f64() / 1e6);
+        }
+        let raw = median(raw);
+        let eff = rays_per_view / (ms / 1e3) / 1e6;
+        println!(
+            "{:<8} {:>8.1} {:>12.0} {:>14.1} {:>14.1} {:>8.0}% {:>12.1}   (BVH build {build_ms:.0} ms)",
+            format!("{backend:?}"),
+            ms,
+            rays_per_view,
+            eff,
+            raw,
+            100.0 * trace_share,
+            200.0 * ms / 1e3
+        );
+    }
+    Ok(())
+}

@@ -5,6 +5,10 @@
 //! installs into the project venv; its path is found, in order, from `ORT_DYLIB_PATH`, then from the
 //! path compiled in from the set-up (`SEMMAP_ORT_DYLIB`).
 
+mod vit;
+
+pub use vit::{ModelSpec, PatchFeatures, Purpose, Vit};
+
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -27,6 +31,8 @@ pub enum OnnxError {
     Model { path: PathBuf, msg: String },
     #[error("{path}: inference failed: {msg}")]
     Run { path: PathBuf, msg: String },
+    #[error("{path}: model spec: {msg}")]
+    Spec { path: PathBuf, msg: String },
     #[error("no default ViT model: set SEMMAP_MODEL or pass --model (scripts/setup.sh prepares the default)")]
     NoDefaultModel,
 }

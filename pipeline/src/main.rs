@@ -75,6 +75,16 @@ enum Command {
         #[arg(long)]
         gbuffer: bool,
     },
+    /// Fuzzy matches between two shapes: align about the up axis, render both, match ViT patch
+    /// descriptors, lift to the surfaces. Writes DIR/matches.bin and DIR/matches.json.
+    Matches {
+        a: PathBuf,
+        b: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        opts: MatchOpts,
+    },
     /// Check that the engines are installed and load: Embree, ONNX Runtime + the default ViT, libtorch.
     Doctor,
     /// Benchmarks (release build; medians of repeated runs).
@@ -100,6 +110,51 @@ enum Bench {
         #[arg(long, default_value_t = 4)]
         spp: u32,
     },
+}
+
+#[derive(clap::Args, Clone)]
+struct MatchOpts {
+    /// ViT ONNX model (default: the DinoV2-S/14 prepared by scripts/setup.sh).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Model spec JSON (default: <model>.json beside the model, or the built-in DinoV2 spec).
+    #[arg(long)]
+    model_spec: Option<PathBuf>,
+    /// Descriptor output used for matching (overrides the spec), e.g. keys9 or keys11.
+    #[arg(long)]
+    match_output: Option<String>,
+    /// Matching views: headings x tilts.
+    #[arg(long, default_value = "20x10")]
+    views: String,
+    /// Matching render size (a multiple of the patch size).
+    #[arg(long, default_value_t = 448)]
+    size: u32,
+    /// Alignment render size.
+    #[arg(long, default_value_t = 224)]
+    align_size: u32,
+    #[arg(long, value_enum, default_value_t = Lights::Colored)]
+    lights: Lights,
+    /// Up axis of both shapes (+y, -y, +z, -z, +x, -x); --up-a / --up-b set one shape's.
+    #[arg(long, allow_hyphen_values = true)]
+    up: Option<String>,
+    #[arg(long, allow_hyphen_values = true)]
+    up_a: Option<String>,
+    #[arg(long, allow_hyphen_values = true)]
+    up_b: Option<String>,
+    /// The shapes are already aligned about the up axis: skip the alignment search.
+    #[arg(long)]
+    no_align: bool,
+    /// Foreground from the renderer's coverage instead of the PCA mask.
+    #[arg(long)]
+    gbuffer_mask: bool,
+    /// Ground-truth correspondences (.vts, 1-based) to measure the matches against.
+    #[arg(long, requires = "gt_b")]
+    gt_a: Option<PathBuf>,
+    #[arg(long, requires = "gt_a")]
+    gt_b: Option<PathBuf>,
+    /// Threads for ONNX Runtime and rendering (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -175,6 +230,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             };
             render(&mesh, &views, settings, &out, gbuffer)
         }
+        Command::Matches { a, b, out, opts } => matches_cmd(&a, &b, &out, &opts),
         Command::Doctor => doctor(),
         Command::Bench { what: Bench::Render { mesh, size, views, repeat, spp } } => {
             let m = match &mesh {
@@ -351,5 +407,101 @@ fn doctor() -> Result<ExitCode> {
         bail!("libtorch computed trace {t}, expected 5");
     }
     println!("libtorch    ok");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Load a mesh that the method can use (closed, manifold, genus 0), rotated so `up` is +y.
+fn load_genus0(path: &Path, up: Option<&str>) -> Result<mesh::Mesh> {
+    let (mut m, _) = mesh::load_mesh(path)?;
+    validate(&m).require_genus0(path)?;
+    if let Some(axis) = up {
+        let r = semmap::up_rotation(axis).with_context(|| format!("--up {axis}: expected +y, -y, +z, -z, +x or -x"))?;
+        semmap::rotate_mesh(&mut m, &r);
+    }
+    Ok(m)
+}
+
+fn parse_grid(s: &str) -> Result<(usize, usize)> {
+    let (p, t) = s.split_once('x').with_context(|| format!("--views {s}: expected PxT, e.g. 20x10"))?;
+    let p: usize = p.parse().with_context(|| format!("--views {s}"))?;
+    let t: usize = t.parse().with_context(|| format!("--views {s}"))?;
+    if p == 0 || t == 0 {
+        bail!("--views {s}: counts must be positive");
+    }
+    Ok((p, t))
+}
+
+fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Result<ExitCode> {
+    let t0 = std::time::Instant::now();
+    // Every input is checked before any heavy work.
+    let up_a = o.up_a.as_deref().or(o.up.as_deref());
+    let up_b = o.up_b.as_deref().or(o.up.as_deref());
+    let a = load_genus0(a_path, up_a)?;
+    let b = load_genus0(b_path, up_b)?;
+    let gt = match (&o.gt_a, &o.gt_b) {
+        (Some(ga), Some(gb)) => {
+            let va = semmap::eval::load_vts(ga, a.vertices.len())?;
+            let vb = semmap::eval::load_vts(gb, b.vertices.len())?;
+            if va.len() != vb.len() {
+                bail!("{} and {} list {} and {} vertices: they must pair up", ga.display(), gb.display(), va.len(), vb.len());
+            }
+            Some((va, vb))
+        }
+        _ => None,
+    };
+    let views = parse_grid(&o.views)?;
+    if o.threads > 0 {
+        rayon::ThreadPoolBuilder::new().num_threads(o.threads).build_global().ok();
+    }
+    let model_path = match &o.model {
+        Some(p) => p.clone(),
+        None => semmap_onnx::default_model_path()?,
+    };
+    let mut spec = semmap_onnx::ModelSpec::for_model(&model_path, o.model_spec.as_deref())?;
+    if let Some(m) = &o.match_output {
+        spec.matching_output = m.clone();
+    }
+    let mut vit = semmap_onnx::Vit::load(&model_path, spec, o.threads)?;
+    let settings = semmap::matching::MatchSettings {
+        render: semmap_render::RenderSettings {
+            size: o.size,
+            lights: match o.lights {
+                Lights::Colored => semmap_render::LightColors::Colored,
+                Lights::White => semmap_render::LightColors::White,
+            },
+            ..Default::default()
+        },
+        views,
+        align_size: o.align_size,
+        gbuffer_mask: o.gbuffer_mask,
+        skip_alignment: o.no_align,
+        ..Default::default()
+    };
+    let bar = indicatif::ProgressBar::new((views.0 * views.1) as u64).with_style(
+        indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} view pairs  {elapsed} (eta {eta})")
+            .expect("template"),
+    );
+    bar.set_message("matching");
+    let set = semmap::matching::fuzzy_matches(&mut vit, &a, &b, &settings, |_, k, _| bar.set_position(k as u64))?;
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    let errors = match &gt {
+        Some((va, vb)) => Some(semmap::eval::stats(semmap::eval::match_errors(&set.matches, &a, &b, va, vb, 2000, 0)?)),
+        None => None,
+    };
+    let summary = serde_json::json!({
+        "a": a_path, "b": b_path,
+        "matches": set.matches.len(),
+        "views": set.views,
+        "size": o.size,
+        "alignment": set.alignment,
+        "foreground_iou": set.foreground_iou,
+        "seconds": secs,
+        "gt_error_x100_sqrt_area": errors,
+    });
+    semmap::matching::save_matches(&out.join("matches.bin"), &set.matches)?;
+    semmap::mesh::io::write_atomic(&out.join("matches.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    println!("{}", serde_json::to_string(&summary)?);
     Ok(ExitCode::SUCCESS)
 }

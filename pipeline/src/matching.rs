@@ -1,0 +1,387 @@
+//! From renders to fuzzy 3D matches: ViT patch descriptors, PCA foreground, nearest-neighbour
+//! matches across a view pair (thesis eq. 4.2), lifting through the G-buffers, and the alignment of
+//! the two shapes about the up axis by best-buddy counts over cyclic view shifts.
+
+use std::path::Path;
+
+use faer::Mat;
+use semmap_onnx::{OnnxError, PatchFeatures, Purpose, Vit};
+use semmap_render::{rot_y, Fov, GBuffer, Mat3, RenderSettings, RenderedView, Renderer, View};
+
+use crate::mesh::io::write_atomic;
+use crate::mesh::{Mesh, MeshError};
+
+/// One fuzzy match: a point on A and a point on B (input faces + barycentrics), the view pair it came
+/// from, and the cosine similarity of the two patch descriptors.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FuzzyMatch {
+    pub face_a: u32,
+    pub bary_a: [f32; 3],
+    pub face_b: u32,
+    pub bary_b: [f32; 3],
+    pub view: u16,
+    pub similarity: f32,
+}
+
+/// PCA foreground masks of two images' patches, fitted jointly (thesis §4.3.1).
+///
+/// The first principal component of both images' descriptors separates object from background; its
+/// sign is chosen so that the salient patches (CLS attention ≥ `saliency_threshold`) score positive.
+/// Without saliency the sign is chosen so the border patches (background in a centred render) score
+/// negative.
+pub fn pca_foreground(a: &PatchFeatures, b: &PatchFeatures, saliency_threshold: f32) -> (Vec<bool>, Vec<bool>) {
+    let d = a.dim;
+    let rows: Vec<&[f32]> = (0..a.n()).map(|i| a.row(i)).chain((0..b.n()).map(|i| b.row(i))).collect();
+    let n = rows.len();
+    let mut mean = vec![0.0f64; d];
+    for r in &rows {
+        for (m, &v) in mean.iter_mut().zip(r.iter()) {
+            *m += v as f64;
+        }
+    }
+    mean.iter_mut().for_each(|m| *m /= n as f64);
+    let x = Mat::<f64>::from_fn(n, d, |i, j| rows[i][j] as f64 - mean[j]);
+    let cov = x.transpose() * &x;
+    // Power iteration for the top eigenvector (deterministic start).
+    let mut v: Vec<f64> = (0..d).map(|j| 1.0 + (j as f64 * 0.618).sin() * 0.1).collect();
+    for _ in 0..200 {
+        let mut w = vec![0.0; d];
+        for i in 0..d {
+            w[i] = (0..d).map(|j| cov[(i, j)] * v[j]).sum();
+        }
+        let nrm = w.iter().map(|x| x * x).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+        let next: Vec<f64> = w.iter().map(|x| x / nrm).collect();
+        let delta: f64 = next.iter().zip(&v).map(|(p, q)| (p - q).abs()).sum();
+        v = next;
+        if delta < 1e-10 {
+            break;
+        }
+    }
+    let proj: Vec<f64> = (0..n).map(|i| (0..d).map(|j| x[(i, j)] * v[j]).sum()).collect();
+    // Orient the component.
+    let sal: Option<Vec<f32>> = match (&a.saliency, &b.saliency) {
+        (Some(sa), Some(sb)) => Some(sa.iter().chain(sb.iter()).copied().collect()),
+        _ => None,
+    };
+    let score: f64 = match sal {
+        Some(s) => proj.iter().zip(&s).filter(|(_, &w)| w >= saliency_threshold).map(|(p, _)| *p).sum::<f64>()
+            - proj.iter().zip(&s).filter(|(_, &w)| w < saliency_threshold).map(|(p, _)| *p).sum::<f64>(),
+        None => {
+            let g = a.grid;
+            let border = |i: usize| {
+                let (x, y) = (i % g, (i / g) % g);
+                x == 0 || y == 0 || x == g - 1 || y == g - 1
+            };
+            -proj.iter().enumerate().filter(|(i, _)| border(*i % (g * g))).map(|(_, p)| *p).sum::<f64>()
+        }
+    };
+    let sign = if score >= 0.0 { 1.0 } else { -1.0 };
+    let fg: Vec<bool> = proj.iter().map(|p| sign * p > 0.0).collect();
+    (fg[..a.n()].to_vec(), fg[a.n()..].to_vec())
+}
+
+/// Foreground masks from the renderer's G-buffer: a patch is foreground when its centre pixel hits.
+pub fn gbuffer_foreground(g: &GBuffer, grid: usize, patch: usize) -> Vec<bool> {
+    (0..grid * grid).map(|i| lift_patch(g, i, grid, patch).is_some()).collect()
+}
+
+/// IoU of two masks.
+pub fn iou(a: &[bool], b: &[bool]) -> f64 {
+    let inter = a.iter().zip(b).filter(|(x, y)| **x && **y).count();
+    let union = a.iter().zip(b).filter(|(x, y)| **x || **y).count();
+    if union == 0 {
+        1.0
+    } else {
+        inter as f64 / union as f64
+    }
+}
+
+/// Centre pixel of patch `i` → the surface point under it.
+pub fn lift_patch(g: &GBuffer, i: usize, grid: usize, patch: usize) -> Option<(u32, [f32; 3])> {
+    let (px, py) = ((i % grid) * patch + patch / 2, (i / grid) * patch + patch / 2);
+    g.lift(px as u32, py as u32)
+}
+
+/// L2-normalised descriptors of the masked patches, as a matrix, with their patch indices.
+fn normalized(f: &PatchFeatures, mask: &[bool]) -> (Mat<f32>, Vec<usize>) {
+    let idx: Vec<usize> = (0..f.n()).filter(|&i| mask[i]).collect();
+    let m = Mat::<f32>::from_fn(idx.len(), f.dim, |r, c| f.row(idx[r])[c]);
+    let mut m = m;
+    for r in 0..m.nrows() {
+        let n = (0..m.ncols()).map(|c| m[(r, c)] * m[(r, c)]).sum::<f32>().sqrt().max(f32::MIN_POSITIVE);
+        for c in 0..m.ncols() {
+            m[(r, c)] /= n;
+        }
+    }
+    (m, idx)
+}
+
+/// Nearest-neighbour matches between two images' foreground patches.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PatchMatches {
+    /// (patch in A, patch in B, cosine similarity): j is i's best or i is j's best (eq. 4.2), each
+    /// pair once.
+    pub pairs: Vec<(usize, usize, f32)>,
+    /// Best buddies: j is i's best and i is j's best.
+    pub mutual: Vec<(usize, usize, f32)>,
+}
+
+pub fn match_patches(a: &PatchFeatures, b: &PatchFeatures, mask_a: &[bool], mask_b: &[bool]) -> PatchMatches {
+    let (ma, ia) = normalized(a, mask_a);
+    let (mb, ib) = normalized(b, mask_b);
+    if ia.is_empty() || ib.is_empty() {
+        return PatchMatches::default();
+    }
+    let s = &ma * mb.transpose();
+    let best_row: Vec<usize> = (0..s.nrows())
+        .map(|r| (0..s.ncols()).max_by(|&x, &y| s[(r, x)].total_cmp(&s[(r, y)])).unwrap_or(0))
+        .collect();
+    let best_col: Vec<usize> = (0..s.ncols())
+        .map(|c| (0..s.nrows()).max_by(|&x, &y| s[(x, c)].total_cmp(&s[(y, c)])).unwrap_or(0))
+        .collect();
+    let mut out = PatchMatches::default();
+    for (r, &c) in best_row.iter().enumerate() {
+        let m = (ia[r], ib[c], s[(r, c)]);
+        out.pairs.push(m);
+        if best_col[c] == r {
+            out.mutual.push(m);
+        }
+    }
+    for (c, &r) in best_col.iter().enumerate() {
+        if best_row[r] != c {
+            out.pairs.push((ia[r], ib[c], s[(r, c)]));
+        }
+    }
+    out
+}
+
+/// Settings of the matching stage.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MatchSettings {
+    /// Renders for matching (image side = model input side).
+    pub render: RenderSettings,
+    /// Headings × tilts of the matching view set.
+    pub views: (usize, usize),
+    /// Renders for the alignment about the up axis.
+    pub align_size: u32,
+    pub align_views: usize,
+    /// Saliency threshold orienting the PCA foreground (reference: 0.05).
+    pub saliency_threshold: f32,
+    /// Use the G-buffer's coverage as the foreground instead of the PCA mask.
+    pub gbuffer_mask: bool,
+    /// Skip the alignment (the shapes are already aligned about the up axis).
+    pub skip_alignment: bool,
+    /// Images per ONNX run.
+    pub batch: usize,
+}
+
+impl Default for MatchSettings {
+    fn default() -> Self {
+        MatchSettings {
+            render: RenderSettings::default(),
+            views: (20, 10),
+            align_size: 224,
+            align_views: 12,
+            saliency_threshold: 0.05,
+            gbuffer_mask: false,
+            skip_alignment: false,
+            batch: 2,
+        }
+    }
+}
+
+/// The result of the alignment about the up axis.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Alignment {
+    /// B is rotated by `shift · 360° / views` about y before matching.
+    pub shift: usize,
+    pub degrees: f32,
+    /// Best-buddy count of every cyclic shift.
+    pub scores: Vec<usize>,
+    /// Best score over the second best (≥ 1; near 1 means an uncertain alignment).
+    pub margin: f64,
+}
+
+/// The matching stage's output.
+#[derive(Clone, Debug)]
+pub struct MatchSet {
+    pub matches: Vec<FuzzyMatch>,
+    pub alignment: Option<Alignment>,
+    /// Mean IoU of the PCA foreground against the G-buffer coverage.
+    pub foreground_iou: f64,
+    pub views: usize,
+}
+
+/// Render `mesh` (unit box, centred) rotated by `rotation` with `settings`.
+pub fn renderer_rotated(mesh: &Mesh, rotation: &Mat3, settings: RenderSettings) -> Result<Renderer, semmap_render::RenderError> {
+    let (v, _) = crate::renders::render_geometry(mesh);
+    let v: Vec<[f32; 3]> = v.iter().map(|&p| semmap_render::apply(rotation, p)).collect();
+    Renderer::new(&v, &mesh.faces, settings)
+}
+
+/// Two renderers with one field of view: the larger of the two shapes' fitted fovs (or the fixed one).
+fn renderer_pair(
+    a: &Mesh,
+    b: &Mesh,
+    rot_b: &Mat3,
+    settings: RenderSettings,
+) -> Result<(Renderer, Renderer), semmap_render::RenderError> {
+    let ra = renderer_rotated(a, &semmap_render::IDENTITY, settings)?;
+    let rb = renderer_rotated(b, rot_b, settings)?;
+    if let Fov::FitSphere { .. } = settings.fov {
+        let fov = Fov::Degrees(ra.fov_degrees().max(rb.fov_degrees()));
+        let s = RenderSettings { fov, ..settings };
+        return Ok((renderer_rotated(a, &semmap_render::IDENTITY, s)?, renderer_rotated(b, rot_b, s)?));
+    }
+    Ok((ra, rb))
+}
+
+/// Features of rendered views, in batches.
+pub fn features(vit: &mut Vit, views: &[&RenderedView], purpose: Purpose, batch: usize, mut progress: impl FnMut(usize)) -> Result<Vec<PatchFeatures>, OnnxError> {
+    let mut out = Vec::with_capacity(views.len());
+    for chunk in views.chunks(batch.max(1)) {
+        let bytes: Vec<Vec<u8>> = chunk.iter().map(|v| v.rgb.iter().flatten().copied().collect()).collect();
+        let refs: Vec<&[u8]> = bytes.iter().map(|b| b.as_slice()).collect();
+        let size = chunk[0].gbuffer.size as usize;
+        out.extend(vit.extract(&refs, size, purpose)?);
+        progress(out.len());
+    }
+    Ok(out)
+}
+
+/// Errors of the matching stage.
+#[derive(Debug, thiserror::Error)]
+pub enum MatchError {
+    #[error(transparent)]
+    Onnx(#[from] OnnxError),
+    #[error(transparent)]
+    Render(#[from] semmap_render::RenderError),
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error("{path}: {msg}")]
+    File { path: std::path::PathBuf, msg: String },
+}
+
+/// Count best buddies for every cyclic shift of B's alignment views against A's.
+pub fn align(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<Alignment, MatchError> {
+    let rs = RenderSettings { size: s.align_size, ..s.render };
+    let (ra, rb) = renderer_pair(a, b, &semmap_render::IDENTITY, rs)?;
+    let views = semmap_render::alignment_views(s.align_views);
+    let va = ra.render_all(&views, |_| {});
+    let vb = rb.render_all(&views, |_| {});
+    let fa = features(vit, &va.iter().collect::<Vec<_>>(), Purpose::Alignment, s.batch, |_| {})?;
+    let fb = features(vit, &vb.iter().collect::<Vec<_>>(), Purpose::Alignment, s.batch, |_| {})?;
+    let n = views.len();
+    let p = vit.spec().patch_size;
+    // Masks per view (PCA per image pair needs both; use each view with itself as the joint fit).
+    let masks_a: Vec<Vec<bool>> = va.iter().zip(&fa).map(|(v, f)| mask_single(v, f, s, p)).collect();
+    let masks_b: Vec<Vec<bool>> = vb.iter().zip(&fb).map(|(v, f)| mask_single(v, f, s, p)).collect();
+    let mut bb = vec![vec![0usize; n]; n];
+    for i in 0..n {
+        for j in 0..n {
+            bb[i][j] = match_patches(&fa[i], &fb[j], &masks_a[i], &masks_b[j]).mutual.len();
+        }
+    }
+    let scores: Vec<usize> = (0..n).map(|k| (0..n).map(|i| bb[i][(i + k) % n]).sum()).collect();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&x, &y| scores[y].cmp(&scores[x]).then(x.cmp(&y)));
+    let shift = order[0];
+    let margin = scores[order[0]] as f64 / (scores[order.get(1).copied().unwrap_or(shift)] as f64).max(1.0);
+    Ok(Alignment { shift, degrees: 360.0 * shift as f32 / n as f32, scores, margin })
+}
+
+fn mask_single(v: &RenderedView, f: &PatchFeatures, s: &MatchSettings, patch: usize) -> Vec<bool> {
+    if s.gbuffer_mask {
+        gbuffer_foreground(&v.gbuffer, f.grid, patch)
+    } else {
+        pca_foreground(f, f, s.saliency_threshold).0
+    }
+}
+
+/// The matching stage: align (unless skipped), render the matching views of both shapes, extract
+/// features, match every view pair, lift the matches onto the input meshes.
+pub fn fuzzy_matches(
+    vit: &mut Vit,
+    a: &Mesh,
+    b: &Mesh,
+    s: &MatchSettings,
+    mut progress: impl FnMut(&str, usize, usize),
+) -> Result<MatchSet, MatchError> {
+    vit.check_size(s.render.size as usize)?;
+    vit.check_size(s.align_size as usize)?;
+    let alignment = if s.skip_alignment { None } else { Some(align(vit, a, b, s)?) };
+    let rot_b: Mat3 = alignment.as_ref().map_or(semmap_render::IDENTITY, |al| rot_y(al.degrees));
+    let (ra, rb) = renderer_pair(a, b, &rot_b, s.render)?;
+    let views: Vec<View> = semmap_render::matching_views(s.views.0, s.views.1);
+    let n = views.len();
+    let p = vit.spec().patch_size;
+    let mut matches = Vec::new();
+    let mut iou_sum = 0.0;
+    let mut scratch = semmap_render::Scratch::default();
+    for (k, view) in views.iter().enumerate() {
+        let va = ra.render_with(view, &mut scratch);
+        let vb = rb.render_with(view, &mut scratch);
+        let f = features(vit, &[&va, &vb], Purpose::Matching, 2, |_| {})?;
+        let (fa, fb) = (&f[0], &f[1]);
+        let (ga, gb) = (gbuffer_foreground(&va.gbuffer, fa.grid, p), gbuffer_foreground(&vb.gbuffer, fb.grid, p));
+        let (ma, mb) = if s.gbuffer_mask { (ga.clone(), gb.clone()) } else { pca_foreground(fa, fb, s.saliency_threshold) };
+        iou_sum += 0.5 * (iou(&ma, &ga) + iou(&mb, &gb));
+        for (i, j, sim) in match_patches(fa, fb, &ma, &mb).pairs {
+            if let (Some((fa_, ba)), Some((fb_, bb))) =
+                (lift_patch(&va.gbuffer, i, fa.grid, p), lift_patch(&vb.gbuffer, j, fb.grid, p))
+            {
+                matches.push(FuzzyMatch { face_a: fa_, bary_a: ba, face_b: fb_, bary_b: bb, view: k as u16, similarity: sim });
+            }
+        }
+        progress("match", k + 1, n);
+    }
+    Ok(MatchSet { matches, alignment, foreground_iou: iou_sum / n as f64, views: n })
+}
+
+/// Magic bytes of the match file format (see docs/FILES.md).
+pub const MATCH_MAGIC: &[u8; 8] = b"SEMMAPM1";
+
+/// Write matches: magic, u64 count, then per match `u32 face_a, 3×f32 bary_a, u32 face_b, 3×f32 bary_b,
+/// u16 view, f32 similarity`, all little-endian.
+pub fn save_matches(path: &Path, m: &[FuzzyMatch]) -> Result<(), MeshError> {
+    let mut out = Vec::with_capacity(16 + m.len() * 38);
+    out.extend_from_slice(MATCH_MAGIC);
+    out.extend_from_slice(&(m.len() as u64).to_le_bytes());
+    for x in m {
+        out.extend_from_slice(&x.face_a.to_le_bytes());
+        x.bary_a.iter().for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+        out.extend_from_slice(&x.face_b.to_le_bytes());
+        x.bary_b.iter().for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+        out.extend_from_slice(&x.view.to_le_bytes());
+        out.extend_from_slice(&x.similarity.to_le_bytes());
+    }
+    write_atomic(path, &out)
+}
+
+/// Read a match file written by [`save_matches`].
+pub fn load_matches(path: &Path) -> Result<Vec<FuzzyMatch>, MatchError> {
+    let bad = |msg: String| MatchError::File { path: path.to_path_buf(), msg };
+    let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    if bytes.len() < 16 || &bytes[..8] != MATCH_MAGIC {
+        return Err(bad("not a semmap match file (bad magic)".into()));
+    }
+    let n = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
+    if bytes.len() != 16 + n * 38 {
+        return Err(bad(format!("truncated: {} bytes for {n} matches", bytes.len())));
+    }
+    let f32at = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
+    let u32at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
+    Ok((0..n)
+        .map(|k| {
+            let o = 16 + k * 38;
+            FuzzyMatch {
+                face_a: u32at(o),
+                bary_a: [f32at(o + 4), f32at(o + 8), f32at(o + 12)],
+                face_b: u32at(o + 16),
+                bary_b: [f32at(o + 20), f32at(o + 24), f32at(o + 28)],
+                view: u16::from_le_bytes([bytes[o + 32], bytes[o + 33]]),
+                similarity: f32at(o + 34),
+            }
+        })
+        .collect())
+}

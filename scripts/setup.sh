@@ -58,6 +58,11 @@ if [ ! -f "$model" ]; then
   mv "$model.tmp" "$model"
 fi
 
+# Tiny ONNX models for the model-spec tests.
+if [ ! -f "$model_dir/test/patch16.onnx" ]; then
+  "$py" "$root/onnx/make_test_models.py" "$model_dir/test"
+fi
+
 # 4. cargo configuration (absolute paths of this checkout)
 mkdir -p "$root/.cargo"
 cfg="$root/.cargo/config.toml"

@@ -91,3 +91,70 @@ pub fn render(mesh: &Mesh, name: &str, size: u32, n_views: usize, repeat: usize,
     }
     Ok(())
 }
+
+/// A benchmark dataset in the layout of ../shared/data: `pairs.txt`, `shapes/`, `corres/*.vts`.
+pub struct Dataset {
+    pub dir: std::path::PathBuf,
+    pub pairs: Vec<(String, String)>,
+}
+
+impl Dataset {
+    pub fn open(dir: &std::path::Path) -> Result<Self, crate::mesh::MeshError> {
+        let p = dir.join("pairs.txt");
+        let text = std::fs::read_to_string(&p).map_err(|source| crate::mesh::MeshError::Io { path: p.clone(), source })?;
+        let pairs = text
+            .lines()
+            .filter_map(|l| {
+                let mut t = l.split_whitespace();
+                Some((t.next()?.to_string(), t.next()?.to_string()))
+            })
+            .collect();
+        Ok(Dataset { dir: dir.to_path_buf(), pairs })
+    }
+
+    /// The shape file of `name` (first of .off, .obj, .ply that exists).
+    pub fn shape(&self, name: &str) -> std::path::PathBuf {
+        for ext in ["off", "obj", "ply"] {
+            let p = self.dir.join("shapes").join(format!("{name}.{ext}"));
+            if p.exists() {
+                return p;
+            }
+        }
+        self.dir.join("shapes").join(format!("{name}.off"))
+    }
+
+    pub fn corres(&self, name: &str) -> std::path::PathBuf {
+        self.dir.join("corres").join(format!("{name}.vts"))
+    }
+}
+
+/// The heading (degrees, about +y) that best rotates B's landmarks onto A's (2D Procrustes in x–z),
+/// i.e. the rotation the alignment stage should find. Meshes as the renderer sees them (unit box).
+pub fn gt_heading(a: &Mesh, b: &Mesh, gt_a: &[u32], gt_b: &[u32]) -> f64 {
+    let centre = |m: &Mesh, ids: &[u32]| {
+        let mut c = [0.0; 3];
+        for &i in ids {
+            for k in 0..3 {
+                c[k] += m.vertices[i as usize][k] / ids.len() as f64;
+            }
+        }
+        c
+    };
+    let (ca, cb) = (centre(a, gt_a), centre(b, gt_b));
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for (&i, &j) in gt_a.iter().zip(gt_b) {
+        let pa = a.vertices[i as usize];
+        let pb = b.vertices[j as usize];
+        let (ax, az) = (pa[0] - ca[0], pa[2] - ca[2]);
+        let (bx, bz) = (pb[0] - cb[0], pb[2] - cb[2]);
+        sy += ax * bz - az * bx;
+        sx += ax * bx + az * bz;
+    }
+    sy.atan2(sx).to_degrees().rem_euclid(360.0)
+}
+
+/// Circular difference of two headings in degrees, in [0, 180].
+pub fn angle_diff(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}

@@ -96,6 +96,36 @@ enum Command {
 
 #[derive(Subcommand)]
 enum Bench {
+    /// Fuzzy-match quality against ground truth on a dataset's pairs, for several settings:
+    /// median / mean geodesic error (×100 / √area) of the lifted matches, counts and times.
+    Matches {
+        dataset: PathBuf,
+        #[arg(long, allow_hyphen_values = true, default_value = "+y")]
+        up: String,
+        /// Settings, comma-separated, each SIZE/PxT/OUTPUT/LIGHTS (e.g. 224/8x4/keys9/colored).
+        #[arg(long, default_value = "224/8x4/keys9/colored")]
+        variants: String,
+        #[arg(long)]
+        pairs: Option<usize>,
+        /// Matches sampled per pair for the error statistics.
+        #[arg(long, default_value_t = 2000)]
+        sample: usize,
+    },
+    /// Alignment about the up axis against the ground-truth heading (2D Procrustes on the GT
+    /// landmarks) on every pair of a dataset, for several settings.
+    Align {
+        /// Dataset folder (pairs.txt, shapes/, corres/).
+        dataset: PathBuf,
+        /// Up axis of the dataset's shapes.
+        #[arg(long, allow_hyphen_values = true, default_value = "+y")]
+        up: String,
+        /// Settings to compare: size:mask, mask = pca or gbuffer (e.g. 224:pca,224:gbuffer,448:pca).
+        #[arg(long, default_value = "224:pca,224:gbuffer")]
+        variants: String,
+        /// Only the first N pairs.
+        #[arg(long)]
+        pairs: Option<usize>,
+    },
     /// Renderer: ms per view and rays per second on both backends, against the raw Embree ray rate.
     Render {
         /// Mesh to render (default: a generated 81,920-face sphere-like blob).
@@ -144,9 +174,12 @@ struct MatchOpts {
     /// The shapes are already aligned about the up axis: skip the alignment search.
     #[arg(long)]
     no_align: bool,
-    /// Foreground from the renderer's coverage instead of the PCA mask.
+    /// Foreground from the renderer's coverage instead of the PCA mask, for matching.
     #[arg(long)]
     gbuffer_mask: bool,
+    /// Use the PCA mask (instead of the renderer's coverage) in the alignment search too.
+    #[arg(long)]
+    align_pca_mask: bool,
     /// Ground-truth correspondences (.vts, 1-based) to measure the matches against.
     #[arg(long, requires = "gt_b")]
     gt_a: Option<PathBuf>,
@@ -232,6 +265,10 @@ fn run(cmd: Command) -> Result<ExitCode> {
         }
         Command::Matches { a, b, out, opts } => matches_cmd(&a, &b, &out, &opts),
         Command::Doctor => doctor(),
+        Command::Bench { what: Bench::Matches { dataset, up, variants, pairs, sample } } => {
+            bench_matches(&dataset, &up, &variants, pairs, sample)
+        }
+        Command::Bench { what: Bench::Align { dataset, up, variants, pairs } } => bench_align(&dataset, &up, &variants, pairs),
         Command::Bench { what: Bench::Render { mesh, size, views, repeat, spp } } => {
             let m = match &mesh {
                 Some(p) => load_checked(p)?,
@@ -474,6 +511,7 @@ fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Resul
         views,
         align_size: o.align_size,
         gbuffer_mask: o.gbuffer_mask,
+        align_gbuffer_mask: !o.align_pca_mask,
         skip_alignment: o.no_align,
         ..Default::default()
     };
@@ -503,5 +541,124 @@ fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Resul
     semmap::matching::save_matches(&out.join("matches.bin"), &set.matches)?;
     semmap::mesh::io::write_atomic(&out.join("matches.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     println!("{}", serde_json::to_string(&summary)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn bench_align(dir: &Path, up: &str, variants: &str, limit: Option<usize>) -> Result<ExitCode> {
+    let ds = semmap::bench::Dataset::open(dir)?;
+    let variants: Vec<(u32, bool)> = variants
+        .split(',')
+        .map(|v| {
+            let (s, m) = v.split_once(':').with_context(|| format!("variant {v}: expected SIZE:pca|gbuffer"))?;
+            Ok((s.parse().with_context(|| format!("variant {v}"))?, m == "gbuffer"))
+        })
+        .collect::<Result<_>>()?;
+    let model_path = semmap_onnx::default_model_path()?;
+    let mut vit = semmap_onnx::Vit::load(&model_path, semmap_onnx::ModelSpec::dinov2_default(), 0)?;
+    let pairs: Vec<_> = ds.pairs.iter().take(limit.unwrap_or(usize::MAX)).cloned().collect();
+    let mut header = format!("{:<44} {:>7}", "pair", "GT°");
+    for (s, g) in &variants {
+        header += &format!(" {:>16}", format!("{s}:{}", if *g { "gbuffer" } else { "pca" }));
+    }
+    println!("{header}");
+    let mut errs = vec![Vec::new(); variants.len()];
+    for (na, nb) in &pairs {
+        let mut a = load_genus0(&ds.shape(na), Some(up))?;
+        let mut b = load_genus0(&ds.shape(nb), Some(up))?;
+        a.normalize_unit_box();
+        b.normalize_unit_box();
+        let ga = semmap::eval::load_vts(&ds.corres(na), a.vertices.len())?;
+        let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
+        let gt = semmap::bench::gt_heading(&a, &b, &ga, &gb);
+        let mut row = format!("{:<44} {:>7.0}", format!("{na} → {nb}"), gt);
+        for (k, &(size, gbuf)) in variants.iter().enumerate() {
+            let s = semmap::matching::MatchSettings { align_size: size, align_gbuffer_mask: gbuf, ..Default::default() };
+            let al = semmap::matching::align(&mut vit, &a, &b, &s)?;
+            let e = semmap::bench::angle_diff(al.degrees as f64, gt);
+            errs[k].push(e);
+            row += &format!(" {:>9.0}° ({:>3.0})", al.degrees, e);
+        }
+        println!("{row}");
+    }
+    let mut foot = format!("{:<44} {:>7}", "within 30° of GT", "");
+    for e in &errs {
+        let ok = e.iter().filter(|&&x| x <= 30.0).count();
+        foot += &format!(" {:>16}", format!("{ok}/{}", e.len()));
+    }
+    println!("{foot}");
+    Ok(ExitCode::SUCCESS)
+}
+
+fn bench_matches(dir: &Path, up: &str, variants: &str, limit: Option<usize>, sample: usize) -> Result<ExitCode> {
+    let ds = semmap::bench::Dataset::open(dir)?;
+    struct V {
+        name: String,
+        settings: semmap::matching::MatchSettings,
+        output: String,
+    }
+    let vs: Vec<V> = variants
+        .split(',')
+        .map(|v| {
+            let t: Vec<&str> = v.split('/').collect();
+            if t.len() != 4 {
+                bail!("variant {v}: expected SIZE/PxT/OUTPUT/LIGHTS");
+            }
+            let lights = match t[3] {
+                "colored" => semmap_render::LightColors::Colored,
+                "white" => semmap_render::LightColors::White,
+                o => bail!("variant {v}: lights {o}"),
+            };
+            Ok(V {
+                name: v.to_string(),
+                settings: semmap::matching::MatchSettings {
+                    render: semmap_render::RenderSettings { size: t[0].parse()?, lights, ..Default::default() },
+                    views: parse_grid(t[1])?,
+                    ..Default::default()
+                },
+                output: t[2].to_string(),
+            })
+        })
+        .collect::<Result<_>>()?;
+    let model_path = semmap_onnx::default_model_path()?;
+    let pairs: Vec<_> = ds.pairs.iter().take(limit.unwrap_or(usize::MAX)).cloned().collect();
+    println!(
+        "{:<28} {:<44} {:>8} {:>7} {:>7} {:>6} {:>5} {:>7} {:>7}",
+        "variant", "pair", "matches", "median", "mean", "<10", "IoU", "align°", "s"
+    );
+    for v in &vs {
+        let spec = semmap_onnx::ModelSpec { matching_output: v.output.clone(), ..semmap_onnx::ModelSpec::dinov2_default() };
+        let mut vit = semmap_onnx::Vit::load(&model_path, spec, 0)?;
+        let (mut med, mut mean, mut secs) = (Vec::new(), Vec::new(), Vec::new());
+        for (na, nb) in &pairs {
+            let a = load_genus0(&ds.shape(na), Some(up))?;
+            let b = load_genus0(&ds.shape(nb), Some(up))?;
+            let ga = semmap::eval::load_vts(&ds.corres(na), a.vertices.len())?;
+            let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
+            let t = std::time::Instant::now();
+            let set = semmap::matching::fuzzy_matches(&mut vit, &a, &b, &v.settings, |_, _, _| {})?;
+            let dt = t.elapsed().as_secs_f64();
+            let st = semmap::eval::stats(semmap::eval::match_errors(&set.matches, &a, &b, &ga, &gb, sample, 0)?);
+            println!(
+                "{:<28} {:<44} {:>8} {:>7.1} {:>7.1} {:>5.0}% {:>5.2} {:>7.0} {:>7.1}",
+                v.name,
+                format!("{na} → {nb}"),
+                set.matches.len(),
+                st.median,
+                st.mean,
+                100.0 * st.under_10,
+                set.foreground_iou,
+                set.alignment.as_ref().map_or(0.0, |a| a.degrees),
+                dt
+            );
+            med.push(st.median);
+            mean.push(st.mean);
+            secs.push(dt);
+        }
+        let avg = |x: &[f64]| x.iter().sum::<f64>() / x.len().max(1) as f64;
+        println!(
+            "{:<28} {:<44} {:>8} {:>7.1} {:>7.1} {:>6} {:>5} {:>7} {:>7.1}",
+            v.name, "MEAN over pairs", "", avg(&med), avg(&mean), "", "", "", avg(&secs)
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }

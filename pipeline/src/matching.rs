@@ -167,8 +167,11 @@ pub struct MatchSettings {
     pub align_views: usize,
     /// Saliency threshold orienting the PCA foreground (reference: 0.05).
     pub saliency_threshold: f32,
-    /// Use the G-buffer's coverage as the foreground instead of the PCA mask.
+    /// Use the G-buffer's coverage as the foreground instead of the PCA mask (matching).
     pub gbuffer_mask: bool,
+    /// The same for the alignment renders. Default on: measured on SMAL_r (`semmap bench align`),
+    /// it finds the heading within 30° on 13 of 15 pairs against 12 with the PCA mask.
+    pub align_gbuffer_mask: bool,
     /// Skip the alignment (the shapes are already aligned about the up axis).
     pub skip_alignment: bool,
     /// Images per ONNX run.
@@ -184,6 +187,7 @@ impl Default for MatchSettings {
             align_views: 12,
             saliency_threshold: 0.05,
             gbuffer_mask: false,
+            align_gbuffer_mask: true,
             skip_alignment: false,
             batch: 2,
         }
@@ -291,7 +295,7 @@ pub fn align(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<Ali
 }
 
 fn mask_single(v: &RenderedView, f: &PatchFeatures, s: &MatchSettings, patch: usize) -> Vec<bool> {
-    if s.gbuffer_mask {
+    if s.align_gbuffer_mask {
         gbuffer_foreground(&v.gbuffer, f.grid, patch)
     } else {
         pca_foreground(f, f, s.saliency_threshold).0

@@ -2,4 +2,5 @@
 
 mod geodesics;
 mod malformed;
+mod matching;
 mod shared_data;

@@ -1,0 +1,102 @@
+//! The matching stage with the real default model: alignment about the up axis and self-matches.
+
+use semmap::matching::{align, fuzzy_matches, load_matches, save_matches, MatchSettings};
+use semmap::mesh::{load_mesh, Mesh, SurfacePoint};
+use semmap_onnx::{default_model_path, ModelSpec, Vit};
+use semmap_render::{rot_y, RenderSettings};
+use semmap_tests::{repo_root, shared};
+
+fn vit() -> Vit {
+    let p = default_model_path().expect("default model");
+    Vit::load(&p, ModelSpec::dinov2_default(), 0).expect("load ViT")
+}
+
+fn rotated(m: &Mesh, deg: f32) -> Mesh {
+    let mut c = m.clone();
+    semmap::rotate_mesh(&mut c, &rot_y(deg));
+    c
+}
+
+/// A copy with vertices and faces in a different (seeded) order, and the map old → new vertex index.
+fn shuffled(m: &Mesh, seed: u64) -> (Mesh, Vec<u32>) {
+    let n = m.vertices.len();
+    let mut perm: Vec<u32> = (0..n as u32).collect();
+    let mut s = seed;
+    for i in (1..n).rev() {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        perm.swap(i, (s >> 33) as usize % (i + 1));
+    }
+    let mut v = vec![[0.0; 3]; n];
+    for (old, &new) in perm.iter().enumerate() {
+        v[new as usize] = m.vertices[old];
+    }
+    let mut f: Vec<[u32; 3]> = m.faces.iter().map(|f| f.map(|i| perm[i as usize])).collect();
+    f.reverse();
+    (Mesh::new(v, f), perm)
+}
+
+fn settings() -> MatchSettings {
+    MatchSettings { render: RenderSettings { size: 224, ..Default::default() }, views: (4, 2), ..Default::default() }
+}
+
+fn check_alignment(vit: &mut Vit, m: &Mesh, name: &str) {
+    let s = settings();
+    let (copy, _) = shuffled(m, 3);
+    for k in 0..12usize {
+        // B = A rotated by −(k·30° + 7°): the alignment must rotate B back by ≈ k·30°.
+        let b = rotated(&copy, -(k as f32 * 30.0 + 7.0));
+        let al = align(vit, m, &b, &s).expect("align");
+        eprintln!("{name} k={k}: shift {} margin {:.2}", al.shift, al.margin);
+        assert_eq!(al.shift, k, "{name}: scores {:?}", al.scores);
+    }
+}
+
+#[test]
+fn alignment_recovers_every_heading() {
+    let mut vit = vit();
+    let spot = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot").0;
+    check_alignment(&mut vit, &spot, "spot");
+    if let Some(sh) = shared() {
+        let human = load_mesh(&sh.join("data/FAUST_5k/shapes/tr_reg_000.off")).expect("faust").0;
+        check_alignment(&mut vit, &human, "tr_reg_000");
+    }
+}
+
+#[test]
+fn self_matches_land_near_the_truth() {
+    let mut vit = vit();
+    let spot = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot").0;
+    let (copy, perm) = shuffled(&spot, 11);
+    let b = rotated(&copy, 90.0);
+    let set = fuzzy_matches(&mut vit, &spot, &b, &settings(), |_, _, _| {}).expect("matches");
+    // B = R_y(90°)·A, so B is turned back by 270° (shift 9 of 12).
+    assert_eq!(set.alignment.as_ref().map(|a| a.shift), Some(9), "{:?}", set.alignment);
+    assert!(set.matches.len() > 300, "{} matches", set.matches.len());
+    // Truth: the identity through the vertex permutation; measure on B (exact geodesics, sampled).
+    let g = semmap::geodesic::SteinerGeodesics::new(&b, 2).expect("geodesics");
+    let scale = 100.0 / b.area().sqrt();
+    let mut err: Vec<f64> = set
+        .matches
+        .iter()
+        .step_by((set.matches.len() / 150).max(1))
+        .map(|m| {
+            let fa = spot.faces[m.face_a as usize];
+            // The image of A's point on B: the same barycentrics in the permuted face.
+            let k = (0..3).max_by(|&i, &j| m.bary_a[i].total_cmp(&m.bary_a[j])).expect("corner");
+            let truth = SurfacePoint::Vertex(perm[fa[k] as usize]);
+            let q = SurfacePoint::Face { f: m.face_b, bary: m.bary_b.map(|x| x as f64) };
+            scale * g.distance_to(&truth, &[q]).expect("distance")[0]
+        })
+        .collect();
+    err.sort_by(f64::total_cmp);
+    let median = err[err.len() / 2];
+    eprintln!("self-match median error {median:.2} (×100/√area) over {} sampled matches", err.len());
+    assert!(median < 5.0, "median {median}");
+    // The match file round-trips.
+    let dir = tempfile::tempdir().expect("tmp");
+    let p = dir.path().join("m.bin");
+    save_matches(&p, &set.matches).expect("save");
+    assert_eq!(load_matches(&p).expect("load"), set.matches);
+    std::fs::write(&p, b"SEMMAPM1\x05\0\0\0\0\0\0\0").expect("write");
+    assert!(load_matches(&p).err().expect("truncated").to_string().contains("truncated"));
+}

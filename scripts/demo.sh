@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The main job on the bundled example: install what is missing, build, check the engines, validate the
-# example meshes (spot, CC0, and a shape semmap generates), and write the outputs under out/demo.
+# example meshes (spot, CC0, and a shape semmap generates), render spot's alignment views, compute fuzzy
+# matches, and write everything under out/demo.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
@@ -13,4 +14,8 @@ mkdir -p "$out"
 "$bin" shape blob --subdivisions 4 --out "$out/blob.obj"
 "$bin" check examples/spot.obj "$out/blob.obj"
 "$bin" check --json examples/spot.obj "$out/blob.obj" > "$out/check.json"
+# The 12 alignment views of spot at 448² (coloured lights, G-buffer face ids too).
+"$bin" render examples/spot.obj --views alignment --size 448 --gbuffer --out "$out/renders"
+# Fuzzy matches of spot against itself (a small view set: seconds, not minutes; the alignment finds 0°).
+"$bin" matches examples/spot.obj examples/spot.obj --views 4x2 --size 224 --out "$out/matches"
 echo "outputs in $out"

@@ -158,3 +158,30 @@ pub fn angle_diff(a: f64, b: f64) -> f64 {
     let d = (a - b).rem_euclid(360.0);
     d.min(360.0 - d)
 }
+
+/// The deterministic test image the ViT benchmarks use (same bytes in scripts/bench_onnxruntime.py).
+pub fn bench_image(size: usize) -> Vec<u8> {
+    (0..size * size * 3).map(|i| ((i * 7919) % 251) as u8).collect()
+}
+
+/// ViT inference through ort: median ms per image, batch 1 and 4, all outputs of the matching purpose.
+pub fn vit(model: &std::path::Path, sizes: &[usize], repeat: usize) -> Result<(), semmap_onnx::OnnxError> {
+    use semmap_onnx::{ModelSpec, Purpose, Vit};
+    let mut vit = Vit::load(model, ModelSpec::dinov2_default(), 0)?;
+    println!("ViT benchmark (ort, {} threads): {}", rayon::current_num_threads(), model.display());
+    for &size in sizes {
+        let img = bench_image(size);
+        for batch in [1usize, 4] {
+            let imgs: Vec<&[u8]> = (0..batch).map(|_| img.as_slice()).collect();
+            vit.extract(&imgs, size, Purpose::Matching)?; // warm-up
+            let mut t = Vec::with_capacity(repeat);
+            for _ in 0..repeat {
+                let s = Instant::now();
+                std::hint::black_box(vit.extract(&imgs, size, Purpose::Matching)?);
+                t.push(s.elapsed().as_secs_f64() * 1e3 / batch as f64);
+            }
+            println!("  {size}², batch {batch}: {:.1} ms/image (median of {repeat})", median(t));
+        }
+    }
+    Ok(())
+}

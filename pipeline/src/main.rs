@@ -96,6 +96,14 @@ enum Command {
 
 #[derive(Subcommand)]
 enum Bench {
+    /// ViT inference time through ort (median ms per image at each size, batch 1 and 4); compare with
+    /// scripts/bench_onnxruntime.py, which times Python onnxruntime on the same model and inputs.
+    Vit {
+        #[arg(long, default_value = "224,448")]
+        sizes: String,
+        #[arg(long, default_value_t = 10)]
+        repeat: usize,
+    },
     /// Fuzzy-match quality against ground truth on a dataset's pairs, for several settings:
     /// median / mean geodesic error (×100 / √area) of the lifted matches, counts and times.
     Matches {
@@ -119,8 +127,8 @@ enum Bench {
         /// Up axis of the dataset's shapes.
         #[arg(long, allow_hyphen_values = true, default_value = "+y")]
         up: String,
-        /// Settings to compare: size:mask, mask = pca or gbuffer (e.g. 224:pca,224:gbuffer,448:pca).
-        #[arg(long, default_value = "224:pca,224:gbuffer")]
+        /// Settings to compare: SIZE:MASK[:refine], MASK = pca or gbuffer (e.g. 224:pca,224:gbuffer:refine).
+        #[arg(long, default_value = "224:pca,224:gbuffer,224:gbuffer:refine")]
         variants: String,
         /// Only the first N pairs.
         #[arg(long)]
@@ -267,6 +275,11 @@ fn run(cmd: Command) -> Result<ExitCode> {
         Command::Doctor => doctor(),
         Command::Bench { what: Bench::Matches { dataset, up, variants, pairs, sample } } => {
             bench_matches(&dataset, &up, &variants, pairs, sample)
+        }
+        Command::Bench { what: Bench::Vit { sizes, repeat } } => {
+            let sizes: Vec<usize> = sizes.split(',').map(|s| s.parse()).collect::<Result<_, _>>()?;
+            semmap::bench::vit(&semmap_onnx::default_model_path()?, &sizes, repeat)?;
+            Ok(ExitCode::SUCCESS)
         }
         Command::Bench { what: Bench::Align { dataset, up, variants, pairs } } => bench_align(&dataset, &up, &variants, pairs),
         Command::Bench { what: Bench::Render { mesh, size, views, repeat, spp } } => {
@@ -546,19 +559,23 @@ fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Resul
 
 fn bench_align(dir: &Path, up: &str, variants: &str, limit: Option<usize>) -> Result<ExitCode> {
     let ds = semmap::bench::Dataset::open(dir)?;
-    let variants: Vec<(u32, bool)> = variants
+    let variants: Vec<(u32, bool, bool)> = variants
         .split(',')
         .map(|v| {
-            let (s, m) = v.split_once(':').with_context(|| format!("variant {v}: expected SIZE:pca|gbuffer"))?;
-            Ok((s.parse().with_context(|| format!("variant {v}"))?, m == "gbuffer"))
+            let t: Vec<&str> = v.split(':').collect();
+            if t.len() < 2 || !matches!(t[1], "pca" | "gbuffer") || (t.len() == 3 && t[2] != "refine") || t.len() > 3 {
+                bail!("variant {v}: expected SIZE:pca|gbuffer[:refine]");
+            }
+            Ok((t[0].parse().with_context(|| format!("variant {v}"))?, t[1] == "gbuffer", t.len() == 3))
         })
         .collect::<Result<_>>()?;
     let model_path = semmap_onnx::default_model_path()?;
     let mut vit = semmap_onnx::Vit::load(&model_path, semmap_onnx::ModelSpec::dinov2_default(), 0)?;
     let pairs: Vec<_> = ds.pairs.iter().take(limit.unwrap_or(usize::MAX)).cloned().collect();
     let mut header = format!("{:<44} {:>7}", "pair", "GT°");
-    for (s, g) in &variants {
-        header += &format!(" {:>16}", format!("{s}:{}", if *g { "gbuffer" } else { "pca" }));
+    for (s, g, r) in &variants {
+        let name = format!("{s}:{}{}", if *g { "gbuffer" } else { "pca" }, if *r { ":refine" } else { "" });
+        header += &format!(" {name:>22}");
     }
     println!("{header}");
     let mut errs = vec![Vec::new(); variants.len()];
@@ -571,19 +588,25 @@ fn bench_align(dir: &Path, up: &str, variants: &str, limit: Option<usize>) -> Re
         let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
         let gt = semmap::bench::gt_heading(&a, &b, &ga, &gb);
         let mut row = format!("{:<44} {:>7.0}", format!("{na} → {nb}"), gt);
-        for (k, &(size, gbuf)) in variants.iter().enumerate() {
-            let s = semmap::matching::MatchSettings { align_size: size, align_gbuffer_mask: gbuf, ..Default::default() };
+        for (k, &(size, gbuf, refine)) in variants.iter().enumerate() {
+            let s = semmap::matching::MatchSettings {
+                align_size: size,
+                align_gbuffer_mask: gbuf,
+                refine_degrees: if refine { vec![-10.0, 10.0] } else { vec![] },
+                ..Default::default()
+            };
             let al = semmap::matching::align(&mut vit, &a, &b, &s)?;
             let e = semmap::bench::angle_diff(al.degrees as f64, gt);
             errs[k].push(e);
-            row += &format!(" {:>9.0}° ({:>3.0})", al.degrees, e);
+            row += &format!(" {:>15.0}° ({:>3.0})", al.degrees, e);
         }
         println!("{row}");
     }
-    let mut foot = format!("{:<44} {:>7}", "within 30° of GT", "");
+    let mut foot = format!("{:<44} {:>7}", "within 30° of GT (mean error)", "");
     for e in &errs {
         let ok = e.iter().filter(|&&x| x <= 30.0).count();
-        foot += &format!(" {:>16}", format!("{ok}/{}", e.len()));
+        let mean = e.iter().sum::<f64>() / e.len().max(1) as f64;
+        foot += &format!(" {:>22}", format!("{ok}/{} (mean {mean:.0}°)", e.len()));
     }
     println!("{foot}");
     Ok(ExitCode::SUCCESS)

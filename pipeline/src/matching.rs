@@ -172,6 +172,8 @@ pub struct MatchSettings {
     /// The same for the alignment renders. Default on: measured on SMAL_r (`semmap bench align`),
     /// it finds the heading within 30° on 13 of 15 pairs against 12 with the PCA mask.
     pub align_gbuffer_mask: bool,
+    /// Offsets (degrees) tried around the winning heading; kept when they raise the best-buddy count.
+    pub refine_degrees: Vec<f32>,
     /// Skip the alignment (the shapes are already aligned about the up axis).
     pub skip_alignment: bool,
     /// Images per ONNX run.
@@ -188,6 +190,7 @@ impl Default for MatchSettings {
             saliency_threshold: 0.05,
             gbuffer_mask: false,
             align_gbuffer_mask: true,
+            refine_degrees: vec![-10.0, 10.0],
             skip_alignment: false,
             batch: 2,
         }
@@ -197,9 +200,12 @@ impl Default for MatchSettings {
 /// The result of the alignment about the up axis.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Alignment {
-    /// B is rotated by `shift · 360° / views` about y before matching.
+    /// Best cyclic shift of B's views against A's.
     pub shift: usize,
+    /// B is rotated by `degrees = shift · 360° / views + offset` about y before matching.
     pub degrees: f32,
+    /// Refinement finer than the view step (one of `MatchSettings::refine_degrees`, or 0).
+    pub offset: f32,
     /// Best-buddy count of every cyclic shift.
     pub scores: Vec<usize>,
     /// Best score over the second best (≥ 1; near 1 means an uncertain alignment).
@@ -271,27 +277,44 @@ pub fn align(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<Ali
     let rs = RenderSettings { size: s.align_size, ..s.render };
     let (ra, rb) = renderer_pair(a, b, &semmap_render::IDENTITY, rs)?;
     let views = semmap_render::alignment_views(s.align_views);
-    let va = ra.render_all(&views, |_| {});
-    let vb = rb.render_all(&views, |_| {});
-    let fa = features(vit, &va.iter().collect::<Vec<_>>(), Purpose::Alignment, s.batch, |_| {})?;
-    let fb = features(vit, &vb.iter().collect::<Vec<_>>(), Purpose::Alignment, s.batch, |_| {})?;
     let n = views.len();
     let p = vit.spec().patch_size;
-    // Masks per view (PCA per image pair needs both; use each view with itself as the joint fit).
-    let masks_a: Vec<Vec<bool>> = va.iter().zip(&fa).map(|(v, f)| mask_single(v, f, s, p)).collect();
-    let masks_b: Vec<Vec<bool>> = vb.iter().zip(&fb).map(|(v, f)| mask_single(v, f, s, p)).collect();
-    let mut bb = vec![vec![0usize; n]; n];
+    // Features and foreground masks of one shape's alignment views.
+    let describe = |ren: &Renderer, vit: &mut Vit| -> Result<Vec<(PatchFeatures, Vec<bool>)>, MatchError> {
+        let rendered = ren.render_all(&views, |_| {});
+        let f = features(vit, &rendered.iter().collect::<Vec<_>>(), Purpose::Alignment, s.batch, |_| {})?;
+        Ok(rendered.iter().zip(f).map(|(v, f)| {
+            let m = mask_single(v, &f, s, p);
+            (f, m)
+        }).collect())
+    };
+    let da = describe(&ra, vit)?;
+    let db = describe(&rb, vit)?;
+    let bb = |x: &(PatchFeatures, Vec<bool>), y: &(PatchFeatures, Vec<bool>)| match_patches(&x.0, &y.0, &x.1, &y.1).mutual.len();
+    let mut cross = vec![vec![0usize; n]; n];
     for i in 0..n {
         for j in 0..n {
-            bb[i][j] = match_patches(&fa[i], &fb[j], &masks_a[i], &masks_b[j]).mutual.len();
+            cross[i][j] = bb(&da[i], &db[j]);
         }
     }
-    let scores: Vec<usize> = (0..n).map(|k| (0..n).map(|i| bb[i][(i + k) % n]).sum()).collect();
+    let scores: Vec<usize> = (0..n).map(|k| (0..n).map(|i| cross[i][(i + k) % n]).sum()).collect();
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&x, &y| scores[y].cmp(&scores[x]).then(x.cmp(&y)));
     let shift = order[0];
     let margin = scores[order[0]] as f64 / (scores[order.get(1).copied().unwrap_or(shift)] as f64).max(1.0);
-    Ok(Alignment { shift, degrees: 360.0 * shift as f32 / n as f32, scores, margin })
+    // Refine: B turned by a few degrees more, scored at the winning shift.
+    let (mut best, mut offset) = (scores[shift], 0.0f32);
+    for &delta in &s.refine_degrees {
+        let (_, rb2) = renderer_pair(a, b, &rot_y(delta), rs)?;
+        let d2 = describe(&rb2, vit)?;
+        let sc: usize = (0..n).map(|i| bb(&da[i], &d2[(i + shift) % n])).sum();
+        if sc > best {
+            best = sc;
+            offset = delta;
+        }
+    }
+    let degrees = (360.0 * shift as f32 / n as f32 + offset).rem_euclid(360.0);
+    Ok(Alignment { shift, degrees, offset, scores, margin })
 }
 
 fn mask_single(v: &RenderedView, f: &PatchFeatures, s: &MatchSettings, patch: usize) -> Vec<bool> {

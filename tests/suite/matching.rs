@@ -40,7 +40,8 @@ fn settings() -> MatchSettings {
 }
 
 fn check_alignment(vit: &mut Vit, m: &Mesh, name: &str) {
-    let s = settings();
+    // The shift search itself (the refinement finer than 30° is measured by `semmap bench align`).
+    let s = MatchSettings { refine_degrees: vec![], ..settings() };
     let (copy, _) = shuffled(m, 3);
     for k in 0..12usize {
         // B = A rotated by −(k·30° + 7°): the alignment must rotate B back by ≈ k·30°.
@@ -99,4 +100,28 @@ fn self_matches_land_near_the_truth() {
     assert_eq!(load_matches(&p).expect("load"), set.matches);
     std::fs::write(&p, b"SEMMAPM1\x05\0\0\0\0\0\0\0").expect("write");
     assert!(load_matches(&p).err().expect("truncated").to_string().contains("truncated"));
+}
+
+#[test]
+fn upright_animals_get_a_sensible_front() {
+    let Some(sh) = shared() else { return };
+    let ds = semmap::bench::Dataset::open(&sh.join("data/SMAL_r")).expect("SMAL_r");
+    let mut vit = vit();
+    let up = semmap::up_rotation("-y").expect("axis");
+    for (na, nb) in [("MaleLion800", "hippo_alpha"), ("hippo_alpha", "MaleLion800"), ("cow2", "450-122410176-lions-natural-habitat")] {
+        let load = |n: &str| {
+            let mut m = load_mesh(&ds.shape(n)).expect("shape").0;
+            semmap::rotate_mesh(&mut m, &up);
+            m.normalize_unit_box();
+            m
+        };
+        let (a, b) = (load(na), load(nb));
+        let ga = semmap::eval::load_vts(&ds.corres(na), a.vertices.len()).expect("vts");
+        let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len()).expect("vts");
+        let gt = semmap::bench::gt_heading(&a, &b, &ga, &gb);
+        let al = align(&mut vit, &a, &b, &settings()).expect("align");
+        let err = semmap::bench::angle_diff(al.degrees as f64, gt);
+        eprintln!("{na} → {nb}: GT {gt:.0}°, found {}° (error {err:.0}°)", al.degrees);
+        assert!(err <= 30.0, "{na} → {nb}: GT {gt:.0}°, found {}°", al.degrees);
+    }
 }

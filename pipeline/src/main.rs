@@ -164,8 +164,9 @@ struct MatchOpts {
     /// Matching views: headings x tilts.
     #[arg(long, default_value = "20x10")]
     views: String,
-    /// Matching render size (a multiple of the patch size).
-    #[arg(long, default_value_t = 448)]
+    /// Matching render size (a multiple of the patch size). 224 is the measured default: the same
+    /// per-match error as 448 at a quarter of the ViT time (docs/BENCHMARKS.md).
+    #[arg(long, default_value_t = 224)]
     size: u32,
     /// Alignment render size.
     #[arg(long, default_value_t = 224)]

@@ -183,7 +183,8 @@ pub struct MatchSettings {
 impl Default for MatchSettings {
     fn default() -> Self {
         MatchSettings {
-            render: RenderSettings::default(),
+            // 224²: the same per-match error as 448² at a quarter of the ViT time (docs/BENCHMARKS.md).
+            render: RenderSettings { size: 224, ..Default::default() },
             views: (20, 10),
             align_size: 224,
             align_views: 12,

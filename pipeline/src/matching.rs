@@ -176,7 +176,8 @@ pub struct MatchSettings {
     pub refine_degrees: Vec<f32>,
     /// Skip the alignment (the shapes are already aligned about the up axis).
     pub skip_alignment: bool,
-    /// Images per ONNX run.
+    /// Views per ONNX run (alignment: images per run; matching: this many views of both shapes).
+    /// 2 (4 images of 224²) runs about 20% faster per image than 1 (`semmap bench vit`).
     pub batch: usize,
 }
 
@@ -346,22 +347,28 @@ pub fn fuzzy_matches(
     let mut matches = Vec::new();
     let mut iou_sum = 0.0;
     let mut scratch = semmap_render::Scratch::default();
-    for (k, view) in views.iter().enumerate() {
-        let va = ra.render_with(view, &mut scratch);
-        let vb = rb.render_with(view, &mut scratch);
-        let f = features(vit, &[&va, &vb], Purpose::Matching, 2, |_| {})?;
-        let (fa, fb) = (&f[0], &f[1]);
-        let (ga, gb) = (gbuffer_foreground(&va.gbuffer, fa.grid, p), gbuffer_foreground(&vb.gbuffer, fb.grid, p));
-        let (ma, mb) = if s.gbuffer_mask { (ga.clone(), gb.clone()) } else { pca_foreground(fa, fb, s.saliency_threshold) };
-        iou_sum += 0.5 * (iou(&ma, &ga) + iou(&mb, &gb));
-        for (i, j, sim) in match_patches(fa, fb, &ma, &mb).pairs {
-            if let (Some((fa_, ba)), Some((fb_, bb))) =
-                (lift_patch(&va.gbuffer, i, fa.grid, p), lift_patch(&vb.gbuffer, j, fb.grid, p))
-            {
-                matches.push(FuzzyMatch { face_a: fa_, bary_a: ba, face_b: fb_, bary_b: bb, view: k as u16, similarity: sim });
+    // `s.batch` views of both shapes go through the ViT together (2·batch images a run).
+    let per_run = s.batch.max(1);
+    for (c, chunk) in views.chunks(per_run).enumerate() {
+        let rendered: Vec<(RenderedView, RenderedView)> =
+            chunk.iter().map(|v| (ra.render_with(v, &mut scratch), rb.render_with(v, &mut scratch))).collect();
+        let refs: Vec<&RenderedView> = rendered.iter().flat_map(|(x, y)| [x, y]).collect();
+        let f = features(vit, &refs, Purpose::Matching, refs.len(), |_| {})?;
+        for (t, (va, vb)) in rendered.iter().enumerate() {
+            let k = c * per_run + t;
+            let (fa, fb) = (&f[2 * t], &f[2 * t + 1]);
+            let (ga, gb) = (gbuffer_foreground(&va.gbuffer, fa.grid, p), gbuffer_foreground(&vb.gbuffer, fb.grid, p));
+            let (ma, mb) = if s.gbuffer_mask { (ga.clone(), gb.clone()) } else { pca_foreground(fa, fb, s.saliency_threshold) };
+            iou_sum += 0.5 * (iou(&ma, &ga) + iou(&mb, &gb));
+            for (i, j, sim) in match_patches(fa, fb, &ma, &mb).pairs {
+                if let (Some((fa_, ba)), Some((fb_, bb))) =
+                    (lift_patch(&va.gbuffer, i, fa.grid, p), lift_patch(&vb.gbuffer, j, fb.grid, p))
+                {
+                    matches.push(FuzzyMatch { face_a: fa_, bary_a: ba, face_b: fb_, bary_b: bb, view: k as u16, similarity: sim });
+                }
             }
+            progress("match", k + 1, n);
         }
-        progress("match", k + 1, n);
     }
     Ok(MatchSet { matches, alignment, foreground_iou: iou_sum / n as f64, views: n })
 }

@@ -55,6 +55,18 @@ pub fn stats(mut e: Vec<f64>) -> ErrorStats {
     }
 }
 
+/// The thesis' Table 4.2 form of the matches: unique (face on A, face on B) pairs, each at its two face
+/// centroids.
+pub fn face_pairs(matches: &[FuzzyMatch]) -> Vec<FuzzyMatch> {
+    let mut seen = std::collections::HashSet::with_capacity(matches.len());
+    let c = [1.0f32 / 3.0; 3];
+    matches
+        .iter()
+        .filter(|m| seen.insert((m.face_a, m.face_b)))
+        .map(|m| FuzzyMatch { bary_a: c, bary_b: c, ..*m })
+        .collect()
+}
+
 /// Geodesic error of fuzzy matches against a ground-truth correspondence: for a sample of up to
 /// `sample` matches (seeded), the point on A is assigned to the nearest ground-truth landmark on A
 /// (Euclidean, normally a vertex of its face); the error is the heat-method geodesic distance on B

@@ -649,10 +649,11 @@ fn bench_matches(dir: &Path, up: &str, variants: &str, limit: Option<usize>, sam
         "{:<28} {:<44} {:>8} {:>7} {:>7} {:>6} {:>5} {:>7} {:>7}",
         "variant", "pair", "matches", "median", "mean", "<10", "IoU", "align°", "s"
     );
+    println!("{:>28} (then 'face': unique face pairs at face centroids, the thesis' Table 4.2 measure)", "");
     for v in &vs {
         let spec = semmap_onnx::ModelSpec { matching_output: v.output.clone(), ..semmap_onnx::ModelSpec::dinov2_default() };
         let mut vit = semmap_onnx::Vit::load(&model_path, spec, 0)?;
-        let (mut med, mut mean, mut secs) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut med, mut mean, mut face_mean, mut secs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (na, nb) in &pairs {
             let a = load_genus0(&ds.shape(na), Some(up))?;
             let b = load_genus0(&ds.shape(nb), Some(up))?;
@@ -662,6 +663,8 @@ fn bench_matches(dir: &Path, up: &str, variants: &str, limit: Option<usize>, sam
             let set = semmap::matching::fuzzy_matches(&mut vit, &a, &b, &v.settings, |_, _, _| {})?;
             let dt = t.elapsed().as_secs_f64();
             let st = semmap::eval::stats(semmap::eval::match_errors(&set.matches, &a, &b, &ga, &gb, sample, 0)?);
+            let faces = semmap::eval::face_pairs(&set.matches);
+            let sf = semmap::eval::stats(semmap::eval::match_errors(&faces, &a, &b, &ga, &gb, sample, 0)?);
             println!(
                 "{:<28} {:<44} {:>8} {:>7.1} {:>7.1} {:>5.0}% {:>5.2} {:>7.0} {:>7.1}",
                 v.name,
@@ -674,14 +677,33 @@ fn bench_matches(dir: &Path, up: &str, variants: &str, limit: Option<usize>, sam
                 set.alignment.as_ref().map_or(0.0, |a| a.degrees),
                 dt
             );
+            println!(
+                "{:<28} {:<44} {:>8} {:>7.1} {:>7.1} {:>5.0}%",
+                "  face",
+                "",
+                faces.len(),
+                sf.median,
+                sf.mean,
+                100.0 * sf.under_10
+            );
             med.push(st.median);
             mean.push(st.mean);
+            face_mean.push(sf.mean);
             secs.push(dt);
         }
         let avg = |x: &[f64]| x.iter().sum::<f64>() / x.len().max(1) as f64;
         println!(
-            "{:<28} {:<44} {:>8} {:>7.1} {:>7.1} {:>6} {:>5} {:>7} {:>7.1}",
-            v.name, "MEAN over pairs", "", avg(&med), avg(&mean), "", "", "", avg(&secs)
+            "{:<28} {:<44} {:>8} {:>7.1} {:>7.1} {:>6} {:>5} {:>7} {:>7.1}   face mean {:.1}",
+            v.name,
+            "MEAN over pairs",
+            "",
+            avg(&med),
+            avg(&mean),
+            "",
+            "",
+            "",
+            avg(&secs),
+            avg(&face_mean)
         );
     }
     Ok(ExitCode::SUCCESS)

@@ -200,7 +200,7 @@ impl Vit {
                 return Err(bad(format!("the model takes {s}×{s} images, not {size}×{size}")));
             }
         }
-        if size % self.spec.patch_size != 0 {
+        if !size.is_multiple_of(self.spec.patch_size) {
             return Err(bad(format!("image size {size} is not a multiple of the patch size {}", self.spec.patch_size)));
         }
         Ok(())

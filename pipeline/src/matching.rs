@@ -238,14 +238,16 @@ fn renderer_pair(
     rot_b: &Mat3,
     settings: RenderSettings,
 ) -> Result<(Renderer, Renderer), semmap_render::RenderError> {
-    let ra = renderer_rotated(a, &semmap_render::IDENTITY, settings)?;
-    let rb = renderer_rotated(b, rot_b, settings)?;
-    if let Fov::FitSphere { .. } = settings.fov {
-        let fov = Fov::Degrees(ra.fov_degrees().max(rb.fov_degrees()));
-        let s = RenderSettings { fov, ..settings };
-        return Ok((renderer_rotated(a, &semmap_render::IDENTITY, s)?, renderer_rotated(b, rot_b, s)?));
-    }
-    Ok((ra, rb))
+    let settings = match settings.fov {
+        Fov::FitSphere { margin } => {
+            // Rotation about the origin does not change the bounding sphere: fit on the normalized meshes.
+            let fa = semmap_render::fitted_fov_degrees(&crate::renders::render_geometry(a).0, settings.distance, margin)?;
+            let fb = semmap_render::fitted_fov_degrees(&crate::renders::render_geometry(b).0, settings.distance, margin)?;
+            RenderSettings { fov: Fov::Degrees(fa.max(fb)), ..settings }
+        }
+        Fov::Degrees(_) => settings,
+    };
+    Ok((renderer_rotated(a, &semmap_render::IDENTITY, settings)?, renderer_rotated(b, rot_b, settings)?))
 }
 
 /// Features of rendered views, in batches.

@@ -122,6 +122,18 @@ pub enum Fov {
     FitSphere { margin: f32 },
 }
 
+/// The full field of view (degrees) that [`Fov::FitSphere`] gives for `vertices` seen from `distance`:
+/// the bounding sphere about the origin fits every view, with `margin` of the half-width to spare.
+pub fn fitted_fov_degrees(vertices: &[[f32; 3]], distance: f32, margin: f32) -> Result<f32, RenderError> {
+    let r = vertices.iter().map(|v| dot(*v, *v).sqrt()).fold(0.0f32, f32::max);
+    if r >= distance {
+        return Err(RenderError::Settings(format!("the shape (radius {r}) reaches the camera at distance {distance}")));
+    }
+    // The sphere's silhouette half-angle is asin(r / d).
+    let half = (r / distance).asin();
+    Ok(2.0 * (half.tan() * (1.0 + margin)).atan().to_degrees())
+}
+
 /// Render settings. Defaults: 448², camera at distance 15, fov fitted to the shape, coloured lights,
 /// shadows, 4 samples a pixel.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -236,7 +248,7 @@ impl Renderer {
         if settings.size == 0 || settings.spp == 0 {
             return Err(RenderError::Settings("size and spp must be positive".into()));
         }
-        if !(settings.distance > 0.0) {
+        if settings.distance.is_nan() || settings.distance <= 0.0 {
             return Err(RenderError::Settings("camera distance must be positive".into()));
         }
         let tracer = build_tracer(settings.backend, vertices, faces)?;
@@ -252,23 +264,12 @@ impl Renderer {
         let vertex_normals = vn.into_iter().map(normalize).collect();
         let tan_half = match settings.fov {
             Fov::Degrees(d) => {
-                if !(d > 0.0 && d < 180.0) {
+                if d.is_nan() || d <= 0.0 || d >= 180.0 {
                     return Err(RenderError::Settings(format!("fov {d}° is not in (0°, 180°)")));
                 }
                 (d.to_radians() / 2.0).tan()
             }
-            Fov::FitSphere { margin } => {
-                let r = vertices.iter().map(|v| dot(*v, *v).sqrt()).fold(0.0f32, f32::max);
-                if r >= settings.distance {
-                    return Err(RenderError::Settings(format!(
-                        "the shape (radius {r}) reaches the camera at distance {}",
-                        settings.distance
-                    )));
-                }
-                // The sphere's silhouette half-angle is asin(r / d).
-                let half = (r / settings.distance).asin();
-                half.tan() * (1.0 + margin)
-            }
+            Fov::FitSphere { margin } => (fitted_fov_degrees(vertices, settings.distance, margin)?.to_radians() / 2.0).tan(),
         };
         Ok(Renderer { tracer, vertices: vertices.to_vec(), faces: faces.to_vec(), vertex_normals, settings, tan_half })
     }

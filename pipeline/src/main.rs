@@ -110,9 +110,13 @@ enum Bench {
         dataset: PathBuf,
         #[arg(long, allow_hyphen_values = true, default_value = "+y")]
         up: String,
-        /// Settings, comma-separated, each SIZE/PxT/OUTPUT/LIGHTS (e.g. 224/8x4/keys9/colored).
+        /// Settings, comma-separated, each SIZE/PxT/OUTPUT/LIGHTS[/orient] (e.g. 224/8x4/keys9/colored;
+        /// "/orient" also searches B's up axis).
         #[arg(long, default_value = "224/8x4/keys9/colored")]
         variants: String,
+        /// Up axis of the B shapes, when it differs from --up (e.g. to test the orientation search).
+        #[arg(long, allow_hyphen_values = true)]
+        up_b: Option<String>,
         #[arg(long)]
         pairs: Option<usize>,
         /// Matches sampled per pair for the error statistics.
@@ -183,6 +187,9 @@ struct MatchOpts {
     /// The shapes are already aligned about the up axis: skip the alignment search.
     #[arg(long)]
     no_align: bool,
+    /// Also search B's up axis (6 candidates × 12 headings) against A as given (A must be upright).
+    #[arg(long)]
+    orient: bool,
     /// Foreground from the renderer's coverage instead of the PCA mask, for matching.
     #[arg(long)]
     gbuffer_mask: bool,
@@ -274,8 +281,8 @@ fn run(cmd: Command) -> Result<ExitCode> {
         }
         Command::Matches { a, b, out, opts } => matches_cmd(&a, &b, &out, &opts),
         Command::Doctor => doctor(),
-        Command::Bench { what: Bench::Matches { dataset, up, variants, pairs, sample } } => {
-            bench_matches(&dataset, &up, &variants, pairs, sample)
+        Command::Bench { what: Bench::Matches { dataset, up, variants, up_b, pairs, sample } } => {
+            bench_matches(&dataset, &up, up_b.as_deref(), &variants, pairs, sample)
         }
         Command::Bench { what: Bench::Vit { sizes, repeat } } => {
             let sizes: Vec<usize> = sizes.split(',').map(|s| s.parse()).collect::<Result<_, _>>()?;
@@ -527,6 +534,7 @@ fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Resul
         gbuffer_mask: o.gbuffer_mask,
         align_gbuffer_mask: !o.align_pca_mask,
         skip_alignment: o.no_align,
+        orient: o.orient,
         ..Default::default()
     };
     let bar = indicatif::ProgressBar::new((views.0 * views.1) as u64).with_style(
@@ -548,6 +556,7 @@ fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Resul
         "views": set.views,
         "size": o.size,
         "alignment": set.alignment,
+        "orientation": set.orientation,
         "foreground_iou": set.foreground_iou,
         "seconds": secs,
         "gt_error_x100_sqrt_area": errors,
@@ -613,7 +622,14 @@ fn bench_align(dir: &Path, up: &str, variants: &str, limit: Option<usize>) -> Re
     Ok(ExitCode::SUCCESS)
 }
 
-fn bench_matches(dir: &Path, up: &str, variants: &str, limit: Option<usize>, sample: usize) -> Result<ExitCode> {
+fn bench_matches(
+    dir: &Path,
+    up: &str,
+    up_b: Option<&str>,
+    variants: &str,
+    limit: Option<usize>,
+    sample: usize,
+) -> Result<ExitCode> {
     let ds = semmap::bench::Dataset::open(dir)?;
     struct V {
         name: String,
@@ -624,8 +640,8 @@ fn bench_matches(dir: &Path, up: &str, variants: &str, limit: Option<usize>, sam
         .split(',')
         .map(|v| {
             let t: Vec<&str> = v.split('/').collect();
-            if t.len() != 4 {
-                bail!("variant {v}: expected SIZE/PxT/OUTPUT/LIGHTS");
+            if t.len() != 4 && !(t.len() == 5 && t[4] == "orient") {
+                bail!("variant {v}: expected SIZE/PxT/OUTPUT/LIGHTS[/orient]");
             }
             let lights = match t[3] {
                 "colored" => semmap_render::LightColors::Colored,
@@ -637,6 +653,7 @@ fn bench_matches(dir: &Path, up: &str, variants: &str, limit: Option<usize>, sam
                 settings: semmap::matching::MatchSettings {
                     render: semmap_render::RenderSettings { size: t[0].parse()?, lights, ..Default::default() },
                     views: parse_grid(t[1])?,
+                    orient: t.len() == 5,
                     ..Default::default()
                 },
                 output: t[2].to_string(),
@@ -656,7 +673,7 @@ fn bench_matches(dir: &Path, up: &str, variants: &str, limit: Option<usize>, sam
         let (mut med, mut mean, mut face_mean, mut secs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (na, nb) in &pairs {
             let a = load_genus0(&ds.shape(na), Some(up))?;
-            let b = load_genus0(&ds.shape(nb), Some(up))?;
+            let b = load_genus0(&ds.shape(nb), Some(up_b.unwrap_or(up)))?;
             let ga = semmap::eval::load_vts(&ds.corres(na), a.vertices.len())?;
             let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
             let t = std::time::Instant::now();
@@ -677,6 +694,9 @@ fn bench_matches(dir: &Path, up: &str, variants: &str, limit: Option<usize>, sam
                 set.alignment.as_ref().map_or(0.0, |a| a.degrees),
                 dt
             );
+            if let Some(o) = &set.orientation {
+                println!("{:<28} B up found: {} (margin {:.2}, scores {:?})", "  orient", o.up_b, o.margin, o.scores);
+            }
             println!(
                 "{:<28} {:<44} {:>8} {:>7.1} {:>7.1} {:>5.0}%",
                 "  face",

@@ -174,6 +174,8 @@ pub struct MatchSettings {
     pub align_gbuffer_mask: bool,
     /// Offsets (degrees) tried around the winning heading; kept when they raise the best-buddy count.
     pub refine_degrees: Vec<f32>,
+    /// Search B's up axis too (six candidates × the headings), against A as given.
+    pub orient: bool,
     /// Skip the alignment (the shapes are already aligned about the up axis).
     pub skip_alignment: bool,
     /// Views per ONNX run (alignment: images per run; matching: this many views of both shapes).
@@ -193,6 +195,7 @@ impl Default for MatchSettings {
             gbuffer_mask: false,
             align_gbuffer_mask: true,
             refine_degrees: vec![-10.0, 10.0],
+            orient: false,
             skip_alignment: false,
             batch: 2,
         }
@@ -219,6 +222,8 @@ pub struct Alignment {
 pub struct MatchSet {
     pub matches: Vec<FuzzyMatch>,
     pub alignment: Option<Alignment>,
+    /// B's up axis found by the orientation search, when it ran.
+    pub orientation: Option<Orientation>,
     /// Mean IoU of the PCA foreground against the G-buffer coverage.
     pub foreground_iou: f64,
     pub views: usize,
@@ -231,23 +236,18 @@ pub fn renderer_rotated(mesh: &Mesh, rotation: &Mat3, settings: RenderSettings) 
     Renderer::new(&v, &mesh.faces, settings)
 }
 
-/// Two renderers with one field of view: the larger of the two shapes' fitted fovs (or the fixed one).
-fn renderer_pair(
-    a: &Mesh,
-    b: &Mesh,
-    rot_b: &Mat3,
-    settings: RenderSettings,
-) -> Result<(Renderer, Renderer), semmap_render::RenderError> {
-    let settings = match settings.fov {
+/// Render settings with one field of view for two shapes: the larger of their fitted fovs (or the
+/// fixed one). Rotations about the origin do not change a shape's bounding sphere, so the result holds
+/// for any rotation of either shape.
+fn pair_settings(a: &Mesh, b: &Mesh, settings: RenderSettings) -> Result<RenderSettings, semmap_render::RenderError> {
+    Ok(match settings.fov {
         Fov::FitSphere { margin } => {
-            // Rotation about the origin does not change the bounding sphere: fit on the normalized meshes.
             let fa = semmap_render::fitted_fov_degrees(&crate::renders::render_geometry(a).0, settings.distance, margin)?;
             let fb = semmap_render::fitted_fov_degrees(&crate::renders::render_geometry(b).0, settings.distance, margin)?;
             RenderSettings { fov: Fov::Degrees(fa.max(fb)), ..settings }
         }
         Fov::Degrees(_) => settings,
-    };
-    Ok((renderer_rotated(a, &semmap_render::IDENTITY, settings)?, renderer_rotated(b, rot_b, settings)?))
+    })
 }
 
 /// Features of rendered views, in batches.
@@ -276,32 +276,52 @@ pub enum MatchError {
     File { path: std::path::PathBuf, msg: String },
 }
 
-/// Count best buddies for every cyclic shift of B's alignment views against A's.
-pub fn align(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<Alignment, MatchError> {
-    let rs = RenderSettings { size: s.align_size, ..s.render };
-    let (ra, rb) = renderer_pair(a, b, &semmap_render::IDENTITY, rs)?;
-    let views = semmap_render::alignment_views(s.align_views);
-    let n = views.len();
+/// Features and foreground masks of one shape's alignment views.
+type Described = Vec<(PatchFeatures, Vec<bool>)>;
+
+fn describe(vit: &mut Vit, ren: &Renderer, views: &[View], s: &MatchSettings) -> Result<Described, MatchError> {
     let p = vit.spec().patch_size;
-    // Features and foreground masks of one shape's alignment views.
-    let describe = |ren: &Renderer, vit: &mut Vit| -> Result<Vec<(PatchFeatures, Vec<bool>)>, MatchError> {
-        let rendered = ren.render_all(&views, |_| {});
-        let f = features(vit, &rendered.iter().collect::<Vec<_>>(), Purpose::Alignment, s.batch, |_| {})?;
-        Ok(rendered.iter().zip(f).map(|(v, f)| {
-            let m = mask_single(v, &f, s, p);
-            (f, m)
-        }).collect())
-    };
-    let da = describe(&ra, vit)?;
-    let db = describe(&rb, vit)?;
-    let bb = |x: &(PatchFeatures, Vec<bool>), y: &(PatchFeatures, Vec<bool>)| match_patches(&x.0, &y.0, &x.1, &y.1).mutual.len();
+    let rendered = ren.render_all(views, |_| {});
+    let f = features(vit, &rendered.iter().collect::<Vec<_>>(), Purpose::Alignment, s.batch, |_| {})?;
+    Ok(rendered.iter().zip(f).map(|(v, f)| {
+        let m = mask_single(v, &f, s, p);
+        (f, m)
+    }).collect())
+}
+
+fn best_buddies(x: &(PatchFeatures, Vec<bool>), y: &(PatchFeatures, Vec<bool>)) -> usize {
+    match_patches(&x.0, &y.0, &x.1, &y.1).mutual.len()
+}
+
+/// Best-buddy count of every cyclic shift k: Σ_i BB(A_i, B_{i+k}).
+fn shift_scores(da: &Described, db: &Described) -> Vec<usize> {
+    let n = da.len();
     let mut cross = vec![vec![0usize; n]; n];
     for i in 0..n {
         for j in 0..n {
-            cross[i][j] = bb(&da[i], &db[j]);
+            cross[i][j] = best_buddies(&da[i], &db[j]);
         }
     }
-    let scores: Vec<usize> = (0..n).map(|k| (0..n).map(|i| cross[i][(i + k) % n]).sum()).collect();
+    (0..n).map(|k| (0..n).map(|i| cross[i][(i + k) % n]).sum()).collect()
+}
+
+/// The alignment settings with one field of view for both shapes (and any rotation of B).
+fn align_settings(a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<RenderSettings, MatchError> {
+    Ok(pair_settings(a, b, RenderSettings { size: s.align_size, ..s.render })?)
+}
+
+/// Pick the best shift of `scores`, refine it with B turned by the offsets in `s`, return the alignment.
+fn finish_alignment(
+    vit: &mut Vit,
+    da: &Described,
+    scores: Vec<usize>,
+    b: &Mesh,
+    rot_b: &Mat3,
+    rs: RenderSettings,
+    views: &[View],
+    s: &MatchSettings,
+) -> Result<Alignment, MatchError> {
+    let n = views.len();
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&x, &y| scores[y].cmp(&scores[x]).then(x.cmp(&y)));
     let shift = order[0];
@@ -309,9 +329,9 @@ pub fn align(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<Ali
     // Refine: B turned by a few degrees more, scored at the winning shift.
     let (mut best, mut offset) = (scores[shift], 0.0f32);
     for &delta in &s.refine_degrees {
-        let (_, rb2) = renderer_pair(a, b, &rot_y(delta), rs)?;
-        let d2 = describe(&rb2, vit)?;
-        let sc: usize = (0..n).map(|i| bb(&da[i], &d2[(i + shift) % n])).sum();
+        let rb = renderer_rotated(b, &semmap_render::matmul(&rot_y(delta), rot_b), rs)?;
+        let d2 = describe(vit, &rb, views, s)?;
+        let sc: usize = (0..n).map(|i| best_buddies(&da[i], &d2[(i + shift) % n])).sum();
         if sc > best {
             best = sc;
             offset = delta;
@@ -319,6 +339,16 @@ pub fn align(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<Ali
     }
     let degrees = (360.0 * shift as f32 / n as f32 + offset).rem_euclid(360.0);
     Ok(Alignment { shift, degrees, offset, scores, margin })
+}
+
+/// Count best buddies for every cyclic shift of B's alignment views against A's.
+pub fn align(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<Alignment, MatchError> {
+    let rs = align_settings(a, b, s)?;
+    let views = semmap_render::alignment_views(s.align_views);
+    let da = describe(vit, &renderer_rotated(a, &semmap_render::IDENTITY, rs)?, &views, s)?;
+    let db = describe(vit, &renderer_rotated(b, &semmap_render::IDENTITY, rs)?, &views, s)?;
+    let scores = shift_scores(&da, &db);
+    finish_alignment(vit, &da, scores, b, &semmap_render::IDENTITY, rs, &views, s)
 }
 
 fn mask_single(v: &RenderedView, f: &PatchFeatures, s: &MatchSettings, patch: usize) -> Vec<bool> {
@@ -340,9 +370,18 @@ pub fn fuzzy_matches(
 ) -> Result<MatchSet, MatchError> {
     vit.check_size(s.render.size as usize)?;
     vit.check_size(s.align_size as usize)?;
-    let alignment = if s.skip_alignment { None } else { Some(align(vit, a, b, s)?) };
-    let rot_b: Mat3 = alignment.as_ref().map_or(semmap_render::IDENTITY, |al| rot_y(al.degrees));
-    let (ra, rb) = renderer_pair(a, b, &rot_b, s.render)?;
+    let (alignment, orientation, rot_b) = if s.skip_alignment {
+        (None, None, semmap_render::IDENTITY)
+    } else if s.orient {
+        let o = orient(vit, a, b, s)?;
+        (Some(o.alignment.clone()), Some(o.clone()), o.rotation)
+    } else {
+        let al = align(vit, a, b, s)?;
+        let r = rot_y(al.degrees);
+        (Some(al), None, r)
+    };
+    let rs = pair_settings(a, b, s.render)?;
+    let (ra, rb) = (renderer_rotated(a, &semmap_render::IDENTITY, rs)?, renderer_rotated(b, &rot_b, rs)?);
     let views: Vec<View> = semmap_render::matching_views(s.views.0, s.views.1);
     let n = views.len();
     let p = vit.spec().patch_size;
@@ -372,7 +411,7 @@ pub fn fuzzy_matches(
             progress("match", k + 1, n);
         }
     }
-    Ok(MatchSet { matches, alignment, foreground_iou: iou_sum / n as f64, views: n })
+    Ok(MatchSet { matches, alignment, orientation, foreground_iou: iou_sum / n as f64, views: n })
 }
 
 /// Magic bytes of the match file format (see docs/FILES.md).
@@ -421,4 +460,47 @@ pub fn load_matches(path: &Path) -> Result<Vec<FuzzyMatch>, MatchError> {
             }
         })
         .collect())
+}
+
+/// The relative orientation of B against A found by [`orient`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Orientation {
+    /// Which axis of B was taken as up ("+y", "-y", "+z", "-z", "+x", "-x").
+    pub up_b: String,
+    /// The alignment about the up axis for that choice.
+    pub alignment: Alignment,
+    /// The rotation to apply to B (up rotation, then the heading), row-major.
+    pub rotation: Mat3,
+    /// Best alignment score per up candidate, in the order of [`UP_AXES`].
+    pub scores: Vec<usize>,
+    /// Best score over the second best up candidate.
+    pub margin: f64,
+}
+
+/// The six candidate up axes.
+pub const UP_AXES: [&str; 6] = ["+y", "-y", "+z", "-z", "+x", "-x"];
+
+/// Relative orientation of B against A (A as given): for each of B's six axes taken as up, the
+/// alignment about it; the best best-buddy count wins. Together with the 12 headings this covers the
+/// 24 axis-aligned rotations of B (and the headings between them).
+pub fn orient(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<Orientation, MatchError> {
+    let rs = align_settings(a, b, s)?;
+    let views = semmap_render::alignment_views(s.align_views);
+    // A's views are described once; B's for each up candidate.
+    let da = describe(vit, &renderer_rotated(a, &semmap_render::IDENTITY, rs)?, &views, s)?;
+    let mut all = Vec::with_capacity(UP_AXES.len());
+    for axis in UP_AXES {
+        let r = crate::up_rotation(axis).expect("known axis");
+        let db = describe(vit, &renderer_rotated(b, &r, rs)?, &views, s)?;
+        all.push((r, shift_scores(&da, &db)));
+    }
+    let scores: Vec<usize> = all.iter().map(|(_, sc)| sc.iter().copied().max().unwrap_or(0)).collect();
+    let k = (0..scores.len()).max_by(|&x, &y| scores[x].cmp(&scores[y]).then(y.cmp(&x))).unwrap_or(0);
+    let mut sorted = scores.clone();
+    sorted.sort_unstable_by(|x, y| y.cmp(x));
+    let margin = sorted[0] as f64 / (sorted[1] as f64).max(1.0);
+    let (r, shift_scores_k) = all.swap_remove(k);
+    let alignment = finish_alignment(vit, &da, shift_scores_k, b, &r, rs, &views, s)?;
+    let rotation = semmap_render::matmul(&rot_y(alignment.degrees), &r);
+    Ok(Orientation { up_b: UP_AXES[k].to_string(), alignment, rotation, scores, margin })
 }

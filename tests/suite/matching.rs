@@ -125,3 +125,32 @@ fn upright_animals_get_a_sensible_front() {
         assert!(err <= 30.0, "{na} → {nb}: GT {gt:.0}°, found {}°", al.degrees);
     }
 }
+
+#[test]
+fn orientation_search_finds_the_up_axis_of_a_tipped_copy() {
+    let mut vit = vit();
+    let spot = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot").0;
+    let s = MatchSettings { refine_degrees: vec![], ..settings() };
+    for (axis, heading) in [("+z", 60.0f32), ("-x", 150.0)] {
+        // B: spot turned about y, then tipped so that its up is `axis` (inverse of up_rotation).
+        let up = semmap::up_rotation(axis).expect("axis");
+        let mut b = rotated(&spot, heading);
+        semmap::rotate_mesh(&mut b, &semmap_render::transpose(&up));
+        let o = semmap::matching::orient(&mut vit, &spot, &b, &s).expect("orient");
+        eprintln!("{axis}: found {} (margin {:.2}, scores {:?}), heading {}°", o.up_b, o.margin, o.scores, o.alignment.degrees);
+        assert_eq!(o.up_b, axis, "{:?}", o.scores);
+        // The found rotation brings B back onto A (same vertex order): small mean vertex distance.
+        let (va, _) = semmap::renders::render_geometry(&spot);
+        let (vb, _) = semmap::renders::render_geometry(&b);
+        let mean: f32 = va
+            .iter()
+            .zip(&vb)
+            .map(|(p, q)| {
+                let r = semmap_render::apply(&o.rotation, *q);
+                ((0..3).map(|k| (p[k] - r[k]).powi(2)).sum::<f32>()).sqrt()
+            })
+            .sum::<f32>()
+            / va.len() as f32;
+        assert!(mean < 0.15, "{axis}: mean distance after the found rotation {mean}");
+    }
+}

@@ -9,13 +9,7 @@ use crate::mesh::Mesh;
 use crate::renders::renderer;
 
 fn median(mut xs: Vec<f64>) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    let n = xs.len();
-    if n % 2 == 1 {
-        xs[n / 2]
-    } else {
-        0.5 * (xs[n / 2 - 1] + xs[n / 2])
-    }
+    crate::eval::median(&mut xs)
 }
 
 /// Renderer benchmark: per backend, ms per view, rays per view (camera + shadow), effective Mrays/s,

@@ -24,7 +24,11 @@ pub fn load_vts(path: &Path, n_vertices: usize) -> Result<Vec<u32>, MeshError> {
             msg: format!("'{t}' is not a vertex index"),
         })?;
         if v < 1 || v as usize > n_vertices {
-            return Err(MeshError::IndexOutOfRange { path: path.to_path_buf(), line: i + 1, face: 0, index: v, vertices: n_vertices });
+            return Err(MeshError::Parse {
+                path: path.to_path_buf(),
+                line: i + 1,
+                msg: format!("vertex index {v} is out of range: the mesh has {n_vertices} vertices (1-based)"),
+            });
         }
         out.push((v - 1) as u32);
     }
@@ -41,15 +45,25 @@ pub struct ErrorStats {
     pub under_10: f64,
 }
 
+/// Median of a non-empty sample (mean of the two middle values for an even count); sorts `xs`.
+pub fn median(xs: &mut [f64]) -> f64 {
+    xs.sort_by(f64::total_cmp);
+    let n = xs.len();
+    if n % 2 == 1 {
+        xs[n / 2]
+    } else {
+        0.5 * (xs[n / 2 - 1] + xs[n / 2])
+    }
+}
+
 pub fn stats(mut e: Vec<f64>) -> ErrorStats {
     if e.is_empty() {
         return ErrorStats::default();
     }
-    e.sort_by(f64::total_cmp);
     let n = e.len();
     ErrorStats {
         n,
-        median: if n % 2 == 1 { e[n / 2] } else { 0.5 * (e[n / 2 - 1] + e[n / 2]) },
+        median: median(&mut e),
         mean: e.iter().sum::<f64>() / n as f64,
         under_10: e.iter().filter(|&&x| x < 10.0).count() as f64 / n as f64,
     }
@@ -115,4 +129,27 @@ pub fn match_errors(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vts_is_one_based_and_checked() {
+        let d = tempfile::tempdir().expect("tmp");
+        let p = d.path().join("a.vts");
+        std::fs::write(&p, "1\n3\n\n2\n").expect("write");
+        assert_eq!(load_vts(&p, 3).expect("load"), vec![0, 2, 1]);
+        std::fs::write(&p, "1\n4\n").expect("write");
+        let e = load_vts(&p, 3).expect_err("out of range").to_string();
+        assert!(e.contains("a.vts:2") && e.contains("index 4") && e.contains("3 vertices"), "{e}");
+    }
+
+    #[test]
+    fn median_of_odd_and_even_samples() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert_eq!(stats(vec![1.0, 20.0, 3.0]).median, 3.0);
+    }
 }

@@ -229,12 +229,7 @@ pub struct MatchSet {
     pub views: usize,
 }
 
-/// Render `mesh` (unit box, centred) rotated by `rotation` with `settings`.
-pub fn renderer_rotated(mesh: &Mesh, rotation: &Mat3, settings: RenderSettings) -> Result<Renderer, semmap_render::RenderError> {
-    let (v, _) = crate::renders::render_geometry(mesh);
-    let v: Vec<[f32; 3]> = v.iter().map(|&p| semmap_render::apply(rotation, p)).collect();
-    Renderer::new(&v, &mesh.faces, settings)
-}
+pub use crate::renders::renderer_rotated;
 
 /// Render settings with one field of view for two shapes: the larger of their fitted fovs (or the
 /// fixed one). Rotations about the origin do not change a shape's bounding sphere, so the result holds
@@ -251,14 +246,13 @@ fn pair_settings(a: &Mesh, b: &Mesh, settings: RenderSettings) -> Result<RenderS
 }
 
 /// Features of rendered views, in batches.
-pub fn features(vit: &mut Vit, views: &[&RenderedView], purpose: Purpose, batch: usize, mut progress: impl FnMut(usize)) -> Result<Vec<PatchFeatures>, OnnxError> {
+pub fn features(vit: &mut Vit, views: &[&RenderedView], purpose: Purpose, batch: usize) -> Result<Vec<PatchFeatures>, OnnxError> {
     let mut out = Vec::with_capacity(views.len());
     for chunk in views.chunks(batch.max(1)) {
         let bytes: Vec<Vec<u8>> = chunk.iter().map(|v| v.rgb.iter().flatten().copied().collect()).collect();
         let refs: Vec<&[u8]> = bytes.iter().map(|b| b.as_slice()).collect();
         let size = chunk[0].gbuffer.size as usize;
         out.extend(vit.extract(&refs, size, purpose)?);
-        progress(out.len());
     }
     Ok(out)
 }
@@ -282,7 +276,7 @@ type Described = Vec<(PatchFeatures, Vec<bool>)>;
 fn describe(vit: &mut Vit, ren: &Renderer, views: &[View], s: &MatchSettings) -> Result<Described, MatchError> {
     let p = vit.spec().patch_size;
     let rendered = ren.render_all(views, |_| {});
-    let f = features(vit, &rendered.iter().collect::<Vec<_>>(), Purpose::Alignment, s.batch, |_| {})?;
+    let f = features(vit, &rendered.iter().collect::<Vec<_>>(), Purpose::Alignment, s.batch)?;
     Ok(rendered.iter().zip(f).map(|(v, f)| {
         let m = mask_single(v, &f, s, p);
         (f, m)
@@ -394,7 +388,7 @@ pub fn fuzzy_matches(
         let rendered: Vec<(RenderedView, RenderedView)> =
             chunk.iter().map(|v| (ra.render_with(v, &mut scratch), rb.render_with(v, &mut scratch))).collect();
         let refs: Vec<&RenderedView> = rendered.iter().flat_map(|(x, y)| [x, y]).collect();
-        let f = features(vit, &refs, Purpose::Matching, refs.len(), |_| {})?;
+        let f = features(vit, &refs, Purpose::Matching, refs.len())?;
         for (t, (va, vb)) in rendered.iter().enumerate() {
             let k = c * per_run + t;
             let (fa, fb) = (&f[2 * t], &f[2 * t + 1]);

@@ -17,7 +17,17 @@ pub fn render_geometry(mesh: &Mesh) -> (Vec<[f32; 3]>, Normalization) {
 
 /// Build a renderer for `mesh` (normalized to the unit box).
 pub fn renderer(mesh: &Mesh, settings: RenderSettings) -> Result<Renderer, semmap_render::RenderError> {
+    renderer_rotated(mesh, &semmap_render::IDENTITY, settings)
+}
+
+/// Build a renderer for `mesh` normalized to the unit box, then rotated by `rotation` about the origin.
+pub fn renderer_rotated(
+    mesh: &Mesh,
+    rotation: &semmap_render::Mat3,
+    settings: RenderSettings,
+) -> Result<Renderer, semmap_render::RenderError> {
     let (v, _) = render_geometry(mesh);
+    let v: Vec<[f32; 3]> = v.iter().map(|&p| semmap_render::apply(rotation, p)).collect();
     Renderer::new(&v, &mesh.faces, settings)
 }
 

@@ -179,3 +179,46 @@ pub fn vit(model: &std::path::Path, sizes: &[usize], repeat: usize) -> Result<()
     }
     Ok(())
 }
+
+/// One shape's parametrization measured: cones by farthest points, cut, Tutte and SLIM layouts.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ParamRow {
+    pub name: String,
+    pub faces: usize,
+    pub cut_ms: f64,
+    pub tutte_ms: f64,
+    pub slim_ms: f64,
+    pub tutte: crate::param::LayoutReport,
+    pub slim: crate::param::LayoutReport,
+}
+
+/// Parametrization benchmark on a list of genus-0 meshes (cones spread by farthest points).
+pub fn param(meshes: &[(String, Mesh)], slim_iterations: usize) -> Vec<Result<ParamRow, crate::param::ParamError>> {
+    use crate::param::{cut_through, square::layout, Layout, LayoutSettings};
+    println!(
+        "{:<40} {:>7} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>6} {:>9}",
+        "shape", "faces", "cut ms", "Tutte ms", "SD mean", "SD max", "SLIM ms", "SD mean", "iters", "SD max"
+    );
+    meshes
+        .iter()
+        .map(|(name, m)| {
+            let topo = crate::mesh::Topology::new(m);
+            // Spread cones for which Tutte is bijective in floating point (see SquareParam::for_shape).
+            let cones = crate::param::SquareParam::for_shape(m, &topo, &LayoutSettings { layout: Layout::Tutte, ..Default::default() })?.cut.cones;
+            let t = Instant::now();
+            let cut = cut_through(m, &topo, cones)?;
+            let cut_ms = t.elapsed().as_secs_f64() * 1e3;
+            let t = Instant::now();
+            let (_, _, tutte) = layout(m, &cut, &LayoutSettings { layout: Layout::Tutte, ..Default::default() })?;
+            let tutte_ms = t.elapsed().as_secs_f64() * 1e3;
+            let t = Instant::now();
+            let (_, _, slim) = layout(m, &cut, &LayoutSettings { slim_iterations, ..Default::default() })?;
+            let slim_ms = t.elapsed().as_secs_f64() * 1e3;
+            println!(
+                "{:<40} {:>7} {:>8.1} {:>9.1} {:>9.2} {:>9.1} {:>9.1} {:>9.2} {:>6} {:>9.1}",
+                name, m.faces.len(), cut_ms, tutte_ms, tutte.sd_mean, tutte.sd_max, slim_ms, slim.sd_mean, slim.slim_iterations, slim.sd_max
+            );
+            Ok(ParamRow { name: name.clone(), faces: m.faces.len(), cut_ms, tutte_ms, slim_ms, tutte, slim })
+        })
+        .collect()
+}

@@ -10,6 +10,7 @@ pub mod eval;
 pub mod geodesic;
 pub mod matching;
 pub mod mesh;
+pub mod param;
 pub mod renders;
 
 pub use mesh::{Mesh, MeshError, SurfacePoint};

@@ -85,6 +85,20 @@ enum Command {
         #[command(flatten)]
         opts: MatchOpts,
     },
+    /// Cones, cut and square parametrization: with B and --matches, three corresponding cones from
+    /// the fuzzy matches and both shapes cut through them; with A alone, cones spread by farthest
+    /// points. Writes DIR/a_cut.obj (and b_cut.obj) with UVs, DIR/cones.json, DIR/layouts.png.
+    Cut {
+        a: PathBuf,
+        b: Option<PathBuf>,
+        /// Fuzzy matches from `semmap matches` (matches.bin), needed with B.
+        #[arg(long)]
+        matches: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        opts: CutOpts,
+    },
     /// Check that the engines are installed and load: Embree, ONNX Runtime + the default ViT, libtorch.
     Doctor,
     /// Benchmarks (release build; medians of repeated runs).
@@ -96,6 +110,17 @@ enum Command {
 
 #[derive(Subcommand)]
 enum Bench {
+    /// Cut and square parametrization of genus-0 meshes (files, or dataset folders with shapes/):
+    /// time, symmetric Dirichlet energy of the Tutte and SLIM layouts, flips, seam error.
+    Param {
+        #[arg(required = true)]
+        meshes: Vec<PathBuf>,
+        #[arg(long, default_value_t = 300)]
+        slim_iterations: usize,
+        /// Write the rows as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// ViT inference time through ort (median ms per image at each size, batch 1 and 4); compare with
     /// scripts/bench_onnxruntime.py, which times Python onnxruntime on the same model and inputs.
     Vit {
@@ -152,6 +177,21 @@ enum Bench {
         #[arg(long, default_value_t = 4)]
         spp: u32,
     },
+}
+
+#[derive(clap::Args, Clone)]
+struct CutOpts {
+    /// Least mean geodesic distance between cones, ÷ √area (thesis: 0.3).
+    #[arg(long, default_value_t = 0.3)]
+    tau: f64,
+    /// Regions per shape for counting matches (0 = single faces, as the thesis).
+    #[arg(long, default_value_t = 256)]
+    patches: usize,
+    /// Interior layout: Tutte (mean-value) only, or Tutte then SLIM (symmetric Dirichlet).
+    #[arg(long, value_enum, default_value_t = semmap::param::Layout::Slim)]
+    layout: semmap::param::Layout,
+    #[arg(long, default_value_t = 300)]
+    slim_iterations: usize,
 }
 
 #[derive(clap::Args, Clone)]
@@ -280,6 +320,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             render(&mesh, &views, settings, &out, gbuffer)
         }
         Command::Matches { a, b, out, opts } => matches_cmd(&a, &b, &out, &opts),
+        Command::Cut { a, b, matches, out, opts } => cut_cmd(&a, b.as_deref(), matches.as_deref(), &out, &opts),
         Command::Doctor => doctor(),
         Command::Bench { what: Bench::Matches { dataset, up, variants, up_b, pairs, sample } } => {
             bench_matches(&dataset, &up, up_b.as_deref(), &variants, pairs, sample)
@@ -289,6 +330,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             semmap::bench::vit(&semmap_onnx::default_model_path()?, &sizes, repeat)?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Bench { what: Bench::Param { meshes, slim_iterations, json } } => bench_param(&meshes, slim_iterations, json.as_deref()),
         Command::Bench { what: Bench::Align { dataset, up, variants, pairs } } => bench_align(&dataset, &up, &variants, pairs),
         Command::Bench { what: Bench::Render { mesh, size, views, repeat, spp } } => {
             let m = match &mesh {
@@ -726,5 +768,160 @@ fn bench_matches(
             avg(&face_mean)
         );
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Mesh files named directly, or every mesh in a folder's `shapes/` (or the folder itself).
+fn mesh_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let d = if p.join("shapes").is_dir() { p.join("shapes") } else { p.clone() };
+            let mut v: Vec<PathBuf> = std::fs::read_dir(&d)
+                .with_context(|| format!("{}", d.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("obj" | "ply" | "off")))
+                .collect();
+            v.sort();
+            out.extend(v);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
+fn bench_param(paths: &[PathBuf], slim_iterations: usize, json: Option<&Path>) -> Result<ExitCode> {
+    let mut meshes = Vec::new();
+    for p in mesh_files(paths)? {
+        let (m, _) = mesh::load_mesh(&p)?;
+        if mesh::validate::validate(&m).require_genus0(&p).is_err() {
+            println!("skip {} (not a closed genus-0 surface)", p.display());
+            continue;
+        }
+        meshes.push((p.file_stem().map_or(String::new(), |s| s.to_string_lossy().into_owned()), m));
+    }
+    let rows = semmap::bench::param(&meshes, slim_iterations);
+    let mut ok = Vec::new();
+    for (r, (name, _)) in rows.into_iter().zip(&meshes) {
+        match r {
+            Ok(r) => ok.push(r),
+            Err(e) => println!("{name}: FAILED: {e}"),
+        }
+    }
+    let med = |f: &dyn Fn(&semmap::bench::ParamRow) -> f64| semmap::eval::median(&mut ok.iter().map(f).collect::<Vec<_>>());
+    if !ok.is_empty() {
+        println!(
+            "median over {} shapes: cut {:.1} ms, Tutte {:.1} ms SD {:.2}, SLIM {:.1} ms SD {:.2} (max SD median: Tutte {:.1}, SLIM {:.1}); flipped total {}, seam error max {:.1e}",
+            ok.len(),
+            med(&|r| r.cut_ms),
+            med(&|r| r.tutte_ms),
+            med(&|r| r.tutte.sd_mean),
+            med(&|r| r.slim_ms),
+            med(&|r| r.slim.sd_mean),
+            med(&|r| r.tutte.sd_max),
+            med(&|r| r.slim.sd_max),
+            ok.iter().map(|r| r.slim.flipped + r.tutte.flipped).sum::<usize>(),
+            ok.iter().map(|r| r.slim.seam_error.max(r.tutte.seam_error)).fold(0.0, f64::max)
+        );
+    }
+    if let Some(j) = json {
+        mesh::write_atomic(j, serde_json::to_string_pretty(&ok)?.as_bytes())?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &Path, o: &CutOpts) -> Result<ExitCode> {
+    use semmap::param::{cones, ConeSettings, LayoutSettings, SquareParam};
+    let t0 = std::time::Instant::now();
+    let a = load_genus0(a_path, None)?;
+    let b = match b_path {
+        Some(p) => Some(load_genus0(p, None)?),
+        None => None,
+    };
+    let fuzzy = match (&b, matches) {
+        (Some(b), Some(m)) => {
+            let ms = semmap::matching::load_matches(m)?;
+            if let Some(x) = ms.iter().find(|x| x.face_a as usize >= a.faces.len() || x.face_b as usize >= b.faces.len()) {
+                bail!(
+                    "{}: a match names face {} of A / {} of B, but the meshes have {} / {} faces: matches of other shapes?",
+                    m.display(),
+                    x.face_a,
+                    x.face_b,
+                    a.faces.len(),
+                    b.faces.len()
+                );
+            }
+            Some(ms)
+        }
+        (Some(_), None) => bail!("semmap cut A B needs --matches FILE (from semmap matches)"),
+        (None, Some(_)) => bail!("--matches needs both shapes: semmap cut A B --matches FILE"),
+        (None, None) => None,
+    };
+    let cs = ConeSettings { tau: o.tau, patches: o.patches, ..Default::default() };
+    let ls = LayoutSettings { layout: o.layout, slim_iterations: o.slim_iterations, ..Default::default() };
+    let (cones_a, cones_b, pick) = match (&b, &fuzzy) {
+        (Some(b), Some(ms)) => {
+            let p = semmap::param::pick_cones(&a, b, ms, &cs).context("picking cones")?;
+            (p.a, Some(p.b), Some(p))
+        }
+        _ => (cones::farthest_cones(&a)?, None, None),
+    };
+    let t_cones = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let ta = mesh::Topology::new(&a);
+    let (pa, pb) = match (&b, cones_b) {
+        (Some(b), Some(cb)) => {
+            let (pa, pb) = semmap::param::param_pair((&a, &ta), (b, &mesh::Topology::new(b)), cones_a, cb, &ls)
+                .context("cut and layout of the pair")?;
+            (pa, Some(pb))
+        }
+        _ => (SquareParam::for_shape(&a, &ta, &ls).with_context(|| format!("{}", a_path.display()))?, None),
+    };
+    let t_param = t1.elapsed().as_secs_f64();
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the output folder", out.display()))?;
+    mesh::write_atomic(&out.join("a_cut.obj"), pa.obj_with_uv(&a).as_bytes())?;
+    let mut items = vec![(&a, &pa)];
+    if let (Some(b), Some(pb)) = (&b, &pb) {
+        mesh::write_atomic(&out.join("b_cut.obj"), pb.obj_with_uv(b).as_bytes())?;
+        items.push((b, pb));
+    }
+    let png = semmap::param::draw::layouts_png(&items, 768).map_err(|e| anyhow::anyhow!("layout picture: {e}"))?;
+    mesh::write_atomic(&out.join("layouts.png"), &png)?;
+    let shape_json = |p: &SquareParam, path: &Path| {
+        serde_json::json!({
+            "path": path.display().to_string(),
+            "cones": p.cut.cones,
+            "path_to_a": p.cut.path_a,
+            "path_to_c": p.cut.path_c,
+            "cut_vertices": p.cut.n_vertices(),
+            "layout": p.report,
+        })
+    };
+    let mut j = serde_json::json!({
+        "a": shape_json(&pa, a_path),
+        "settings": { "cones": cs, "layout": ls },
+        "seconds": { "cones": t_cones, "cut_and_layout": t_param },
+    });
+    if let (Some(pb), Some(bp)) = (&pb, b_path) {
+        j["b"] = shape_json(pb, bp);
+    }
+    if let Some(p) = &pick {
+        j["pick"] = serde_json::to_value(p)?;
+    }
+    mesh::write_atomic(&out.join("cones.json"), serde_json::to_string_pretty(&j)?.as_bytes())?;
+    for (name, p) in [("A", Some(&pa)), ("B", pb.as_ref())] {
+        if let Some(p) = p {
+            let r = &p.report;
+            println!(
+                "{name}: cones root {} a {} c {}; symmetric Dirichlet mean {:.2} (Tutte {:.2}), max {:.1}; {} SLIM iterations; flipped {}; seam error {:.1e}",
+                p.cut.cones.root, p.cut.cones.a, p.cut.cones.c, r.sd_mean, r.sd_tutte_mean, r.sd_max, r.slim_iterations, r.flipped, r.seam_error
+            );
+        }
+    }
+    if let Some(p) = &pick {
+        println!("cone pairs: match counts {:?}, distances {:.2?} (÷ √area; τ = {:.2})", p.counts, p.distances, p.tau);
+    }
+    println!("cones {t_cones:.2} s, cut + layout {t_param:.2} s; wrote {}", out.display());
     Ok(ExitCode::SUCCESS)
 }

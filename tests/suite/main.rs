@@ -3,4 +3,5 @@
 mod geodesics;
 mod malformed;
 mod matching;
+mod param;
 mod shared_data;

@@ -10,7 +10,7 @@ pub mod validate;
 use std::path::PathBuf;
 
 pub use closest::ClosestPoint;
-pub use io::{load_mesh, save_obj, save_ply, LoadInfo};
+pub use io::{load_mesh, save_obj, save_ply, write_atomic, LoadInfo};
 pub use surface_point::SurfacePoint;
 pub use topology::Topology;
 pub use validate::{validate, ValidationReport};

@@ -1,0 +1,293 @@
+//! Cones from fuzzy matches (thesis §4.2.6): count matches per (region of A, region of B), solve a
+//! maximum-weight bipartite assignment on the strongest part of that sparse matrix, rank the assigned
+//! pairs by count and take three greedily whose mutual geodesic distance — mean over both shapes,
+//! ÷ √area — is at least τ. The most central of the three is the root.
+//!
+//! Regions: single faces as in the thesis (`patches = 0`), or geodesic Voronoi patches around
+//! farthest-point seeds, which pool the sparse counts of 224² renders (measured in docs/BENCHMARKS.md).
+
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap};
+
+use pathfinding::prelude::{kuhn_munkres, Matrix};
+
+use super::cut::Cones;
+use super::ParamError;
+use crate::geodesic::SteinerGeodesics;
+use crate::matching::FuzzyMatch;
+use crate::mesh::topology::{Topology, NONE};
+use crate::mesh::{dist, Mesh, SurfacePoint, Vec3};
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ConeSettings {
+    /// Least mean geodesic distance between cones, ÷ √area (thesis: 0.3).
+    pub tau: f64,
+    /// Regions per shape for counting (0 = faces, as the thesis).
+    pub patches: usize,
+    /// Strongest (region, region) entries kept for the assignment problem.
+    pub candidates: usize,
+}
+
+impl Default for ConeSettings {
+    fn default() -> Self {
+        ConeSettings { tau: 0.3, patches: 256, candidates: 400 }
+    }
+}
+
+/// Three corresponding cones on A and B.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ConePick {
+    pub a: Cones,
+    pub b: Cones,
+    /// Match counts of the chosen pairs (root, a, c).
+    pub counts: [u32; 3],
+    /// Mean normalized geodesic distances root–a, root–c, a–c.
+    pub distances: [f64; 3],
+    /// τ used (lowered from the setting, with a warning, when too few pairs were far enough apart).
+    pub tau: f64,
+    /// Assigned (region, region) pairs that were ranked.
+    pub ranked: usize,
+}
+
+/// Shortest-path distance from one seed over the edge graph, updating `d`/`label` where it is
+/// nearer; the Voronoi partition grows seed by seed.
+fn grow(mesh: &Mesh, topo: &Topology, seed: u32, id: u32, d: &mut [f64], label: &mut [u32]) {
+    let mut heap = BinaryHeap::new();
+    d[seed as usize] = 0.0;
+    label[seed as usize] = id;
+    heap.push(Reverse((0u64, seed)));
+    while let Some(Reverse((bits, v))) = heap.pop() {
+        if f64::from_bits(bits) > d[v as usize] {
+            continue;
+        }
+        for w in topo.vertex_neighbors(v as usize) {
+            let nd = d[v as usize] + dist(mesh.vertices[v as usize], mesh.vertices[w as usize]);
+            if nd < d[w as usize] {
+                d[w as usize] = nd;
+                label[w as usize] = id;
+                heap.push(Reverse((nd.to_bits(), w)));
+            }
+        }
+    }
+}
+
+/// Region label per face: farthest-point Voronoi patches (`n` of them), or the face itself.
+pub fn face_regions(mesh: &Mesh, topo: &Topology, n: usize) -> Vec<u32> {
+    if n == 0 || n >= mesh.faces.len() {
+        return (0..mesh.faces.len() as u32).collect();
+    }
+    let nv = mesh.vertices.len();
+    let mut d = vec![f64::INFINITY; nv];
+    let mut label = vec![NONE; nv];
+    let mut seed = mesh.faces[0][0];
+    for id in 0..n as u32 {
+        grow(mesh, topo, seed, id, &mut d, &mut label);
+        let far = (0..nv).filter(|&v| label[v] != NONE).max_by(|&x, &y| d[x].total_cmp(&d[y]));
+        match far {
+            Some(v) if d[v] > 0.0 => seed = v as u32,
+            _ => break,
+        }
+    }
+    mesh.faces.iter().map(|f| label[f[0] as usize]).collect()
+}
+
+fn point(mesh: &Mesh, f: u32, b: [f32; 3]) -> Vec3 {
+    SurfacePoint::Face { f, bary: b.map(|x| x as f64) }.position(mesh)
+}
+
+/// The vertex nearest the medoid of some surface points.
+fn medoid_vertex(mesh: &Mesh, pts: &[(u32, [f32; 3])]) -> u32 {
+    let pos: Vec<Vec3> = pts.iter().map(|&(f, b)| point(mesh, f, b)).collect();
+    let best = (0..pos.len())
+        .min_by(|&i, &j| {
+            let si: f64 = pos.iter().map(|q| dist(pos[i], *q)).sum();
+            let sj: f64 = pos.iter().map(|q| dist(pos[j], *q)).sum();
+            si.total_cmp(&sj)
+        })
+        .unwrap_or(0);
+    let (f, b) = pts[best];
+    let k = (0..3).max_by(|&x, &y| b[x].total_cmp(&b[y])).unwrap_or(0);
+    mesh.faces[f as usize][k]
+}
+
+/// Index of the most central of three points given pairwise distances [01, 02, 12].
+fn most_central(d: [f64; 3]) -> usize {
+    let sums = [d[0] + d[1], d[0] + d[2], d[1] + d[2]];
+    (0..3).min_by(|&x, &y| sums[x].total_cmp(&sums[y])).unwrap_or(0)
+}
+
+fn order(tri: [u32; 3], root: usize) -> Cones {
+    let others: Vec<u32> = (0..3).filter(|&i| i != root).map(|i| tri[i]).collect();
+    Cones { root: tri[root], a: others[0], c: others[1] }
+}
+
+/// Pick three corresponding cones on A and B from fuzzy matches.
+pub fn pick_cones(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSettings) -> Result<ConePick, ParamError> {
+    let (ta, tb) = (Topology::new(a), Topology::new(b));
+    let (ra, rb) = (face_regions(a, &ta, s.patches), face_regions(b, &tb, s.patches));
+    let mut counts: HashMap<(u32, u32), (u32, f64)> = HashMap::new();
+    for m in matches {
+        let (Some(&x), Some(&y)) = (ra.get(m.face_a as usize), rb.get(m.face_b as usize)) else {
+            return Err(ParamError::Cones(format!("match face {} / {} is not on the meshes", m.face_a, m.face_b)));
+        };
+        let e = counts.entry((x, y)).or_default();
+        e.0 += 1;
+        e.1 += m.similarity as f64;
+    }
+    let mut entries: Vec<((u32, u32), (u32, f64))> = counts.iter().map(|(&k, &v)| (k, v)).collect();
+    entries.sort_by(|x, y| y.1 .0.cmp(&x.1 .0).then(y.1 .1.total_cmp(&x.1 .1)).then(x.0.cmp(&y.0)));
+    entries.truncate(s.candidates);
+    let mut rows: Vec<u32> = entries.iter().map(|e| e.0 .0).collect();
+    let mut cols: Vec<u32> = entries.iter().map(|e| e.0 .1).collect();
+    rows.sort_unstable();
+    rows.dedup();
+    cols.sort_unstable();
+    cols.dedup();
+    if rows.is_empty() {
+        return Err(ParamError::Cones("no fuzzy matches to pick cones from".into()));
+    }
+    // Maximum-weight assignment (kuhn_munkres wants rows ≤ columns).
+    let transpose = rows.len() > cols.len();
+    let (r, c) = if transpose { (&cols, &rows) } else { (&rows, &cols) };
+    let weight = |i: u32, j: u32| -> i64 {
+        let key = if transpose { (j, i) } else { (i, j) };
+        counts.get(&key).map_or(0, |v| v.0 as i64)
+    };
+    let mut w = Matrix::new(r.len(), c.len(), 0i64);
+    for (i, &x) in r.iter().enumerate() {
+        for (j, &y) in c.iter().enumerate() {
+            w[(i, j)] = weight(x, y);
+        }
+    }
+    let (_, assign) = kuhn_munkres(&w);
+    let mut pairs: Vec<((u32, u32), (u32, f64))> = assign
+        .iter()
+        .enumerate()
+        .map(|(i, &j)| if transpose { (c[j], r[i]) } else { (r[i], c[j]) })
+        .filter_map(|k| counts.get(&k).map(|&v| (k, v)))
+        .collect();
+    pairs.sort_by(|x, y| y.1 .0.cmp(&x.1 .0).then(y.1 .1.total_cmp(&x.1 .1)).then(x.0.cmp(&y.0)));
+
+    // Candidate cone vertices per ranked pair.
+    let mut members: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    for (i, m) in matches.iter().enumerate() {
+        let k = (ra[m.face_a as usize], rb[m.face_b as usize]);
+        if pairs.iter().any(|p| p.0 == k) {
+            members.entry(k).or_default().push(i);
+        }
+    }
+    let cands: Vec<(u32, u32, u32)> = pairs
+        .iter()
+        .map(|(k, (n, _))| {
+            let ms = &members[k];
+            let step = ms.len().div_ceil(200).max(1);
+            let pa: Vec<(u32, [f32; 3])> = ms.iter().step_by(step).map(|&i| (matches[i].face_a, matches[i].bary_a)).collect();
+            let pb: Vec<(u32, [f32; 3])> = ms.iter().step_by(step).map(|&i| (matches[i].face_b, matches[i].bary_b)).collect();
+            (medoid_vertex(a, &pa), medoid_vertex(b, &pb), *n)
+        })
+        .collect();
+
+    // Steiner-point geodesics (< 1% off exact), not the heat method: on TOSCA's meshes heat
+    // distances far from the source are off by up to 47% (mean 10%) at t = h².
+    let (ha, hb) = (SteinerGeodesics::new(a, 2)?, SteinerGeodesics::new(b, 2)?);
+    let (sa, sb) = (a.area().sqrt(), b.area().sqrt());
+    let mut tau = s.tau;
+    loop {
+        // Greedy in rank order; a distance field (both shapes) per accepted cone.
+        let mut chosen: Vec<usize> = Vec::new();
+        let mut fields: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+        for (ci, &(va, vb, _)) in cands.iter().enumerate() {
+            if chosen.len() == 3 {
+                break;
+            }
+            let far = fields.iter().all(|(da, db)| 0.5 * (da[va as usize] / sa + db[vb as usize] / sb) >= tau);
+            if far {
+                chosen.push(ci);
+                fields.push((ha.distance(&SurfacePoint::Vertex(va))?, hb.distance(&SurfacePoint::Vertex(vb))?));
+            }
+        }
+        if chosen.len() == 3 {
+            let dm = |i: usize, j: usize| {
+                let (va, vb, _) = cands[chosen[j]];
+                0.5 * (fields[i].0[va as usize] / sa + fields[i].1[vb as usize] / sb)
+            };
+            let d = [dm(0, 1), dm(0, 2), dm(1, 2)];
+            let root = most_central(d);
+            let tri = |f: &dyn Fn(&(u32, u32, u32)) -> u32| [0, 1, 2].map(|i| f(&cands[chosen[i]]));
+            let (cone_a, cone_b, n) = (tri(&|c| c.0), tri(&|c| c.1), tri(&|c| c.2));
+            let pd = |x: usize, y: usize| match (x.min(y), x.max(y)) {
+                (0, 1) => d[0],
+                (0, 2) => d[1],
+                _ => d[2],
+            };
+            let o: Vec<usize> = (0..3).filter(|&i| i != root).collect();
+            return Ok(ConePick {
+                a: order(cone_a, root),
+                b: order(cone_b, root),
+                counts: [n[root], n[o[0]], n[o[1]]],
+                distances: [pd(root, o[0]), pd(root, o[1]), pd(o[0], o[1])],
+                tau,
+                ranked: cands.len(),
+            });
+        }
+        if tau < 0.1 {
+            return Err(ParamError::Cones(format!(
+                "only {} of {} matched region pairs are at least {tau:.2} apart: too few or too concentrated fuzzy matches",
+                chosen.len(),
+                cands.len()
+            )));
+        }
+        tau *= 0.7;
+        tracing::warn!("cones: fewer than 3 matched pairs at least τ apart; lowering τ to {tau:.3}");
+    }
+}
+
+/// Three cones spread over one surface by farthest-point sampling on geodesic distance (for a shape
+/// without matches, e.g. a single-shape parametrization): the root is the most central.
+pub fn farthest_cones(mesh: &Mesh) -> Result<Cones, ParamError> {
+    Ok(spread_cone_triples(mesh, 3)?[0])
+}
+
+/// Cone triples from the first `k` farthest-point samples (the first sample is the farthest from an
+/// arbitrary vertex), every triple of them ordered by its smallest pairwise geodesic distance, most
+/// spread first; the root of each is its most central point.
+pub fn spread_cone_triples(mesh: &Mesh, k: usize) -> Result<Vec<Cones>, ParamError> {
+    let geo = SteinerGeodesics::new(mesh, 2)?;
+    let used = used_vertices(mesh);
+    let argmax = |d: &[f64]| -> u32 {
+        (0..d.len()).filter(|&v| used[v]).max_by(|&x, &y| d[x].total_cmp(&d[y])).unwrap_or(0) as u32
+    };
+    let d0 = geo.distance(&SurfacePoint::Vertex(mesh.faces[0][0]))?;
+    let mut pts = vec![argmax(&d0)];
+    let mut fields = vec![geo.distance(&SurfacePoint::Vertex(pts[0]))?];
+    let mut dmin = fields[0].clone();
+    while pts.len() < k.max(3) {
+        let p = argmax(&dmin);
+        let d = geo.distance(&SurfacePoint::Vertex(p))?;
+        dmin.iter_mut().zip(&d).for_each(|(m, x)| *m = m.min(*x));
+        pts.push(p);
+        fields.push(d);
+    }
+    let mut triples = Vec::new();
+    for i in 0..pts.len() {
+        for j in i + 1..pts.len() {
+            for l in j + 1..pts.len() {
+                let d = [fields[i][pts[j] as usize], fields[i][pts[l] as usize], fields[j][pts[l] as usize]];
+                let spread = d[0].min(d[1]).min(d[2]);
+                triples.push((spread, order([pts[i], pts[j], pts[l]], most_central(d))));
+            }
+        }
+    }
+    triples.sort_by(|x, y| y.0.total_cmp(&x.0));
+    Ok(triples.into_iter().map(|t| t.1).collect())
+}
+
+fn used_vertices(mesh: &Mesh) -> Vec<bool> {
+    let mut used = vec![false; mesh.vertices.len()];
+    for f in &mesh.faces {
+        for &v in f {
+            used[v as usize] = true;
+        }
+    }
+    used
+}

@@ -1,0 +1,164 @@
+//! Cones, the tree cut, and the square parametrization: the domain the inter-surface map lives on.
+//!
+//! - [`cones`]: three corresponding cone pairs from the fuzzy matches (thesis §4.2.6).
+//! - [`cut`]: two shortest edge paths from the root cone, the mesh split along them into a disk.
+//! - [`square`]: the disk onto [−1, 1]² (Tutte, then SLIM), the boundary paired by quarter turns about
+//!   the cones, with the guarantees checked.
+//! - [`locate`]: UV → (face, barycentrics) point location.
+
+pub mod cones;
+pub mod cut;
+pub mod draw;
+pub mod locate;
+pub mod square;
+
+pub use cones::{pick_cones, ConePick, ConeSettings};
+pub use cut::{cut_through, Cones, CutMesh};
+pub use locate::UvLocator;
+pub use square::{Layout, LayoutReport, LayoutSettings, SeamPair, Uv, CORNERS};
+
+use crate::mesh::{Mesh, SurfacePoint, Topology, Vec3};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ParamError {
+    #[error("cones: {0}")]
+    Cones(String),
+    #[error("cut: {0}")]
+    Cut(String),
+    #[error("sparse solve failed: {0}")]
+    Solve(String),
+    #[error("the layout is not bijective: {flipped} flipped or degenerate UV triangles")]
+    NotBijective { flipped: usize },
+    #[error(transparent)]
+    Geodesic(#[from] crate::geodesic::GeodesicError),
+}
+
+/// The cones with each of the three as the root (the given one first); the same index in two lists
+/// re-roots two corresponding cone triples alike.
+pub fn rerootings(c: Cones) -> [Cones; 3] {
+    [c, Cones { root: c.a, a: c.root, c: c.c }, Cones { root: c.c, a: c.a, c: c.root }]
+}
+
+/// Both shapes of a pair laid out with corresponding cones: the first root choice (see
+/// [`rerootings`]) for which both layouts are bijective.
+pub fn param_pair(
+    a: (&Mesh, &Topology),
+    b: (&Mesh, &Topology),
+    cones_a: Cones,
+    cones_b: Cones,
+    s: &LayoutSettings,
+) -> Result<(SquareParam, SquareParam), ParamError> {
+    let mut last = None;
+    for (ca, cb) in rerootings(cones_a).into_iter().zip(rerootings(cones_b)) {
+        let pa = match SquareParam::new(a.0, a.1, ca, s) {
+            Ok(p) => p,
+            Err(e @ ParamError::NotBijective { .. }) => {
+                last = Some(e);
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        match SquareParam::new(b.0, b.1, cb, s) {
+            Ok(pb) => return Ok((pa, pb)),
+            Err(e @ ParamError::NotBijective { .. }) => last = Some(e),
+            Err(e) => return Err(e),
+        }
+        tracing::warn!("layouts with roots {} / {} not bijective; trying another root", ca.root, cb.root);
+    }
+    Err(last.unwrap_or(ParamError::NotBijective { flipped: 0 }))
+}
+
+/// A closed genus-0 mesh cut through three cones and laid out on the square.
+pub struct SquareParam {
+    pub cut: CutMesh,
+    /// UV per cut-mesh vertex.
+    pub uv: Vec<Uv>,
+    pub seams: Vec<SeamPair>,
+    pub report: LayoutReport,
+    pub locator: UvLocator,
+}
+
+impl SquareParam {
+    pub fn new(mesh: &Mesh, topo: &Topology, cones: Cones, s: &LayoutSettings) -> Result<Self, ParamError> {
+        let cut = cut_through(mesh, topo, cones)?;
+        let (uv, seams, report) = square::layout(mesh, &cut, s)?;
+        let locator = UvLocator::new(&uv, &cut.faces);
+        Ok(SquareParam { cut, uv, seams, report, locator })
+    }
+
+    /// [`Self::new`], and when the layout is not bijective in floating point (a Tutte start squeezes
+    /// long protrusions off the cut by 1e-30 and more), again with each other cone as the root: the
+    /// cut paths change and so does what is squeezed. Returns the cones used.
+    pub fn new_any_root(mesh: &Mesh, topo: &Topology, cones: Cones, s: &LayoutSettings) -> Result<Self, ParamError> {
+        let mut first = None;
+        for c in rerootings(cones) {
+            match SquareParam::new(mesh, topo, c, s) {
+                Ok(p) => return Ok(p),
+                Err(e @ ParamError::NotBijective { .. }) => {
+                    tracing::warn!("layout with root {}: {e}; trying another root", c.root);
+                    first.get_or_insert(e);
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Err(first.unwrap_or(ParamError::NotBijective { flipped: 0 }))
+    }
+
+    /// One shape without matches: cones spread by farthest points ([`cones::spread_cone_triples`]
+    /// of 5 samples), the most spread triple whose layout is bijective (any root).
+    pub fn for_shape(mesh: &Mesh, topo: &Topology, s: &LayoutSettings) -> Result<Self, ParamError> {
+        let mut first = None;
+        for c in cones::spread_cone_triples(mesh, 5)? {
+            match SquareParam::new_any_root(mesh, topo, c, s) {
+                Ok(p) => return Ok(p),
+                Err(e @ ParamError::NotBijective { .. }) => {
+                    first.get_or_insert(e);
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Err(first.unwrap_or(ParamError::NotBijective { flipped: 0 }))
+    }
+
+    /// UV of the point at `bary` in input face `f`.
+    pub fn uv_in_face(&self, f: u32, bary: [f64; 3]) -> Uv {
+        let t = self.cut.faces[f as usize].map(|v| self.uv[v as usize]);
+        [0, 1].map(|i| bary[0] * t[0][i] + bary[1] * t[1][i] + bary[2] * t[2][i])
+    }
+
+    /// UV of a surface point of the input mesh (a point on the cut has several; this gives the one
+    /// seen from the face that `in_face` picks).
+    pub fn uv_of(&self, mesh: &Mesh, topo: &Topology, p: &SurfacePoint) -> Option<Uv> {
+        let (f, b) = p.in_face(mesh, topo)?;
+        Some(self.uv_in_face(f, b))
+    }
+
+    /// The input face and barycentrics at `uv` (`None` outside the square).
+    pub fn locate(&self, uv: Uv) -> Option<(u32, [f64; 3])> {
+        self.locator.locate(uv)
+    }
+
+    /// The input mesh as OBJ text with these UVs: `v` lines in input order, one `vt` per cut-mesh
+    /// vertex (seam vertices have two), faces `v/vt` in input order.
+    pub fn obj_with_uv(&self, mesh: &Mesh) -> String {
+        use std::fmt::Write;
+        let mut s = String::with_capacity(64 * (mesh.vertices.len() + self.uv.len() + mesh.faces.len()));
+        s.push_str("# semmap cut: square parametrization ([-1,1]^2); seam vertices have one vt per side\n");
+        for v in &mesh.vertices {
+            let _ = writeln!(s, "v {} {} {}", v[0], v[1], v[2]);
+        }
+        for t in &self.uv {
+            let _ = writeln!(s, "vt {} {}", t[0], t[1]);
+        }
+        for (f, c) in mesh.faces.iter().zip(&self.cut.faces) {
+            let _ = writeln!(s, "f {}/{} {}/{} {}/{}", f[0] + 1, c[0] + 1, f[1] + 1, c[1] + 1, f[2] + 1, c[2] + 1);
+        }
+        s
+    }
+
+    /// The 3D point at `uv` on the input mesh (the exact piecewise-linear map).
+    pub fn position(&self, mesh: &Mesh, uv: Uv) -> Option<Vec3> {
+        let (f, b) = self.locate(uv)?;
+        Some(SurfacePoint::Face { f, bary: b }.position(mesh))
+    }
+}

@@ -110,6 +110,16 @@ enum Command {
 
 #[derive(Subcommand)]
 enum Bench {
+    /// Cone picking against ground truth: for each pair of a dataset with saved fuzzy matches
+    /// (DIR/<line number>/matches.bin from `semmap matches`), the geodesic error (×100 / √area) of
+    /// each of the three cone pairs under the GT map, for several region counts (0 = faces).
+    Cones {
+        dataset: PathBuf,
+        #[arg(long)]
+        matches: PathBuf,
+        #[arg(long, default_value = "0,64,256,1024")]
+        patches: String,
+    },
     /// Cut and square parametrization of genus-0 meshes (files, or dataset folders with shapes/):
     /// time, symmetric Dirichlet energy of the Tutte and SLIM layouts, flips, seam error.
     Param {
@@ -184,8 +194,8 @@ struct CutOpts {
     /// Least mean geodesic distance between cones, ÷ √area (thesis: 0.3).
     #[arg(long, default_value_t = 0.3)]
     tau: f64,
-    /// Regions per shape for counting matches (0 = single faces, as the thesis).
-    #[arg(long, default_value_t = 256)]
+    /// Regions per shape for counting matches (0 = single faces, as the thesis; 64 measured best).
+    #[arg(long, default_value_t = 64)]
     patches: usize,
     /// Interior layout: Tutte (mean-value) only, or Tutte then SLIM (symmetric Dirichlet).
     #[arg(long, value_enum, default_value_t = semmap::param::Layout::Slim)]
@@ -331,6 +341,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { what: Bench::Param { meshes, slim_iterations, json } } => bench_param(&meshes, slim_iterations, json.as_deref()),
+        Command::Bench { what: Bench::Cones { dataset, matches, patches } } => bench_cones(&dataset, &matches, &patches),
         Command::Bench { what: Bench::Align { dataset, up, variants, pairs } } => bench_align(&dataset, &up, &variants, pairs),
         Command::Bench { what: Bench::Render { mesh, size, views, repeat, spp } } => {
             let m = match &mesh {
@@ -923,5 +934,60 @@ fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &P
         println!("cone pairs: match counts {:?}, distances {:.2?} (÷ √area; τ = {:.2})", p.counts, p.distances, p.tau);
     }
     println!("cones {t_cones:.2} s, cut + layout {t_param:.2} s; wrote {}", out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn bench_cones(dir: &Path, matches_dir: &Path, patches: &str) -> Result<ExitCode> {
+    use semmap::matching::FuzzyMatch;
+    use semmap::param::{pick_cones, ConeSettings};
+    let ds = semmap::bench::Dataset::open(dir)?;
+    let variants: Vec<usize> = patches.split(',').map(|s| s.trim().parse()).collect::<Result<_, _>>()?;
+    let mut errs: Vec<Vec<f64>> = vec![Vec::new(); variants.len()];
+    let mut all_ok = vec![0usize; variants.len()];
+    let mut n_pairs = 0;
+    println!("{:<50} {}", "pair", variants.iter().map(|p| format!("{:>24}", format!("patches {p}"))).collect::<String>());
+    for (i, (na, nb)) in ds.pairs.iter().enumerate() {
+        let mf = matches_dir.join(format!("{}", i + 1)).join("matches.bin");
+        if !mf.exists() {
+            continue;
+        }
+        let ms = semmap::matching::load_matches(&mf)?;
+        let (a, _) = mesh::load_mesh(&ds.shape(na))?;
+        let (b, _) = mesh::load_mesh(&ds.shape(nb))?;
+        let ga = semmap::eval::load_vts(&ds.corres(na), a.vertices.len())?;
+        let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
+        let (ta, tb) = (mesh::Topology::new(&a), mesh::Topology::new(&b));
+        let at = |m: &mesh::Mesh, t: &mesh::Topology, v: u32| {
+            mesh::SurfacePoint::Vertex(v).in_face(m, t).map(|(f, b)| (f, b.map(|x| x as f32))).context("vertex without faces")
+        };
+        let mut row = format!("{:<50}", format!("{na} → {nb} ({} matches)", ms.len()));
+        for (k, &p) in variants.iter().enumerate() {
+            let pick = pick_cones(&a, &b, &ms, &ConeSettings { patches: p, ..Default::default() })?;
+            let mut cm = Vec::new();
+            for (va, vb) in [(pick.a.root, pick.b.root), (pick.a.a, pick.b.a), (pick.a.c, pick.b.c)] {
+                let ((fa, ba), (fb, bb)) = (at(&a, &ta, va)?, at(&b, &tb, vb)?);
+                cm.push(FuzzyMatch { face_a: fa, bary_a: ba, face_b: fb, bary_b: bb, view: 0, similarity: 1.0 });
+            }
+            let e = semmap::eval::match_errors(&cm, &a, &b, &ga, &gb, 3, 0)?;
+            if e.iter().all(|&x| x < 10.0) {
+                all_ok[k] += 1;
+            }
+            row += &format!("{:>24}", format!("{:.0} {:.0} {:.0} (τ {:.2})", e[0], e[1], e[2], pick.tau));
+            errs[k].extend(e);
+        }
+        println!("{row}");
+        n_pairs += 1;
+    }
+    for (k, &p) in variants.iter().enumerate() {
+        let e = &errs[k];
+        let under = e.iter().filter(|&&x| x < 10.0).count();
+        println!(
+            "patches {p}: cone error median {:.1}, mean {:.1} (×100/√area); {under}/{} cones under 10; {}/{n_pairs} pairs with all three under 10",
+            semmap::eval::median(&mut e.clone()),
+            e.iter().sum::<f64>() / e.len().max(1) as f64,
+            e.len(),
+            all_ok[k]
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -1,4 +1,4 @@
-//! The `semmap` binary: `check` output and exit codes, `shape`, errors that name the file.
+//! The `semmap` binary: `check` output and exit codes, `shape`, `cut`, errors that name the file.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -56,4 +56,63 @@ fn shape_writes_a_valid_mesh_and_refuses_unknown_extensions() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("blob.stl"));
     assert!(!q.exists());
+}
+
+fn run(args: &[&str]) -> std::process::Output {
+    semmap().args(args).output().expect("run semmap")
+}
+
+#[test]
+fn cut_one_shape_writes_uvs_cones_and_picture() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("cut");
+    let spot = repo().join("examples/spot.obj");
+    let r = run(&["cut", spot.to_str().expect("path"), "--out", out.to_str().expect("path")]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let obj = std::fs::read_to_string(out.join("a_cut.obj")).expect("a_cut.obj");
+    let (v, vt, f) = obj.lines().fold((0, 0, 0), |(v, vt, f), l| match l.split_whitespace().next() {
+        Some("v") => (v + 1, vt, f),
+        Some("vt") => (v, vt + 1, f),
+        Some("f") => (v, vt, f + 1),
+        _ => (v, vt, f),
+    });
+    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("cones.json")).expect("json")).expect("parse");
+    let paths = j["a"]["path_to_a"].as_array().expect("path").len() + j["a"]["path_to_c"].as_array().expect("path").len();
+    // Seam vertices have two UVs: every path vertex but the two ends, the root counted on both paths.
+    assert_eq!(vt, v + paths - 3, "vt count");
+    assert_eq!(j["a"]["cut_vertices"].as_u64(), Some(vt as u64));
+    assert!(f > 5000 && j["a"]["layout"]["flipped"].as_u64() == Some(0));
+    let png = std::fs::read(out.join("layouts.png")).expect("png");
+    assert_eq!(&png[1..4], b"PNG");
+}
+
+#[test]
+fn cut_rejects_matches_of_other_shapes_and_writes_nothing() {
+    let dir = tempfile::tempdir().expect("tmp");
+    // A match file naming face 1,000,000: not of these meshes.
+    let bin = dir.path().join("m.bin");
+    let mut bytes = b"SEMMAPM1".to_vec();
+    bytes.extend_from_slice(&1u64.to_le_bytes());
+    bytes.extend_from_slice(&1_000_000u32.to_le_bytes());
+    bytes.extend_from_slice(&[0u8; 12]);
+    bytes.extend_from_slice(&0u32.to_le_bytes());
+    bytes.extend_from_slice(&[0u8; 12]);
+    bytes.extend_from_slice(&0u16.to_le_bytes());
+    bytes.extend_from_slice(&0f32.to_le_bytes());
+    std::fs::write(&bin, &bytes).expect("write");
+    let out = dir.path().join("cut");
+    let spot = repo().join("examples/spot.obj");
+    let s = spot.to_str().expect("path");
+    let r = run(&["cut", s, s, "--matches", bin.to_str().expect("path"), "--out", out.to_str().expect("path")]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("m.bin") && err.contains("other shapes"), "{err}");
+    assert!(!out.exists(), "nothing may be written");
+    let r = run(&["cut", s, s, "--out", out.to_str().expect("path")]);
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("--matches"));
+    // A genus-1 input names the file and the genus.
+    let torus = repo().join("tests/data/malformed/torus_genus1.obj");
+    let r = run(&["cut", torus.to_str().expect("path"), "--out", out.to_str().expect("path")]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("torus_genus1.obj") && err.contains("genus 1"), "{err}");
+    assert!(!out.exists());
 }

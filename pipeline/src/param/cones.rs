@@ -30,7 +30,8 @@ pub struct ConeSettings {
 
 impl Default for ConeSettings {
     fn default() -> Self {
-        ConeSettings { tau: 0.3, patches: 256, candidates: 400 }
+        // 64 measured best on SMAL_r with real fuzzy matches (semmap bench cones; docs/BENCHMARKS.md).
+        ConeSettings { tau: 0.3, patches: 64, candidates: 400 }
     }
 }
 

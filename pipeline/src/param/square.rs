@@ -6,7 +6,8 @@
 //! Hand-written: no Rust crate does Tutte/SLIM; the sparse solves are faer's.
 
 use faer::linalg::solvers::Solve;
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat, Triplet};
 use faer::{Mat, Side};
 use rayon::prelude::*;
 
@@ -248,6 +249,9 @@ fn energy(cut: &CutMesh, frames: &[([[f64; 2]; 2], f64)], uv: &[Uv]) -> (f64, f6
     (sum / area, max)
 }
 
+/// The SLIM system's pattern, value order and symbolic Cholesky, shared by a layout's iterations.
+type SlimSystem = (SymbolicSparseColMat<usize>, Argsort<usize>, SymbolicLlt<usize>);
+
 /// Reference frames for one step (progressive parametrization, Liu et al. 2018): a Tutte start can
 /// hold triangles shrunk by 1e-20 or more (long protrusions), whose exact SLIM weights (~σ⁻²) make
 /// the system numerically indefinite and whose flip-free step is ~0. Each triangle's target is
@@ -304,6 +308,7 @@ fn slim_step(
     ni: usize,
     uv: &mut [Uv],
     e0: f64,
+    system: &mut Option<SlimSystem>,
 ) -> Result<Option<f64>, ParamError> {
     let per_face: Vec<([[f64; 6]; 6], [f64; 6])> = cut
         .faces
@@ -359,7 +364,10 @@ fn slim_step(
             (h, b)
         })
         .collect();
-    let mut trip = Vec::with_capacity(cut.faces.len() * 36);
+    // Lower triangle only (the Cholesky reads that side), in a fixed order, so the sparsity pattern
+    // and its symbolic factorization are computed once per layout.
+    let mut vals = Vec::with_capacity(cut.faces.len() * 21);
+    let mut idx = if system.is_none() { Vec::with_capacity(cut.faces.len() * 21) } else { Vec::new() };
     let mut rhs = Mat::<f64>::zeros(2 * ni, 1);
     for (f, (h, b)) in cut.faces.iter().zip(&per_face) {
         for x in 0..6 {
@@ -374,13 +382,26 @@ fn slim_step(
                 if index[vy] == usize::MAX {
                     rhs[(gx, 0)] -= h[x][y] * uv[vy][y % 2];
                 } else {
-                    trip.push(Triplet::new(gx, 2 * index[vy] + y % 2, h[x][y]));
+                    let gy = 2 * index[vy] + y % 2;
+                    if gx >= gy {
+                        vals.push(h[x][y]);
+                        if system.is_none() {
+                            idx.push(Pair::new(gx, gy));
+                        }
+                    }
                 }
             }
         }
     }
-    let m = SparseColMat::try_new_from_triplets(2 * ni, 2 * ni, &trip).map_err(|e| ParamError::Solve(format!("{e:?}")))?;
-    let llt = m.sp_cholesky(Side::Lower).map_err(|e| ParamError::Solve(format!("SLIM system: {e:?}")))?;
+    let err = |e: String| ParamError::Solve(format!("SLIM system: {e}"));
+    if system.is_none() {
+        let (sym, order) = SymbolicSparseColMat::try_new_from_indices(2 * ni, 2 * ni, &idx).map_err(|e| err(format!("{e:?}")))?;
+        let llt = SymbolicLlt::try_new(sym.as_ref(), Side::Lower).map_err(|e| err(format!("{e:?}")))?;
+        *system = Some((sym, order, llt));
+    }
+    let (sym, order, sllt) = system.as_ref().ok_or_else(|| err("no system".into()))?;
+    let m = SparseColMat::new_from_argsort(sym.clone(), order, &vals).map_err(|e| err(format!("{e:?}")))?;
+    let llt = Llt::try_new_with_symbolic(sllt.clone(), m.as_ref(), Side::Lower).map_err(|e| err(format!("{e:?}")))?;
     let x = llt.solve(&rhs);
     let dir: Vec<Uv> = (0..uv.len())
         .map(|v| if index[v] == usize::MAX { [0.0, 0.0] } else { [x[(2 * index[v], 0)] - uv[v][0], x[(2 * index[v] + 1, 0)] - uv[v][1]] })
@@ -473,10 +494,11 @@ pub fn layout(mesh: &Mesh, cut: &CutMesh, s: &LayoutSettings) -> Result<(Vec<Uv>
             }
         }
         let mut scales = vec![f64::NAN; cut.faces.len()];
+        let mut system = None;
         for _ in 0..s.slim_iterations {
             let (refs, progressive) = reference_frames(cut, &frames, &uv, &mut scales);
             let (e_ref, _) = energy(cut, &refs, &uv);
-            if slim_step(cut, &refs, &index, ni, &mut uv, e_ref)?.is_none() {
+            if slim_step(cut, &refs, &index, ni, &mut uv, e_ref, &mut system)?.is_none() {
                 break;
             }
             report.slim_iterations += 1;

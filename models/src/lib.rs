@@ -3,6 +3,9 @@
 //! Plain arrays in and out at the crate boundary; tensors inside. CPU by default,
 //! CUDA when present (`Device::cuda_if_available`), never required.
 
+pub mod distil;
+pub mod surface;
+
 use tch::{nn, nn::Module, Device, Kind, Tensor};
 
 /// Errors of the model layer.

@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod eval;
 pub mod geodesic;
+pub mod map;
 pub mod matching;
 pub mod mesh;
 pub mod param;

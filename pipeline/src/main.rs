@@ -99,6 +99,34 @@ enum Command {
         #[command(flatten)]
         opts: CutOpts,
     },
+    /// The map from fuzzy matches: cones, cut, square layouts, then h distilled (libtorch) and the
+    /// vertex tables both ways. Writes DIR/a_to_b.txt, DIR/b_to_a.txt and DIR/map.json (Inv, Bij,
+    /// times; Acc with --gt-a/--gt-b).
+    Map {
+        a: PathBuf,
+        b: PathBuf,
+        #[arg(long)]
+        matches: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        cut: CutOpts,
+        /// Training iterations of h.
+        #[arg(long, default_value_t = 2000)]
+        iterations: usize,
+        /// No match filtering (for comparison).
+        #[arg(long)]
+        no_filter: bool,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        gt_a: Option<PathBuf>,
+        #[arg(long)]
+        gt_b: Option<PathBuf>,
+        /// Threads for libtorch and the rest (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
     /// Check that the engines are installed and load: Embree, ONNX Runtime + the default ViT, libtorch.
     Doctor,
     /// Benchmarks (release build; medians of repeated runs).
@@ -331,6 +359,9 @@ fn run(cmd: Command) -> Result<ExitCode> {
         }
         Command::Matches { a, b, out, opts } => matches_cmd(&a, &b, &out, &opts),
         Command::Cut { a, b, matches, out, opts } => cut_cmd(&a, b.as_deref(), matches.as_deref(), &out, &opts),
+        Command::Map { a, b, matches, out, cut, iterations, no_filter, seed, gt_a, gt_b, threads } => {
+            map_cmd(&a, &b, &matches, &out, &cut, iterations, no_filter, seed, gt_a.as_deref().zip(gt_b.as_deref()), threads)
+        }
         Command::Doctor => doctor(),
         Command::Bench { what: Bench::Matches { dataset, up, variants, up_b, pairs, sample } } => {
             bench_matches(&dataset, &up, up_b.as_deref(), &variants, pairs, sample)
@@ -989,5 +1020,86 @@ fn bench_cones(dir: &Path, matches_dir: &Path, patches: &str) -> Result<ExitCode
             all_ok[k]
         );
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn map_cmd(
+    a_path: &Path,
+    b_path: &Path,
+    matches: &Path,
+    out: &Path,
+    o: &CutOpts,
+    iterations: usize,
+    no_filter: bool,
+    seed: u64,
+    gt: Option<(&Path, &Path)>,
+    threads: usize,
+) -> Result<ExitCode> {
+    use semmap::param::{ConeSettings, LayoutSettings};
+    let t0 = std::time::Instant::now();
+    if threads > 0 {
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().ok();
+    }
+    semmap_models::set_threads(threads);
+    let a = load_genus0(a_path, None)?;
+    let b = load_genus0(b_path, None)?;
+    let ms = semmap::matching::load_matches(matches)?;
+    if let Some(x) = ms.iter().find(|x| x.face_a as usize >= a.faces.len() || x.face_b as usize >= b.faces.len()) {
+        bail!("{}: a match names face {} of A / {} of B, beyond the meshes: matches of other shapes?", matches.display(), x.face_a, x.face_b);
+    }
+    let gt = match gt {
+        Some((ga, gb)) => Some((semmap::eval::load_vts(ga, a.vertices.len())?, semmap::eval::load_vts(gb, b.vertices.len())?)),
+        None => None,
+    };
+    let cs = ConeSettings { tau: o.tau, patches: o.patches, ..Default::default() };
+    let ls = LayoutSettings { layout: o.layout, slim_iterations: o.slim_iterations, ..Default::default() };
+    let pick = semmap::param::pick_cones(&a, &b, &ms, &cs).context("picking cones")?;
+    let t_cones = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let (ta, tb) = (mesh::Topology::new(&a), mesh::Topology::new(&b));
+    let (pa, pb) = semmap::param::param_pair((&a, &ta), (&b, &tb), pick.a, pick.b, &ls).context("cut and layout")?;
+    let t_param = t1.elapsed().as_secs_f64();
+    let mut ds = semmap_models::distil::DistilSettings { iterations, seed, ..Default::default() };
+    if no_filter {
+        ds.filter_at.clear();
+    }
+    let bar = indicatif::ProgressBar::new(iterations as u64).with_style(
+        indicatif::ProgressStyle::with_template("distil {bar:40} {pos}/{len} loss {msg} ETA {eta}").expect("template"),
+    );
+    let t2 = std::time::Instant::now();
+    let (_, r) = semmap::map::map_pair(&a, &b, &pa, &pb, &ms, &ds, &mut |it, loss| {
+        bar.set_position(it as u64);
+        bar.set_message(format!("{loss:.3e}"));
+    })?;
+    bar.finish_and_clear();
+    let t_map = t2.elapsed().as_secs_f64();
+    let acc = match &gt {
+        Some((ga, gb)) => Some(semmap::map::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
+        None => None,
+    };
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the output folder", out.display()))?;
+    semmap::map::write_table(&out.join("a_to_b.txt"), &r.a_to_b)?;
+    semmap::map::write_table(&out.join("b_to_a.txt"), &r.b_to_a)?;
+    let j = serde_json::json!({
+        "a": a_path.display().to_string(), "b": b_path.display().to_string(),
+        "cones": pick, "layout_a": pa.report, "layout_b": pb.report,
+        "inv_percent": r.inv_percent, "inv_jacobian_percent": r.inv_jacobian_percent, "bij": r.bij, "inverse_residual_max": r.inverse_residual_max,
+        "inverse_failures": r.inverse_failures,
+        "acc_x100": acc, "training": r.training, "settings": ds,
+        "seconds": { "cones": t_cones, "cut_and_layout": t_param, "map": t_map, "total": t0.elapsed().as_secs_f64() },
+    });
+    mesh::write_atomic(&out.join("map.json"), serde_json::to_string_pretty(&j)?.as_bytes())?;
+    println!(
+        "matches {} → kept {}; Inv {:.2}% (continuous map: {:.2}%); Bij {:.4}; inverse residual max {:.1e} ({} over 1e-4){}; cones {t_cones:.1} s, layouts {t_param:.1} s, map {t_map:.1} s",
+        r.training.matches_in,
+        r.training.matches_kept,
+        r.inv_percent,
+        r.inv_jacobian_percent,
+        r.bij,
+        r.inverse_residual_max,
+        r.inverse_failures,
+        acc.map_or(String::new(), |a| format!("; Acc median {:.1} mean {:.1} (×100/√area)", a.median, a.mean)),
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -2,6 +2,7 @@
 
 mod geodesics;
 mod malformed;
+mod map;
 mod matching;
 mod param;
 mod shared_data;

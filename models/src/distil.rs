@@ -38,6 +38,9 @@ pub struct DistilSettings {
     pub w_cone: f64,
     pub w_seam: f64,
     pub w_smooth: f64,
+    /// J_h for the fold and smoothness terms by central differences (one backward pass) instead of
+    /// autograd with `create_graph` (a double backward).
+    pub jacobian_by_differences: bool,
     /// Barycentric perturbation (std) of the smoothness neighbours.
     pub smooth_eps: f64,
     /// Fractions of training at which the worst matches are dropped (empty: no filtering).
@@ -66,6 +69,7 @@ impl Default for DistilSettings {
             // The reference's 1e6 stalls the match term (see `MapH::raw`); measured in the tests.
             w_seam: 1e4,
             w_smooth: 0.1,
+            jacobian_by_differences: true,
             smooth_eps: 0.1,
             filter_at: vec![0.2, 0.4, 0.6, 0.8],
             filter_drop: 0.2,
@@ -294,7 +298,7 @@ fn sample_a(p: &MapProblem, cdf: &[f64], n: usize, eps: f64, rng: &mut u64, dev:
 
 /// J_h at `u` `[N, 2, 2]` by central differences of h (step 1e-3): differentiable in the weights with
 /// one backward pass, where the autograd Jacobian (`create_graph`) needs a double backward — measured
-/// ~10× slower per training step on 2 cores.
+/// 1.5× faster per training step (300 steps on a SMAL pair, 2 cores: 5.0 s vs 7.6 s).
 fn jacobian_fd(h: &MapH, u: &Tensor) -> Tensor {
     let e = 1e-3f32;
     let dev = h.device();
@@ -310,8 +314,13 @@ fn jacobian_fd(h: &MapH, u: &Tensor) -> Tensor {
 
 /// Ψ's Jacobian J_{f_B}(h(u)) · R · J_h(u) · J_{f_A}(u)⁺ `[N, 3, 3]` (R: the fold's rotation where it
 /// acts), and det J_h `[N]`.
-fn psi_jacobian(h: &MapH, p: &MapProblem, pinv_a: &Tensor, u: &Tensor, tri_a: &Tensor) -> Result<(Tensor, Tensor), ModelError> {
-    let jh = jacobian_fd(h, u);
+fn psi_jacobian(h: &MapH, p: &MapProblem, pinv_a: &Tensor, u: &Tensor, tri_a: &Tensor, fd: bool) -> Result<(Tensor, Tensor), ModelError> {
+    let jh = if fd {
+        jacobian_fd(h, u)
+    } else {
+        let ug = u.detach().set_requires_grad(true);
+        batch_jacobian(&h.raw(&ug), &ug)?
+    };
     let det = jh.select(1, 0).select(1, 0) * jh.select(1, 1).select(1, 1) - jh.select(1, 0).select(1, 1) * jh.select(1, 1).select(1, 0);
     let (y, rot) = {
         let _g = tch::no_grad_guard();
@@ -399,11 +408,11 @@ pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize
         let l_match = (fb - all_q.index_select(0, &idx)).abs().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).mean(Kind::Float);
         // Fold and smoothness on area-sampled points of A.
         let (u, u_nb, tri_a) = sample_a(p, &cdf, s.batch_samples as usize, s.smooth_eps, &mut rng, dev);
-        let (jp, det) = psi_jacobian(&h, p, &pinv_a, &u, &tri_a)?;
+        let (jp, det) = psi_jacobian(&h, p, &pinv_a, &u, &tri_a, s.jacobian_by_differences)?;
         let l_fold = (-det.sign() * (-&det).exp()).clamp_min(0.0).mean(Kind::Float);
         let mut loss = &l_match * w_match + &l_fold * s.w_fold;
         if s.w_smooth > 0.0 {
-            let (jq, _) = psi_jacobian(&h, p, &pinv_a, &u_nb, &tri_a)?;
+            let (jq, _) = psi_jacobian(&h, p, &pinv_a, &u_nb, &tri_a, s.jacobian_by_differences)?;
             let l_smooth = (jp - jq).square().sum_dim_intlist([1i64, 2].as_slice(), false, Kind::Float).mean(Kind::Float);
             loss = loss + l_smooth * s.w_smooth;
         }

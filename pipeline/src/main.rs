@@ -117,6 +117,9 @@ enum Command {
         /// No match filtering (for comparison).
         #[arg(long)]
         no_filter: bool,
+        /// J_h by autograd (double backward) instead of central differences.
+        #[arg(long)]
+        autograd_jacobian: bool,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         #[arg(long)]
@@ -359,8 +362,9 @@ fn run(cmd: Command) -> Result<ExitCode> {
         }
         Command::Matches { a, b, out, opts } => matches_cmd(&a, &b, &out, &opts),
         Command::Cut { a, b, matches, out, opts } => cut_cmd(&a, b.as_deref(), matches.as_deref(), &out, &opts),
-        Command::Map { a, b, matches, out, cut, iterations, no_filter, seed, gt_a, gt_b, threads } => {
-            map_cmd(&a, &b, &matches, &out, &cut, iterations, no_filter, seed, gt_a.as_deref().zip(gt_b.as_deref()), threads)
+        Command::Map { a, b, matches, out, cut, iterations, no_filter, autograd_jacobian, seed, gt_a, gt_b, threads } => {
+            let flags = (no_filter, autograd_jacobian);
+            map_cmd(&a, &b, &matches, &out, &cut, iterations, flags, seed, gt_a.as_deref().zip(gt_b.as_deref()), threads)
         }
         Command::Doctor => doctor(),
         Command::Bench { what: Bench::Matches { dataset, up, variants, up_b, pairs, sample } } => {
@@ -873,8 +877,11 @@ fn bench_param(paths: &[PathBuf], slim_iterations: usize, json: Option<&Path>) -
     Ok(ExitCode::SUCCESS)
 }
 
+/// Cone choices tried, in rank order, until both layouts are bijective (each failure costs ~50 ms).
+const CONE_OPTIONS: usize = 10;
+
 fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &Path, o: &CutOpts) -> Result<ExitCode> {
-    use semmap::param::{cones, ConeSettings, LayoutSettings, SquareParam};
+    use semmap::param::{ConeSettings, LayoutSettings, SquareParam};
     let t0 = std::time::Instant::now();
     let a = load_genus0(a_path, None)?;
     let b = match b_path {
@@ -902,20 +909,20 @@ fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &P
     };
     let cs = ConeSettings { tau: o.tau, patches: o.patches, ..Default::default() };
     let ls = LayoutSettings { layout: o.layout, slim_iterations: o.slim_iterations, ..Default::default() };
-    let (cones_a, cones_b, pick) = match (&b, &fuzzy) {
-        (Some(b), Some(ms)) => {
-            let p = semmap::param::pick_cones(&a, b, ms, &cs).context("picking cones")?;
-            (p.a, Some(p.b), Some(p))
-        }
-        _ => (cones::farthest_cones(&a)?, None, None),
+    // With matches: cone choices for the pair; alone: SquareParam::for_shape spreads its own.
+    let options = match (&b, &fuzzy) {
+        (Some(b), Some(ms)) => Some(semmap::param::pick_cone_options(&a, b, ms, &cs, CONE_OPTIONS).context("picking cones")?),
+        _ => None,
     };
     let t_cones = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     let ta = mesh::Topology::new(&a);
-    let (pa, pb) = match (&b, cones_b) {
-        (Some(b), Some(cb)) => {
-            let (pa, pb) = semmap::param::param_pair((&a, &ta), (b, &mesh::Topology::new(b)), cones_a, cb, &ls)
+    let mut pick = None;
+    let (pa, pb) = match (&b, &options) {
+        (Some(b), Some(options)) => {
+            let (p, pa, pb) = semmap::param::param_pair_options((&a, &ta), (b, &mesh::Topology::new(b)), options, &ls)
                 .context("cut and layout of the pair")?;
+            pick = Some(p);
             (pa, Some(pb))
         }
         _ => (SquareParam::for_shape(&a, &ta, &ls).with_context(|| format!("{}", a_path.display()))?, None),
@@ -1031,7 +1038,7 @@ fn map_cmd(
     out: &Path,
     o: &CutOpts,
     iterations: usize,
-    no_filter: bool,
+    (no_filter, autograd_jacobian): (bool, bool),
     seed: u64,
     gt: Option<(&Path, &Path)>,
     threads: usize,
@@ -1054,13 +1061,13 @@ fn map_cmd(
     };
     let cs = ConeSettings { tau: o.tau, patches: o.patches, ..Default::default() };
     let ls = LayoutSettings { layout: o.layout, slim_iterations: o.slim_iterations, ..Default::default() };
-    let pick = semmap::param::pick_cones(&a, &b, &ms, &cs).context("picking cones")?;
+    let options = semmap::param::pick_cone_options(&a, &b, &ms, &cs, CONE_OPTIONS).context("picking cones")?;
     let t_cones = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     let (ta, tb) = (mesh::Topology::new(&a), mesh::Topology::new(&b));
-    let (pa, pb) = semmap::param::param_pair((&a, &ta), (&b, &tb), pick.a, pick.b, &ls).context("cut and layout")?;
+    let (pick, pa, pb) = semmap::param::param_pair_options((&a, &ta), (&b, &tb), &options, &ls).context("cut and layout")?;
     let t_param = t1.elapsed().as_secs_f64();
-    let mut ds = semmap_models::distil::DistilSettings { iterations, seed, ..Default::default() };
+    let mut ds = semmap_models::distil::DistilSettings { iterations, seed, jacobian_by_differences: !autograd_jacobian, ..Default::default() };
     if no_filter {
         ds.filter_at.clear();
     }

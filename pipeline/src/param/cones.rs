@@ -124,6 +124,13 @@ fn order(tri: [u32; 3], root: usize) -> Cones {
 
 /// Pick three corresponding cones on A and B from fuzzy matches.
 pub fn pick_cones(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSettings) -> Result<ConePick, ParamError> {
+    let mut options = pick_cone_options(a, b, matches, s, 1)?;
+    Ok(options.remove(0))
+}
+
+/// Up to `n` cone choices: the greedy pick, then the greedy pick that skips the best-ranked pair,
+/// the two best, and so on (for when a pick's layouts fail). The first is [`pick_cones`]' choice.
+pub fn pick_cone_options(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSettings, n: usize) -> Result<Vec<ConePick>, ParamError> {
     let (ta, tb) = (Topology::new(a), Topology::new(b));
     let (ra, rb) = (face_regions(a, &ta, s.patches), face_regions(b, &tb, s.patches));
     let mut counts: HashMap<(u32, u32), (u32, f64)> = HashMap::new();
@@ -192,12 +199,11 @@ pub fn pick_cones(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSettings) 
     // distances far from the source are off by up to 47% (mean 10%) at t = h².
     let (ha, hb) = (SteinerGeodesics::new(a, 2)?, SteinerGeodesics::new(b, 2)?);
     let (sa, sb) = (a.area().sqrt(), b.area().sqrt());
-    let mut tau = s.tau;
-    loop {
+    let greedy = |skip: usize, tau: f64| -> Result<Result<ConePick, usize>, ParamError> {
         // Greedy in rank order; a distance field (both shapes) per accepted cone.
         let mut chosen: Vec<usize> = Vec::new();
         let mut fields: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
-        for (ci, &(va, vb, _)) in cands.iter().enumerate() {
+        for (ci, &(va, vb, _)) in cands.iter().enumerate().skip(skip) {
             if chosen.len() == 3 {
                 break;
             }
@@ -207,40 +213,59 @@ pub fn pick_cones(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSettings) 
                 fields.push((ha.distance(&SurfacePoint::Vertex(va))?, hb.distance(&SurfacePoint::Vertex(vb))?));
             }
         }
-        if chosen.len() == 3 {
-            let dm = |i: usize, j: usize| {
-                let (va, vb, _) = cands[chosen[j]];
-                0.5 * (fields[i].0[va as usize] / sa + fields[i].1[vb as usize] / sb)
-            };
-            let d = [dm(0, 1), dm(0, 2), dm(1, 2)];
-            let root = most_central(d);
-            let tri = |f: &dyn Fn(&(u32, u32, u32)) -> u32| [0, 1, 2].map(|i| f(&cands[chosen[i]]));
-            let (cone_a, cone_b, n) = (tri(&|c| c.0), tri(&|c| c.1), tri(&|c| c.2));
-            let pd = |x: usize, y: usize| match (x.min(y), x.max(y)) {
-                (0, 1) => d[0],
-                (0, 2) => d[1],
-                _ => d[2],
-            };
-            let o: Vec<usize> = (0..3).filter(|&i| i != root).collect();
-            return Ok(ConePick {
-                a: order(cone_a, root),
-                b: order(cone_b, root),
-                counts: [n[root], n[o[0]], n[o[1]]],
-                distances: [pd(root, o[0]), pd(root, o[1]), pd(o[0], o[1])],
-                tau,
-                ranked: cands.len(),
-            });
+        if chosen.len() < 3 {
+            return Ok(Err(chosen.len()));
         }
-        if tau < 0.1 {
-            return Err(ParamError::Cones(format!(
-                "only {} of {} matched region pairs are at least {tau:.2} apart: too few or too concentrated fuzzy matches",
-                chosen.len(),
-                cands.len()
-            )));
+        let dm = |i: usize, j: usize| {
+            let (va, vb, _) = cands[chosen[j]];
+            0.5 * (fields[i].0[va as usize] / sa + fields[i].1[vb as usize] / sb)
+        };
+        let d = [dm(0, 1), dm(0, 2), dm(1, 2)];
+        let root = most_central(d);
+        let tri = |f: &dyn Fn(&(u32, u32, u32)) -> u32| [0, 1, 2].map(|i| f(&cands[chosen[i]]));
+        let (cone_a, cone_b, n) = (tri(&|c| c.0), tri(&|c| c.1), tri(&|c| c.2));
+        let pd = |x: usize, y: usize| match (x.min(y), x.max(y)) {
+            (0, 1) => d[0],
+            (0, 2) => d[1],
+            _ => d[2],
+        };
+        let o: Vec<usize> = (0..3).filter(|&i| i != root).collect();
+        Ok(Ok(ConePick {
+            a: order(cone_a, root),
+            b: order(cone_b, root),
+            counts: [n[root], n[o[0]], n[o[1]]],
+            distances: [pd(root, o[0]), pd(root, o[1]), pd(o[0], o[1])],
+            tau,
+            ranked: cands.len(),
+        }))
+    };
+    let mut tau = s.tau;
+    let first = loop {
+        match greedy(0, tau)? {
+            Ok(p) => break p,
+            Err(found) => {
+                if tau < 0.1 {
+                    return Err(ParamError::Cones(format!(
+                        "only {found} of {} matched region pairs are at least {tau:.2} apart: too few or too concentrated fuzzy matches",
+                        cands.len()
+                    )));
+                }
+                tau *= 0.7;
+                tracing::warn!("cones: fewer than 3 matched pairs at least τ apart; lowering τ to {tau:.3}");
+            }
         }
-        tau *= 0.7;
-        tracing::warn!("cones: fewer than 3 matched pairs at least τ apart; lowering τ to {tau:.3}");
+    };
+    let mut out = vec![first];
+    let mut skip = 1;
+    while out.len() < n && skip < cands.len() {
+        if let Ok(p) = greedy(skip, tau)? {
+            if !out.iter().any(|q| q.a == p.a && q.b == p.b) {
+                out.push(p);
+            }
+        }
+        skip += 1;
     }
+    Ok(out)
 }
 
 /// Three cones spread over one surface by farthest-point sampling on geodesic distance (for a shape

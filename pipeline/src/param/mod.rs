@@ -12,7 +12,7 @@ pub mod draw;
 pub mod locate;
 pub mod square;
 
-pub use cones::{pick_cones, ConePick, ConeSettings};
+pub use cones::{pick_cone_options, pick_cones, ConePick, ConeSettings};
 pub use cut::{cut_through, Cones, CutMesh};
 pub use locate::UvLocator;
 pub use square::{Layout, LayoutReport, LayoutSettings, SeamPair, Uv, CORNERS};
@@ -66,6 +66,30 @@ pub fn param_pair(
         tracing::warn!("layouts with roots {} / {} not bijective; trying another root", ca.root, cb.root);
     }
     Err(last.unwrap_or(ParamError::NotBijective { flipped: 0 }))
+}
+
+/// Layouts of a pair for the first of several cone choices (see [`pick_cone_options`]) that gives
+/// bijective layouts with some root; returns the choice used.
+pub fn param_pair_options(
+    a: (&Mesh, &Topology),
+    b: (&Mesh, &Topology),
+    options: &[ConePick],
+    s: &LayoutSettings,
+) -> Result<(ConePick, SquareParam, SquareParam), ParamError> {
+    let mut last = None;
+    for (k, pick) in options.iter().enumerate() {
+        match param_pair(a, b, pick.a, pick.b, s) {
+            Ok((pa, pb)) => {
+                if k > 0 {
+                    tracing::warn!("layouts: cone choice {} of {} used (the earlier ones squeeze a part of a shape below f64's resolution)", k + 1, options.len());
+                }
+                return Ok((pick.clone(), pa, pb));
+            }
+            Err(e @ ParamError::NotBijective { .. }) => last = Some(e),
+            Err(e) => return Err(e),
+        }
+    }
+    Err(last.unwrap_or(ParamError::Cones("no cone choice".into())))
 }
 
 /// A closed genus-0 mesh cut through three cones and laid out on the square.

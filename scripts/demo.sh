@@ -20,6 +20,7 @@ mkdir -p "$out"
 "$bin" matches examples/spot.obj examples/spot.obj --views 4x2 --size 224 --out "$out/matches"
 # Cones from those matches, both copies cut and laid out on the square (layouts.png, *_cut.obj with UVs).
 "$bin" cut examples/spot.obj examples/spot.obj --matches "$out/matches/matches.bin" --out "$out/cut"
-# The map itself (libtorch): h distilled from those matches, vertex tables both ways (a short schedule).
-"$bin" map examples/spot.obj examples/spot.obj --matches "$out/matches/matches.bin" --iterations 300 --out "$out/map"
+# The whole map in one command (a small view set and a short schedule: about a minute):
+# a_to_b.txt, b_to_a.txt, report.json, a.ply / b.ply with A's colours carried to B, layouts.png.
+"$bin" examples/spot.obj examples/spot.obj --views 4x2 --iterations 300 --out "$out/map"
 echo "outputs in $out"

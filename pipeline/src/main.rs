@@ -8,13 +8,45 @@ use clap::{Parser, Subcommand, ValueEnum};
 use semmap::mesh::{self, shapes, validate, ValidationReport};
 
 #[derive(Parser)]
-#[command(name = "semmap", version, about = "Automatic semantic surface maps between 3D shapes")]
+#[command(
+    name = "semmap",
+    version,
+    about = "Automatic semantic surface maps between 3D shapes",
+    long_about = "Automatic semantic surface maps between 3D shapes.\n\n`semmap A B --out DIR` maps A onto B and back: fuzzy ViT matches, cones, cut, square layouts, the distilled map; it writes DIR/a_to_b.txt, DIR/b_to_a.txt, DIR/report.json and DIR/a.ply, DIR/b.ply (A's colours carried to B). The subcommands run single stages.",
+    args_conflicts_with_subcommands = true
+)]
 struct Cli {
     /// More log output (-v info, -vv debug); RUST_LOG overrides.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     verbose: u8,
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    #[command(flatten)]
+    pair: PairArgs,
+}
+
+/// `semmap A B`: the whole map.
+#[derive(clap::Args, Clone)]
+struct PairArgs {
+    /// Source mesh (.obj, .ply, .off; closed genus 0).
+    a: Option<PathBuf>,
+    /// Target mesh.
+    b: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long, default_value = "out/semmap")]
+    out: PathBuf,
+    /// Training iterations of the map h.
+    #[arg(long, default_value_t = 2000)]
+    iterations: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Only errors and the final summary line.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    matching: MatchOpts,
+    #[command(flatten)]
+    cut: CutOpts,
 }
 
 #[derive(Subcommand)]
@@ -315,10 +347,29 @@ fn main() -> ExitCode {
         .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)
         .init();
-    match run(cli.command) {
+    let result = match cli.command {
+        Some(c) => run(c),
+        None => match (&cli.pair.a, &cli.pair.b) {
+            (Some(_), Some(_)) => pair_cmd(&cli.pair),
+            _ => {
+                use clap::CommandFactory;
+                let _ = Cli::command().print_help();
+                Ok(ExitCode::from(2))
+            }
+        },
+    };
+    match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            // The context chain, without repeating a cause that a message already quotes.
+            let mut msg = e.to_string();
+            for cause in e.chain().skip(1) {
+                let c = cause.to_string();
+                if !msg.contains(&c) {
+                    msg = format!("{msg}: {c}");
+                }
+            }
+            eprintln!("error: {msg}");
             ExitCode::from(2)
         }
     }
@@ -595,43 +646,7 @@ fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Resul
         }
         _ => None,
     };
-    let views = parse_grid(&o.views)?;
-    if o.threads > 0 {
-        rayon::ThreadPoolBuilder::new().num_threads(o.threads).build_global().ok();
-    }
-    let model_path = match &o.model {
-        Some(p) => p.clone(),
-        None => semmap_onnx::default_model_path()?,
-    };
-    let mut spec = semmap_onnx::ModelSpec::for_model(&model_path, o.model_spec.as_deref())?;
-    if let Some(m) = &o.match_output {
-        spec.matching_output = m.clone();
-    }
-    let mut vit = semmap_onnx::Vit::load(&model_path, spec, o.threads)?;
-    let settings = semmap::matching::MatchSettings {
-        render: semmap_render::RenderSettings {
-            size: o.size,
-            lights: match o.lights {
-                Lights::Colored => semmap_render::LightColors::Colored,
-                Lights::White => semmap_render::LightColors::White,
-            },
-            ..Default::default()
-        },
-        views,
-        align_size: o.align_size,
-        gbuffer_mask: o.gbuffer_mask,
-        align_gbuffer_mask: !o.align_pca_mask,
-        skip_alignment: o.no_align,
-        orient: o.orient,
-        ..Default::default()
-    };
-    let bar = indicatif::ProgressBar::new((views.0 * views.1) as u64).with_style(
-        indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} view pairs  {elapsed} (eta {eta})")
-            .expect("template"),
-    );
-    bar.set_message("matching");
-    let set = semmap::matching::fuzzy_matches(&mut vit, &a, &b, &settings, |_, k, _| bar.set_position(k as u64))?;
-    bar.finish_and_clear();
+    let set = compute_matches(&a, &b, o)?;
     let secs = t0.elapsed().as_secs_f64();
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     let errors = match &gt {
@@ -1107,6 +1122,169 @@ fn map_cmd(
         r.inverse_residual_max,
         r.inverse_failures,
         acc.map_or(String::new(), |a| format!("; Acc median {:.1} mean {:.1} (×100/√area)", a.median, a.mean)),
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Fuzzy matches of two loaded (and oriented) meshes with the given options: the ViT is loaded and
+/// checked first, then renders, features and matches run with a progress bar.
+fn compute_matches(a: &mesh::Mesh, b: &mesh::Mesh, o: &MatchOpts) -> Result<semmap::matching::MatchSet> {
+    let views = parse_grid(&o.views)?;
+    if o.threads > 0 {
+        rayon::ThreadPoolBuilder::new().num_threads(o.threads).build_global().ok();
+    }
+    let model_path = match &o.model {
+        Some(p) => p.clone(),
+        None => semmap_onnx::default_model_path()?,
+    };
+    let mut spec = semmap_onnx::ModelSpec::for_model(&model_path, o.model_spec.as_deref())?;
+    if let Some(m) = &o.match_output {
+        spec.matching_output = m.clone();
+    }
+    let mut vit = semmap_onnx::Vit::load(&model_path, spec, o.threads)?;
+    let settings = semmap::matching::MatchSettings {
+        render: semmap_render::RenderSettings {
+            size: o.size,
+            lights: match o.lights {
+                Lights::Colored => semmap_render::LightColors::Colored,
+                Lights::White => semmap_render::LightColors::White,
+            },
+            ..Default::default()
+        },
+        views,
+        align_size: o.align_size,
+        gbuffer_mask: o.gbuffer_mask,
+        align_gbuffer_mask: !o.align_pca_mask,
+        skip_alignment: o.no_align,
+        orient: o.orient,
+        ..Default::default()
+    };
+    let bar = indicatif::ProgressBar::new((views.0 * views.1) as u64).with_style(
+        indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} view pairs  {elapsed} (eta {eta})")
+            .expect("template"),
+    );
+    bar.set_message("matching");
+    let set = semmap::matching::fuzzy_matches(&mut vit, a, b, &settings, |_, k, _| bar.set_position(k as u64))?;
+    bar.finish_and_clear();
+    Ok(set)
+}
+
+/// `semmap A B`: every stage, inputs checked first, outputs written only at the end (atomically).
+fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
+    use semmap::param::{ConeSettings, LayoutSettings};
+    let (a_path, b_path) = match (&p.a, &p.b) {
+        (Some(a), Some(b)) => (a.as_path(), b.as_path()),
+        _ => bail!("semmap A B: two mesh files are needed"),
+    };
+    let o = &p.matching;
+    let t0 = std::time::Instant::now();
+    let mut times = serde_json::Map::new();
+    let mut lap = |name: &str, t: &mut std::time::Instant| {
+        times.insert(name.to_string(), serde_json::json!(t.elapsed().as_secs_f64()));
+        *t = std::time::Instant::now();
+    };
+    let mut t = std::time::Instant::now();
+    // Inputs first: both meshes (as given, and turned upright for the renders), ground truth.
+    let a = load_genus0(a_path, None)?;
+    let b = load_genus0(b_path, None)?;
+    let up_a = o.up_a.as_deref().or(o.up.as_deref());
+    let up_b = o.up_b.as_deref().or(o.up.as_deref());
+    let a_up = load_genus0(a_path, up_a)?;
+    let b_up = load_genus0(b_path, up_b)?;
+    let gt = match (&o.gt_a, &o.gt_b) {
+        (Some(ga), Some(gb)) => Some((semmap::eval::load_vts(ga, a.vertices.len())?, semmap::eval::load_vts(gb, b.vertices.len())?)),
+        (None, None) => None,
+        _ => bail!("--gt-a and --gt-b go together"),
+    };
+    if o.threads > 0 {
+        rayon::ThreadPoolBuilder::new().num_threads(o.threads).build_global().ok();
+    }
+    semmap_models::set_threads(o.threads);
+    lap("load", &mut t);
+    let set = compute_matches(&a_up, &b_up, o)?;
+    lap("matches", &mut t);
+    let cs = ConeSettings { tau: p.cut.tau, patches: p.cut.patches, ..Default::default() };
+    let ls = LayoutSettings { layout: p.cut.layout, slim_iterations: p.cut.slim_iterations, ..Default::default() };
+    let options = semmap::param::pick_cone_options(&a, &b, &set.matches, &cs, CONE_OPTIONS).context("picking cones")?;
+    lap("cones", &mut t);
+    let (ta, tb) = (mesh::Topology::new(&a), mesh::Topology::new(&b));
+    let (pick, pa, pb) = semmap::param::param_pair_options((&a, &ta), (&b, &tb), &options, &ls).context("cut and layout")?;
+    lap("cut_and_layout", &mut t);
+    let ds = semmap_models::distil::DistilSettings { iterations: p.iterations, seed: p.seed, ..Default::default() };
+    let bar = if p.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(p.iterations as u64) };
+    bar.set_style(indicatif::ProgressStyle::with_template("map {bar:40} {pos}/{len} steps, loss {msg} (eta {eta})").expect("template"));
+    let (_, r) = semmap::map::map_pair(&a, &b, &pa, &pb, &set.matches, &ds, &mut |it, loss| {
+        bar.set_position(it as u64);
+        bar.set_message(format!("{loss:.3e}"));
+    })?;
+    bar.finish_and_clear();
+    lap("map", &mut t);
+    let acc = match &gt {
+        Some((ga, gb)) => Some(semmap::map::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
+        None => None,
+    };
+    // Colours: A by position (its bounding box as RGB), carried to B through b_to_a.
+    let (lo, hi) = a.bounds();
+    let col_a: Vec<[f64; 3]> = a.vertices.iter().map(|v| [0, 1, 2].map(|k| (v[k] - lo[k]) / (hi[k] - lo[k]).max(1e-12))).collect();
+    let col_b: Vec<[f64; 3]> = r
+        .b_to_a
+        .iter()
+        .map(|im| {
+            let f = a.faces[im.face as usize];
+            [0, 1, 2].map(|k| (0..3).map(|c| im.bary[c] * col_a[f[c] as usize][k]).sum::<f64>())
+        })
+        .collect();
+    let to_u8 = |c: &[[f64; 3]]| -> Vec<[u8; 3]> { c.iter().map(|x| x.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)).collect() };
+    std::fs::create_dir_all(&p.out).with_context(|| format!("{}: cannot create the output folder", p.out.display()))?;
+    semmap::matching::save_matches(&p.out.join("matches.bin"), &set.matches)?;
+    semmap::map::write_table(&p.out.join("a_to_b.txt"), &r.a_to_b)?;
+    semmap::map::write_table(&p.out.join("b_to_a.txt"), &r.b_to_a)?;
+    mesh::save_ply(&p.out.join("a.ply"), &a, Some(&to_u8(&col_a)))?;
+    mesh::save_ply(&p.out.join("b.ply"), &b, Some(&to_u8(&col_b)))?;
+    let png = semmap::param::draw::layouts_png(&[(&a, &pa), (&b, &pb)], 768).map_err(|e| anyhow::anyhow!("layout picture: {e}"))?;
+    mesh::write_atomic(&p.out.join("layouts.png"), &png)?;
+    lap("write", &mut t);
+    let input = |path: &Path, m: &mesh::Mesh| {
+        let v = validate(m);
+        serde_json::json!({ "path": path.display().to_string(), "vertices": m.vertices.len(), "faces": m.faces.len(), "genus": v.genus })
+    };
+    let report = serde_json::json!({
+        "inputs": { "a": input(a_path, &a), "b": input(b_path, &b) },
+        "settings": {
+            "model": o.model.as_ref().map_or("default (DinoV2 ViT-S/14)".to_string(), |m| m.display().to_string()),
+            "views": o.views, "size": o.size, "align_size": o.align_size, "up_a": up_a, "up_b": up_b,
+            "cones": cs, "layout": ls, "map": ds, "seed": p.seed,
+        },
+        "seconds": times,
+        "seconds_total": t0.elapsed().as_secs_f64(),
+        "fuzzy_matches": set.matches.len(),
+        "kept_matches": r.training.matches_kept,
+        "alignment": set.alignment,
+        "cones": { "a": pick.a, "b": pick.b, "match_counts": pick.counts, "distances": pick.distances, "tau": pick.tau },
+        "metrics": {
+            "inv_percent": r.inv_percent,
+            "inv_jacobian_percent": r.inv_jacobian_percent,
+            "bij": r.bij,
+            "inverse_failures": r.inverse_failures,
+            "layout_sd_mean": [pa.report.sd_mean, pb.report.sd_mean],
+            "acc_x100": acc,
+        },
+    });
+    mesh::write_atomic(&p.out.join("report.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
+    println!(
+        "{} → {}: {} fuzzy matches, {} kept; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}; {:.0} s (matches {:.0} s, map {:.0} s); wrote {}",
+        a_path.display(),
+        b_path.display(),
+        set.matches.len(),
+        r.training.matches_kept,
+        r.inv_percent,
+        r.inv_jacobian_percent,
+        r.bij,
+        acc.map_or(String::new(), |x| format!("; Acc mean {:.1} (×100/√area)", x.mean)),
+        t0.elapsed().as_secs_f64(),
+        report["seconds"]["matches"].as_f64().unwrap_or(0.0),
+        report["seconds"]["map"].as_f64().unwrap_or(0.0),
+        p.out.display()
     );
     Ok(ExitCode::SUCCESS)
 }

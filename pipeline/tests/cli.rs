@@ -116,3 +116,44 @@ fn cut_rejects_matches_of_other_shapes_and_writes_nothing() {
     assert!(!r.status.success() && err.contains("torus_genus1.obj") && err.contains("genus 1"), "{err}");
     assert!(!out.exists());
 }
+
+/// `semmap A B` end to end on the bundled example with seconds-scale settings: every output file,
+/// every vertex mapped with valid barycentrics, nothing inverted; a bad input fails before any heavy
+/// work and writes nothing.
+#[test]
+fn pair_end_to_end_on_spot_and_bad_input_first() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("map");
+    let spot = repo().join("examples/spot.obj");
+    let s = spot.to_str().expect("path");
+    let o = out.to_str().expect("path");
+    let r = run(&[s, s, "--views", "2x1", "--iterations", "60", "--threads", "1", "--quiet", "--out", o]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let (nv, nf) = (2930, 5856);
+    for (name, rows, faces) in [("a_to_b.txt", nv, nf), ("b_to_a.txt", nv, nf)] {
+        let text = std::fs::read_to_string(out.join(name)).expect("table");
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), rows, "{name}: one line per vertex");
+        for l in lines {
+            let t: Vec<f64> = l.split_whitespace().map(|x| x.parse().expect("number")).collect();
+            assert_eq!(t.len(), 4, "{name}: {l}");
+            assert!(t[0] >= 0.0 && (t[0] as usize) < faces && t[0].fract() == 0.0, "{name}: face {l}");
+            assert!(t[1..].iter().all(|&b| (-1e-6..=1.0 + 1e-6).contains(&b)) && (t[1] + t[2] + t[3] - 1.0).abs() < 1e-6, "{name}: {l}");
+        }
+    }
+    let rep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report")).expect("json");
+    assert_eq!(rep["metrics"]["inv_jacobian_percent"].as_f64(), Some(0.0), "{rep}");
+    assert_eq!(rep["inputs"]["a"]["vertices"].as_u64(), Some(nv as u64));
+    assert!(rep["fuzzy_matches"].as_u64().unwrap_or(0) > 50, "{rep}");
+    for f in ["a.ply", "b.ply", "layouts.png", "matches.bin"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    // Bad second input: reported before the model is even opened (a missing model would be the
+    // error otherwise), and nothing is written.
+    let out2 = dir.path().join("bad");
+    let torus = repo().join("tests/data/malformed/torus_genus1.obj");
+    let r = run(&[s, torus.to_str().expect("path"), "--model", "/nonexistent/model.onnx", "--out", out2.to_str().expect("path")]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("torus_genus1.obj") && err.contains("genus 1"), "{err}");
+    assert!(!out2.exists());
+}

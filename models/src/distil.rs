@@ -68,7 +68,10 @@ impl Default for DistilSettings {
             w_cone: 0.0,
             // The reference's 1e6 stalls the match term (see `MapH::raw`); measured in the tests.
             w_seam: 1e4,
-            w_smooth: 0.1,
+            // The thesis' 0.1 is for smooth (neural) surfaces; with exact PL surfaces J_Ψ jumps between
+            // B's triangles and the term is noise: on SMAL_r pairs (500 steps) Acc 9.1 → 6.9, 17.1 → 12.5,
+            // 36.6 → 23.0 with it off.
+            w_smooth: 0.0,
             jacobian_by_differences: true,
             smooth_eps: 0.1,
             filter_at: vec![0.2, 0.4, 0.6, 0.8],

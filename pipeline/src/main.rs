@@ -152,6 +152,11 @@ enum Command {
         /// J_h by autograd (double backward) instead of central differences.
         #[arg(long)]
         autograd_jacobian: bool,
+        /// Loss weights (defaults: the measured ones, see DistilSettings).
+        #[arg(long)]
+        w_smooth: Option<f64>,
+        #[arg(long)]
+        w_seam: Option<f64>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         #[arg(long)]
@@ -413,8 +418,8 @@ fn run(cmd: Command) -> Result<ExitCode> {
         }
         Command::Matches { a, b, out, opts } => matches_cmd(&a, &b, &out, &opts),
         Command::Cut { a, b, matches, out, opts } => cut_cmd(&a, b.as_deref(), matches.as_deref(), &out, &opts),
-        Command::Map { a, b, matches, out, cut, iterations, no_filter, autograd_jacobian, seed, gt_a, gt_b, threads } => {
-            let flags = (no_filter, autograd_jacobian);
+        Command::Map { a, b, matches, out, cut, iterations, no_filter, autograd_jacobian, w_smooth, w_seam, seed, gt_a, gt_b, threads } => {
+            let flags = (no_filter, autograd_jacobian, w_smooth, w_seam);
             map_cmd(&a, &b, &matches, &out, &cut, iterations, flags, seed, gt_a.as_deref().zip(gt_b.as_deref()), threads)
         }
         Command::Doctor => doctor(),
@@ -1053,7 +1058,7 @@ fn map_cmd(
     out: &Path,
     o: &CutOpts,
     iterations: usize,
-    (no_filter, autograd_jacobian): (bool, bool),
+    (no_filter, autograd_jacobian, w_smooth, w_seam): (bool, bool, Option<f64>, Option<f64>),
     seed: u64,
     gt: Option<(&Path, &Path)>,
     threads: usize,
@@ -1085,6 +1090,12 @@ fn map_cmd(
     let mut ds = semmap_models::distil::DistilSettings { iterations, seed, jacobian_by_differences: !autograd_jacobian, ..Default::default() };
     if no_filter {
         ds.filter_at.clear();
+    }
+    if let Some(w) = w_smooth {
+        ds.w_smooth = w;
+    }
+    if let Some(w) = w_seam {
+        ds.w_seam = w;
     }
     let bar = indicatif::ProgressBar::new(iterations as u64).with_style(
         indicatif::ProgressStyle::with_template("distil {bar:40} {pos}/{len} loss {msg} ETA {eta}").expect("template"),

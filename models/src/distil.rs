@@ -344,9 +344,16 @@ fn psi_jacobian(h: &MapH, p: &MapProblem, pinv_a: &Tensor, u: &Tensor, tri_a: &T
 /// Distil h. `progress(iteration, loss)` is called every 50 iterations.
 pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize, f64)) -> Result<(MapH, DistilReport), ModelError> {
     let t0 = std::time::Instant::now();
-    crate::seed(s.seed);
     let dev = crate::device();
-    let h = MapH::new(s, dev);
+    // libtorch's generator is global: seed and initialise under a lock, so that maps trained side by
+    // side (tests, a collection) each get exactly the weights their seed gives. Training itself draws
+    // from its own seeded generator.
+    let h = {
+        static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _lock = INIT.lock().unwrap_or_else(|e| e.into_inner());
+        crate::seed(s.seed);
+        MapH::new(s, dev)
+    };
     let mut opt = nn::Adam::default().build(&h.vs, s.lr)?;
     let n_matches = p.match_uv_a.len();
     if n_matches == 0 {
@@ -485,20 +492,23 @@ mod tests {
     /// Central-difference Jacobian of h against autograd.
     #[test]
     fn finite_difference_jacobian_matches_autograd() {
-        crate::seed(3);
         let h = MapH::new(&DistilSettings { width: 16, blocks: 2, ..Default::default() }, Device::Cpu);
-        // Give h a non-trivial last layer.
+        // Deterministic, non-trivial weights (no global RNG: tests run side by side).
         tch::no_grad(|| {
-            for (_, mut t) in h.vs.variables() {
-                let r = Tensor::randn_like(&t) * 0.3;
-                t += r;
+            let mut vars: Vec<(String, Tensor)> = h.vs.variables().into_iter().collect();
+            vars.sort_by(|a, b| a.0.cmp(&b.0));
+            for (k, (_, mut t)) in vars.into_iter().enumerate() {
+                let n = t.numel() as i64;
+                let w = ((Tensor::arange(n, (Kind::Float, Device::Cpu)) * 0.7 + k as f64).sin() * 0.3).reshape(t.size());
+                t.copy_(&w);
             }
         });
         let u = uv_tensor(&[[0.1, -0.4], [0.7, 0.2]], Device::Cpu).set_requires_grad(true);
         let exact = v(&batch_jacobian(&h.raw(&u), &u).expect("jacobian"));
         let fd = v(&jacobian_fd(&h, &u.detach()));
+        // Central differences at step 1e-3 in f32: round-off ~1e-4, truncation ~1e-6 times the third derivative.
         for (a, b) in exact.iter().zip(&fd) {
-            assert!((a - b).abs() < 2e-3, "autograd {exact:?} vs differences {fd:?}");
+            assert!((a - b).abs() < 2e-3 * a.abs().max(1.0), "autograd {exact:?} vs differences {fd:?}");
         }
     }
 }

@@ -23,3 +23,21 @@ pub fn shared() -> Option<PathBuf> {
     eprintln!("skipping: no shared data at {} (set SEMMAP_SHARED)", p.display());
     None
 }
+
+/// A deterministic stream of numbers in [0, 1) (a 64-bit LCG), for seeded test inputs.
+pub struct Lcg(pub u64);
+
+impl Lcg {
+    pub fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// A uniformly random face of `m` and a uniform point in it (barycentrics).
+    pub fn point(&mut self, m: &semmap::Mesh) -> (u32, [f64; 3]) {
+        let f = ((self.next() * m.faces.len() as f64) as usize).min(m.faces.len() - 1) as u32;
+        let (x, y) = (self.next(), self.next());
+        let (x, y) = if x + y > 1.0 { (1.0 - x, 1.0 - y) } else { (x, y) };
+        (f, [1.0 - x - y, x, y])
+    }
+}

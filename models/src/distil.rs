@@ -255,21 +255,25 @@ impl MapH {
     }
 }
 
-/// Map a batch through h, fold, and evaluate B there: points `[N, 3]` and B's triangles.
-fn f_b_of_h(h: &MapH, p: &MapProblem, u: &Tensor) -> Result<(Tensor, Tensor, Tensor), ModelError> {
+/// Map a batch through h, fold, and evaluate B there: points `[N, 3]`.
+fn f_b_of_h(h: &MapH, p: &MapProblem, u: &Tensor) -> Result<Tensor, ModelError> {
     let y = fold(&h.raw(u));
     let tri: Vec<i64> = (p.locate_b)(&uv_vec(&y)?);
     let tri = Tensor::from_slice(&tri).to_device(h.device());
-    Ok((p.surface_b.points(&y, &tri), tri, y))
+    Ok(p.surface_b.points(&y, &tri))
+}
+
+/// One step of the seeded 64-bit LCG (Knuth's MMIX constants) that drives sampling; returns the new
+/// state. Sampling does not touch libtorch's global generator, so training is reproducible per seed.
+fn lcg_next(state: &mut u64) -> u64 {
+    *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    *state
 }
 
 /// Area-weighted random points on A's UV triangles: (UV `[N, 2]`, A triangle `[N]`, and a neighbour
 /// in the same triangle moved by `eps` in barycentric coordinates).
 fn sample_a(p: &MapProblem, cdf: &[f64], n: usize, eps: f64, rng: &mut u64, dev: Device) -> (Tensor, Tensor, Tensor) {
-    let mut next = || {
-        *rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (*rng >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut next = || (lcg_next(rng) >> 11) as f64 / (1u64 << 53) as f64;
     let mut uv = Vec::with_capacity(n);
     let mut nb = Vec::with_capacity(n);
     let mut tri = Vec::with_capacity(n);
@@ -384,20 +388,13 @@ pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize
     filter_steps.sort_unstable();
     let mut rng = s.seed.wrapping_add(0x9E3779B97F4A7C15);
     let mut report = DistilReport { matches_in: n_matches, ..Default::default() };
-    let pick = |n: usize, len: usize, rng: &mut u64| -> Vec<i64> {
-        (0..n)
-            .map(|_| {
-                *rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                ((*rng >> 33) as usize % len.max(1)) as i64
-            })
-            .collect()
-    };
+    let pick = |n: usize, len: usize, rng: &mut u64| -> Vec<i64> { (0..n).map(|_| ((lcg_next(rng) >> 33) as usize % len.max(1)) as i64).collect() };
     for it in 0..s.iterations {
         if filter_steps.first() == Some(&it) {
             filter_steps.remove(0);
             let _g = tch::no_grad_guard();
             let idx = Tensor::from_slice(&active).to_device(dev);
-            let (fb, _, _) = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
+            let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
             let err = (fb - all_q.index_select(0, &idx)).abs().sum_dim_intlist([1i64].as_slice(), false, Kind::Float);
             let err: Vec<f32> = Vec::<f32>::try_from(err.to_device(Device::Cpu).contiguous())?;
             let mut order: Vec<usize> = (0..active.len()).collect();
@@ -414,7 +411,7 @@ pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize
         // Matches.
         let sel: Vec<i64> = pick(s.batch_matches as usize, active.len(), &mut rng).into_iter().map(|i| active[i as usize]).collect();
         let idx = Tensor::from_slice(&sel).to_device(dev);
-        let (fb, _, _) = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
+        let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
         let l_match = (fb - all_q.index_select(0, &idx)).abs().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).mean(Kind::Float);
         // Fold and smoothness on area-sampled points of A.
         let (u, u_nb, tri_a) = sample_a(p, &cdf, s.batch_samples as usize, s.smooth_eps, &mut rng, dev);
@@ -454,7 +451,7 @@ pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize
     {
         let _g = tch::no_grad_guard();
         let idx = Tensor::from_slice(&active).to_device(dev);
-        let (fb, _, _) = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
+        let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
         report.final_match_error = (fb - all_q.index_select(0, &idx)).abs().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).mean(Kind::Float).double_value(&[]);
     }
     report.iterations = s.iterations;
@@ -527,10 +524,7 @@ mod fit_tests {
         let surf = PlSurface::new(&uv, &pos, &faces, Device::Cpu).expect("surface");
         let locate = |u: &[[f32; 2]]| -> Vec<i64> { u.iter().map(|p| if p[0] >= p[1] { 0 } else { 1 }).collect() };
         let mut rng = 1u64;
-        let mut next = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((rng >> 11) as f64 / (1u64 << 53) as f64) as f32 * 1.6 - 0.8
-        };
+        let mut next = || ((lcg_next(&mut rng) >> 11) as f64 / (1u64 << 53) as f64) as f32 * 1.6 - 0.8;
         let pts: Vec<[f32; 2]> = (0..2000).map(|_| [next(), next()]).collect();
         let target = |p: [f32; 2]| [p[0] + 0.1 * (1.0 - p[0] * p[0]) * (1.0 - p[1] * p[1]), p[1], 0.0];
         let problem = MapProblem {

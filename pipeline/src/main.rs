@@ -272,6 +272,15 @@ struct CutOpts {
     slim_iterations: usize,
 }
 
+impl CutOpts {
+    fn settings(&self) -> (semmap::param::ConeSettings, semmap::param::LayoutSettings) {
+        (
+            semmap::param::ConeSettings { tau: self.tau, patches: self.patches, ..Default::default() },
+            semmap::param::LayoutSettings { layout: self.layout, slim_iterations: self.slim_iterations, ..Default::default() },
+        )
+    }
+}
+
 #[derive(clap::Args, Clone)]
 struct MatchOpts {
     /// ViT ONNX model (default: the DinoV2-S/14 prepared by scripts/setup.sh).
@@ -614,13 +623,44 @@ fn doctor() -> Result<ExitCode> {
 
 /// Load a mesh that the method can use (closed, manifold, genus 0), rotated so `up` is +y.
 fn load_genus0(path: &Path, up: Option<&str>) -> Result<mesh::Mesh> {
-    let (mut m, _) = mesh::load_mesh(path)?;
+    let (m, _) = mesh::load_mesh(path)?;
     validate(&m).require_genus0(path)?;
+    upright(m, up)
+}
+
+/// The mesh rotated so that its `up` axis becomes +y (unchanged without one).
+fn upright(mut m: mesh::Mesh, up: Option<&str>) -> Result<mesh::Mesh> {
     if let Some(axis) = up {
         let r = semmap::up_rotation(axis).with_context(|| format!("--up {axis}: expected +y, -y, +z, -z, +x or -x"))?;
         semmap::rotate_mesh(&mut m, &r);
     }
     Ok(m)
+}
+
+/// Ground-truth correspondences of a pair (`.vts`, 1-based), checked against the meshes and each other.
+fn load_gt(ga: &Path, gb: &Path, a: &mesh::Mesh, b: &mesh::Mesh) -> Result<(Vec<u32>, Vec<u32>)> {
+    let va = semmap::eval::load_vts(ga, a.vertices.len())?;
+    let vb = semmap::eval::load_vts(gb, b.vertices.len())?;
+    if va.len() != vb.len() {
+        bail!("{} and {} list {} and {} vertices: they must pair up", ga.display(), gb.display(), va.len(), vb.len());
+    }
+    Ok((va, vb))
+}
+
+/// Fuzzy matches from `semmap matches`, checked to name faces of these two meshes.
+fn load_pair_matches(path: &Path, a: &mesh::Mesh, b: &mesh::Mesh) -> Result<Vec<semmap::matching::FuzzyMatch>> {
+    let ms = semmap::matching::load_matches(path)?;
+    if let Some(x) = ms.iter().find(|x| x.face_a as usize >= a.faces.len() || x.face_b as usize >= b.faces.len()) {
+        bail!(
+            "{}: a match names face {} of A / {} of B, but the meshes have {} / {} faces: matches of other shapes?",
+            path.display(),
+            x.face_a,
+            x.face_b,
+            a.faces.len(),
+            b.faces.len()
+        );
+    }
+    Ok(ms)
 }
 
 fn parse_grid(s: &str) -> Result<(usize, usize)> {
@@ -641,14 +681,7 @@ fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Resul
     let a = load_genus0(a_path, up_a)?;
     let b = load_genus0(b_path, up_b)?;
     let gt = match (&o.gt_a, &o.gt_b) {
-        (Some(ga), Some(gb)) => {
-            let va = semmap::eval::load_vts(ga, a.vertices.len())?;
-            let vb = semmap::eval::load_vts(gb, b.vertices.len())?;
-            if va.len() != vb.len() {
-                bail!("{} and {} list {} and {} vertices: they must pair up", ga.display(), gb.display(), va.len(), vb.len());
-            }
-            Some((va, vb))
-        }
+        (Some(ga), Some(gb)) => Some(load_gt(ga, gb, &a, &b)?),
         _ => None,
     };
     let set = compute_matches(&a, &b, o)?;
@@ -897,11 +930,48 @@ fn bench_param(paths: &[PathBuf], slim_iterations: usize, json: Option<&Path>) -
     Ok(ExitCode::SUCCESS)
 }
 
+/// The stages after the matches: cones, cut and layouts, the distilled map.
+struct MapRun {
+    pick: semmap::param::ConePick,
+    pa: semmap::param::SquareParam,
+    pb: semmap::param::SquareParam,
+    r: semmap::map::MapResult,
+    /// Seconds for cones, cut + layouts, map.
+    seconds: [f64; 3],
+}
+
+fn map_from_matches(
+    a: &mesh::Mesh,
+    b: &mesh::Mesh,
+    ms: &[semmap::matching::FuzzyMatch],
+    cut: &CutOpts,
+    ds: &semmap_models::distil::DistilSettings,
+    quiet: bool,
+) -> Result<MapRun> {
+    let (cs, ls) = cut.settings();
+    let t = std::time::Instant::now();
+    let options = semmap::param::pick_cone_options(a, b, ms, &cs, CONE_OPTIONS).context("picking cones")?;
+    let t_cones = t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
+    let (ta, tb) = (mesh::Topology::new(a), mesh::Topology::new(b));
+    let (pick, pa, pb) = semmap::param::param_pair_options((a, &ta), (b, &tb), &options, &ls).context("cut and layout")?;
+    let t_param = t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
+    let bar = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(ds.iterations as u64) };
+    bar.set_style(indicatif::ProgressStyle::with_template("map {bar:40} {pos}/{len} steps, loss {msg} (eta {eta})").expect("template"));
+    let (_, r) = semmap::map::map_pair(a, b, &pa, &pb, ms, ds, &mut |it, loss| {
+        bar.set_position(it as u64);
+        bar.set_message(format!("{loss:.3e}"));
+    })?;
+    bar.finish_and_clear();
+    Ok(MapRun { pick, pa, pb, r, seconds: [t_cones, t_param, t.elapsed().as_secs_f64()] })
+}
+
 /// Cone choices tried, in rank order, until both layouts are bijective (each failure costs ~50 ms).
 const CONE_OPTIONS: usize = 10;
 
 fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &Path, o: &CutOpts) -> Result<ExitCode> {
-    use semmap::param::{ConeSettings, LayoutSettings, SquareParam};
+    use semmap::param::SquareParam;
     let t0 = std::time::Instant::now();
     let a = load_genus0(a_path, None)?;
     let b = match b_path {
@@ -909,26 +979,12 @@ fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &P
         None => None,
     };
     let fuzzy = match (&b, matches) {
-        (Some(b), Some(m)) => {
-            let ms = semmap::matching::load_matches(m)?;
-            if let Some(x) = ms.iter().find(|x| x.face_a as usize >= a.faces.len() || x.face_b as usize >= b.faces.len()) {
-                bail!(
-                    "{}: a match names face {} of A / {} of B, but the meshes have {} / {} faces: matches of other shapes?",
-                    m.display(),
-                    x.face_a,
-                    x.face_b,
-                    a.faces.len(),
-                    b.faces.len()
-                );
-            }
-            Some(ms)
-        }
+        (Some(b), Some(m)) => Some(load_pair_matches(m, &a, b)?),
         (Some(_), None) => bail!("semmap cut A B needs --matches FILE (from semmap matches)"),
         (None, Some(_)) => bail!("--matches needs both shapes: semmap cut A B --matches FILE"),
         (None, None) => None,
     };
-    let cs = ConeSettings { tau: o.tau, patches: o.patches, ..Default::default() };
-    let ls = LayoutSettings { layout: o.layout, slim_iterations: o.slim_iterations, ..Default::default() };
+    let (cs, ls) = o.settings();
     // With matches: cone choices for the pair; alone: SquareParam::for_shape spreads its own.
     let options = match (&b, &fuzzy) {
         (Some(b), Some(ms)) => Some(semmap::param::pick_cone_options(&a, b, ms, &cs, CONE_OPTIONS).context("picking cones")?),
@@ -1063,7 +1119,6 @@ fn map_cmd(
     gt: Option<(&Path, &Path)>,
     threads: usize,
 ) -> Result<ExitCode> {
-    use semmap::param::{ConeSettings, LayoutSettings};
     let t0 = std::time::Instant::now();
     if threads > 0 {
         rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().ok();
@@ -1071,22 +1126,11 @@ fn map_cmd(
     semmap_models::set_threads(threads);
     let a = load_genus0(a_path, None)?;
     let b = load_genus0(b_path, None)?;
-    let ms = semmap::matching::load_matches(matches)?;
-    if let Some(x) = ms.iter().find(|x| x.face_a as usize >= a.faces.len() || x.face_b as usize >= b.faces.len()) {
-        bail!("{}: a match names face {} of A / {} of B, beyond the meshes: matches of other shapes?", matches.display(), x.face_a, x.face_b);
-    }
+    let ms = load_pair_matches(matches, &a, &b)?;
     let gt = match gt {
-        Some((ga, gb)) => Some((semmap::eval::load_vts(ga, a.vertices.len())?, semmap::eval::load_vts(gb, b.vertices.len())?)),
+        Some((ga, gb)) => Some(load_gt(ga, gb, &a, &b)?),
         None => None,
     };
-    let cs = ConeSettings { tau: o.tau, patches: o.patches, ..Default::default() };
-    let ls = LayoutSettings { layout: o.layout, slim_iterations: o.slim_iterations, ..Default::default() };
-    let options = semmap::param::pick_cone_options(&a, &b, &ms, &cs, CONE_OPTIONS).context("picking cones")?;
-    let t_cones = t0.elapsed().as_secs_f64();
-    let t1 = std::time::Instant::now();
-    let (ta, tb) = (mesh::Topology::new(&a), mesh::Topology::new(&b));
-    let (pick, pa, pb) = semmap::param::param_pair_options((&a, &ta), (&b, &tb), &options, &ls).context("cut and layout")?;
-    let t_param = t1.elapsed().as_secs_f64();
     let mut ds = semmap_models::distil::DistilSettings { iterations, seed, jacobian_by_differences: !autograd_jacobian, ..Default::default() };
     if no_filter {
         ds.filter_at.clear();
@@ -1097,16 +1141,7 @@ fn map_cmd(
     if let Some(w) = w_seam {
         ds.w_seam = w;
     }
-    let bar = indicatif::ProgressBar::new(iterations as u64).with_style(
-        indicatif::ProgressStyle::with_template("distil {bar:40} {pos}/{len} loss {msg} ETA {eta}").expect("template"),
-    );
-    let t2 = std::time::Instant::now();
-    let (_, r) = semmap::map::map_pair(&a, &b, &pa, &pb, &ms, &ds, &mut |it, loss| {
-        bar.set_position(it as u64);
-        bar.set_message(format!("{loss:.3e}"));
-    })?;
-    bar.finish_and_clear();
-    let t_map = t2.elapsed().as_secs_f64();
+    let MapRun { pick, pa, pb, r, seconds: [t_cones, t_param, t_map] } = map_from_matches(&a, &b, &ms, o, &ds, false)?;
     let acc = match &gt {
         Some((ga, gb)) => Some(semmap::map::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
         None => None,
@@ -1182,7 +1217,6 @@ fn compute_matches(a: &mesh::Mesh, b: &mesh::Mesh, o: &MatchOpts) -> Result<semm
 
 /// `semmap A B`: every stage, inputs checked first, outputs written only at the end (atomically).
 fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
-    use semmap::param::{ConeSettings, LayoutSettings};
     let (a_path, b_path) = match (&p.a, &p.b) {
         (Some(a), Some(b)) => (a.as_path(), b.as_path()),
         _ => bail!("semmap A B: two mesh files are needed"),
@@ -1190,7 +1224,7 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
     let o = &p.matching;
     let t0 = std::time::Instant::now();
     let mut times = serde_json::Map::new();
-    let mut lap = |name: &str, t: &mut std::time::Instant| {
+    let lap = |times: &mut serde_json::Map<String, serde_json::Value>, name: &str, t: &mut std::time::Instant| {
         times.insert(name.to_string(), serde_json::json!(t.elapsed().as_secs_f64()));
         *t = std::time::Instant::now();
     };
@@ -1200,10 +1234,10 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
     let b = load_genus0(b_path, None)?;
     let up_a = o.up_a.as_deref().or(o.up.as_deref());
     let up_b = o.up_b.as_deref().or(o.up.as_deref());
-    let a_up = load_genus0(a_path, up_a)?;
-    let b_up = load_genus0(b_path, up_b)?;
+    let a_up = upright(a.clone(), up_a)?;
+    let b_up = upright(b.clone(), up_b)?;
     let gt = match (&o.gt_a, &o.gt_b) {
-        (Some(ga), Some(gb)) => Some((semmap::eval::load_vts(ga, a.vertices.len())?, semmap::eval::load_vts(gb, b.vertices.len())?)),
+        (Some(ga), Some(gb)) => Some(load_gt(ga, gb, &a, &b)?),
         (None, None) => None,
         _ => bail!("--gt-a and --gt-b go together"),
     };
@@ -1211,25 +1245,16 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
         rayon::ThreadPoolBuilder::new().num_threads(o.threads).build_global().ok();
     }
     semmap_models::set_threads(o.threads);
-    lap("load", &mut t);
+    lap(&mut times, "load", &mut t);
     let set = compute_matches(&a_up, &b_up, o)?;
-    lap("matches", &mut t);
-    let cs = ConeSettings { tau: p.cut.tau, patches: p.cut.patches, ..Default::default() };
-    let ls = LayoutSettings { layout: p.cut.layout, slim_iterations: p.cut.slim_iterations, ..Default::default() };
-    let options = semmap::param::pick_cone_options(&a, &b, &set.matches, &cs, CONE_OPTIONS).context("picking cones")?;
-    lap("cones", &mut t);
-    let (ta, tb) = (mesh::Topology::new(&a), mesh::Topology::new(&b));
-    let (pick, pa, pb) = semmap::param::param_pair_options((&a, &ta), (&b, &tb), &options, &ls).context("cut and layout")?;
-    lap("cut_and_layout", &mut t);
+    lap(&mut times, "matches", &mut t);
+    let (cs, ls) = p.cut.settings();
     let ds = semmap_models::distil::DistilSettings { iterations: p.iterations, seed: p.seed, ..Default::default() };
-    let bar = if p.quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(p.iterations as u64) };
-    bar.set_style(indicatif::ProgressStyle::with_template("map {bar:40} {pos}/{len} steps, loss {msg} (eta {eta})").expect("template"));
-    let (_, r) = semmap::map::map_pair(&a, &b, &pa, &pb, &set.matches, &ds, &mut |it, loss| {
-        bar.set_position(it as u64);
-        bar.set_message(format!("{loss:.3e}"));
-    })?;
-    bar.finish_and_clear();
-    lap("map", &mut t);
+    let MapRun { pick, pa, pb, r, seconds } = map_from_matches(&a, &b, &set.matches, &p.cut, &ds, p.quiet)?;
+    for (name, secs) in ["cones", "cut_and_layout", "map"].into_iter().zip(seconds) {
+        times.insert(name.to_string(), serde_json::json!(secs));
+    }
+    t = std::time::Instant::now();
     let acc = match &gt {
         Some((ga, gb)) => Some(semmap::map::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
         None => None,
@@ -1254,7 +1279,7 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
     mesh::save_ply(&p.out.join("b.ply"), &b, Some(&to_u8(&col_b)))?;
     let png = semmap::param::draw::layouts_png(&[(&a, &pa), (&b, &pb)], 768).map_err(|e| anyhow::anyhow!("layout picture: {e}"))?;
     mesh::write_atomic(&p.out.join("layouts.png"), &png)?;
-    lap("write", &mut t);
+    lap(&mut times, "write", &mut t);
     let input = |path: &Path, m: &mesh::Mesh| {
         let v = validate(m);
         serde_json::json!({ "path": path.display().to_string(), "vertices": m.vertices.len(), "faces": m.faces.len(), "genus": v.genus })

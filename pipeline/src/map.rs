@@ -84,6 +84,11 @@ fn f32uv(u: Uv) -> [f32; 2] {
     [u[0] as f32, u[1] as f32]
 }
 
+/// [`locate_clamped`] for an `f32` UV (the map's output).
+fn locate32(p: &SquareParam, u: &[f32; 2]) -> Image {
+    locate_clamped(p, [u[0] as f64, u[1] as f64])
+}
+
 /// Distil the map from A to B and evaluate it. `a` and `b` are the meshes as parametrized (any
 /// scale: B is normalized to the unit box inside, as the reference does).
 pub fn map_pair(
@@ -104,7 +109,7 @@ pub fn map_pair(
     let surface_a = PlSurface::new(&pa.uv, &pos_a, &pa.cut.faces, dev)?;
     let jac_a = surface_a.all_jacobians();
     let locate_b = |uv: &[[f32; 2]]| -> Vec<i64> {
-        uv.par_iter().map(|u| locate_clamped(pb, [u[0] as f64, u[1] as f64]).face as i64).collect()
+        uv.par_iter().map(|u| locate32(pb, u).face as i64).collect()
     };
     let tri_uv_a: Vec<[[f32; 2]; 3]> = pa.cut.faces.iter().map(|f| f.map(|v| f32uv(pa.uv[v as usize]))).collect();
     let match_uv_a: Vec<[f32; 2]> = matches.iter().map(|m| f32uv(pa.uv_in_face(m.face_a, m.bary_a.map(|x| x as f64)))).collect();
@@ -131,18 +136,15 @@ pub fn map_pair(
     let (h, training) = distil(&problem, s, progress)?;
 
     // A → B: every vertex of A.
-    let uv_a = vertex_uvs(a, pa);
-    let img_uv = h.map(&uv_a.iter().map(|&u| f32uv(u)).collect::<Vec<_>>())?;
-    let a_to_b: Vec<Image> = img_uv.par_iter().map(|u| locate_clamped(pb, [u[0] as f64, u[1] as f64])).collect();
+    let uv_a: Vec<[f32; 2]> = vertex_uvs(a, pa).into_iter().map(f32uv).collect();
+    let img_uv = h.map(&uv_a)?;
+    let a_to_b: Vec<Image> = img_uv.par_iter().map(|u| locate32(pb, u)).collect();
 
     // B → A: invert h at B's vertex UVs, starting from the A vertex whose image is nearest.
     let tree = RTree::bulk_load(img_uv.iter().enumerate().map(|(i, u)| GeomWithData::new([u[0] as f64, u[1] as f64], i)).collect());
     let uv_b = vertex_uvs(b, pb);
-    let start: Vec<[f32; 2]> = uv_b
-        .iter()
-        .map(|u| tree.nearest_neighbor(*u).map_or([0.0, 0.0], |n| f32uv(uv_a[n.data])))
-        .collect();
-    let targets: Vec<[f32; 2]> = uv_b.iter().map(|&u| f32uv(u)).collect();
+    let start: Vec<[f32; 2]> = uv_b.iter().map(|u| tree.nearest_neighbor(*u).map_or([0.0, 0.0], |n| uv_a[n.data])).collect();
+    let targets: Vec<[f32; 2]> = uv_b.into_iter().map(f32uv).collect();
     let (pre, res) = h.invert(&targets, &start, 12)?;
     // Where Newton does not reach the target (h need not cover every point of B's square), take the
     // A point whose image is nearest.
@@ -150,43 +152,40 @@ pub fn map_pair(
         .par_iter()
         .zip(&res)
         .zip(&start)
-        .map(|((u, &r), s)| {
-            let u = if r > 1e-4 { s } else { u };
-            locate_clamped(pa, [u[0] as f64, u[1] as f64])
-        })
+        .map(|((u, &r), s)| locate32(pa, if r > 1e-4 { s } else { u }))
         .collect();
 
     // Inv: the image of each A triangle (its own corner UVs, so seam triangles stay whole) against
     // B's normal where its centroid lands.
-    let corner_img = h.map(&pa.cut.faces.iter().flat_map(|f| f.map(|v| f32uv(pa.uv[v as usize]))).collect::<Vec<_>>())?;
-    let centroid_img = h.map(&(0..a.faces.len()).map(|f| f32uv(pa.uv_in_face(f as u32, [1.0 / 3.0; 3]))).collect::<Vec<_>>())?;
-    let pos_on_b = |u: [f32; 2]| {
-        let im = locate_clamped(pb, [u[0] as f64, u[1] as f64]);
+    let corners: Vec<[f32; 2]> = problem.tri_uv_a.iter().flatten().copied().collect();
+    let corner_img = h.map(&corners)?;
+    let centroids: Vec<[f32; 2]> = (0..a.faces.len()).map(|f| f32uv(pa.uv_in_face(f as u32, [1.0 / 3.0; 3]))).collect();
+    let centroid_img = h.map(&centroids)?;
+    let pos_on_b = |u: &[f32; 2]| {
+        let im = locate32(pb, u);
         SurfacePoint::Face { f: im.face, bary: im.bary }.position(b)
     };
     let inverted = (0..a.faces.len())
         .into_par_iter()
         .filter(|&f| {
-            let q = [0, 1, 2].map(|k| pos_on_b(corner_img[3 * f + k]));
+            let q = [0, 1, 2].map(|k| pos_on_b(&corner_img[3 * f + k]));
             let n = cross(sub(q[1], q[0]), sub(q[2], q[0]));
-            let c = centroid_img[f];
-            let face_b = locate_clamped(pb, [c[0] as f64, c[1] as f64]).face;
+            let face_b = locate32(pb, &centroid_img[f]).face;
             dot(n, b.face_normal_scaled(face_b as usize)) < 0.0
         })
         .count();
     // The same question asked of the continuous map: det J_h < 0 at the triangle's centroid (both
     // layouts preserve orientation, so this is the sign of Ψ's Jacobian).
-    let dets = h.jacobian_dets(&(0..a.faces.len()).map(|f| f32uv(pa.uv_in_face(f as u32, [1.0 / 3.0; 3]))).collect::<Vec<_>>())?;
-    let inverted_jacobian = dets.iter().filter(|&&d| d <= 0.0).count();
+    let inverted_jacobian = h.jacobian_dets(&centroids)?.iter().filter(|&&d| d <= 0.0).count();
     // Bij: A → B → A round trip of every vertex.
     let back_targets: Vec<[f32; 2]> = a_to_b.iter().map(|im| f32uv(pb.uv_in_face(im.face, im.bary))).collect();
-    let (back, _) = h.invert(&back_targets, &uv_a.iter().map(|&u| f32uv(u)).collect::<Vec<_>>(), 12)?;
+    let (back, _) = h.invert(&back_targets, &uv_a, 12)?;
     let sa = a.area().sqrt();
     let bij = back
         .par_iter()
         .enumerate()
         .map(|(v, u)| {
-            let im = locate_clamped(pa, [u[0] as f64, u[1] as f64]);
+            let im = locate32(pa, u);
             crate::mesh::dist(SurfacePoint::Face { f: im.face, bary: im.bary }.position(a), a.vertices[v]) / sa
         })
         .sum::<f64>()

@@ -5,21 +5,7 @@ use semmap::matching::FuzzyMatch;
 use semmap::mesh::{dist, load_mesh, Mesh, SurfacePoint, Topology};
 use semmap::param::{param_pair, pick_cones, ConeSettings, LayoutSettings, SquareParam};
 use semmap_models::distil::{DistilSettings, MapH};
-use semmap_tests::{data, repo_root};
-
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn point(&mut self, m: &Mesh) -> (u32, [f32; 3]) {
-        let f = ((self.next() * m.faces.len() as f64) as usize).min(m.faces.len() - 1) as u32;
-        let (x, y) = (self.next(), self.next());
-        let (x, y) = if x + y > 1.0 { (1.0 - x, 1.0 - y) } else { (x, y) };
-        (f, [(1.0 - x - y) as f32, x as f32, y as f32])
-    }
-}
+use semmap_tests::{data, repo_root, Lcg};
 
 /// Matches at the same (face, barycentrics) on two meshes of one connectivity; a fraction of them
 /// replaced by random points of B (outliers).
@@ -29,6 +15,7 @@ fn same_point_matches(m: &Mesh, n: usize, outliers: f64, seed: u64) -> Vec<Fuzzy
         .map(|k| {
             let (fa, ba) = rng.point(m);
             let (fb, bb) = if rng.next() < outliers { rng.point(m) } else { (fa, ba) };
+            let (ba, bb) = (ba.map(|x| x as f32), bb.map(|x| x as f32));
             FuzzyMatch { face_a: fa, bary_a: ba, face_b: fb, bary_b: bb, view: (k % 100) as u16, similarity: 0.5 }
         })
         .collect()
@@ -121,8 +108,8 @@ fn non_isometric_pair_with_outliers_is_recovered() {
                 let (f, x) = rng.point(&b);
                 let (g, y) = rng.point(&b);
                 dist(
-                    SurfacePoint::Face { f, bary: x.map(|t| t as f64) }.position(&b),
-                    SurfacePoint::Face { f: g, bary: y.map(|t| t as f64) }.position(&b),
+                    SurfacePoint::Face { f, bary: x }.position(&b),
+                    SurfacePoint::Face { f: g, bary: y }.position(&b),
                 ) / sb
             })
             .sum::<f64>()

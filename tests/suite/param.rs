@@ -6,16 +6,7 @@ use semmap::matching::FuzzyMatch;
 use semmap::mesh::{dist, load_mesh, shapes, validate, Mesh, SurfacePoint, Topology};
 use semmap::param::cones::farthest_cones;
 use semmap::param::{cut_through, pick_cones, ConeSettings, Cones, Layout, LayoutSettings, ParamError, SquareParam};
-use semmap_tests::{data, repo_root, shared};
-
-/// A deterministic stream of numbers in [0, 1).
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+use semmap_tests::{data, repo_root, shared, Lcg};
 
 /// Every check the next stage relies on; returns the mean symmetric Dirichlet energy.
 fn check_param(name: &str, m: &Mesh, p: &SquareParam) -> f64 {
@@ -46,10 +37,7 @@ fn check_param(name: &str, m: &Mesh, p: &SquareParam) -> f64 {
     // UV → (face, barycentrics) → 3D and back, on seeded random points.
     let mut rng = Lcg(7);
     for _ in 0..300 {
-        let f = ((rng.next() * m.faces.len() as f64) as usize).min(m.faces.len() - 1) as u32;
-        let (x, y) = (rng.next(), rng.next());
-        let (x, y) = if x + y > 1.0 { (1.0 - x, 1.0 - y) } else { (x, y) };
-        let bary = [1.0 - x - y, x, y];
+        let (f, bary) = rng.point(m);
         let uv = p.uv_in_face(f, bary);
         let (g, b) = p.locate(uv).unwrap_or_else(|| panic!("{name}: {uv:?} (face {f}) not located"));
         let p3 = SurfacePoint::Face { f, bary }.position(m);

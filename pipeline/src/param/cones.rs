@@ -6,12 +6,11 @@
 //! Regions: single faces as in the thesis (`patches = 0`), or geodesic Voronoi patches around
 //! farthest-point seeds, which pool the sparse counts of 224² renders (measured in docs/BENCHMARKS.md).
 
-use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::HashMap;
 
 use pathfinding::prelude::{kuhn_munkres, Matrix};
 
-use super::cut::Cones;
+use super::cut::{edge_dijkstra, Cones};
 use super::ParamError;
 use crate::geodesic::SteinerGeodesics;
 use crate::matching::FuzzyMatch;
@@ -50,28 +49,6 @@ pub struct ConePick {
     pub ranked: usize,
 }
 
-/// Shortest-path distance from one seed over the edge graph, updating `d`/`label` where it is
-/// nearer; the Voronoi partition grows seed by seed.
-fn grow(mesh: &Mesh, topo: &Topology, seed: u32, id: u32, d: &mut [f64], label: &mut [u32]) {
-    let mut heap = BinaryHeap::new();
-    d[seed as usize] = 0.0;
-    label[seed as usize] = id;
-    heap.push(Reverse((0u64, seed)));
-    while let Some(Reverse((bits, v))) = heap.pop() {
-        if f64::from_bits(bits) > d[v as usize] {
-            continue;
-        }
-        for w in topo.vertex_neighbors(v as usize) {
-            let nd = d[v as usize] + dist(mesh.vertices[v as usize], mesh.vertices[w as usize]);
-            if nd < d[w as usize] {
-                d[w as usize] = nd;
-                label[w as usize] = id;
-                heap.push(Reverse((nd.to_bits(), w)));
-            }
-        }
-    }
-}
-
 /// Region label per face: farthest-point Voronoi patches (`n` of them), or the face itself.
 pub fn face_regions(mesh: &Mesh, topo: &Topology, n: usize) -> Vec<u32> {
     if n == 0 || n >= mesh.faces.len() {
@@ -82,7 +59,8 @@ pub fn face_regions(mesh: &Mesh, topo: &Topology, n: usize) -> Vec<u32> {
     let mut label = vec![NONE; nv];
     let mut seed = mesh.faces[0][0];
     for id in 0..n as u32 {
-        grow(mesh, topo, seed, id, &mut d, &mut label);
+        label[seed as usize] = id;
+        edge_dijkstra(mesh, topo, seed, &mut d, |_| true, None, |w, _| label[w as usize] = id);
         let far = (0..nv).filter(|&v| label[v] != NONE).max_by(|&x, &y| d[x].total_cmp(&d[y]));
         match far {
             Some(v) if d[v] > 0.0 => seed = v as u32,
@@ -177,11 +155,10 @@ pub fn pick_cone_options(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSet
     pairs.sort_by(|x, y| y.1 .0.cmp(&x.1 .0).then(y.1 .1.total_cmp(&x.1 .1)).then(x.0.cmp(&y.0)));
 
     // Candidate cone vertices per ranked pair.
-    let mut members: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    let mut members: HashMap<(u32, u32), Vec<usize>> = pairs.iter().map(|p| (p.0, Vec::new())).collect();
     for (i, m) in matches.iter().enumerate() {
-        let k = (ra[m.face_a as usize], rb[m.face_b as usize]);
-        if pairs.iter().any(|p| p.0 == k) {
-            members.entry(k).or_default().push(i);
+        if let Some(list) = members.get_mut(&(ra[m.face_a as usize], rb[m.face_b as usize])) {
+            list.push(i);
         }
     }
     let cands: Vec<(u32, u32, u32)> = pairs

@@ -89,35 +89,52 @@ impl CutMesh {
     }
 }
 
-/// Shortest edge path (Dijkstra on edge lengths) from `from` to `to`, never entering a `blocked`
-/// vertex. Hand-written: ~30 lines over our CSR adjacency, with the blocking rule the cut needs.
-pub fn shortest_path(mesh: &Mesh, topo: &Topology, from: u32, to: u32, blocked: &[bool]) -> Option<Vec<u32>> {
-    let n = mesh.vertices.len();
-    let mut d = vec![f64::INFINITY; n];
-    let mut prev = vec![NONE; n];
+/// Dijkstra on edge lengths from `seed` (distance 0), lowering `d` where the seed is nearer and
+/// calling `reached(w, v)` each time vertex `w` gets a shorter distance through `v`. A vertex for
+/// which `enter` is false is never reached; the search stops once `stop` is settled.
+/// Hand-written: ~25 lines over our CSR adjacency, serving both the cut's blocked paths and the
+/// Voronoi patches of the cone picker (which grow seed by seed in one shared `d`).
+pub fn edge_dijkstra(
+    mesh: &Mesh,
+    topo: &Topology,
+    seed: u32,
+    d: &mut [f64],
+    enter: impl Fn(u32) -> bool,
+    stop: Option<u32>,
+    mut reached: impl FnMut(u32, u32),
+) {
     let mut heap = BinaryHeap::new();
-    d[from as usize] = 0.0;
+    d[seed as usize] = 0.0;
     // Non-negative f64 bit patterns order like the values.
-    heap.push(Reverse((0u64, from)));
+    heap.push(Reverse((0u64, seed)));
     while let Some(Reverse((bits, v))) = heap.pop() {
         if f64::from_bits(bits) > d[v as usize] {
             continue;
         }
-        if v == to {
+        if Some(v) == stop {
             break;
         }
         for w in topo.vertex_neighbors(v as usize) {
-            if blocked[w as usize] && w != to {
+            if !enter(w) {
                 continue;
             }
             let nd = d[v as usize] + dist(mesh.vertices[v as usize], mesh.vertices[w as usize]);
             if nd < d[w as usize] {
                 d[w as usize] = nd;
-                prev[w as usize] = v;
+                reached(w, v);
                 heap.push(Reverse((nd.to_bits(), w)));
             }
         }
     }
+}
+
+/// Shortest edge path (Dijkstra on edge lengths) from `from` to `to`, never entering a `blocked`
+/// vertex.
+pub fn shortest_path(mesh: &Mesh, topo: &Topology, from: u32, to: u32, blocked: &[bool]) -> Option<Vec<u32>> {
+    let n = mesh.vertices.len();
+    let mut d = vec![f64::INFINITY; n];
+    let mut prev = vec![NONE; n];
+    edge_dijkstra(mesh, topo, from, &mut d, |w| !blocked[w as usize] || w == to, Some(to), |w, v| prev[w as usize] = v);
     if !d[to as usize].is_finite() {
         return None;
     }

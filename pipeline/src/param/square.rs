@@ -13,7 +13,7 @@ use rayon::prelude::*;
 
 use super::cut::CutMesh;
 use super::ParamError;
-use crate::mesh::{cross, dist, dot, norm, scale3, sub, Mesh, Vec3};
+use crate::mesh::{cross, dist, dot, norm, scale3, sub, Mesh};
 
 pub type Uv = [f64; 2];
 
@@ -175,17 +175,23 @@ fn boundary_layout(mesh: &Mesh, cut: &CutMesh) -> (Vec<(u32, Uv)>, Vec<SeamPair>
     (out, pairs)
 }
 
-/// Mean-value (Floater) Tutte embedding with the boundary fixed.
-fn tutte(mesh: &Mesh, cut: &CutMesh, fixed: &[Option<Uv>], uniform: bool) -> Result<Vec<Uv>, ParamError> {
-    let n = cut.n_vertices();
-    let mut index = vec![usize::MAX; n];
+/// Unknown index of each free (not fixed) vertex, `usize::MAX` for fixed ones, and the count.
+fn free_index(fixed: &[Option<Uv>]) -> (Vec<usize>, usize) {
+    let mut index = vec![usize::MAX; fixed.len()];
     let mut ni = 0;
-    for v in 0..n {
-        if fixed[v].is_none() {
+    for (v, f) in fixed.iter().enumerate() {
+        if f.is_none() {
             index[v] = ni;
             ni += 1;
         }
     }
+    (index, ni)
+}
+
+/// Mean-value (Floater) Tutte embedding with the boundary fixed.
+fn tutte(mesh: &Mesh, cut: &CutMesh, fixed: &[Option<Uv>], uniform: bool) -> Result<Vec<Uv>, ParamError> {
+    let n = cut.n_vertices();
+    let (index, ni) = free_index(fixed);
     let mut trip = Vec::with_capacity(7 * ni);
     let mut rhs = Mat::<f64>::zeros(ni, 2);
     for (f, face) in cut.faces.iter().enumerate() {
@@ -485,14 +491,7 @@ pub fn layout(mesh: &Mesh, cut: &CutMesh, s: &LayoutSettings) -> Result<(Vec<Uv>
     let (mut e, _) = energy(cut, &frames, &uv);
     let mut report = LayoutReport { sd_tutte_mean: e, ..Default::default() };
     if s.layout == Layout::Slim && e.is_finite() {
-        let mut index = vec![usize::MAX; n];
-        let mut ni = 0;
-        for v in 0..n {
-            if fixed[v].is_none() {
-                index[v] = ni;
-                ni += 1;
-            }
-        }
+        let (index, ni) = free_index(&fixed);
         let mut scales = vec![f64::NAN; cut.faces.len()];
         let mut system = None;
         for _ in 0..s.slim_iterations {
@@ -529,11 +528,6 @@ pub fn layout(mesh: &Mesh, cut: &CutMesh, s: &LayoutSettings) -> Result<(Vec<Uv>
         return Err(ParamError::NotBijective { flipped: report.flipped });
     }
     Ok((uv, pairs, report))
-}
-
-/// A vector helper for tests and callers: the 3D point of `uv` given its face and barycentrics.
-pub fn lerp3(p: [Vec3; 3], b: [f64; 3]) -> Vec3 {
-    [0, 1, 2].map(|i| b[0] * p[0][i] + b[1] * p[1][i] + b[2] * p[2][i])
 }
 
 #[cfg(test)]

@@ -6,12 +6,15 @@
 //! are separate crates that exchange plain arrays with this one.
 
 pub mod bench;
+pub mod cache;
 pub mod eval;
 pub mod geodesic;
 pub mod map;
 pub mod matching;
 pub mod mesh;
 pub mod param;
+pub mod peers;
+pub mod picture;
 pub mod renders;
 
 pub use mesh::{Mesh, MeshError, SurfacePoint};

@@ -40,9 +40,13 @@ struct PairArgs {
     iterations: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Only errors and the final summary line.
+    /// Only errors, warnings and the final summary line.
     #[arg(long)]
     quiet: bool,
+    /// Recompute every stage instead of reusing DIR/cache (the fuzzy matches and the cone choice are
+    /// cached under a hash of the input files, the model and the settings they depend on).
+    #[arg(long)]
+    no_cache: bool,
     #[command(flatten)]
     matching: MatchOpts,
     #[command(flatten)]
@@ -169,6 +173,39 @@ enum Command {
     },
     /// Check that the engines are installed and load: Embree, ONNX Runtime + the default ViT, libtorch.
     Doctor,
+    /// Metrics of a map given as tables (ours or another tool's, FORMATS.md format): Acc against
+    /// ground truth, Inv, and Bij when both directions are given. Prints one JSON object.
+    Eval {
+        a: PathBuf,
+        b: PathBuf,
+        /// A → B table (`f b0 b1 b2` per vertex of A).
+        #[arg(long)]
+        a_to_b: PathBuf,
+        /// B → A table, for Bij.
+        #[arg(long)]
+        b_to_a: Option<PathBuf>,
+        #[arg(long, requires = "gt_b")]
+        gt_a: Option<PathBuf>,
+        #[arg(long, requires = "gt_a")]
+        gt_b: Option<PathBuf>,
+        /// Landmarks sampled for Acc (seeded, as `semmap A B` does).
+        #[arg(long, default_value_t = 1000)]
+        sample: usize,
+    },
+    /// The nearest-point / ICP baseline after our orientation stage: both shapes turned by the
+    /// rotations in a `semmap A B` report.json, rigid-with-scale ICP of A onto B, then closest points
+    /// both ways. Writes DIR/a_to_b.txt and DIR/b_to_a.txt.
+    Icp {
+        a: PathBuf,
+        b: PathBuf,
+        /// report.json of `semmap A B` on the same pair (its orientation is used).
+        #[arg(long)]
+        report: PathBuf,
+        #[arg(long, default_value_t = 30)]
+        iterations: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Benchmarks (release build; medians of repeated runs).
     Bench {
         #[command(subcommand)]
@@ -214,7 +251,7 @@ enum Bench {
         #[arg(long, allow_hyphen_values = true, default_value = "+y")]
         up: String,
         /// Settings, comma-separated, each SIZE/PxT/OUTPUT/LIGHTS[/orient] (e.g. 224/8x4/keys9/colored;
-        /// "/orient" also searches B's up axis).
+        /// "/orient" searches both up axes instead of taking --up / --up-b).
         #[arg(long, default_value = "224/8x4/keys9/colored")]
         variants: String,
         /// Up axis of the B shapes, when it differs from --up (e.g. to test the orientation search).
@@ -241,6 +278,24 @@ enum Bench {
         #[arg(long)]
         pairs: Option<usize>,
     },
+    /// The orientation search against a dataset's known up axis and the ground-truth heading: both
+    /// shapes' up axes found, the error of B's rotation relative to A (degrees), the search time, and
+    /// the fuzzy-match error (×100/√area) with the found orientation vs the hand-fixed one.
+    Orient {
+        /// Dataset folder (pairs.txt, shapes/, corres/).
+        dataset: PathBuf,
+        /// The dataset's up axis (the hand-fixed truth).
+        #[arg(long, allow_hyphen_values = true)]
+        up: String,
+        /// Only the first N pairs.
+        #[arg(long)]
+        pairs: Option<usize>,
+        /// Matching views (headings x tilts) for the match comparison; "0" skips it.
+        #[arg(long, default_value = "8x4")]
+        views: String,
+        #[arg(long, default_value_t = 2000)]
+        sample: usize,
+    },
     /// Renderer: ms per view and rays per second on both backends, against the raw Embree ray rate.
     Render {
         /// Mesh to render (default: a generated 81,920-face sphere-like blob).
@@ -257,7 +312,7 @@ enum Bench {
     },
 }
 
-#[derive(clap::Args, Clone)]
+#[derive(clap::Args, Clone, Debug)]
 struct CutOpts {
     /// Least mean geodesic distance between cones, ÷ √area (thesis: 0.3).
     #[arg(long, default_value_t = 0.3)]
@@ -304,7 +359,8 @@ struct MatchOpts {
     align_size: u32,
     #[arg(long, value_enum, default_value_t = Lights::Colored)]
     lights: Lights,
-    /// Up axis of both shapes (+y, -y, +z, -z, +x, -x); --up-a / --up-b set one shape's.
+    /// Up axis of both shapes (+y, -y, +z, -z, +x, -x); --up-a / --up-b set one shape's. Axes not
+    /// given are found by the orientation search (both shapes' ups among the six, B's heading).
     #[arg(long, allow_hyphen_values = true)]
     up: Option<String>,
     #[arg(long, allow_hyphen_values = true)]
@@ -314,9 +370,10 @@ struct MatchOpts {
     /// The shapes are already aligned about the up axis: skip the alignment search.
     #[arg(long)]
     no_align: bool,
-    /// Also search B's up axis (6 candidates × 12 headings) against A as given (A must be upright).
+    /// No up-axis search: shapes whose up is not given are taken as +y up (the heading about the up
+    /// axis is still searched, unless --no-align).
     #[arg(long)]
-    orient: bool,
+    no_orient: bool,
     /// Foreground from the renderer's coverage instead of the PCA mask, for matching.
     #[arg(long)]
     gbuffer_mask: bool,
@@ -432,6 +489,8 @@ fn run(cmd: Command) -> Result<ExitCode> {
             map_cmd(&a, &b, &matches, &out, &cut, iterations, flags, seed, gt_a.as_deref().zip(gt_b.as_deref()), threads)
         }
         Command::Doctor => doctor(),
+        Command::Eval { a, b, a_to_b, b_to_a, gt_a, gt_b, sample } => eval_cmd(&a, &b, &a_to_b, b_to_a.as_deref(), gt_a.as_deref().zip(gt_b.as_deref()), sample),
+        Command::Icp { a, b, report, iterations, out } => icp_cmd(&a, &b, &report, iterations, &out),
         Command::Bench { what: Bench::Matches { dataset, up, variants, up_b, pairs, sample } } => {
             bench_matches(&dataset, &up, up_b.as_deref(), &variants, pairs, sample)
         }
@@ -443,6 +502,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
         Command::Bench { what: Bench::Param { meshes, slim_iterations, json } } => bench_param(&meshes, slim_iterations, json.as_deref()),
         Command::Bench { what: Bench::Cones { dataset, matches, patches } } => bench_cones(&dataset, &matches, &patches),
         Command::Bench { what: Bench::Align { dataset, up, variants, pairs } } => bench_align(&dataset, &up, &variants, pairs),
+        Command::Bench { what: Bench::Orient { dataset, up, pairs, views, sample } } => bench_orient(&dataset, &up, pairs, &views, sample),
         Command::Bench { what: Bench::Render { mesh, size, views, repeat, spp } } => {
             let m = match &mesh {
                 Some(p) => load_checked(p)?,
@@ -676,10 +736,9 @@ fn parse_grid(s: &str) -> Result<(usize, usize)> {
 fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Result<ExitCode> {
     let t0 = std::time::Instant::now();
     // Every input is checked before any heavy work.
-    let up_a = o.up_a.as_deref().or(o.up.as_deref());
-    let up_b = o.up_b.as_deref().or(o.up.as_deref());
-    let a = load_genus0(a_path, up_a)?;
-    let b = load_genus0(b_path, up_b)?;
+    check_up(o)?;
+    let a = load_genus0(a_path, None)?;
+    let b = load_genus0(b_path, None)?;
     let gt = match (&o.gt_a, &o.gt_b) {
         (Some(ga), Some(gb)) => Some(load_gt(ga, gb, &a, &b)?),
         _ => None,
@@ -763,6 +822,132 @@ fn bench_align(dir: &Path, up: &str, variants: &str, limit: Option<usize>) -> Re
     Ok(ExitCode::SUCCESS)
 }
 
+fn eval_cmd(a_path: &Path, b_path: &Path, ab: &Path, ba: Option<&Path>, gt: Option<(&Path, &Path)>, sample: usize) -> Result<ExitCode> {
+    let a = load_checked(a_path)?;
+    let b = load_checked(b_path)?;
+    let gt = match gt {
+        Some((ga, gb)) => Some(load_gt(ga, gb, &a, &b)?),
+        None => None,
+    };
+    let a_to_b = semmap::peers::read_table(ab, a.vertices.len(), &b)?;
+    let b_to_a = match ba {
+        Some(p) => Some(semmap::peers::read_table(p, b.vertices.len(), &a)?),
+        None => None,
+    };
+    let acc = match &gt {
+        Some((ga, gb)) => Some(semmap::map::accuracy(&b, &a_to_b, ga, gb, sample, 0)?),
+        None => None,
+    };
+    let (inv, collapsed) = semmap::peers::table_inv(&a, &b, &a_to_b);
+    let bij = b_to_a.as_ref().map(|t| semmap::peers::table_bij(&a, &b, &a_to_b, t));
+    println!("{}", serde_json::json!({ "acc_x100": acc, "inv_percent": inv, "collapsed_percent": collapsed, "bij": bij }));
+    Ok(ExitCode::SUCCESS)
+}
+
+fn icp_cmd(a_path: &Path, b_path: &Path, report: &Path, iterations: usize, out: &Path) -> Result<ExitCode> {
+    let a = load_genus0(a_path, None)?;
+    let b = load_genus0(b_path, None)?;
+    let rep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report).with_context(|| format!("{}: cannot read", report.display()))?)
+        .with_context(|| format!("{}: not JSON", report.display()))?;
+    let rot = |k: &str| -> Result<semmap_render::Mat3> {
+        match rep["orientation"].get(k) {
+            Some(v) => serde_json::from_value(v.clone()).with_context(|| format!("{}: orientation.{k}", report.display())),
+            None => Ok(semmap_render::IDENTITY),
+        }
+    };
+    let (ra, rb) = (rot("rotation_a")?, rot("rotation_b")?);
+    let (ab, ba) = semmap::peers::icp_baseline(&a, &b, &ra, &rb, iterations);
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    semmap::map::write_table(&out.join("a_to_b.txt"), &ab)?;
+    semmap::map::write_table(&out.join("b_to_a.txt"), &ba)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn bench_orient(dir: &Path, up: &str, limit: Option<usize>, views: &str, sample: usize) -> Result<ExitCode> {
+    use semmap::matching::{fuzzy_matches, MatchSettings, UpChoice};
+    use semmap_render::{matmul, rot_y, transpose};
+    let ds = semmap::bench::Dataset::open(dir)?;
+    let truth = semmap::up_rotation(up).with_context(|| format!("--up {up}"))?;
+    let views = if views == "0" { None } else { Some(parse_grid(views)?) };
+    let mut vit = semmap_onnx::Vit::load(&semmap_onnx::default_model_path()?, semmap_onnx::ModelSpec::dinov2_default(), 0)?;
+    let pairs: Vec<_> = ds.pairs.iter().take(limit.unwrap_or(usize::MAX)).cloned().collect();
+    println!(
+        "{:<44} {:>4} {:>4} {:>7} {:>7} {:>6} {:>6} {:>8} {:>8} {:>6}",
+        "pair", "upA", "upB", "margin", "rel.m", "rot°", "s", "hand", "auto", "ratio"
+    );
+    let (mut ok_a, mut ok_b, mut ok_rot, mut ok_match, mut n) = (0, 0, 0, 0, 0);
+    let mut secs = Vec::new();
+    let mut shapes_ok = std::collections::BTreeMap::<String, bool>::new();
+    for (na, nb) in &pairs {
+        let a = load_genus0(&ds.shape(na), None)?;
+        let b = load_genus0(&ds.shape(nb), None)?;
+        let ga = semmap::eval::load_vts(&ds.corres(na), a.vertices.len())?;
+        let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
+        let (ua, ub) = (upright(a.clone(), Some(up))?, upright(b.clone(), Some(up))?);
+        let gt = semmap::bench::gt_heading(&ua, &ub, &ga, &gb) as f32;
+        let true_rel = matmul(&matmul(&transpose(&truth), &rot_y(gt)), &truth);
+        let base = MatchSettings {
+            views: views.unwrap_or((1, 1)),
+            orient_score: match std::env::var("SEMMAP_ORIENT_SCORE").as_deref() {
+                Ok("fraction") => semmap::matching::OrientScore::Fraction,
+                _ => semmap::matching::OrientScore::Count,
+            },
+            orient_verify: std::env::var("SEMMAP_ORIENT_VERIFY").ok().and_then(|v| v.parse().ok()).unwrap_or(3),
+            ..Default::default()
+        };
+        let auto = MatchSettings { up: UpChoice::default(), ..base.clone() };
+        let hand = MatchSettings { up: UpChoice { a: Some(up.to_string()), b: Some(up.to_string()) }, ..base };
+        let (o, e_auto, e_hand) = if views.is_some() {
+            let sa = fuzzy_matches(&mut vit, &a, &b, &auto, |_, _, _| {})?;
+            let sh = fuzzy_matches(&mut vit, &a, &b, &hand, |_, _, _| {})?;
+            let e = |m: &[semmap::matching::FuzzyMatch]| -> Result<f64> {
+                Ok(semmap::eval::stats(semmap::eval::match_errors(m, &a, &b, &ga, &gb, sample, 0)?).median)
+            };
+            (sa.orientation.context("orientation")?, Some(e(&sa.matches)?), Some(e(&sh.matches)?))
+        } else {
+            (semmap::matching::orient(&mut vit, &a, &b, &auto, &UpChoice::default())?, None, None)
+        };
+        tracing::info!(scores = ?o.scores, verify = ?o.verify, "orientation scores (rows: A's +y -y +z -z +x -x)");
+        let found_rel = matmul(&transpose(&o.rotation_a), &o.rotation_b);
+        let rot_err = semmap::bench::rotation_angle(&found_rel, &true_rel);
+        for alt in &o.alternatives {
+            let e = semmap::bench::rotation_angle(&matmul(&transpose(&alt.rotation_a), &alt.rotation_b), &true_rel);
+            println!("    rule {:?}: A {} B {}, relative rotation error {e:.0}°", alt.score, alt.up_a, alt.up_b);
+        }
+        n += 1;
+        ok_a += (o.up_a == up) as usize;
+        ok_b += (o.up_b == up) as usize;
+        ok_rot += (rot_err <= 30.0) as usize;
+        *shapes_ok.entry(na.clone()).or_insert(true) &= o.up_a == up;
+        *shapes_ok.entry(nb.clone()).or_insert(true) &= o.up_b == up;
+        secs.push(o.seconds);
+        let ratio = e_auto.zip(e_hand).map(|(x, y)| x / y.max(1e-9));
+        ok_match += ratio.is_some_and(|r| r <= 1.1) as usize;
+        let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.1}"));
+        println!(
+            "{:<44} {:>4} {:>4} {:>7.3} {:>7.3} {:>6.0} {:>6.1} {:>8} {:>8} {:>6}",
+            format!("{na} → {nb}"),
+            o.up_a,
+            o.up_b,
+            o.margin,
+            o.relative_margin,
+            rot_err,
+            o.seconds,
+            f(e_hand),
+            f(e_auto),
+            ratio.map_or("-".to_string(), |r| format!("{r:.2}"))
+        );
+    }
+    let shapes_right = shapes_ok.values().filter(|&&x| x).count();
+    println!(
+        "up right: A {ok_a}/{n}, B {ok_b}/{n}, shapes {shapes_right}/{} (every pair they are in); relative rotation within 30°: {ok_rot}/{n}; \
+         matches within 10% of hand-fixed: {ok_match}/{n}; search median {:.1} s",
+        shapes_ok.len(),
+        semmap::eval::median(&mut secs)
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 fn bench_matches(
     dir: &Path,
     up: &str,
@@ -794,7 +979,11 @@ fn bench_matches(
                 settings: semmap::matching::MatchSettings {
                     render: semmap_render::RenderSettings { size: t[0].parse()?, lights, ..Default::default() },
                     views: parse_grid(t[1])?,
-                    orient: t.len() == 5,
+                    up: if t.len() == 5 {
+                        semmap::matching::UpChoice::default()
+                    } else {
+                        semmap::matching::UpChoice { a: Some(up.to_string()), b: Some(up_b.unwrap_or(up).to_string()) }
+                    },
                     ..Default::default()
                 },
                 output: t[2].to_string(),
@@ -813,8 +1002,8 @@ fn bench_matches(
         let mut vit = semmap_onnx::Vit::load(&model_path, spec, 0)?;
         let (mut med, mut mean, mut face_mean, mut secs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (na, nb) in &pairs {
-            let a = load_genus0(&ds.shape(na), Some(up))?;
-            let b = load_genus0(&ds.shape(nb), Some(up_b.unwrap_or(up)))?;
+            let a = load_genus0(&ds.shape(na), None)?;
+            let b = load_genus0(&ds.shape(nb), None)?;
             let ga = semmap::eval::load_vts(&ds.corres(na), a.vertices.len())?;
             let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
             let t = std::time::Instant::now();
@@ -836,7 +1025,7 @@ fn bench_matches(
                 dt
             );
             if let Some(o) = &set.orientation {
-                println!("{:<28} B up found: {} (margin {:.2}, scores {:?})", "  orient", o.up_b, o.margin, o.scores);
+                println!("{:<28} ups found: A {} B {} (margin {:.3}, relative {:.3})", "  orient", o.up_a, o.up_b, o.margin, o.relative_margin);
             }
             println!(
                 "{:<28} {:<44} {:>8} {:>7.1} {:>7.1} {:>5.0}%",
@@ -947,10 +1136,14 @@ fn map_from_matches(
     cut: &CutOpts,
     ds: &semmap_models::distil::DistilSettings,
     quiet: bool,
+    cached_cones: Option<semmap::param::ConePick>,
 ) -> Result<MapRun> {
     let (cs, ls) = cut.settings();
     let t = std::time::Instant::now();
-    let options = semmap::param::pick_cone_options(a, b, ms, &cs, CONE_OPTIONS).context("picking cones")?;
+    let options = match cached_cones {
+        Some(pick) => vec![pick],
+        None => semmap::param::pick_cone_options(a, b, ms, &cs, CONE_OPTIONS).context("picking cones")?,
+    };
     let t_cones = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
     let (ta, tb) = (mesh::Topology::new(a), mesh::Topology::new(b));
@@ -1141,7 +1334,7 @@ fn map_cmd(
     if let Some(w) = w_seam {
         ds.w_seam = w;
     }
-    let MapRun { pick, pa, pb, r, seconds: [t_cones, t_param, t_map] } = map_from_matches(&a, &b, &ms, o, &ds, false)?;
+    let MapRun { pick, pa, pb, r, seconds: [t_cones, t_param, t_map] } = map_from_matches(&a, &b, &ms, o, &ds, false, None)?;
     let acc = match &gt {
         Some((ga, gb)) => Some(semmap::map::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
         None => None,
@@ -1175,19 +1368,65 @@ fn map_cmd(
 /// Fuzzy matches of two loaded (and oriented) meshes with the given options: the ViT is loaded and
 /// checked first, then renders, features and matches run with a progress bar.
 fn compute_matches(a: &mesh::Mesh, b: &mesh::Mesh, o: &MatchOpts) -> Result<semmap::matching::MatchSet> {
-    let views = parse_grid(&o.views)?;
+    let plan = MatchPlan::new(o)?;
+    run_matches(a, b, o, plan, false)
+}
+
+/// What the matching stage will run with: the model, its spec and the stage settings.
+struct MatchPlan {
+    model_path: PathBuf,
+    spec: semmap_onnx::ModelSpec,
+    settings: semmap::matching::MatchSettings,
+}
+
+impl MatchPlan {
+    fn new(o: &MatchOpts) -> Result<Self> {
+        let model_path = match &o.model {
+            Some(p) => p.clone(),
+            None => semmap_onnx::default_model_path()?,
+        };
+        let mut spec = semmap_onnx::ModelSpec::for_model(&model_path, o.model_spec.as_deref())?;
+        if let Some(m) = &o.match_output {
+            spec.matching_output = m.clone();
+        }
+        Ok(MatchPlan { model_path, spec, settings: match_settings(o)? })
+    }
+
+    /// The cache key of the matching stage: both meshes' files, the model file and spec, the settings.
+    fn key(&self, a: &Path, b: &Path) -> Result<semmap::cache::Key> {
+        let mut k = semmap::cache::Key::new("matches");
+        k.add_file(a)?.add_file(b)?.add_file(&self.model_path)?;
+        k.add(format!("{:?}", self.spec).as_bytes()).add(format!("{:?}", self.settings).as_bytes());
+        Ok(k)
+    }
+}
+
+fn run_matches(a: &mesh::Mesh, b: &mesh::Mesh, o: &MatchOpts, plan: MatchPlan, quiet: bool) -> Result<semmap::matching::MatchSet> {
     if o.threads > 0 {
         rayon::ThreadPoolBuilder::new().num_threads(o.threads).build_global().ok();
     }
-    let model_path = match &o.model {
-        Some(p) => p.clone(),
-        None => semmap_onnx::default_model_path()?,
-    };
-    let mut spec = semmap_onnx::ModelSpec::for_model(&model_path, o.model_spec.as_deref())?;
-    if let Some(m) = &o.match_output {
-        spec.matching_output = m.clone();
-    }
+    let MatchPlan { model_path, spec, settings } = plan;
+    let views = settings.views;
     let mut vit = semmap_onnx::Vit::load(&model_path, spec, o.threads)?;
+    let bar = indicatif::ProgressBar::new((views.0 * views.1) as u64).with_style(
+        indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} view pairs  {elapsed} (eta {eta})")
+            .expect("template"),
+    );
+    if quiet {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    bar.set_message("orienting, then matching");
+    let set = semmap::matching::fuzzy_matches(&mut vit, a, b, &settings, |_, k, _| {
+        bar.set_message("matching");
+        bar.set_position(k as u64)
+    })?;
+    bar.finish_and_clear();
+    warn_orientation(&set);
+    Ok(set)
+}
+
+fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSettings> {
+    let views = parse_grid(&o.views)?;
     let settings = semmap::matching::MatchSettings {
         render: semmap_render::RenderSettings {
             size: o.size,
@@ -1202,17 +1441,47 @@ fn compute_matches(a: &mesh::Mesh, b: &mesh::Mesh, o: &MatchOpts) -> Result<semm
         gbuffer_mask: o.gbuffer_mask,
         align_gbuffer_mask: !o.align_pca_mask,
         skip_alignment: o.no_align,
-        orient: o.orient,
+        up: up_choice(o),
         ..Default::default()
     };
-    let bar = indicatif::ProgressBar::new((views.0 * views.1) as u64).with_style(
-        indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} view pairs  {elapsed} (eta {eta})")
-            .expect("template"),
-    );
-    bar.set_message("matching");
-    let set = semmap::matching::fuzzy_matches(&mut vit, a, b, &settings, |_, k, _| bar.set_position(k as u64))?;
-    bar.finish_and_clear();
-    Ok(set)
+    Ok(settings)
+}
+
+/// Warn about an uncertain orientation (the user sees it; report.json has the numbers).
+fn warn_orientation(set: &semmap::matching::MatchSet) {
+    if let Some(or) = &set.orientation {
+        tracing::info!(up_a = %or.up_a, up_b = %or.up_b, margin = or.margin, relative_margin = or.relative_margin, "orientation");
+        let low = semmap::matching::Orientation::LOW_MARGIN;
+        if (or.searched[0] || or.searched[1]) && or.margin < low {
+            eprintln!(
+                "warning: uncertain up axes (A {}, B {}; score margin {:.3} < {low}): if the map looks wrong, give --up-a/--up-b",
+                or.up_a, or.up_b, or.margin
+            );
+        }
+        if or.relative_margin < low {
+            eprintln!(
+                "warning: uncertain relative orientation of B (heading {:.0}°; score margin {:.3} < {low})",
+                or.alignment.degrees, or.relative_margin
+            );
+        }
+    }
+}
+
+/// The up axes the user fixed (`--up`, `--up-a`, `--up-b`); the others are searched, or +y with
+/// `--no-orient`.
+fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
+    let pick = |x: &Option<String>| x.clone().or_else(|| o.up.clone()).or_else(|| o.no_orient.then(|| "+y".to_string()));
+    semmap::matching::UpChoice { a: pick(&o.up_a), b: pick(&o.up_b) }
+}
+
+/// Every given up axis names one of the six (checked before any heavy work).
+fn check_up(o: &MatchOpts) -> Result<()> {
+    for x in [&o.up, &o.up_a, &o.up_b].into_iter().flatten() {
+        if semmap::up_rotation(x).is_none() {
+            bail!("--up {x}: expected +y, -y, +z, -z, +x or -x");
+        }
+    }
+    Ok(())
 }
 
 /// `semmap A B`: every stage, inputs checked first, outputs written only at the end (atomically).
@@ -1230,12 +1499,9 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
     };
     let mut t = std::time::Instant::now();
     // Inputs first: both meshes (as given, and turned upright for the renders), ground truth.
+    check_up(o)?;
     let a = load_genus0(a_path, None)?;
     let b = load_genus0(b_path, None)?;
-    let up_a = o.up_a.as_deref().or(o.up.as_deref());
-    let up_b = o.up_b.as_deref().or(o.up.as_deref());
-    let a_up = upright(a.clone(), up_a)?;
-    let b_up = upright(b.clone(), up_b)?;
     let gt = match (&o.gt_a, &o.gt_b) {
         (Some(ga), Some(gb)) => Some(load_gt(ga, gb, &a, &b)?),
         (None, None) => None,
@@ -1245,12 +1511,40 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
         rayon::ThreadPoolBuilder::new().num_threads(o.threads).build_global().ok();
     }
     semmap_models::set_threads(o.threads);
+    let plan = MatchPlan::new(o)?;
+    let cache = semmap::cache::StageCache::new(&p.out, !p.no_cache);
+    let mkey = plan.key(a_path, b_path)?;
+    let ckey = {
+        let mut k = semmap::cache::Key::new("cones");
+        k.add(mkey.hex().as_bytes()).add(format!("{:?}", p.cut).as_bytes());
+        k
+    };
     lap(&mut times, "load", &mut t);
-    let set = compute_matches(&a_up, &b_up, o)?;
+    use semmap::cache::Outcome;
+    let off_or = |hit: bool| if !cache.enabled() { Outcome::Off } else if hit { Outcome::Hit } else { Outcome::Miss };
+    let (set, matches_cache) = match cache.get_matches(&mkey) {
+        Some(set) => {
+            if !p.quiet {
+                eprintln!("fuzzy matches: reused from {} ({} matches)", p.out.join("cache").display(), set.matches.len());
+            }
+            warn_orientation(&set);
+            (set, Outcome::Hit)
+        }
+        None => {
+            let set = run_matches(&a, &b, o, plan, p.quiet)?;
+            cache.put_matches(&mkey, &set)?;
+            (set, off_or(false))
+        }
+    };
     lap(&mut times, "matches", &mut t);
     let (cs, ls) = p.cut.settings();
     let ds = semmap_models::distil::DistilSettings { iterations: p.iterations, seed: p.seed, ..Default::default() };
-    let MapRun { pick, pa, pb, r, seconds } = map_from_matches(&a, &b, &set.matches, &p.cut, &ds, p.quiet)?;
+    let cached_cones: Option<semmap::param::ConePick> = cache.get_json("cones", &ckey);
+    let cones_cache = off_or(cached_cones.is_some());
+    let MapRun { pick, pa, pb, r, seconds } = map_from_matches(&a, &b, &set.matches, &p.cut, &ds, p.quiet, cached_cones)?;
+    if cones_cache == Outcome::Miss {
+        cache.put_json("cones", &ckey, &pick)?;
+    }
     for (name, secs) in ["cones", "cut_and_layout", "map"].into_iter().zip(seconds) {
         times.insert(name.to_string(), serde_json::json!(secs));
     }
@@ -1279,6 +1573,52 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
     mesh::save_ply(&p.out.join("b.ply"), &b, Some(&to_u8(&col_b)))?;
     let png = semmap::param::draw::layouts_png(&[(&a, &pa), (&b, &pb)], 768).map_err(|e| anyhow::anyhow!("layout picture: {e}"))?;
     mesh::write_atomic(&p.out.join("layouts.png"), &png)?;
+    let (rot_a, rot_b) = set.orientation.as_ref().map_or((semmap_render::IDENTITY, semmap_render::IDENTITY), |o| (o.rotation_a, o.rotation_b));
+    let name = |x: &Path| x.file_name().map_or(x.display().to_string(), |n| n.to_string_lossy().to_string());
+    let up_of = |k: usize| set.orientation.as_ref().map_or("+y".to_string(), |o| if k == 0 { o.up_a.clone() } else { o.up_b.clone() });
+    let panels = [
+        semmap::picture::Panel {
+            mesh: &a,
+            rotation: rot_a,
+            colors: &col_a,
+            cones: pick.a.as_array(),
+            cuts: vec![&pa.cut.path_a, &pa.cut.path_c],
+            label: format!("A {} (up {}): colours by position", name(a_path), up_of(0)),
+        },
+        semmap::picture::Panel {
+            mesh: &b,
+            rotation: rot_b,
+            colors: &col_b,
+            cones: pick.b.as_array(),
+            cuts: vec![&pb.cut.path_a, &pb.cut.path_c],
+            label: format!("B {} (up {}): A's colours through the map", name(b_path), up_of(1)),
+        },
+    ];
+    let secs = |k: &str| times.get(k).and_then(|v| v.as_f64()).unwrap_or(0.0);
+    let footer = vec![
+        format!(
+            "times: matches {:.1}s ({}), cones {:.1}s, cut+layout {:.1}s, map {:.1}s",
+            secs("matches"),
+            match matches_cache {
+                Outcome::Hit => "cached",
+                _ => "computed",
+            },
+            seconds[0],
+            seconds[1],
+            seconds[2]
+        ),
+        format!(
+            "{} fuzzy matches, {} kept; Inv {:.2}%, Bij {:.4}{}",
+            set.matches.len(),
+            r.training.matches_kept,
+            r.inv_percent,
+            r.bij,
+            acc.as_ref().map_or(String::new(), |x| format!("; Acc {:.1} (x100/sqrt area)", x.mean))
+        ),
+        "dots: cones (red root, green a, blue c); dark lines: the cut".to_string(),
+    ];
+    let png = semmap::picture::summary_png(&panels, 4, 256, &footer).map_err(|e| anyhow::anyhow!("summary picture: {e}"))?;
+    mesh::write_atomic(&p.out.join("summary.png"), &png)?;
     lap(&mut times, "write", &mut t);
     let input = |path: &Path, m: &mesh::Mesh| {
         let v = validate(m);
@@ -1288,14 +1628,16 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
         "inputs": { "a": input(a_path, &a), "b": input(b_path, &b) },
         "settings": {
             "model": o.model.as_ref().map_or("default (DinoV2 ViT-S/14)".to_string(), |m| m.display().to_string()),
-            "views": o.views, "size": o.size, "align_size": o.align_size, "up_a": up_a, "up_b": up_b,
+            "views": o.views, "size": o.size, "align_size": o.align_size, "up": up_choice(o),
             "cones": cs, "layout": ls, "map": ds, "seed": p.seed,
         },
         "seconds": times,
         "seconds_total": t0.elapsed().as_secs_f64(),
+        "cache": { "matches": matches_cache, "cones": cones_cache, "key": mkey.hex() },
         "fuzzy_matches": set.matches.len(),
         "kept_matches": r.training.matches_kept,
         "alignment": set.alignment,
+        "orientation": set.orientation,
         "cones": { "a": pick.a, "b": pick.b, "match_counts": pick.counts, "distances": pick.distances, "tau": pick.tau },
         "metrics": {
             "inv_percent": r.inv_percent,

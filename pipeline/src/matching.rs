@@ -174,8 +174,16 @@ pub struct MatchSettings {
     pub align_gbuffer_mask: bool,
     /// Offsets (degrees) tried around the winning heading; kept when they raise the best-buddy count.
     pub refine_degrees: Vec<f32>,
-    /// Search B's up axis too (six candidates × the headings), against A as given.
-    pub orient: bool,
+    /// Up axes: fixed ones are used as given, the others are searched by [`orient`] (both searched by
+    /// default; both fixed reduces the search to the heading alignment).
+    pub up: UpChoice,
+    /// How ring pairings are scored in the orientation search.
+    pub orient_score: OrientScore,
+    /// Candidates (distinct relative rotations, best first) re-scored over views from all around;
+    /// 1 = the ring score alone decides.
+    pub orient_verify: usize,
+    /// Headings × tilts of the verification views.
+    pub orient_verify_views: (usize, usize),
     /// Skip the alignment (the shapes are already aligned about the up axis).
     pub skip_alignment: bool,
     /// Views per ONNX run (alignment: images per run; matching: this many views of both shapes).
@@ -195,7 +203,10 @@ impl Default for MatchSettings {
             gbuffer_mask: false,
             align_gbuffer_mask: true,
             refine_degrees: vec![-10.0, 10.0],
-            orient: false,
+            up: UpChoice::default(),
+            orient_score: OrientScore::Count,
+            orient_verify: 3,
+            orient_verify_views: (4, 3),
             skip_alignment: false,
             batch: 2,
         }
@@ -203,7 +214,7 @@ impl Default for MatchSettings {
 }
 
 /// The result of the alignment about the up axis.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Alignment {
     /// Best cyclic shift of B's views against A's.
     pub shift: usize,
@@ -222,7 +233,7 @@ pub struct Alignment {
 pub struct MatchSet {
     pub matches: Vec<FuzzyMatch>,
     pub alignment: Option<Alignment>,
-    /// B's up axis found by the orientation search, when it ran.
+    /// Both shapes' orientation (up axes, B's heading), unless the alignment was skipped.
     pub orientation: Option<Orientation>,
     /// Mean IoU of the PCA foreground against the G-buffer coverage.
     pub foreground_iou: f64,
@@ -364,18 +375,14 @@ pub fn fuzzy_matches(
 ) -> Result<MatchSet, MatchError> {
     vit.check_size(s.render.size as usize)?;
     vit.check_size(s.align_size as usize)?;
-    let (alignment, orientation, rot_b) = if s.skip_alignment {
-        (None, None, semmap_render::IDENTITY)
-    } else if s.orient {
-        let o = orient(vit, a, b, s)?;
-        (Some(o.alignment.clone()), Some(o.clone()), o.rotation)
+    let (alignment, orientation, rot_a, rot_b) = if s.skip_alignment {
+        (None, None, fixed_up(&s.up.a)?, fixed_up(&s.up.b)?)
     } else {
-        let al = align(vit, a, b, s)?;
-        let r = rot_y(al.degrees);
-        (Some(al), None, r)
+        let o = orient(vit, a, b, s, &s.up)?;
+        (Some(o.alignment.clone()), Some(o.clone()), o.rotation_a, o.rotation_b)
     };
     let rs = pair_settings(a, b, s.render)?;
-    let (ra, rb) = (renderer_rotated(a, &semmap_render::IDENTITY, rs)?, renderer_rotated(b, &rot_b, rs)?);
+    let (ra, rb) = (renderer_rotated(a, &rot_a, rs)?, renderer_rotated(b, &rot_b, rs)?);
     let views: Vec<View> = semmap_render::matching_views(s.views.0, s.views.1);
     let n = views.len();
     let p = vit.spec().patch_size;
@@ -411,9 +418,9 @@ pub fn fuzzy_matches(
 /// Magic bytes of the match file format (see docs/FILES.md).
 pub const MATCH_MAGIC: &[u8; 8] = b"SEMMAPM1";
 
-/// Write matches: magic, u64 count, then per match `u32 face_a, 3×f32 bary_a, u32 face_b, 3×f32 bary_b,
-/// u16 view, f32 similarity`, all little-endian.
-pub fn save_matches(path: &Path, m: &[FuzzyMatch]) -> Result<(), MeshError> {
+/// Encode matches: magic, u64 count, then per match `u32 face_a, 3×f32 bary_a, u32 face_b, 3×f32
+/// bary_b, u16 view, f32 similarity`, all little-endian.
+pub fn encode_matches(m: &[FuzzyMatch]) -> Vec<u8> {
     let mut out = Vec::with_capacity(16 + m.len() * 38);
     out.extend_from_slice(MATCH_MAGIC);
     out.extend_from_slice(&(m.len() as u64).to_le_bytes());
@@ -425,19 +432,22 @@ pub fn save_matches(path: &Path, m: &[FuzzyMatch]) -> Result<(), MeshError> {
         out.extend_from_slice(&x.view.to_le_bytes());
         out.extend_from_slice(&x.similarity.to_le_bytes());
     }
-    write_atomic(path, &out)
+    out
 }
 
-/// Read a match file written by [`save_matches`].
-pub fn load_matches(path: &Path) -> Result<Vec<FuzzyMatch>, MatchError> {
-    let bad = |msg: String| MatchError::File { path: path.to_path_buf(), msg };
-    let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+/// Write matches ([`encode_matches`]'s format), atomically.
+pub fn save_matches(path: &Path, m: &[FuzzyMatch]) -> Result<(), MeshError> {
+    write_atomic(path, &encode_matches(m))
+}
+
+/// Decode [`encode_matches`]'s bytes; the error says what is wrong.
+pub fn decode_matches(bytes: &[u8]) -> Result<Vec<FuzzyMatch>, String> {
     if bytes.len() < 16 || &bytes[..8] != MATCH_MAGIC {
-        return Err(bad("not a semmap match file (bad magic)".into()));
+        return Err("not a semmap match file (bad magic)".into());
     }
     let n = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
-    if bytes.len() != 16 + n * 38 {
-        return Err(bad(format!("truncated: {} bytes for {n} matches", bytes.len())));
+    if bytes.len() as u128 != 16 + n as u128 * 38 {
+        return Err(format!("truncated: {} bytes for {n} matches", bytes.len()));
     }
     let f32at = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
     let u32at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
@@ -456,45 +466,269 @@ pub fn load_matches(path: &Path) -> Result<Vec<FuzzyMatch>, MatchError> {
         .collect())
 }
 
-/// The relative orientation of B against A found by [`orient`].
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+/// Read a match file written by [`save_matches`].
+pub fn load_matches(path: &Path) -> Result<Vec<FuzzyMatch>, MatchError> {
+    let bytes = std::fs::read(path).map_err(|e| MatchError::File { path: path.to_path_buf(), msg: format!("cannot read: {e}") })?;
+    decode_matches(&bytes).map_err(|msg| MatchError::File { path: path.to_path_buf(), msg })
+}
+
+/// Which up axes the orientation search may choose for each shape.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct UpChoice {
+    /// A's up axis, fixed (one of [`UP_AXES`]); `None`: searched.
+    pub a: Option<String>,
+    /// B's up axis, fixed; `None`: searched.
+    pub b: Option<String>,
+}
+
+/// The orientation of both shapes found by [`orient`]: each shape's up axis and B's heading about it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Orientation {
-    /// Which axis of B was taken as up ("+y", "-y", "+z", "-z", "+x", "-x").
+    /// A's axis taken as up ("+y", "-y", "+z", "-z", "+x", "-x").
+    pub up_a: String,
+    /// B's axis taken as up.
     pub up_b: String,
+    /// Whether each up axis was searched (false: given by the user).
+    pub searched: [bool; 2],
     /// The alignment about the up axis for that choice.
     pub alignment: Alignment,
-    /// The rotation to apply to B (up rotation, then the heading), row-major.
-    pub rotation: Mat3,
-    /// Best alignment score per up candidate, in the order of [`UP_AXES`].
-    pub scores: Vec<usize>,
-    /// Best score over the second best up candidate.
+    /// The rotation applied to A before rendering (its up axis to +y), row-major.
+    pub rotation_a: Mat3,
+    /// The rotation applied to B (its up axis to +y, then the heading), row-major.
+    pub rotation_b: Mat3,
+    /// Candidate up axes of A and B (rows and columns of `scores`).
+    pub candidates: [Vec<String>; 2],
+    /// Best alignment score (best-buddy count, or fraction sum, over the heading shifts) per
+    /// (A up, B up) candidate.
+    pub scores: Vec<Vec<f64>>,
+    /// What each scoring rule alone picks (A up, B up, rotations with the coarse heading).
+    pub alternatives: Vec<Alternative>,
+    /// The shortlisted candidates (A up, B up) and their verification scores (best buddies over
+    /// views from all around), when more than one was verified.
+    pub verify: Vec<(String, String, usize)>,
+    /// Best score over the best score of any other up pair (≥ 1; near 1 is uncertain).
     pub margin: f64,
+    /// How sure the relative rotation of B against A is: the best verification score over the
+    /// second (when candidates were verified), else the best ring score over the best with another
+    /// B up for A's chosen up or another heading.
+    pub relative_margin: f64,
+    /// Seconds the search took.
+    pub seconds: f64,
+}
+
+impl Orientation {
+    /// Margins under this are reported as a warning: measured on ../shared/data (docs/BENCHMARKS.md),
+    /// wrong picks had margins under it.
+    pub const LOW_MARGIN: f64 = 1.05;
+}
+
+/// One scoring rule's pick (see [`Orientation::alternatives`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Alternative {
+    pub score: OrientScore,
+    pub up_a: String,
+    pub up_b: String,
+    pub rotation_a: Mat3,
+    pub rotation_b: Mat3,
 }
 
 /// The six candidate up axes.
 pub const UP_AXES: [&str; 6] = ["+y", "-y", "+z", "-z", "+x", "-x"];
 
-/// Relative orientation of B against A (A as given): for each of B's six axes taken as up, the
-/// alignment about it; the best best-buddy count wins. Together with the 12 headings this covers the
-/// 24 axis-aligned rotations of B (and the headings between them).
-pub fn orient(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<Orientation, MatchError> {
+/// A shape's alignment ring (views about the up axis) for one up candidate.
+struct Ring {
+    axis: String,
+    rotation: Mat3,
+    views: Described,
+    /// L2-normalised foreground descriptors per view, computed once for all pairings.
+    unit: Vec<Mat<f32>>,
+}
+
+/// The rotation of a fixed up axis (identity when none is given).
+fn fixed_up(axis: &Option<String>) -> Result<Mat3, MatchError> {
+    match axis {
+        None => Ok(semmap_render::IDENTITY),
+        Some(x) => up_rotation_checked(x),
+    }
+}
+
+fn up_rotation_checked(axis: &str) -> Result<Mat3, MatchError> {
+    crate::up_rotation(axis).ok_or_else(|| MatchError::File {
+        path: "--up".into(),
+        msg: format!("unknown axis {axis}: expected one of {}", UP_AXES.join(", ")),
+    })
+}
+
+fn ring(vit: &mut Vit, m: &Mesh, axis: &str, rs: RenderSettings, views: &[View], s: &MatchSettings) -> Result<Ring, MatchError> {
+    let rotation = up_rotation_checked(axis)?;
+    let d = describe(vit, &renderer_rotated(m, &rotation, rs)?, views, s)?;
+    let unit = d.iter().map(|(f, mask)| normalized(f, mask).0).collect();
+    Ok(Ring { axis: axis.to_string(), rotation, views: d, unit })
+}
+
+/// Best-buddy count between two images' normalised foreground descriptors.
+fn mutual_count(a: &Mat<f32>, b: &Mat<f32>) -> usize {
+    if a.nrows() == 0 || b.nrows() == 0 {
+        return 0;
+    }
+    let s = a * b.transpose();
+    let best_col: Vec<usize> =
+        (0..s.ncols()).map(|c| (0..s.nrows()).max_by(|&x, &y| s[(x, c)].total_cmp(&s[(y, c)])).unwrap_or(0)).collect();
+    (0..s.nrows())
+        .filter(|&r| {
+            let c = (0..s.ncols()).max_by(|&x, &y| s[(r, x)].total_cmp(&s[(r, y)])).unwrap_or(0);
+            best_col[c] == r
+        })
+        .count()
+}
+
+/// How the orientation search scores a pairing of two rings at one heading shift.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum OrientScore {
+    /// Σ best-buddy counts over the paired views.
+    Count,
+    /// Σ best-buddy counts ÷ the smaller foreground of each view pair.
+    Fraction,
+}
+
+pub const ORIENT_SCORES: [OrientScore; 2] = [OrientScore::Count, OrientScore::Fraction];
+
+/// Per heading shift k, the scores of pairing A_i with B_{i+k} (B turned by k·360°/n), in the order
+/// of [`ORIENT_SCORES`].
+fn ring_shift_scores(a: &Ring, b: &Ring) -> [Vec<f64>; 2] {
+    let n = a.unit.len();
+    let cross: Vec<Vec<usize>> = (0..n).map(|i| (0..n).map(|j| mutual_count(&a.unit[i], &b.unit[j])).collect()).collect();
+    let frac = |i: usize, j: usize| cross[i][j] as f64 / (a.unit[i].nrows().min(b.unit[j].nrows()).max(1)) as f64;
+    [
+        (0..n).map(|k| (0..n).map(|i| cross[i][(i + k) % n] as f64).sum()).collect(),
+        (0..n).map(|k| (0..n).map(|i| frac(i, (i + k) % n)).sum()).collect(),
+    ]
+}
+
+/// Orientation of both shapes: every candidate up axis of A (six, or the one given) against every
+/// candidate of B, each pairing scored by the best heading of the 12-view best-buddy alignment; the
+/// highest count wins, then the heading is refined. With both shapes' up axes searched this covers
+/// the 24 axis-aligned rotations of each (with the headings between them) — ViT features agree best
+/// between two renders when both shapes stand as in the images the model was trained on.
+pub fn orient(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings, up: &UpChoice) -> Result<Orientation, MatchError> {
+    use rayon::prelude::*;
+    let t0 = std::time::Instant::now();
     let rs = align_settings(a, b, s)?;
     let views = semmap_render::alignment_views(s.align_views);
-    // A's views are described once; B's for each up candidate.
-    let da = describe(vit, &renderer_rotated(a, &semmap_render::IDENTITY, rs)?, &views, s)?;
-    let mut all = Vec::with_capacity(UP_AXES.len());
-    for axis in UP_AXES {
-        let r = crate::up_rotation(axis).expect("known axis");
-        let db = describe(vit, &renderer_rotated(b, &r, rs)?, &views, s)?;
-        all.push((r, shift_scores(&da, &db)));
+    let cands = |fixed: &Option<String>| -> Vec<String> {
+        match fixed {
+            Some(x) => vec![x.clone()],
+            None => UP_AXES.iter().map(|x| x.to_string()).collect(),
+        }
+    };
+    let (ca, cb) = (cands(&up.a), cands(&up.b));
+    let mut rings_a = Vec::with_capacity(ca.len());
+    for axis in &ca {
+        rings_a.push(ring(vit, a, axis, rs, &views, s)?);
     }
-    let scores: Vec<usize> = all.iter().map(|(_, sc)| sc.iter().copied().max().unwrap_or(0)).collect();
-    let k = (0..scores.len()).max_by(|&x, &y| scores[x].cmp(&scores[y]).then(y.cmp(&x))).unwrap_or(0);
-    let mut sorted = scores.clone();
-    sorted.sort_unstable_by(|x, y| y.cmp(x));
-    let margin = sorted[0] as f64 / (sorted[1] as f64).max(1.0);
-    let (r, shift_scores_k) = all.swap_remove(k);
-    let alignment = finish_alignment(vit, &da, shift_scores_k, b, &r, rs, &views, s)?;
-    let rotation = semmap_render::matmul(&rot_y(alignment.degrees), &r);
-    Ok(Orientation { up_b: UP_AXES[k].to_string(), alignment, rotation, scores, margin })
+    let mut rings_b = Vec::with_capacity(cb.len());
+    for axis in &cb {
+        rings_b.push(ring(vit, b, axis, rs, &views, s)?);
+    }
+    let pairs: Vec<(usize, usize)> = (0..ca.len()).flat_map(|i| (0..cb.len()).map(move |j| (i, j))).collect();
+    let all: Vec<[Vec<f64>; 2]> = pairs.par_iter().map(|&(i, j)| ring_shift_scores(&rings_a[i], &rings_b[j])).collect();
+    let rule = ORIENT_SCORES.iter().position(|&r| r == s.orient_score).unwrap_or(0);
+    let n_views = views.len();
+    // What each rule alone would pick (diagnostics in the report).
+    let alternatives: Vec<Alternative> = ORIENT_SCORES
+        .iter()
+        .enumerate()
+        .map(|(r, &score)| {
+            let best = |x: usize| all[x][r].iter().copied().fold(f64::MIN, f64::max);
+            let x = (0..pairs.len()).max_by(|&p, &q| best(p).total_cmp(&best(q)).then(q.cmp(&p))).unwrap_or(0);
+            let k = (0..n_views).max_by(|&p, &q| all[x][r][p].total_cmp(&all[x][r][q]).then(q.cmp(&p))).unwrap_or(0);
+            let (i, j) = pairs[x];
+            Alternative {
+                score,
+                up_a: ca[i].clone(),
+                up_b: cb[j].clone(),
+                rotation_a: rings_a[i].rotation,
+                rotation_b: semmap_render::matmul(&rot_y(360.0 * k as f32 / n_views as f32), &rings_b[j].rotation),
+            }
+        })
+        .collect();
+    let shift: Vec<Vec<f64>> = all.iter().map(|x| x[rule].clone()).collect();
+    let counts: Vec<Vec<usize>> = all.iter().map(|x| x[0].iter().map(|&c| c as usize).collect()).collect();
+    let best = |k: usize| shift[k].iter().copied().fold(0.0f64, f64::max);
+    let argbest = |k: usize| (0..shift[k].len()).max_by(|&x, &y| shift[k][x].total_cmp(&shift[k][y]).then(y.cmp(&x))).unwrap_or(0);
+    let mut ranked: Vec<usize> = (0..pairs.len()).collect();
+    ranked.sort_by(|&x, &y| best(y).total_cmp(&best(x)).then(x.cmp(&y)));
+    // The rotation of B into A's frame that candidate x stands for (A's up, B's up and best heading).
+    let relative = |x: usize| {
+        let (i, j) = pairs[x];
+        let heading = rot_y(360.0 * argbest(x) as f32 / n_views as f32);
+        semmap_render::matmul(&semmap_render::transpose(&rings_a[i].rotation), &semmap_render::matmul(&heading, &rings_b[j].rotation))
+    };
+    // Shortlist: the best candidates standing for different relative rotations (≥ 30° apart).
+    let mut shortlist: Vec<usize> = Vec::new();
+    for &x in &ranked {
+        if shortlist.len() >= s.orient_verify.max(1) {
+            break;
+        }
+        if shortlist.iter().all(|&y| crate::bench::rotation_angle(&relative(x), &relative(y)) > 30.0) {
+            shortlist.push(x);
+        }
+    }
+    let mut verify_scores = Vec::new();
+    let k = if shortlist.len() > 1 {
+        // Verification over views from all around (the matching stage's kind of view set): the
+        // relative rotation under which the two shapes' renders agree most.
+        let vviews = semmap_render::matching_views(s.orient_verify_views.0, s.orient_verify_views.1);
+        for &x in &shortlist {
+            let (i, j) = pairs[x];
+            let heading = rot_y(360.0 * argbest(x) as f32 / n_views as f32);
+            let da = describe(vit, &renderer_rotated(a, &rings_a[i].rotation, rs)?, &vviews, s)?;
+            let db = describe(vit, &renderer_rotated(b, &semmap_render::matmul(&heading, &rings_b[j].rotation), rs)?, &vviews, s)?;
+            let sc: usize = da.iter().zip(&db).map(|(p, q)| best_buddies(p, q)).sum();
+            verify_scores.push(sc);
+        }
+        let w = (0..shortlist.len()).max_by(|&x, &y| verify_scores[x].cmp(&verify_scores[y]).then(y.cmp(&x))).unwrap_or(0);
+        shortlist[w]
+    } else {
+        ranked[0]
+    };
+    let (ia, ib) = pairs[k];
+    let top = best(k);
+    let other_pair = (0..pairs.len()).filter(|&x| x != k).map(best).fold(0.0f64, f64::max);
+    // Other relative rotations: the other B ups under A's chosen up, and the other headings.
+    let other_heading = {
+        let mut sc = shift[k].clone();
+        sc.sort_unstable_by(|x, y| y.total_cmp(x));
+        sc.get(1).copied().unwrap_or(0.0)
+    };
+    let other_b = (0..pairs.len()).filter(|&x| x != k && pairs[x].0 == ia).map(best).fold(0.0f64, f64::max);
+    let mut scores = vec![vec![0.0f64; cb.len()]; ca.len()];
+    for (x, &(i, j)) in pairs.iter().enumerate() {
+        scores[i][j] = best(x);
+    }
+    let (ra, rb) = (&rings_a[ia], &rings_b[ib]);
+    let alignment = finish_alignment(vit, &ra.views, counts[k].clone(), b, &rb.rotation, rs, &views, s)?;
+    let rotation_b = semmap_render::matmul(&rot_y(alignment.degrees), &rb.rotation);
+    let verify = shortlist.iter().zip(&verify_scores).map(|(&x, &sc)| (ca[pairs[x].0].clone(), cb[pairs[x].1].clone(), sc)).collect();
+    Ok(Orientation {
+        alternatives,
+        verify,
+        up_a: ra.axis.clone(),
+        up_b: rb.axis.clone(),
+        searched: [up.a.is_none(), up.b.is_none()],
+        rotation_a: ra.rotation,
+        rotation_b,
+        alignment,
+        candidates: [ca, cb],
+        scores,
+        margin: top / other_pair.max(1e-9),
+        relative_margin: if verify_scores.len() > 1 {
+            let mut v = verify_scores.clone();
+            v.sort_unstable_by(|x, y| y.cmp(x));
+            v[0] as f64 / v[1].max(1) as f64
+        } else {
+            top / other_heading.max(other_b).max(1e-9)
+        },
+        seconds: t0.elapsed().as_secs_f64(),
+    })
 }

@@ -127,7 +127,9 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
     let spot = repo().join("examples/spot.obj");
     let s = spot.to_str().expect("path");
     let o = out.to_str().expect("path");
-    let r = run(&[s, s, "--views", "2x1", "--iterations", "60", "--threads", "1", "--quiet", "--out", o]);
+    // Upright as given (the orientation search has its own tests; here it would only add time).
+    let args = |its: &'static str| vec![s, s, "--views", "2x1", "--iterations", its, "--threads", "1", "--up=+y", "--quiet", "--out", o];
+    let r = run(&args("60"));
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let (nv, nf) = (2930, 5856);
     for (name, rows, faces) in [("a_to_b.txt", nv, nf), ("b_to_a.txt", nv, nf)] {
@@ -145,9 +147,33 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
     assert_eq!(rep["metrics"]["inv_jacobian_percent"].as_f64(), Some(0.0), "{rep}");
     assert_eq!(rep["inputs"]["a"]["vertices"].as_u64(), Some(nv as u64));
     assert!(rep["fuzzy_matches"].as_u64().unwrap_or(0) > 50, "{rep}");
-    for f in ["a.ply", "b.ply", "layouts.png", "matches.bin"] {
+    for f in ["a.ply", "b.ply", "layouts.png", "summary.png", "matches.bin"] {
         assert!(out.join(f).is_file(), "{f}");
     }
+    // Stage cache: the first run computed and stored; a run with another distillation setting reuses
+    // matches and cones (same matches, same cones); a damaged entry is not trusted.
+    let report = || -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report")).expect("json") };
+    assert_eq!(rep["cache"]["matches"], "miss", "{rep}");
+    let r = run(&args("30"));
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let rep2 = report();
+    assert_eq!((rep2["cache"]["matches"].as_str(), rep2["cache"]["cones"].as_str()), (Some("hit"), Some("hit")), "{rep2}");
+    assert_eq!(rep2["fuzzy_matches"], rep["fuzzy_matches"]);
+    assert_eq!(rep2["cones"], rep["cones"]);
+    assert_eq!(rep2["settings"]["map"]["iterations"].as_u64(), Some(30));
+    let bin = std::fs::read_dir(out.join("cache"))
+        .expect("cache dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("matches-")) && p.extension().is_some_and(|x| x == "bin"))
+        .expect("matches entry");
+    let mut bytes = std::fs::read(&bin).expect("entry");
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x55;
+    std::fs::write(&bin, &bytes).expect("damage");
+    let r = run(&args("30"));
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert_eq!(report()["cache"]["matches"], "miss", "a damaged entry was trusted");
+    assert_eq!(report()["fuzzy_matches"], rep["fuzzy_matches"], "recomputed matches differ");
     // Bad second input: reported before the model is even opened (a missing model would be the
     // error otherwise), and nothing is written.
     let out2 = dir.path().join("bad");

@@ -36,7 +36,9 @@ fn shuffled(m: &Mesh, seed: u64) -> (Mesh, Vec<u32>) {
 }
 
 fn settings() -> MatchSettings {
-    MatchSettings { render: RenderSettings { size: 224, ..Default::default() }, views: (4, 2), ..Default::default() }
+    // The test shapes stand upright (+y): the up-axis search is tested on its own below.
+    let up = semmap::matching::UpChoice { a: Some("+y".into()), b: Some("+y".into()) };
+    MatchSettings { render: RenderSettings { size: 224, ..Default::default() }, views: (4, 2), up, ..Default::default() }
 }
 
 fn check_alignment(vit: &mut Vit, m: &Mesh, name: &str) {
@@ -126,31 +128,49 @@ fn upright_animals_get_a_sensible_front() {
     }
 }
 
+/// The 24 axis-aligned rotations of B (each up axis × four quarter turns about it), each with a 7°
+/// heading offset, on shuffled copies: the search recovers B's rotation against A (upright, fixed).
+/// Judged by the mean distance between corresponding vertices after the found rotation (unit box):
+/// a wrong up axis or a heading off by ≥ 30° moves them by ≥ 0.2; the true rotation leaves ~0.04.
 #[test]
-fn orientation_search_finds_the_up_axis_of_a_tipped_copy() {
+fn orientation_search_recovers_all_24_rotations() {
+    use semmap::matching::{orient, UpChoice, UP_AXES};
     let mut vit = vit();
-    let spot = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot").0;
     let s = MatchSettings { refine_degrees: vec![], ..settings() };
-    for (axis, heading) in [("+z", 60.0f32), ("-x", 150.0)] {
-        // B: spot turned about y, then tipped so that its up is `axis` (inverse of up_rotation).
-        let up = semmap::up_rotation(axis).expect("axis");
-        let mut b = rotated(&spot, heading);
-        semmap::rotate_mesh(&mut b, &semmap_render::transpose(&up));
-        let o = semmap::matching::orient(&mut vit, &spot, &b, &s).expect("orient");
-        eprintln!("{axis}: found {} (margin {:.2}, scores {:?}), heading {}°", o.up_b, o.margin, o.scores, o.alignment.degrees);
-        assert_eq!(o.up_b, axis, "{:?}", o.scores);
-        // The found rotation brings B back onto A (same vertex order): small mean vertex distance.
-        let (va, _) = semmap::renders::render_geometry(&spot);
-        let (vb, _) = semmap::renders::render_geometry(&b);
-        let mean: f32 = va
-            .iter()
-            .zip(&vb)
-            .map(|(p, q)| {
-                let r = semmap_render::apply(&o.rotation, *q);
-                ((0..3).map(|k| (p[k] - r[k]).powi(2)).sum::<f32>()).sqrt()
-            })
-            .sum::<f32>()
-            / va.len() as f32;
-        assert!(mean < 0.15, "{axis}: mean distance after the found rotation {mean}");
+    let mut shapes = vec![("spot", load_mesh(&repo_root().join("examples/spot.obj")).expect("spot").0)];
+    if let Some(sh) = shared() {
+        shapes.push(("tr_reg_000", load_mesh(&sh.join("data/FAUST_5k/shapes/tr_reg_000.off")).expect("FAUST").0));
+    }
+    let up = UpChoice { a: Some("+y".into()), b: None };
+    for (name, a) in &shapes {
+        let mut a = a.clone();
+        a.normalize_unit_box();
+        let mut wrong = Vec::new();
+        for (k, axis) in UP_AXES.iter().enumerate() {
+            for quarter in 0..4 {
+                let deg = 90.0 * quarter as f32 + 7.0;
+                let tip = semmap_render::transpose(&semmap::up_rotation(axis).expect("axis"));
+                let mut b = rotated(&a, deg);
+                semmap::rotate_mesh(&mut b, &tip);
+                let (b, perm) = shuffled(&b, (k * 4 + quarter) as u64);
+                let o = orient(&mut vit, &a, &b, &s, &up).expect("orient");
+                let mean = a
+                    .vertices
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| {
+                        let q = b.vertices[perm[i] as usize].map(|x| x as f32);
+                        let r = semmap_render::apply(&o.rotation_b, q);
+                        ((0..3).map(|c| (p[c] as f32 - r[c]).powi(2)).sum::<f32>()).sqrt()
+                    })
+                    .sum::<f32>()
+                    / a.vertices.len() as f32;
+                eprintln!("{name} {axis} {deg}°: found {} {}° (mean distance {mean:.3}, margin {:.3})", o.up_b, o.alignment.degrees, o.relative_margin);
+                if mean > 0.12 {
+                    wrong.push(format!("{axis} {deg}°: found {} {}° ({mean:.3})", o.up_b, o.alignment.degrees));
+                }
+            }
+        }
+        assert!(wrong.is_empty(), "{name}: {wrong:?}");
     }
 }

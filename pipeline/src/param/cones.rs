@@ -35,7 +35,7 @@ impl Default for ConeSettings {
 }
 
 /// Three corresponding cones on A and B.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct ConePick {
     pub a: Cones,
     pub b: Cones,

@@ -4,7 +4,10 @@ use std::path::{Path, PathBuf};
 
 /// The repository root.
 pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ has a parent")
+        .to_path_buf()
 }
 
 /// A file under `tests/data`.
@@ -15,12 +18,21 @@ pub fn data(rel: &str) -> PathBuf {
 /// The shared benchmark data (`SEMMAP_SHARED`, else `../shared` beside the repository).
 /// In CI (`CI` set) its absence is a failure; elsewhere the caller skips with a message.
 pub fn shared() -> Option<PathBuf> {
-    let p = std::env::var_os("SEMMAP_SHARED").map(PathBuf::from).unwrap_or_else(|| repo_root().join("../shared"));
+    let p = std::env::var_os("SEMMAP_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("../shared"));
     if p.join("data").is_dir() {
         return Some(p);
     }
-    assert!(std::env::var_os("CI").is_none(), "CI must have the shared data at {}", p.display());
-    eprintln!("skipping: no shared data at {} (set SEMMAP_SHARED)", p.display());
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "CI must have the shared data at {}",
+        p.display()
+    );
+    eprintln!(
+        "skipping: no shared data at {} (set SEMMAP_SHARED)",
+        p.display()
+    );
     None
 }
 
@@ -29,7 +41,10 @@ pub struct Lcg(pub u64);
 
 impl Lcg {
     pub fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
 
@@ -37,7 +52,11 @@ impl Lcg {
     pub fn point(&mut self, m: &semmap::Mesh) -> (u32, [f64; 3]) {
         let f = ((self.next() * m.faces.len() as f64) as usize).min(m.faces.len() - 1) as u32;
         let (x, y) = (self.next(), self.next());
-        let (x, y) = if x + y > 1.0 { (1.0 - x, 1.0 - y) } else { (x, y) };
+        let (x, y) = if x + y > 1.0 {
+            (1.0 - x, 1.0 - y)
+        } else {
+            (x, y)
+        };
         (f, [1.0 - x - y, x, y])
     }
 }

@@ -17,7 +17,6 @@ use tch::{nn, Device, Kind, Tensor};
 use crate::surface::{uv_tensor, uv_vec, Surface};
 use crate::{batch_jacobian, ModelError, ResMlp, ResMlpConfig};
 
-
 /// Corners of the square: root, a, root's second copy, c.
 pub const CORNERS: [[f32; 2]; 4] = [[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]];
 
@@ -153,7 +152,16 @@ fn rotate_cw(p: &Tensor, centre: &Tensor) -> Tensor {
 impl MapH {
     pub fn new(s: &DistilSettings, device: Device) -> Self {
         let vs = nn::VarStore::new(device);
-        let mlp = ResMlp::new(&vs.root(), ResMlpConfig { input: 2, output: 2, width: s.width, blocks: s.blocks, zero_last: true });
+        let mlp = ResMlp::new(
+            &vs.root(),
+            ResMlpConfig {
+                input: 2,
+                output: 2,
+                width: s.width,
+                blocks: s.blocks,
+                zero_last: true,
+            },
+        );
         MapH { vs, mlp }
     }
 
@@ -167,7 +175,8 @@ impl MapH {
     pub fn raw(&self, x: &Tensor) -> Tensor {
         let mut phi = Tensor::ones([x.size()[0]], (Kind::Float, x.device()));
         for c in CORNERS {
-            let d = (x.select(1, 0) - c[0] as f64).square() + (x.select(1, 1) - c[1] as f64).square();
+            let d =
+                (x.select(1, 0) - c[0] as f64).square() + (x.select(1, 1) - c[1] as f64).square();
             phi = phi * d;
         }
         self.mlp.forward(x) * (phi / 16.0).unsqueeze(1) + x
@@ -179,8 +188,11 @@ impl MapH {
         let mut out = Vec::with_capacity(uv.len());
         for chunk in uv.chunks(65536) {
             let j = jacobian_fd(self, &uv_tensor(chunk, self.device()));
-            let det = j.select(1, 0).select(1, 0) * j.select(1, 1).select(1, 1) - j.select(1, 0).select(1, 1) * j.select(1, 1).select(1, 0);
-            out.extend(Vec::<f32>::try_from(det.to_device(Device::Cpu).contiguous())?);
+            let det = j.select(1, 0).select(1, 0) * j.select(1, 1).select(1, 1)
+                - j.select(1, 0).select(1, 1) * j.select(1, 1).select(1, 0);
+            out.extend(Vec::<f32>::try_from(
+                det.to_device(Device::Cpu).contiguous(),
+            )?);
         }
         Ok(out)
     }
@@ -205,7 +217,12 @@ impl MapH {
     /// Newton runs on the unfolded h: the target is first moved by the symmetry (quarter and half
     /// turns about a and c) that brings it nearest to h(start), so points across a seam converge too.
     /// Returns the UVs on A and the residual |fold(h(x)) − target| per point.
-    pub fn invert(&self, targets: &[[f32; 2]], start: &[[f32; 2]], iterations: usize) -> Result<(Vec<[f32; 2]>, Vec<f32>), ModelError> {
+    pub fn invert(
+        &self,
+        targets: &[[f32; 2]],
+        start: &[[f32; 2]],
+        iterations: usize,
+    ) -> Result<(Vec<[f32; 2]>, Vec<f32>), ModelError> {
         let dev = self.device();
         let t = uv_tensor(targets, dev);
         let mut x = uv_tensor(start, dev);
@@ -223,16 +240,27 @@ impl MapH {
                 }
             }
             let stack = Tensor::stack(&cands, 0); // [K, N, 2]
-            let d = (&stack - r0.unsqueeze(0)).square().sum_dim_intlist([2i64].as_slice(), false, Kind::Float); // [K, N]
+            let d = (&stack - r0.unsqueeze(0)).square().sum_dim_intlist(
+                [2i64].as_slice(),
+                false,
+                Kind::Float,
+            ); // [K, N]
             let best = d.argmin(0, false); // [N]
-            stack.gather(0, &best.view([1, -1, 1]).expand([1, -1, 2], false), false).squeeze_dim(0)
+            stack
+                .gather(0, &best.view([1, -1, 1]).expand([1, -1, 2], false), false)
+                .squeeze_dim(0)
         };
         for _ in 0..iterations {
             let xg = x.detach().set_requires_grad(true);
             let y = self.raw(&xg);
             let j = batch_jacobian(&y, &xg)?.detach(); // [N, 2, 2]
             let r = y.detach() - &goal;
-            let (a, b, c, d) = (j.select(1, 0).select(1, 0), j.select(1, 0).select(1, 1), j.select(1, 1).select(1, 0), j.select(1, 1).select(1, 1));
+            let (a, b, c, d) = (
+                j.select(1, 0).select(1, 0),
+                j.select(1, 0).select(1, 1),
+                j.select(1, 1).select(1, 0),
+                j.select(1, 1).select(1, 1),
+            );
             let det = &a * &d - &b * &c;
             let det = det.where_self(&det.abs().ge(1e-8), &Tensor::full_like(&det, 1e-8));
             let (r0, r1) = (r.select(1, 0), r.select(1, 1));
@@ -266,13 +294,22 @@ fn f_b_of_h(h: &MapH, p: &MapProblem, u: &Tensor) -> Result<Tensor, ModelError> 
 /// One step of the seeded 64-bit LCG (Knuth's MMIX constants) that drives sampling; returns the new
 /// state. Sampling does not touch libtorch's global generator, so training is reproducible per seed.
 fn lcg_next(state: &mut u64) -> u64 {
-    *state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    *state = state
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
     *state
 }
 
 /// Area-weighted random points on A's UV triangles: (UV `[N, 2]`, A triangle `[N]`, and a neighbour
 /// in the same triangle moved by `eps` in barycentric coordinates).
-fn sample_a(p: &MapProblem, cdf: &[f64], n: usize, eps: f64, rng: &mut u64, dev: Device) -> (Tensor, Tensor, Tensor) {
+fn sample_a(
+    p: &MapProblem,
+    cdf: &[f64],
+    n: usize,
+    eps: f64,
+    rng: &mut u64,
+    dev: Device,
+) -> (Tensor, Tensor, Tensor) {
     let mut next = || (lcg_next(rng) >> 11) as f64 / (1u64 << 53) as f64;
     let mut uv = Vec::with_capacity(n);
     let mut nb = Vec::with_capacity(n);
@@ -287,7 +324,9 @@ fn sample_a(p: &MapProblem, cdf: &[f64], n: usize, eps: f64, rng: &mut u64, dev:
         let c = p.tri_uv_a[t];
         let at = |x: f64, y: f64| {
             let b = [1.0 - x - y, x, y];
-            [0, 1].map(|i| (b[0] * c[0][i] as f64 + b[1] * c[1][i] as f64 + b[2] * c[2][i] as f64) as f32)
+            [0, 1].map(|i| {
+                (b[0] * c[0][i] as f64 + b[1] * c[1][i] as f64 + b[2] * c[2][i] as f64) as f32
+            })
         };
         uv.push(at(x, y));
         // Gaussian-ish perturbation (sum of uniforms), clamped to the triangle.
@@ -300,7 +339,11 @@ fn sample_a(p: &MapProblem, cdf: &[f64], n: usize, eps: f64, rng: &mut u64, dev:
         nb.push(at(x2, y2));
         tri.push(t as i64);
     }
-    (uv_tensor(&uv, dev), uv_tensor(&nb, dev), Tensor::from_slice(&tri).to_device(dev))
+    (
+        uv_tensor(&uv, dev),
+        uv_tensor(&nb, dev),
+        Tensor::from_slice(&tri).to_device(dev),
+    )
 }
 
 /// J_h at `u` `[N, 2, 2]` by central differences of h (step 1e-3): differentiable in the weights with
@@ -321,14 +364,22 @@ fn jacobian_fd(h: &MapH, u: &Tensor) -> Tensor {
 
 /// Ψ's Jacobian J_{f_B}(h(u)) · R · J_h(u) · J_{f_A}(u)⁺ `[N, 3, 3]` (R: the fold's rotation where it
 /// acts), and det J_h `[N]`.
-fn psi_jacobian(h: &MapH, p: &MapProblem, pinv_a: &Tensor, u: &Tensor, tri_a: &Tensor, fd: bool) -> Result<(Tensor, Tensor), ModelError> {
+fn psi_jacobian(
+    h: &MapH,
+    p: &MapProblem,
+    pinv_a: &Tensor,
+    u: &Tensor,
+    tri_a: &Tensor,
+    fd: bool,
+) -> Result<(Tensor, Tensor), ModelError> {
     let jh = if fd {
         jacobian_fd(h, u)
     } else {
         let ug = u.detach().set_requires_grad(true);
         batch_jacobian(&h.raw(&ug), &ug)?
     };
-    let det = jh.select(1, 0).select(1, 0) * jh.select(1, 1).select(1, 1) - jh.select(1, 0).select(1, 1) * jh.select(1, 1).select(1, 0);
+    let det = jh.select(1, 0).select(1, 0) * jh.select(1, 1).select(1, 1)
+        - jh.select(1, 0).select(1, 1) * jh.select(1, 1).select(1, 0);
     let (y, rot) = {
         let _g = tch::no_grad_guard();
         let raw = h.raw(u);
@@ -337,7 +388,16 @@ fn psi_jacobian(h: &MapH, p: &MapProblem, pinv_a: &Tensor, u: &Tensor, tri_a: &T
         let e = 1e-3;
         let yx = fold(&(&raw + Tensor::from_slice(&[e as f32, 0.0]).to_device(h.device())));
         let rx = (&yx - &y) / e;
-        let rot = Tensor::stack(&[rx.select(1, 0), -rx.select(1, 1), rx.select(1, 1), rx.select(1, 0)], 1).reshape([-1, 2, 2]);
+        let rot = Tensor::stack(
+            &[
+                rx.select(1, 0),
+                -rx.select(1, 1),
+                rx.select(1, 1),
+                rx.select(1, 0),
+            ],
+            1,
+        )
+        .reshape([-1, 2, 2]);
         (y, rot)
     };
     let tri_b = Tensor::from_slice(&(p.locate_b)(&uv_vec(&y)?)).to_device(h.device());
@@ -346,7 +406,11 @@ fn psi_jacobian(h: &MapH, p: &MapProblem, pinv_a: &Tensor, u: &Tensor, tri_a: &T
 }
 
 /// Distil h. `progress(iteration, loss)` is called every 50 iterations.
-pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize, f64)) -> Result<(MapH, DistilReport), ModelError> {
+pub fn distil(
+    p: &MapProblem,
+    s: &DistilSettings,
+    progress: &mut dyn FnMut(usize, f64),
+) -> Result<(MapH, DistilReport), ModelError> {
     let t0 = std::time::Instant::now();
     let dev = crate::device();
     // libtorch's generator is global: seed and initialise under a lock, so that maps trained side by
@@ -361,11 +425,15 @@ pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize
     let mut opt = nn::Adam::default().build(&h.vs, s.lr)?;
     let n_matches = p.match_uv_a.len();
     if n_matches == 0 {
-        return Err(ModelError::Shape("no matches to distil the map from".into()));
+        return Err(ModelError::Shape(
+            "no matches to distil the map from".into(),
+        ));
     }
     let all_uv = uv_tensor(&p.match_uv_a, dev);
     let q_flat: Vec<f32> = p.match_q_b.iter().flatten().copied().collect();
-    let all_q = Tensor::from_slice(&q_flat).reshape([n_matches as i64, 3]).to_device(dev);
+    let all_q = Tensor::from_slice(&q_flat)
+        .reshape([n_matches as i64, 3])
+        .to_device(dev);
     let mut active: Vec<i64> = (0..n_matches as i64).collect();
     let mut w_match = s.w_match;
     let mut cdf = Vec::with_capacity(p.tri_area_a.len());
@@ -384,18 +452,33 @@ pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize
     let centre_c = Tensor::from_slice(&CORNERS[3]).to_device(dev);
     let seam_top: Vec<[f32; 2]> = p.seam_a.iter().filter(|x| x.1 == 1).map(|x| x.0).collect();
     let seam_bottom: Vec<[f32; 2]> = p.seam_a.iter().filter(|x| x.1 == 3).map(|x| x.0).collect();
-    let mut filter_steps: Vec<usize> = s.filter_at.iter().map(|f| (f * s.iterations as f64) as usize).collect();
+    let mut filter_steps: Vec<usize> = s
+        .filter_at
+        .iter()
+        .map(|f| (f * s.iterations as f64) as usize)
+        .collect();
     filter_steps.sort_unstable();
     let mut rng = s.seed.wrapping_add(0x9E3779B97F4A7C15);
-    let mut report = DistilReport { matches_in: n_matches, ..Default::default() };
-    let pick = |n: usize, len: usize, rng: &mut u64| -> Vec<i64> { (0..n).map(|_| ((lcg_next(rng) >> 33) as usize % len.max(1)) as i64).collect() };
+    let mut report = DistilReport {
+        matches_in: n_matches,
+        ..Default::default()
+    };
+    let pick = |n: usize, len: usize, rng: &mut u64| -> Vec<i64> {
+        (0..n)
+            .map(|_| ((lcg_next(rng) >> 33) as usize % len.max(1)) as i64)
+            .collect()
+    };
     for it in 0..s.iterations {
         if filter_steps.first() == Some(&it) {
             filter_steps.remove(0);
             let _g = tch::no_grad_guard();
             let idx = Tensor::from_slice(&active).to_device(dev);
             let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
-            let err = (fb - all_q.index_select(0, &idx)).abs().sum_dim_intlist([1i64].as_slice(), false, Kind::Float);
+            let err = (fb - all_q.index_select(0, &idx)).abs().sum_dim_intlist(
+                [1i64].as_slice(),
+                false,
+                Kind::Float,
+            );
             let err: Vec<f32> = Vec::<f32>::try_from(err.to_device(Device::Cpu).contiguous())?;
             let mut order: Vec<usize> = (0..active.len()).collect();
             order.sort_by(|&x, &y| err[x].total_cmp(&err[y]));
@@ -406,21 +489,40 @@ pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize
             w_match *= s.filter_boost;
         }
         // Cosine learning-rate schedule.
-        let lr = s.lr * 0.5 * (1.0 + (std::f64::consts::PI * it as f64 / s.iterations as f64).cos());
+        let lr =
+            s.lr * 0.5 * (1.0 + (std::f64::consts::PI * it as f64 / s.iterations as f64).cos());
         opt.set_lr(lr);
         // Matches.
-        let sel: Vec<i64> = pick(s.batch_matches as usize, active.len(), &mut rng).into_iter().map(|i| active[i as usize]).collect();
+        let sel: Vec<i64> = pick(s.batch_matches as usize, active.len(), &mut rng)
+            .into_iter()
+            .map(|i| active[i as usize])
+            .collect();
         let idx = Tensor::from_slice(&sel).to_device(dev);
         let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
-        let l_match = (fb - all_q.index_select(0, &idx)).abs().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).mean(Kind::Float);
+        let l_match = (fb - all_q.index_select(0, &idx))
+            .abs()
+            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+            .mean(Kind::Float);
         // Fold and smoothness on area-sampled points of A.
-        let (u, u_nb, tri_a) = sample_a(p, &cdf, s.batch_samples as usize, s.smooth_eps, &mut rng, dev);
+        let (u, u_nb, tri_a) = sample_a(
+            p,
+            &cdf,
+            s.batch_samples as usize,
+            s.smooth_eps,
+            &mut rng,
+            dev,
+        );
         let (jp, det) = psi_jacobian(&h, p, &pinv_a, &u, &tri_a, s.jacobian_by_differences)?;
-        let l_fold = (-det.sign() * (-&det).exp()).clamp_min(0.0).mean(Kind::Float);
+        let l_fold = (-det.sign() * (-&det).exp())
+            .clamp_min(0.0)
+            .mean(Kind::Float);
         let mut loss = &l_match * w_match + &l_fold * s.w_fold;
         if s.w_smooth > 0.0 {
             let (jq, _) = psi_jacobian(&h, p, &pinv_a, &u_nb, &tri_a, s.jacobian_by_differences)?;
-            let l_smooth = (jp - jq).square().sum_dim_intlist([1i64, 2].as_slice(), false, Kind::Float).mean(Kind::Float);
+            let l_smooth = (jp - jq)
+                .square()
+                .sum_dim_intlist([1i64, 2].as_slice(), false, Kind::Float)
+                .mean(Kind::Float);
             loss = loss + l_smooth * s.w_smooth;
         }
         // Cones: corners stay corners.
@@ -431,11 +533,19 @@ pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize
             if pts.is_empty() {
                 continue;
             }
-            let sel: Vec<[f32; 2]> = pick(s.batch_seam as usize, pts.len(), &mut rng).into_iter().map(|i| pts[i as usize]).collect();
+            let sel: Vec<[f32; 2]> = pick(s.batch_seam as usize, pts.len(), &mut rng)
+                .into_iter()
+                .map(|i| pts[i as usize])
+                .collect();
             let x = uv_tensor(&sel, dev);
             let lhs = h.raw(&rotate_cw(&x, centre));
             let rhs = rotate_cw(&h.raw(&x), centre);
-            loss = loss + (lhs - rhs).square().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).mean(Kind::Float) * s.w_seam;
+            loss = loss
+                + (lhs - rhs)
+                    .square()
+                    .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+                    .mean(Kind::Float)
+                    * s.w_seam;
         }
         opt.zero_grad();
         loss.backward();
@@ -452,7 +562,11 @@ pub fn distil(p: &MapProblem, s: &DistilSettings, progress: &mut dyn FnMut(usize
         let _g = tch::no_grad_guard();
         let idx = Tensor::from_slice(&active).to_device(dev);
         let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
-        report.final_match_error = (fb - all_q.index_select(0, &idx)).abs().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).mean(Kind::Float).double_value(&[]);
+        report.final_match_error = (fb - all_q.index_select(0, &idx))
+            .abs()
+            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+            .mean(Kind::Float)
+            .double_value(&[]);
     }
     report.iterations = s.iterations;
     report.matches_kept = active.len();
@@ -474,29 +588,41 @@ mod tests {
     fn fold_pairs_the_sides_by_quarter_turns() {
         let e = 0.01f32;
         let cases = [
-            ([0.3, 1.0 + e], [-1.0 + e, -0.3]),  // top → left (about a)
-            ([-1.0 - e, 0.4], [-0.4, 1.0 - e]),  // left → top
-            ([0.2, -1.0 - e], [1.0 - e, -0.2]),  // bottom → right (about c)
-            ([1.0 + e, -0.5], [0.5, -1.0 + e]),  // right → bottom
-            ([0.1, 0.2], [0.1, 0.2]),            // inside: unchanged
+            ([0.3, 1.0 + e], [-1.0 + e, -0.3]), // top → left (about a)
+            ([-1.0 - e, 0.4], [-0.4, 1.0 - e]), // left → top
+            ([0.2, -1.0 - e], [1.0 - e, -0.2]), // bottom → right (about c)
+            ([1.0 + e, -0.5], [0.5, -1.0 + e]), // right → bottom
+            ([0.1, 0.2], [0.1, 0.2]),           // inside: unchanged
         ];
         for (p, q) in cases {
             let got = v(&fold(&uv_tensor(&[p], Device::Cpu)));
-            assert!((got[0] - q[0]).abs() < 1e-6 && (got[1] - q[1]).abs() < 1e-6, "{p:?} → {got:?}, expected {q:?}");
+            assert!(
+                (got[0] - q[0]).abs() < 1e-6 && (got[1] - q[1]).abs() < 1e-6,
+                "{p:?} → {got:?}, expected {q:?}"
+            );
         }
     }
 
     /// Central-difference Jacobian of h against autograd.
     #[test]
     fn finite_difference_jacobian_matches_autograd() {
-        let h = MapH::new(&DistilSettings { width: 16, blocks: 2, ..Default::default() }, Device::Cpu);
+        let h = MapH::new(
+            &DistilSettings {
+                width: 16,
+                blocks: 2,
+                ..Default::default()
+            },
+            Device::Cpu,
+        );
         // Deterministic, non-trivial weights (no global RNG: tests run side by side).
         tch::no_grad(|| {
             let mut vars: Vec<(String, Tensor)> = h.vs.variables().into_iter().collect();
             vars.sort_by(|a, b| a.0.cmp(&b.0));
             for (k, (_, mut t)) in vars.into_iter().enumerate() {
                 let n = t.numel() as i64;
-                let w = ((Tensor::arange(n, (Kind::Float, Device::Cpu)) * 0.7 + k as f64).sin() * 0.3).reshape(t.size());
+                let w = ((Tensor::arange(n, (Kind::Float, Device::Cpu)) * 0.7 + k as f64).sin()
+                    * 0.3)
+                    .reshape(t.size());
                 t.copy_(&w);
             }
         });
@@ -505,7 +631,10 @@ mod tests {
         let fd = v(&jacobian_fd(&h, &u.detach()));
         // Central differences at step 1e-3 in f32: round-off ~1e-4, truncation ~1e-6 times the third derivative.
         for (a, b) in exact.iter().zip(&fd) {
-            assert!((a - b).abs() < 2e-3 * a.abs().max(1.0), "autograd {exact:?} vs differences {fd:?}");
+            assert!(
+                (a - b).abs() < 2e-3 * a.abs().max(1.0),
+                "autograd {exact:?} vs differences {fd:?}"
+            );
         }
     }
 }
@@ -522,26 +651,54 @@ mod fit_tests {
         let pos = uv.map(|u| [u[0], u[1], 0.0]);
         let faces = [[0u32, 1, 2], [0, 2, 3]];
         let surf = PlSurface::new(&uv, &pos, &faces, Device::Cpu).expect("surface");
-        let locate = |u: &[[f32; 2]]| -> Vec<i64> { u.iter().map(|p| if p[0] >= p[1] { 0 } else { 1 }).collect() };
+        let locate = |u: &[[f32; 2]]| -> Vec<i64> {
+            u.iter().map(|p| if p[0] >= p[1] { 0 } else { 1 }).collect()
+        };
         let mut rng = 1u64;
-        let mut next = || ((lcg_next(&mut rng) >> 11) as f64 / (1u64 << 53) as f64) as f32 * 1.6 - 0.8;
+        let mut next =
+            || ((lcg_next(&mut rng) >> 11) as f64 / (1u64 << 53) as f64) as f32 * 1.6 - 0.8;
         let pts: Vec<[f32; 2]> = (0..2000).map(|_| [next(), next()]).collect();
-        let target = |p: [f32; 2]| [p[0] + 0.1 * (1.0 - p[0] * p[0]) * (1.0 - p[1] * p[1]), p[1], 0.0];
+        let target = |p: [f32; 2]| {
+            [
+                p[0] + 0.1 * (1.0 - p[0] * p[0]) * (1.0 - p[1] * p[1]),
+                p[1],
+                0.0,
+            ]
+        };
         let problem = MapProblem {
             surface_b: &surf,
             locate_b: &locate,
             jac_a: surf.all_jacobians(),
-            tri_uv_a: faces.iter().map(|f| f.map(|v| [uv[v as usize][0] as f32, uv[v as usize][1] as f32])).collect(),
+            tri_uv_a: faces
+                .iter()
+                .map(|f| f.map(|v| [uv[v as usize][0] as f32, uv[v as usize][1] as f32]))
+                .collect(),
             tri_area_a: vec![2.0, 2.0],
             match_uv_a: pts.clone(),
             match_q_b: pts.iter().map(|&p| target(p)).collect(),
             seam_a: vec![],
         };
-        let s = DistilSettings { iterations: 400, filter_at: vec![], ..Default::default() };
+        let s = DistilSettings {
+            iterations: 400,
+            filter_at: vec![],
+            ..Default::default()
+        };
         let (h, r) = distil(&problem, &s, &mut |_, _| {}).expect("distil");
-        let start: f64 = pts.iter().map(|&p| (target(p)[0] - p[0]).abs() as f64).sum::<f64>() / pts.len() as f64;
-        assert!(r.final_match_error < start / 5.0, "match error {} from {start}", r.final_match_error);
+        let start: f64 = pts
+            .iter()
+            .map(|&p| (target(p)[0] - p[0]).abs() as f64)
+            .sum::<f64>()
+            / pts.len() as f64;
+        assert!(
+            r.final_match_error < start / 5.0,
+            "match error {} from {start}",
+            r.final_match_error
+        );
         let m = h.map(&[[0.0, 0.0]]).expect("map");
-        assert!((m[0][0] - 0.1).abs() < 0.02 && m[0][1].abs() < 0.02, "h(0) = {:?}", m[0]);
+        assert!(
+            (m[0][0] - 0.1).abs() < 0.02 && m[0][1].abs() < 0.02,
+            "h(0) = {:?}",
+            m[0]
+        );
     }
 }

@@ -24,7 +24,11 @@ pub fn seed(seed: u64) {
 
 /// Use `threads` intra-op threads (0 = all cores).
 pub fn set_threads(threads: usize) {
-    let n = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
+    let n = if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    };
     tch::set_num_threads(n as i32);
 }
 
@@ -66,12 +70,20 @@ impl ResMlp {
             })
             .collect();
         let last_cfg = if c.zero_last {
-            nn::LinearConfig { ws_init: nn::Init::Const(0.0), bs_init: Some(nn::Init::Const(0.0)), bias: true }
+            nn::LinearConfig {
+                ws_init: nn::Init::Const(0.0),
+                bs_init: Some(nn::Init::Const(0.0)),
+                bias: true,
+            }
         } else {
             Default::default()
         };
         let last = nn::linear(vs / "last", c.width, c.output, last_cfg);
-        ResMlp { first, blocks, last }
+        ResMlp {
+            first,
+            blocks,
+            last,
+        }
     }
 }
 
@@ -94,7 +106,11 @@ pub fn batch_jacobian(y: &Tensor, x: &Tensor) -> Result<Tensor, ModelError> {
     for i in 0..m {
         // Samples are independent, so the gradient of Σ_b y[b, i] is row i of each sample's Jacobian.
         let gi = Tensor::run_backward(&[y.narrow(1, i, 1).sum(Kind::Float)], &[x], true, true);
-        rows.push(gi.into_iter().next().ok_or_else(|| ModelError::Shape("no gradient for x".into()))?);
+        rows.push(
+            gi.into_iter()
+                .next()
+                .ok_or_else(|| ModelError::Shape("no gradient for x".into()))?,
+        );
     }
     Ok(Tensor::stack(&rows, 1))
 }
@@ -102,5 +118,7 @@ pub fn batch_jacobian(y: &Tensor, x: &Tensor) -> Result<Tensor, ModelError> {
 /// A tiny libtorch computation (trace of [[1, 2], [3, 4]]·I = 5) proving the library runs.
 pub fn tch_version_probe() -> f64 {
     let a = Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0]).reshape([2, 2]);
-    a.matmul(&Tensor::eye(2, (Kind::Float, Device::Cpu))).trace().double_value(&[])
+    a.matmul(&Tensor::eye(2, (Kind::Float, Device::Cpu)))
+        .trace()
+        .double_value(&[])
 }

@@ -25,25 +25,43 @@ pub struct PlSurface {
 
 impl PlSurface {
     /// `uv` and `pos` per layout vertex, `faces` over them (counter-clockwise in UV, non-degenerate).
-    pub fn new(uv: &[[f64; 2]], pos: &[[f64; 3]], faces: &[[u32; 3]], device: Device) -> Result<Self, ModelError> {
+    pub fn new(
+        uv: &[[f64; 2]],
+        pos: &[[f64; 3]],
+        faces: &[[u32; 3]],
+        device: Device,
+    ) -> Result<Self, ModelError> {
         if uv.len() != pos.len() {
-            return Err(ModelError::Shape(format!("{} UVs for {} positions", uv.len(), pos.len())));
+            return Err(ModelError::Shape(format!(
+                "{} UVs for {} positions",
+                uv.len(),
+                pos.len()
+            )));
         }
         let mut jac = Vec::with_capacity(faces.len() * 6);
         let mut off = Vec::with_capacity(faces.len() * 3);
         for f in faces {
             let [i, j, k] = f.map(|v| v as usize);
             if i.max(j).max(k) >= uv.len() {
-                return Err(ModelError::Shape(format!("face {f:?} names a vertex past {}", uv.len())));
+                return Err(ModelError::Shape(format!(
+                    "face {f:?} names a vertex past {}",
+                    uv.len()
+                )));
             }
-            let (e1, e2) = ([uv[j][0] - uv[i][0], uv[j][1] - uv[i][1]], [uv[k][0] - uv[i][0], uv[k][1] - uv[i][1]]);
+            let (e1, e2) = (
+                [uv[j][0] - uv[i][0], uv[j][1] - uv[i][1]],
+                [uv[k][0] - uv[i][0], uv[k][1] - uv[i][1]],
+            );
             let det = e1[0] * e2[1] - e2[0] * e1[1];
             // M = [e1 e2]; M⁻¹ = [[e2y, −e2x], [−e1y, e1x]] / det.
             let minv = [[e2[1] / det, -e2[0] / det], [-e1[1] / det, e1[0] / det]];
             let mut a = [[0.0f64; 2]; 3];
             for r in 0..3 {
                 let (d1, d2) = (pos[j][r] - pos[i][r], pos[k][r] - pos[i][r]);
-                a[r] = [d1 * minv[0][0] + d2 * minv[1][0], d1 * minv[0][1] + d2 * minv[1][1]];
+                a[r] = [
+                    d1 * minv[0][0] + d2 * minv[1][0],
+                    d1 * minv[0][1] + d2 * minv[1][1],
+                ];
             }
             for r in 0..3 {
                 jac.extend_from_slice(&[a[r][0] as f32, a[r][1] as f32]);
@@ -52,7 +70,9 @@ impl PlSurface {
         }
         let n = faces.len() as i64;
         Ok(PlSurface {
-            jac: Tensor::from_slice(&jac).reshape([n, 3, 2]).to_device(device),
+            jac: Tensor::from_slice(&jac)
+                .reshape([n, 3, 2])
+                .to_device(device),
             offset: Tensor::from_slice(&off).reshape([n, 3]).to_device(device),
             n_faces: faces.len(),
         })
@@ -80,12 +100,18 @@ impl Surface for PlSurface {
 /// Row-major `[N, 2]` float tensor from UVs.
 pub fn uv_tensor(uv: &[[f32; 2]], device: Device) -> Tensor {
     let flat: Vec<f32> = uv.iter().flatten().copied().collect();
-    Tensor::from_slice(&flat).reshape([uv.len() as i64, 2]).to_device(device)
+    Tensor::from_slice(&flat)
+        .reshape([uv.len() as i64, 2])
+        .to_device(device)
 }
 
 /// UVs back from an `[N, 2]` tensor.
 pub fn uv_vec(t: &Tensor) -> Result<Vec<[f32; 2]>, ModelError> {
-    let t = t.detach().to_device(Device::Cpu).to_kind(Kind::Float).contiguous();
+    let t = t
+        .detach()
+        .to_device(Device::Cpu)
+        .to_kind(Kind::Float)
+        .contiguous();
     let v: Vec<f32> = Vec::<f32>::try_from(t.reshape([-1]))?;
     Ok(v.chunks_exact(2).map(|c| [c[0], c[1]]).collect())
 }
@@ -98,7 +124,12 @@ mod tests {
     #[test]
     fn pl_surface_matches_finite_differences() {
         let uv = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]];
-        let pos = [[0.0, 0.0, 0.0], [2.0, 0.5, 0.0], [0.0, 1.0, 1.0], [2.0, 1.5, 2.0]];
+        let pos = [
+            [0.0, 0.0, 0.0],
+            [2.0, 0.5, 0.0],
+            [0.0, 1.0, 1.0],
+            [2.0, 1.5, 2.0],
+        ];
         let s = PlSurface::new(&uv, &pos, &[[0, 1, 2], [1, 3, 2]], Device::Cpu).expect("surface");
         // Corners reproduce the positions exactly.
         let corners = uv_tensor(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], Device::Cpu);
@@ -119,11 +150,19 @@ mod tests {
             let mut b = u0;
             a[0][k] += e;
             b[0][k] -= e;
-            let pa: Vec<f32> = Vec::<f32>::try_from(s.points(&uv_tensor(&a, Device::Cpu), &tri).reshape([-1])).expect("vec");
-            let pb: Vec<f32> = Vec::<f32>::try_from(s.points(&uv_tensor(&b, Device::Cpu), &tri).reshape([-1])).expect("vec");
+            let pa: Vec<f32> =
+                Vec::<f32>::try_from(s.points(&uv_tensor(&a, Device::Cpu), &tri).reshape([-1]))
+                    .expect("vec");
+            let pb: Vec<f32> =
+                Vec::<f32>::try_from(s.points(&uv_tensor(&b, Device::Cpu), &tri).reshape([-1]))
+                    .expect("vec");
             for r in 0..3 {
                 let fd = (pa[r] - pb[r]) / (2.0 * e);
-                assert!((fd - jv[2 * r + k]).abs() < 1e-3, "row {r} col {k}: fd {fd} autograd {}", jv[2 * r + k]);
+                assert!(
+                    (fd - jv[2 * r + k]).abs() < 1e-3,
+                    "row {r} col {k}: fd {fd} autograd {}",
+                    jv[2 * r + k]
+                );
                 assert!((jr[2 * r + k] - jv[2 * r + k]).abs() < 1e-6);
             }
         }

@@ -8,17 +8,35 @@ fn adam_fits_a_small_mlp() {
     seed(7);
     set_threads(0);
     let vs = nn::VarStore::new(Device::Cpu);
-    let net = ResMlp::new(&vs.root(), ResMlpConfig { input: 2, output: 3, width: 32, blocks: 2, zero_last: false });
+    let net = ResMlp::new(
+        &vs.root(),
+        ResMlpConfig {
+            input: 2,
+            output: 3,
+            width: 32,
+            blocks: 2,
+            zero_last: false,
+        },
+    );
     let x = Tensor::rand([256, 2], (Kind::Float, Device::Cpu)) * 2.0 - 1.0;
     // Target: a smooth map square → R³ (a paraboloid patch).
-    let target = Tensor::cat(&[x.copy(), (&x * &x).sum_dim_intlist(1, true, Kind::Float)], 1);
+    let target = Tensor::cat(
+        &[x.copy(), (&x * &x).sum_dim_intlist(1, true, Kind::Float)],
+        1,
+    );
     let mut opt = nn::Adam::default().build(&vs, 1e-2).expect("adam");
-    let loss0 = net.forward(&x).mse_loss(&target, tch::Reduction::Mean).double_value(&[]);
+    let loss0 = net
+        .forward(&x)
+        .mse_loss(&target, tch::Reduction::Mean)
+        .double_value(&[]);
     for _ in 0..200 {
         let loss = net.forward(&x).mse_loss(&target, tch::Reduction::Mean);
         opt.backward_step(&loss);
     }
-    let loss1 = net.forward(&x).mse_loss(&target, tch::Reduction::Mean).double_value(&[]);
+    let loss1 = net
+        .forward(&x)
+        .mse_loss(&target, tch::Reduction::Mean)
+        .double_value(&[]);
     assert!(loss1 < 0.05 * loss0, "loss {loss0} -> {loss1}");
 }
 
@@ -26,7 +44,9 @@ fn adam_fits_a_small_mlp() {
 fn jacobian_with_create_graph_matches_analytic_and_is_differentiable() {
     seed(1);
     // f(x, y) = (x², x·y, sin y): J = [[2x, 0], [y, x], [0, cos y]].
-    let x = Tensor::from_slice(&[0.3f32, -0.7, 1.1, 0.4]).reshape([2, 2]).set_requires_grad(true);
+    let x = Tensor::from_slice(&[0.3f32, -0.7, 1.1, 0.4])
+        .reshape([2, 2])
+        .set_requires_grad(true);
     let a = x.narrow(1, 0, 1);
     let b = x.narrow(1, 1, 1);
     let y = Tensor::cat(&[&a * &a, &a * &b, b.sin()], 1);
@@ -49,7 +69,16 @@ fn jacobian_with_create_graph_matches_analytic_and_is_differentiable() {
 #[test]
 fn zero_last_layer_starts_at_zero() {
     let vs = nn::VarStore::new(Device::Cpu);
-    let net = ResMlp::new(&vs.root(), ResMlpConfig { input: 2, output: 2, width: 16, blocks: 1, zero_last: true });
+    let net = ResMlp::new(
+        &vs.root(),
+        ResMlpConfig {
+            input: 2,
+            output: 2,
+            width: 16,
+            blocks: 1,
+            zero_last: true,
+        },
+    );
     let x = Tensor::rand([8, 2], (Kind::Float, Device::Cpu));
     assert_eq!(net.forward(&x).abs().max().double_value(&[]), 0.0);
 }

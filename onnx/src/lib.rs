@@ -62,9 +62,15 @@ fn environment() -> Result<&'static ort::environment::Environment, OnnxError> {
             return Err(format!("{} does not exist", lib.display()));
         }
         let builder = ort::init_from(&lib).map_err(|e| e.to_string())?;
-        builder.with_name("semmap").build().map_err(|e| e.to_string())
+        builder
+            .with_name("semmap")
+            .build()
+            .map_err(|e| e.to_string())
     });
-    env.as_ref().map_err(|msg| OnnxError::LoadRuntime { path: lib, msg: msg.clone() })
+    env.as_ref().map_err(|msg| OnnxError::LoadRuntime {
+        path: lib,
+        msg: msg.clone(),
+    })
 }
 
 /// Shape and element type of one model input or output, as declared in the ONNX graph
@@ -83,7 +89,11 @@ fn tensor_info(name: &str, ty: &ValueType) -> TensorInfo {
             shape: shape.iter().copied().collect(),
             is_f32: *ty == ort::value::TensorElementType::Float32,
         },
-        _ => TensorInfo { name: name.to_string(), shape: vec![], is_f32: false },
+        _ => TensorInfo {
+            name: name.to_string(),
+            shape: vec![],
+            is_f32: false,
+        },
     }
 }
 
@@ -102,18 +112,38 @@ impl OnnxModel {
             return Err(OnnxError::NoModel(path.to_path_buf()));
         }
         let env = environment()?;
-        let threads = if threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { threads };
-        let err = |msg: String| OnnxError::Model { path: path.to_path_buf(), msg };
+        let threads = if threads == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            threads
+        };
+        let err = |msg: String| OnnxError::Model {
+            path: path.to_path_buf(),
+            msg,
+        };
         let session = Session::builder(env)
             .map_err(|e| err(e.to_string()))?
             .with_intra_threads(threads)
             .map_err(|e| err(e.to_string()))?
             .commit_from_file(path)
             .map_err(|e| err(e.to_string()))?;
-        let inputs = session.inputs().iter().map(|o| tensor_info(o.name(), o.dtype())).collect();
-        let outputs = session.outputs().iter().map(|o| tensor_info(o.name(), o.dtype())).collect();
+        let inputs = session
+            .inputs()
+            .iter()
+            .map(|o| tensor_info(o.name(), o.dtype()))
+            .collect();
+        let outputs = session
+            .outputs()
+            .iter()
+            .map(|o| tensor_info(o.name(), o.dtype()))
+            .collect();
         tracing::debug!(path = %path.display(), threads, "loaded ONNX model");
-        Ok(OnnxModel { path: path.to_path_buf(), session, inputs, outputs })
+        Ok(OnnxModel {
+            path: path.to_path_buf(),
+            session,
+            inputs,
+            outputs,
+        })
     }
 
     pub fn path(&self) -> &Path {
@@ -135,18 +165,28 @@ impl OnnxModel {
         images: ArrayView4<'_, f32>,
         outputs: &[&str],
     ) -> Result<Vec<ArrayD<f32>>, OnnxError> {
-        let err = |msg: String| OnnxError::Run { path: self.path.clone(), msg };
+        let err = |msg: String| OnnxError::Run {
+            path: self.path.clone(),
+            msg,
+        };
         for name in outputs {
             if !self.outputs.iter().any(|o| o.name == *name) {
                 let have: Vec<&str> = self.outputs.iter().map(|o| o.name.as_str()).collect();
-                return Err(err(format!("no output named '{name}' (the model has {have:?})")));
+                return Err(err(format!(
+                    "no output named '{name}' (the model has {have:?})"
+                )));
             }
         }
         let tensor = TensorRef::from_array_view(images).map_err(|e| err(e.to_string()))?;
-        let result = self.session.run(ort::inputs![input => tensor]).map_err(|e| err(e.to_string()))?;
+        let result = self
+            .session
+            .run(ort::inputs![input => tensor])
+            .map_err(|e| err(e.to_string()))?;
         let mut out = Vec::with_capacity(outputs.len());
         for name in outputs {
-            let arr = result[*name].try_extract_array::<f32>().map_err(|e| err(format!("output '{name}': {e}")))?;
+            let arr = result[*name]
+                .try_extract_array::<f32>()
+                .map_err(|e| err(format!("output '{name}': {e}")))?;
             out.push(arr.to_owned());
         }
         Ok(out)

@@ -63,9 +63,14 @@ impl ModelSpec {
 
     /// Read a JSON spec.
     pub fn load(path: &Path) -> Result<Self, OnnxError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| OnnxError::Spec { path: path.to_path_buf(), msg: format!("cannot read: {e}") })?;
-        serde_json::from_str(&text).map_err(|e| OnnxError::Spec { path: path.to_path_buf(), msg: e.to_string() })
+        let text = std::fs::read_to_string(path).map_err(|e| OnnxError::Spec {
+            path: path.to_path_buf(),
+            msg: format!("cannot read: {e}"),
+        })?;
+        serde_json::from_str(&text).map_err(|e| OnnxError::Spec {
+            path: path.to_path_buf(),
+            msg: e.to_string(),
+        })
     }
 
     /// The spec for `model`: `spec` if given, else `<model>.json` beside it, else the default
@@ -79,12 +84,17 @@ impl ModelSpec {
             return Self::load(&beside);
         }
         let default = crate::default_model_path().ok();
-        if default.as_deref() == Some(model) || model.file_name().is_some_and(|n| n == "dinov2_vits14.onnx") {
+        if default.as_deref() == Some(model)
+            || model.file_name().is_some_and(|n| n == "dinov2_vits14.onnx")
+        {
             return Ok(Self::dinov2_default());
         }
         Err(OnnxError::Spec {
             path: beside,
-            msg: format!("no model spec for {}: write one (see onnx/README.md) or pass --model-spec", model.display()),
+            msg: format!(
+                "no model spec for {}: write one (see onnx/README.md) or pass --model-spec",
+                model.display()
+            ),
         })
     }
 }
@@ -134,30 +144,49 @@ impl Vit {
     /// whose token count must match the patch grid.
     pub fn load(path: &Path, spec: ModelSpec, threads: usize) -> Result<Self, OnnxError> {
         let model = OnnxModel::load(path, threads)?;
-        let bad = |msg: String| OnnxError::Spec { path: path.to_path_buf(), msg };
+        let bad = |msg: String| OnnxError::Spec {
+            path: path.to_path_buf(),
+            msg,
+        };
         if spec.layout != "NCHW" {
-            return Err(bad(format!("layout '{}' is not supported (only NCHW)", spec.layout)));
+            return Err(bad(format!(
+                "layout '{}' is not supported (only NCHW)",
+                spec.layout
+            )));
         }
         if spec.patch_size == 0 {
             return Err(bad("patch_size must be positive".into()));
         }
         let inp = info(model.inputs(), &spec.input).ok_or_else(|| {
             let have: Vec<&str> = model.inputs().iter().map(|t| t.name.as_str()).collect();
-            bad(format!("no input named '{}' (the model has {have:?})", spec.input))
+            bad(format!(
+                "no input named '{}' (the model has {have:?})",
+                spec.input
+            ))
         })?;
         if inp.shape.len() != 4 || !inp.is_f32 {
-            return Err(bad(format!("input '{}' must be a float32 [batch, 3, H, W] tensor, found shape {:?}", inp.name, inp.shape)));
+            return Err(bad(format!(
+                "input '{}' must be a float32 [batch, 3, H, W] tensor, found shape {:?}",
+                inp.name, inp.shape
+            )));
         }
         if inp.shape[1] != 3 && inp.shape[1] != -1 {
-            return Err(bad(format!("input '{}' has {} channels, expected 3 (RGB)", inp.name, inp.shape[1])));
+            return Err(bad(format!(
+                "input '{}' has {} channels, expected 3 (RGB)",
+                inp.name, inp.shape[1]
+            )));
         }
         let (h, w) = (inp.shape[2], inp.shape[3]);
         match spec.fixed_size {
             Some(s) if (h != -1 && h != s as i64) || (w != -1 && w != s as i64) => {
-                return Err(bad(format!("fixed_size {s} does not match the input's {h}×{w}")));
+                return Err(bad(format!(
+                    "fixed_size {s} does not match the input's {h}×{w}"
+                )));
             }
             None if h != -1 || w != -1 => {
-                return Err(bad(format!("the input is fixed at {h}×{w}: set fixed_size in the spec")));
+                return Err(bad(format!(
+                    "the input is fixed at {h}×{w}: set fixed_size in the spec"
+                )));
             }
             _ => {}
         }
@@ -174,14 +203,24 @@ impl Vit {
                 return Err(bad(format!("output '{name}' is not float32")));
             }
             if o.shape.len() != *rank {
-                return Err(bad(format!("output '{name}' has rank {} (shape {:?}), expected {rank}", o.shape.len(), o.shape)));
+                return Err(bad(format!(
+                    "output '{name}' has rank {} (shape {:?}), expected {rank}",
+                    o.shape.len(),
+                    o.shape
+                )));
             }
         }
-        let mut vit = Vit { model, spec, path: path.to_path_buf() };
+        let mut vit = Vit {
+            model,
+            spec,
+            path: path.to_path_buf(),
+        };
         // Probe: the smallest accepted size.
         let size = vit.spec.fixed_size.unwrap_or(16 * vit.spec.patch_size);
         let probe = vec![0u8; size * size * 3];
-        let f = vit.extract(&[&probe], size, Purpose::Matching).map_err(|e| bad(format!("probe run: {e}")))?;
+        let f = vit
+            .extract(&[&probe], size, Purpose::Matching)
+            .map_err(|e| bad(format!("probe run: {e}")))?;
         if f[0].grid != size / vit.spec.patch_size {
             return Err(bad("probe run returned the wrong patch grid".into()));
         }
@@ -194,26 +233,46 @@ impl Vit {
 
     /// Check that images of side `size` are accepted.
     pub fn check_size(&self, size: usize) -> Result<(), OnnxError> {
-        let bad = |msg: String| OnnxError::Spec { path: self.path.clone(), msg };
+        let bad = |msg: String| OnnxError::Spec {
+            path: self.path.clone(),
+            msg,
+        };
         if let Some(s) = self.spec.fixed_size {
             if s != size {
-                return Err(bad(format!("the model takes {s}×{s} images, not {size}×{size}")));
+                return Err(bad(format!(
+                    "the model takes {s}×{s} images, not {size}×{size}"
+                )));
             }
         }
         if !size.is_multiple_of(self.spec.patch_size) {
-            return Err(bad(format!("image size {size} is not a multiple of the patch size {}", self.spec.patch_size)));
+            return Err(bad(format!(
+                "image size {size} is not a multiple of the patch size {}",
+                self.spec.patch_size
+            )));
         }
         Ok(())
     }
 
     /// Patch features of square RGB images (`size × size × 3` bytes each, row-major), one batch.
-    pub fn extract(&mut self, images: &[&[u8]], size: usize, purpose: Purpose) -> Result<Vec<PatchFeatures>, OnnxError> {
+    pub fn extract(
+        &mut self,
+        images: &[&[u8]],
+        size: usize,
+        purpose: Purpose,
+    ) -> Result<Vec<PatchFeatures>, OnnxError> {
         self.check_size(size)?;
         let b = images.len();
         let mut x = Array4::<f32>::zeros((b, 3, size, size));
         for (k, img) in images.iter().enumerate() {
             if img.len() != size * size * 3 {
-                return Err(OnnxError::Run { path: self.path.clone(), msg: format!("image {k} has {} bytes, expected {}", img.len(), size * size * 3) });
+                return Err(OnnxError::Run {
+                    path: self.path.clone(),
+                    msg: format!(
+                        "image {k} has {} bytes, expected {}",
+                        img.len(),
+                        size * size * 3
+                    ),
+                });
             }
             for c in 0..3 {
                 let (m, s) = (self.spec.mean[c], self.spec.std[c]);
@@ -238,7 +297,10 @@ impl Vit {
         let n = grid * grid;
         let pre = self.spec.prefix_tokens;
         let f = &outs[0];
-        let bad = |msg: String| OnnxError::Spec { path: self.path.clone(), msg };
+        let bad = |msg: String| OnnxError::Spec {
+            path: self.path.clone(),
+            msg,
+        };
         if f.shape()[0] != b || f.shape()[1] != pre + n {
             return Err(bad(format!(
                 "output '{feat}' has shape {:?} for {b} images of {size}²: expected [{b}, {} (= {pre} prefix + {grid}×{grid} patches), D]",
@@ -257,7 +319,11 @@ impl Vit {
                 Some(a) => {
                     let sh = a.shape();
                     if sh.len() != 4 || sh[0] != b || sh[2] != pre + n || sh[3] != pre + n {
-                        return Err(bad(format!("attention output has shape {sh:?}, expected [{b}, heads, {}, {}]", pre + n, pre + n)));
+                        return Err(bad(format!(
+                            "attention output has shape {sh:?}, expected [{b}, heads, {}, {}]",
+                            pre + n,
+                            pre + n
+                        )));
                     }
                     let heads: Vec<usize> = if self.spec.saliency_heads.is_empty() {
                         (0..sh[1]).collect()
@@ -265,7 +331,10 @@ impl Vit {
                         self.spec.saliency_heads.clone()
                     };
                     if let Some(&h) = heads.iter().find(|&&h| h >= sh[1]) {
-                        return Err(bad(format!("saliency head {h} out of range (the model has {} heads)", sh[1])));
+                        return Err(bad(format!(
+                            "saliency head {h} out of range (the model has {} heads)",
+                            sh[1]
+                        )));
                     }
                     let mut s = vec![0.0f32; n];
                     for &h in &heads {
@@ -273,13 +342,20 @@ impl Vit {
                             *v += a[[k, h, 0, pre + j]];
                         }
                     }
-                    let (lo, hi) = s.iter().fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+                    let (lo, hi) = s
+                        .iter()
+                        .fold((f32::MAX, f32::MIN), |(l, h), &v| (l.min(v), h.max(v)));
                     let span = (hi - lo).max(f32::MIN_POSITIVE);
                     Some(s.iter().map(|v| (v - lo) / span).collect())
                 }
                 None => None,
             };
-            result.push(PatchFeatures { grid, dim, desc, saliency });
+            result.push(PatchFeatures {
+                grid,
+                dim,
+                desc,
+                saliency,
+            });
         }
         Ok(result)
     }

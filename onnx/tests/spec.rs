@@ -6,16 +6,25 @@ use std::path::PathBuf;
 use semmap_onnx::{default_model_path, ModelSpec, Purpose, Vit};
 
 fn test_model(name: &str) -> PathBuf {
-    let dir = default_model_path().expect("default model").parent().expect("dir").join("test");
+    let dir = default_model_path()
+        .expect("default model")
+        .parent()
+        .expect("dir")
+        .join("test");
     dir.join(name)
 }
 
 fn image(size: usize) -> Vec<u8> {
-    (0..size * size * 3).map(|i| ((i * 7919) % 251) as u8).collect()
+    (0..size * size * 3)
+        .map(|i| ((i * 7919) % 251) as u8)
+        .collect()
 }
 
 fn load_err(path: &std::path::Path, spec: ModelSpec) -> String {
-    Vit::load(path, spec, 1).err().expect("should be rejected").to_string()
+    Vit::load(path, spec, 1)
+        .err()
+        .expect("should be rejected")
+        .to_string()
 }
 
 #[test]
@@ -25,26 +34,41 @@ fn default_spec_fits_the_default_model() {
     assert_eq!(spec, ModelSpec::dinov2_default());
     let mut vit = Vit::load(&path, spec, 0).expect("load");
     let img = image(224);
-    let f = vit.extract(&[&img, &img], 224, Purpose::Matching).expect("extract");
+    let f = vit
+        .extract(&[&img, &img], 224, Purpose::Matching)
+        .expect("extract");
     assert_eq!(f.len(), 2);
     assert_eq!((f[0].grid, f[0].dim, f[0].desc.len()), (16, 384, 256 * 384));
     let s = f[0].saliency.as_ref().expect("saliency");
     assert!(s.iter().all(|v| (0.0..=1.0).contains(v)) && s.iter().any(|&v| v == 1.0));
     assert_eq!(f[0], f[1], "same image, same features");
-    assert!(vit.check_size(230).err().expect("not a multiple").to_string().contains("multiple of the patch size 14"));
+    assert!(vit
+        .check_size(230)
+        .err()
+        .expect("not a multiple")
+        .to_string()
+        .contains("multiple of the patch size 14"));
 }
 
 #[test]
 fn spec_on_the_tokens_output_of_the_same_backbone() {
     let path = default_model_path().expect("default model");
-    let spec = ModelSpec { matching_output: "tokens".into(), attention_output: None, ..ModelSpec::dinov2_default() };
+    let spec = ModelSpec {
+        matching_output: "tokens".into(),
+        attention_output: None,
+        ..ModelSpec::dinov2_default()
+    };
     let mut vit = Vit::load(&path, spec, 0).expect("load");
-    let f = vit.extract(&[&image(224)], 224, Purpose::Matching).expect("extract");
+    let f = vit
+        .extract(&[&image(224)], 224, Purpose::Matching)
+        .expect("extract");
     assert_eq!((f[0].grid, f[0].dim), (16, 384));
     assert!(f[0].saliency.is_none());
     // Different from the layer-9 keys.
     let mut keys = Vit::load(&path, ModelSpec::dinov2_default(), 0).expect("load");
-    let k = keys.extract(&[&image(224)], 224, Purpose::Matching).expect("extract");
+    let k = keys
+        .extract(&[&image(224)], 224, Purpose::Matching)
+        .expect("extract");
     assert_ne!(f[0].desc, k[0].desc);
 }
 
@@ -62,36 +86,82 @@ fn a_second_model_with_its_own_spec_file() {
     let dir = tempfile::tempdir().expect("tmp");
     let model = dir.path().join("toy.onnx");
     std::fs::copy(&path, &model).expect("copy");
-    std::fs::write(dir.path().join("toy.json"), serde_json::to_string(&spec).expect("json")).expect("write");
+    std::fs::write(
+        dir.path().join("toy.json"),
+        serde_json::to_string(&spec).expect("json"),
+    )
+    .expect("write");
     let loaded = ModelSpec::for_model(&model, None).expect("spec beside the model");
     assert_eq!(loaded, spec);
     let mut vit = Vit::load(&model, loaded, 1).expect("load");
-    let f = vit.extract(&[&image(320)], 320, Purpose::Alignment).expect("extract");
+    let f = vit
+        .extract(&[&image(320)], 320, Purpose::Alignment)
+        .expect("extract");
     assert_eq!((f[0].grid, f[0].dim), (20, 8));
     // Without a spec the model is refused with a clear message.
     std::fs::remove_file(dir.path().join("toy.json")).expect("rm");
-    let e = ModelSpec::for_model(&model, None).err().expect("no spec").to_string();
+    let e = ModelSpec::for_model(&model, None)
+        .err()
+        .expect("no spec")
+        .to_string();
     assert!(e.contains("no model spec") && e.contains("toy.onnx"), "{e}");
 }
 
 #[test]
 fn models_that_do_not_fit_are_rejected_before_any_work() {
-    let spec = ModelSpec { attention_output: None, saliency_heads: vec![], ..ModelSpec::dinov2_default() };
+    let spec = ModelSpec {
+        attention_output: None,
+        saliency_heads: vec![],
+        ..ModelSpec::dinov2_default()
+    };
     // Patch grid: a 16-pixel-patch model described as 14.
-    let e = load_err(&test_model("patch16.onnx"), ModelSpec { prefix_tokens: 0, ..spec.clone() });
-    assert!(e.contains("patch16.onnx") && e.contains("probe run") && e.contains("patches"), "{e}");
+    let e = load_err(
+        &test_model("patch16.onnx"),
+        ModelSpec {
+            prefix_tokens: 0,
+            ..spec.clone()
+        },
+    );
+    assert!(
+        e.contains("patch16.onnx") && e.contains("probe run") && e.contains("patches"),
+        "{e}"
+    );
     let e = load_err(&test_model("rank2.onnx"), spec.clone());
     assert!(e.contains("rank 2") && e.contains("expected 3"), "{e}");
     let e = load_err(&test_model("int_output.onnx"), spec.clone());
     assert!(e.contains("not float32"), "{e}");
-    let e = load_err(&default_model_path().expect("m"), ModelSpec { matching_output: "keys7".into(), ..spec.clone() });
-    assert!(e.contains("no output named 'keys7'") && e.contains("keys9"), "{e}");
-    let e = load_err(&default_model_path().expect("m"), ModelSpec { input: "pixels".into(), ..spec.clone() });
+    let e = load_err(
+        &default_model_path().expect("m"),
+        ModelSpec {
+            matching_output: "keys7".into(),
+            ..spec.clone()
+        },
+    );
+    assert!(
+        e.contains("no output named 'keys7'") && e.contains("keys9"),
+        "{e}"
+    );
+    let e = load_err(
+        &default_model_path().expect("m"),
+        ModelSpec {
+            input: "pixels".into(),
+            ..spec.clone()
+        },
+    );
     assert!(e.contains("no input named 'pixels'"), "{e}");
-    let e = load_err(&default_model_path().expect("m"), ModelSpec { layout: "NHWC".into(), ..spec });
+    let e = load_err(
+        &default_model_path().expect("m"),
+        ModelSpec {
+            layout: "NHWC".into(),
+            ..spec
+        },
+    );
     assert!(e.contains("NHWC"), "{e}");
     let bad = tempfile::NamedTempFile::new().expect("tmp");
     std::fs::write(bad.path(), "{\"input\": 3}").expect("write");
-    let e = ModelSpec::load(bad.path()).err().expect("bad json").to_string();
+    let e = ModelSpec::load(bad.path())
+        .err()
+        .expect("bad json")
+        .to_string();
     assert!(e.contains("model spec"), "{e}");
 }

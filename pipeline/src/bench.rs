@@ -15,7 +15,14 @@ fn median(mut xs: Vec<f64>) -> f64 {
 /// Renderer benchmark: per backend, ms per view, rays per view (camera + shadow), effective Mrays/s,
 /// the raw tracer rate on coherent pixel-centre camera rays, and the share of render time spent inside
 /// the tracer (the renderer's overhead is the rest: ray generation, shading, tone mapping).
-pub fn render(mesh: &Mesh, name: &str, size: u32, n_views: usize, repeat: usize, spp: u32) -> Result<(), semmap_render::RenderError> {
+pub fn render(
+    mesh: &Mesh,
+    name: &str,
+    size: u32,
+    n_views: usize,
+    repeat: usize,
+    spp: u32,
+) -> Result<(), semmap_render::RenderError> {
     let all = matching_views(20, 10);
     let step = (all.len() / n_views.max(1)).max(1);
     let views: Vec<_> = all.iter().step_by(step).take(n_views).copied().collect();
@@ -27,10 +34,21 @@ pub fn render(mesh: &Mesh, name: &str, size: u32, n_views: usize, repeat: usize,
     );
     println!(
         "{:<8} {:>8} {:>12} {:>14} {:>14} {:>9} {:>12}",
-        "backend", "ms/view", "rays/view", "Mrays/s (eff)", "camera Mrays/s", "in tracer", "200 views s"
+        "backend",
+        "ms/view",
+        "rays/view",
+        "Mrays/s (eff)",
+        "camera Mrays/s",
+        "in tracer",
+        "200 views s"
     );
     for backend in [Backend::Embree, Backend::Obvhs] {
-        let settings = RenderSettings { size, spp, backend, ..Default::default() };
+        let settings = RenderSettings {
+            size,
+            spp,
+            backend,
+            ..Default::default()
+        };
         let t = Instant::now();
         let ren = renderer(mesh, settings)?;
         let build_ms = t.elapsed().as_secs_f64() * 1e3;
@@ -95,7 +113,10 @@ pub struct Dataset {
 impl Dataset {
     pub fn open(dir: &std::path::Path) -> Result<Self, crate::mesh::MeshError> {
         let p = dir.join("pairs.txt");
-        let text = std::fs::read_to_string(&p).map_err(|source| crate::mesh::MeshError::Io { path: p.clone(), source })?;
+        let text = std::fs::read_to_string(&p).map_err(|source| crate::mesh::MeshError::Io {
+            path: p.clone(),
+            source,
+        })?;
         let pairs = text
             .lines()
             .filter_map(|l| {
@@ -103,7 +124,10 @@ impl Dataset {
                 Some((t.next()?.to_string(), t.next()?.to_string()))
             })
             .collect();
-        Ok(Dataset { dir: dir.to_path_buf(), pairs })
+        Ok(Dataset {
+            dir: dir.to_path_buf(),
+            pairs,
+        })
     }
 
     /// The shape file of `name` (first of .off, .obj, .ply that exists).
@@ -150,7 +174,9 @@ pub fn gt_heading(a: &Mesh, b: &Mesh, gt_a: &[u32], gt_b: &[u32]) -> f64 {
 /// The angle (degrees) of the rotation taking `r` to `s` (both rotations, row-major).
 pub fn rotation_angle(r: &semmap_render::Mat3, s: &semmap_render::Mat3) -> f64 {
     // trace(rᵀ s) = 1 + 2 cos θ.
-    let tr: f64 = (0..3).map(|i| (0..3).map(|k| r[k][i] as f64 * s[k][i] as f64).sum::<f64>()).sum();
+    let tr: f64 = (0..3)
+        .map(|i| (0..3).map(|k| r[k][i] as f64 * s[k][i] as f64).sum::<f64>())
+        .sum();
     ((tr - 1.0) / 2.0).clamp(-1.0, 1.0).acos().to_degrees()
 }
 
@@ -162,14 +188,24 @@ pub fn angle_diff(a: f64, b: f64) -> f64 {
 
 /// The deterministic test image the ViT benchmarks use (same bytes in scripts/bench_onnxruntime.py).
 pub fn bench_image(size: usize) -> Vec<u8> {
-    (0..size * size * 3).map(|i| ((i * 7919) % 251) as u8).collect()
+    (0..size * size * 3)
+        .map(|i| ((i * 7919) % 251) as u8)
+        .collect()
 }
 
 /// ViT inference through ort: median ms per image, batch 1 and 4, all outputs of the matching purpose.
-pub fn vit(model: &std::path::Path, sizes: &[usize], repeat: usize) -> Result<(), semmap_onnx::OnnxError> {
+pub fn vit(
+    model: &std::path::Path,
+    sizes: &[usize],
+    repeat: usize,
+) -> Result<(), semmap_onnx::OnnxError> {
     use semmap_onnx::{ModelSpec, Purpose, Vit};
     let mut vit = Vit::load(model, ModelSpec::dinov2_default(), 0)?;
-    println!("ViT benchmark (ort, {} threads): {}", rayon::current_num_threads(), model.display());
+    println!(
+        "ViT benchmark (ort, {} threads): {}",
+        rayon::current_num_threads(),
+        model.display()
+    );
     for &size in sizes {
         let img = bench_image(size);
         for batch in [1usize, 4] {
@@ -181,7 +217,10 @@ pub fn vit(model: &std::path::Path, sizes: &[usize], repeat: usize) -> Result<()
                 std::hint::black_box(vit.extract(&imgs, size, Purpose::Matching)?);
                 t.push(s.elapsed().as_secs_f64() * 1e3 / batch as f64);
             }
-            println!("  {size}², batch {batch}: {:.1} ms/image (median of {repeat})", median(t));
+            println!(
+                "  {size}², batch {batch}: {:.1} ms/image (median of {repeat})",
+                median(t)
+            );
         }
     }
     Ok(())
@@ -200,32 +239,84 @@ pub struct ParamRow {
 }
 
 /// Parametrization benchmark on a list of genus-0 meshes (cones spread by farthest points).
-pub fn param(meshes: &[(String, Mesh)], slim_iterations: usize) -> Vec<Result<ParamRow, crate::param::ParamError>> {
+pub fn param(
+    meshes: &[(String, Mesh)],
+    slim_iterations: usize,
+) -> Vec<Result<ParamRow, crate::param::ParamError>> {
     use crate::param::{cut_through, square::layout, Layout, LayoutSettings};
     println!(
         "{:<40} {:>7} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>6} {:>9}",
-        "shape", "faces", "cut ms", "Tutte ms", "SD mean", "SD max", "SLIM ms", "SD mean", "iters", "SD max"
+        "shape",
+        "faces",
+        "cut ms",
+        "Tutte ms",
+        "SD mean",
+        "SD max",
+        "SLIM ms",
+        "SD mean",
+        "iters",
+        "SD max"
     );
     meshes
         .iter()
         .map(|(name, m)| {
             let topo = crate::mesh::Topology::new(m);
             // Spread cones for which Tutte is bijective in floating point (see SquareParam::for_shape).
-            let cones = crate::param::SquareParam::for_shape(m, &topo, &LayoutSettings { layout: Layout::Tutte, ..Default::default() })?.cut.cones;
+            let cones = crate::param::SquareParam::for_shape(
+                m,
+                &topo,
+                &LayoutSettings {
+                    layout: Layout::Tutte,
+                    ..Default::default()
+                },
+            )?
+            .cut
+            .cones;
             let t = Instant::now();
             let cut = cut_through(m, &topo, cones)?;
             let cut_ms = t.elapsed().as_secs_f64() * 1e3;
             let t = Instant::now();
-            let (_, _, tutte) = layout(m, &cut, &LayoutSettings { layout: Layout::Tutte, ..Default::default() })?;
+            let (_, _, tutte) = layout(
+                m,
+                &cut,
+                &LayoutSettings {
+                    layout: Layout::Tutte,
+                    ..Default::default()
+                },
+            )?;
             let tutte_ms = t.elapsed().as_secs_f64() * 1e3;
             let t = Instant::now();
-            let (_, _, slim) = layout(m, &cut, &LayoutSettings { slim_iterations, ..Default::default() })?;
+            let (_, _, slim) = layout(
+                m,
+                &cut,
+                &LayoutSettings {
+                    slim_iterations,
+                    ..Default::default()
+                },
+            )?;
             let slim_ms = t.elapsed().as_secs_f64() * 1e3;
             println!(
                 "{:<40} {:>7} {:>8.1} {:>9.1} {:>9.2} {:>9.1} {:>9.1} {:>9.2} {:>6} {:>9.1}",
-                name, m.faces.len(), cut_ms, tutte_ms, tutte.sd_mean, tutte.sd_max, slim_ms, slim.sd_mean, slim.slim_iterations, slim.sd_max
+                name,
+                m.faces.len(),
+                cut_ms,
+                tutte_ms,
+                tutte.sd_mean,
+                tutte.sd_max,
+                slim_ms,
+                slim.sd_mean,
+                slim.slim_iterations,
+                slim.sd_max
             );
-            Ok(ParamRow { name: name.clone(), faces: m.faces.len(), cut_ms, tutte_ms, slim_ms, tutte, slim })
+            Ok(ParamRow {
+                name: name.clone(),
+                faces: m.faces.len(),
+                cut_ms,
+                tutte_ms,
+                slim_ms,
+                tutte,
+                slim,
+            })
         })
         .collect()
 }

@@ -23,7 +23,8 @@ pub struct Key(Sha256);
 impl Key {
     pub fn new(stage: &str) -> Self {
         let mut k = Key(Sha256::new());
-        k.add(stage.as_bytes()).add(env!("CARGO_PKG_VERSION").as_bytes());
+        k.add(stage.as_bytes())
+            .add(env!("CARGO_PKG_VERSION").as_bytes());
         k
     }
     pub fn add(&mut self, bytes: &[u8]) -> &mut Self {
@@ -33,7 +34,10 @@ impl Key {
     }
     /// The file's contents (a changed file is a new key even with the same name and time).
     pub fn add_file(&mut self, path: &Path) -> Result<&mut Self, MeshError> {
-        let bytes = std::fs::read(path).map_err(|source| MeshError::Io { path: path.to_path_buf(), source })?;
+        let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Ok(self.add(&bytes))
     }
     pub fn hex(&self) -> String {
@@ -75,7 +79,9 @@ struct Record<T> {
 impl StageCache {
     /// `out/cache`, or a cache that never hits nor writes when `enabled` is false.
     pub fn new(out: &Path, enabled: bool) -> Self {
-        StageCache { dir: enabled.then(|| out.join("cache")) }
+        StageCache {
+            dir: enabled.then(|| out.join("cache")),
+        }
     }
 
     pub fn enabled(&self) -> bool {
@@ -85,7 +91,10 @@ impl StageCache {
     fn paths(&self, stage: &str, key: &Key) -> Option<(PathBuf, PathBuf)> {
         let d = self.dir.as_ref()?;
         let h = key.hex();
-        Some((d.join(format!("{stage}-{h}.bin")), d.join(format!("{stage}-{h}.json"))))
+        Some((
+            d.join(format!("{stage}-{h}.bin")),
+            d.join(format!("{stage}-{h}.json")),
+        ))
     }
 
     /// The payload and metadata stored under `key`, when the entry is intact.
@@ -101,13 +110,30 @@ impl StageCache {
     }
 
     /// Store an entry: payload first, the record naming its hash last.
-    pub fn put<T: Serialize>(&self, stage: &str, key: &Key, payload: &[u8], meta: &T) -> Result<(), MeshError> {
-        let Some((bin, rec)) = self.paths(stage, key) else { return Ok(()) };
+    pub fn put<T: Serialize>(
+        &self,
+        stage: &str,
+        key: &Key,
+        payload: &[u8],
+        meta: &T,
+    ) -> Result<(), MeshError> {
+        let Some((bin, rec)) = self.paths(stage, key) else {
+            return Ok(());
+        };
         let dir = bin.parent().expect("cache dir");
-        std::fs::create_dir_all(dir).map_err(|source| MeshError::Write { path: dir.to_path_buf(), source })?;
+        std::fs::create_dir_all(dir).map_err(|source| MeshError::Write {
+            path: dir.to_path_buf(),
+            source,
+        })?;
         write_atomic(&bin, payload)?;
-        let record = Record { payload_sha256: sha256_hex(payload), meta };
-        let json = serde_json::to_vec_pretty(&record).map_err(|e| MeshError::Write { path: rec.clone(), source: std::io::Error::other(e) })?;
+        let record = Record {
+            payload_sha256: sha256_hex(payload),
+            meta,
+        };
+        let json = serde_json::to_vec_pretty(&record).map_err(|e| MeshError::Write {
+            path: rec.clone(),
+            source: std::io::Error::other(e),
+        })?;
         write_atomic(&rec, &json)
     }
 
@@ -117,12 +143,20 @@ impl StageCache {
         serde_json::from_slice(&payload).ok()
     }
 
-    pub fn put_json<T: Serialize>(&self, stage: &str, key: &Key, value: &T) -> Result<(), MeshError> {
+    pub fn put_json<T: Serialize>(
+        &self,
+        stage: &str,
+        key: &Key,
+        value: &T,
+    ) -> Result<(), MeshError> {
         let (_, rec) = match self.paths(stage, key) {
             Some(p) => p,
             None => return Ok(()),
         };
-        let json = serde_json::to_vec_pretty(value).map_err(|e| MeshError::Write { path: rec, source: std::io::Error::other(e) })?;
+        let json = serde_json::to_vec_pretty(value).map_err(|e| MeshError::Write {
+            path: rec,
+            source: std::io::Error::other(e),
+        })?;
         self.put(stage, key, &json, &())
     }
 
@@ -130,7 +164,13 @@ impl StageCache {
     pub fn get_matches(&self, key: &Key) -> Option<MatchSet> {
         let (payload, meta): (Vec<u8>, MatchMeta) = self.get("matches", key)?;
         let matches = crate::matching::decode_matches(&payload).ok()?;
-        Some(MatchSet { matches, alignment: meta.alignment, orientation: meta.orientation, foreground_iou: meta.foreground_iou, views: meta.views })
+        Some(MatchSet {
+            matches,
+            alignment: meta.alignment,
+            orientation: meta.orientation,
+            foreground_iou: meta.foreground_iou,
+            views: meta.views,
+        })
     }
 
     pub fn put_matches(&self, key: &Key, set: &MatchSet) -> Result<(), MeshError> {
@@ -140,7 +180,12 @@ impl StageCache {
             foreground_iou: set.foreground_iou,
             views: set.views,
         };
-        self.put("matches", key, &crate::matching::encode_matches(&set.matches), &meta)
+        self.put(
+            "matches",
+            key,
+            &crate::matching::encode_matches(&set.matches),
+            &meta,
+        )
     }
 }
 
@@ -190,7 +235,8 @@ mod tests {
         assert!(c.get_json::<Vec<i32>>("s", &k).is_none());
         // Without its record (a crash before the record was written) neither.
         c.put_json("s", &k, &[5]).expect("put");
-        std::fs::remove_file(dir.path().join("cache").join(format!("s-{}.json", k.hex()))).expect("rm");
+        std::fs::remove_file(dir.path().join("cache").join(format!("s-{}.json", k.hex())))
+            .expect("rm");
         assert!(c.get_json::<Vec<i32>>("s", &k).is_none());
     }
 }

@@ -11,7 +11,10 @@ use crate::mesh::{dist, Mesh, MeshError, SurfacePoint};
 
 /// Read a `.vts` file: one 1-based vertex index per line → 0-based indices, checked against `n_vertices`.
 pub fn load_vts(path: &Path, n_vertices: usize) -> Result<Vec<u32>, MeshError> {
-    let text = std::fs::read_to_string(path).map_err(|source| MeshError::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let t = line.trim();
@@ -77,7 +80,11 @@ pub fn face_pairs(matches: &[FuzzyMatch]) -> Vec<FuzzyMatch> {
     matches
         .iter()
         .filter(|m| seen.insert((m.face_a, m.face_b)))
-        .map(|m| FuzzyMatch { bary_a: c, bary_b: c, ..*m })
+        .map(|m| FuzzyMatch {
+            bary_a: c,
+            bary_b: c,
+            ..*m
+        })
         .collect()
 }
 
@@ -100,7 +107,10 @@ pub fn match_errors(
     idx.truncate(sample);
     // Landmark lookup on A: R-tree of landmark positions.
     let tree = rstar::RTree::bulk_load(
-        gt_a.iter().enumerate().map(|(k, &v)| rstar::primitives::GeomWithData::new(a.vertices[v as usize], k)).collect(),
+        gt_a.iter()
+            .enumerate()
+            .map(|(k, &v)| rstar::primitives::GeomWithData::new(a.vertices[v as usize], k))
+            .collect(),
     );
     let heat = HeatSolver::new(b, 1.0)?;
     let scale = 100.0 / b.area().sqrt();
@@ -109,9 +119,19 @@ pub fn match_errors(
         .iter()
         .filter_map(|&i| {
             let m = &matches[i];
-            let p = SurfacePoint::Face { f: m.face_a, bary: m.bary_a.map(|x| x as f64) }.position(a);
+            let p = SurfacePoint::Face {
+                f: m.face_a,
+                bary: m.bary_a.map(|x| x as f64),
+            }
+            .position(a);
             let k = tree.nearest_neighbor(p)?.data;
-            Some((gt_b[k], SurfacePoint::Face { f: m.face_b, bary: m.bary_b.map(|x| x as f64) }))
+            Some((
+                gt_b[k],
+                SurfacePoint::Face {
+                    f: m.face_b,
+                    bary: m.bary_b.map(|x| x as f64),
+                },
+            ))
         })
         .collect();
     jobs.sort_by_key(|j| j.0);
@@ -143,7 +163,10 @@ mod tests {
         assert_eq!(load_vts(&p, 3).expect("load"), vec![0, 2, 1]);
         std::fs::write(&p, "1\n4\n").expect("write");
         let e = load_vts(&p, 3).expect_err("out of range").to_string();
-        assert!(e.contains("a.vts:2") && e.contains("index 4") && e.contains("3 vertices"), "{e}");
+        assert!(
+            e.contains("a.vts:2") && e.contains("index 4") && e.contains("3 vertices"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -38,6 +38,7 @@ pub fn up_rotation(axis: &str) -> Option<semmap_render::Mat3> {
 pub fn rotate_mesh(mesh: &mut Mesh, r: &semmap_render::Mat3) {
     for v in &mut mesh.vertices {
         let p = *v;
-        *v = [0, 1, 2].map(|i| r[i][0] as f64 * p[0] + r[i][1] as f64 * p[1] + r[i][2] as f64 * p[2]);
+        *v = [0, 1, 2]
+            .map(|i| r[i][0] as f64 * p[0] + r[i][1] as f64 * p[1] + r[i][2] as f64 * p[2]);
     }
 }

@@ -330,8 +330,16 @@ struct CutOpts {
 impl CutOpts {
     fn settings(&self) -> (semmap::param::ConeSettings, semmap::param::LayoutSettings) {
         (
-            semmap::param::ConeSettings { tau: self.tau, patches: self.patches, ..Default::default() },
-            semmap::param::LayoutSettings { layout: self.layout, slim_iterations: self.slim_iterations, ..Default::default() },
+            semmap::param::ConeSettings {
+                tau: self.tau,
+                patches: self.patches,
+                ..Default::default()
+            },
+            semmap::param::LayoutSettings {
+                layout: self.layout,
+                slim_iterations: self.slim_iterations,
+                ..Default::default()
+            },
         )
     }
 }
@@ -411,7 +419,8 @@ fn main() -> ExitCode {
         1 => "info",
         _ => "debug",
     };
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| level.into());
+    let filter =
+        tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| level.into());
     use std::io::IsTerminal;
     tracing_subscriber::fmt()
         .with_env_filter(filter)
@@ -449,7 +458,11 @@ fn main() -> ExitCode {
 fn run(cmd: Command) -> Result<ExitCode> {
     match cmd {
         Command::Check { meshes, json } => check(&meshes, json),
-        Command::Shape { kind, out, subdivisions } => {
+        Command::Shape {
+            kind,
+            out,
+            subdivisions,
+        } => {
             let m = match kind {
                 ShapeKind::Sphere => shapes::icosphere(subdivisions),
                 ShapeKind::Blob => shapes::blob(subdivisions),
@@ -457,15 +470,35 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 ShapeKind::Torus => shapes::torus(48, 24, 1.0, 0.35),
             };
             save_mesh(&out, &m)?;
-            println!("wrote {} ({} vertices, {} faces)", out.display(), m.vertices.len(), m.faces.len());
+            println!(
+                "wrote {} ({} vertices, {} faces)",
+                out.display(),
+                m.vertices.len(),
+                m.faces.len()
+            );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Render { mesh, views, size, out, lights, spp, fov, distance, backend, no_shadows, gbuffer } => {
+        Command::Render {
+            mesh,
+            views,
+            size,
+            out,
+            lights,
+            spp,
+            fov,
+            distance,
+            backend,
+            no_shadows,
+            gbuffer,
+        } => {
             let views = parse_views(&views)?;
             let fov = if fov == "auto" {
                 semmap_render::Fov::FitSphere { margin: 0.05 }
             } else {
-                semmap_render::Fov::Degrees(fov.parse().with_context(|| format!("--fov {fov}: not a number or 'auto'"))?)
+                semmap_render::Fov::Degrees(
+                    fov.parse()
+                        .with_context(|| format!("--fov {fov}: not a number or 'auto'"))?,
+                )
             };
             let settings = semmap_render::RenderSettings {
                 size,
@@ -483,32 +516,140 @@ fn run(cmd: Command) -> Result<ExitCode> {
             render(&mesh, &views, settings, &out, gbuffer)
         }
         Command::Matches { a, b, out, opts } => matches_cmd(&a, &b, &out, &opts),
-        Command::Cut { a, b, matches, out, opts } => cut_cmd(&a, b.as_deref(), matches.as_deref(), &out, &opts),
-        Command::Map { a, b, matches, out, cut, iterations, no_filter, autograd_jacobian, w_smooth, w_seam, seed, gt_a, gt_b, threads } => {
+        Command::Cut {
+            a,
+            b,
+            matches,
+            out,
+            opts,
+        } => cut_cmd(&a, b.as_deref(), matches.as_deref(), &out, &opts),
+        Command::Map {
+            a,
+            b,
+            matches,
+            out,
+            cut,
+            iterations,
+            no_filter,
+            autograd_jacobian,
+            w_smooth,
+            w_seam,
+            seed,
+            gt_a,
+            gt_b,
+            threads,
+        } => {
             let flags = (no_filter, autograd_jacobian, w_smooth, w_seam);
-            map_cmd(&a, &b, &matches, &out, &cut, iterations, flags, seed, gt_a.as_deref().zip(gt_b.as_deref()), threads)
+            map_cmd(
+                &a,
+                &b,
+                &matches,
+                &out,
+                &cut,
+                iterations,
+                flags,
+                seed,
+                gt_a.as_deref().zip(gt_b.as_deref()),
+                threads,
+            )
         }
         Command::Doctor => doctor(),
-        Command::Eval { a, b, a_to_b, b_to_a, gt_a, gt_b, sample } => eval_cmd(&a, &b, &a_to_b, b_to_a.as_deref(), gt_a.as_deref().zip(gt_b.as_deref()), sample),
-        Command::Icp { a, b, report, iterations, out } => icp_cmd(&a, &b, &report, iterations, &out),
-        Command::Bench { what: Bench::Matches { dataset, up, variants, up_b, pairs, sample } } => {
-            bench_matches(&dataset, &up, up_b.as_deref(), &variants, pairs, sample)
-        }
-        Command::Bench { what: Bench::Vit { sizes, repeat } } => {
-            let sizes: Vec<usize> = sizes.split(',').map(|s| s.parse()).collect::<Result<_, _>>()?;
+        Command::Eval {
+            a,
+            b,
+            a_to_b,
+            b_to_a,
+            gt_a,
+            gt_b,
+            sample,
+        } => eval_cmd(
+            &a,
+            &b,
+            &a_to_b,
+            b_to_a.as_deref(),
+            gt_a.as_deref().zip(gt_b.as_deref()),
+            sample,
+        ),
+        Command::Icp {
+            a,
+            b,
+            report,
+            iterations,
+            out,
+        } => icp_cmd(&a, &b, &report, iterations, &out),
+        Command::Bench {
+            what:
+                Bench::Matches {
+                    dataset,
+                    up,
+                    variants,
+                    up_b,
+                    pairs,
+                    sample,
+                },
+        } => bench_matches(&dataset, &up, up_b.as_deref(), &variants, pairs, sample),
+        Command::Bench {
+            what: Bench::Vit { sizes, repeat },
+        } => {
+            let sizes: Vec<usize> = sizes
+                .split(',')
+                .map(|s| s.parse())
+                .collect::<Result<_, _>>()?;
             semmap::bench::vit(&semmap_onnx::default_model_path()?, &sizes, repeat)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench { what: Bench::Param { meshes, slim_iterations, json } } => bench_param(&meshes, slim_iterations, json.as_deref()),
-        Command::Bench { what: Bench::Cones { dataset, matches, patches } } => bench_cones(&dataset, &matches, &patches),
-        Command::Bench { what: Bench::Align { dataset, up, variants, pairs } } => bench_align(&dataset, &up, &variants, pairs),
-        Command::Bench { what: Bench::Orient { dataset, up, pairs, views, sample } } => bench_orient(&dataset, &up, pairs, &views, sample),
-        Command::Bench { what: Bench::Render { mesh, size, views, repeat, spp } } => {
+        Command::Bench {
+            what:
+                Bench::Param {
+                    meshes,
+                    slim_iterations,
+                    json,
+                },
+        } => bench_param(&meshes, slim_iterations, json.as_deref()),
+        Command::Bench {
+            what:
+                Bench::Cones {
+                    dataset,
+                    matches,
+                    patches,
+                },
+        } => bench_cones(&dataset, &matches, &patches),
+        Command::Bench {
+            what:
+                Bench::Align {
+                    dataset,
+                    up,
+                    variants,
+                    pairs,
+                },
+        } => bench_align(&dataset, &up, &variants, pairs),
+        Command::Bench {
+            what:
+                Bench::Orient {
+                    dataset,
+                    up,
+                    pairs,
+                    views,
+                    sample,
+                },
+        } => bench_orient(&dataset, &up, pairs, &views, sample),
+        Command::Bench {
+            what:
+                Bench::Render {
+                    mesh,
+                    size,
+                    views,
+                    repeat,
+                    spp,
+                },
+        } => {
             let m = match &mesh {
                 Some(p) => load_checked(p)?,
                 None => shapes::blob(6),
             };
-            let name = mesh.as_ref().map_or("blob(6)".to_string(), |p| p.display().to_string());
+            let name = mesh
+                .as_ref()
+                .map_or("blob(6)".to_string(), |p| p.display().to_string());
             semmap::bench::render(&m, &name, size, views, repeat, spp)?;
             Ok(ExitCode::SUCCESS)
         }
@@ -520,11 +661,15 @@ fn parse_views(s: &str) -> Result<Vec<semmap_render::View>> {
         "alignment" => semmap_render::alignment_views(12),
         "matching" => semmap_render::matching_views(20, 10),
         other => {
-            let (p, t) = other
-                .split_once('x')
-                .with_context(|| format!("--views {other}: expected alignment, matching or PxT (e.g. 8x4)"))?;
-            let p: usize = p.parse().with_context(|| format!("--views {other}: bad heading count"))?;
-            let t: usize = t.parse().with_context(|| format!("--views {other}: bad tilt count"))?;
+            let (p, t) = other.split_once('x').with_context(|| {
+                format!("--views {other}: expected alignment, matching or PxT (e.g. 8x4)")
+            })?;
+            let p: usize = p
+                .parse()
+                .with_context(|| format!("--views {other}: bad heading count"))?;
+            let t: usize = t
+                .parse()
+                .with_context(|| format!("--views {other}: bad tilt count"))?;
             if p == 0 || t == 0 {
                 bail!("--views {other}: counts must be positive");
             }
@@ -552,16 +697,20 @@ fn render(
 ) -> Result<ExitCode> {
     let m = load_checked(path)?;
     let t0 = std::time::Instant::now();
-    let ren = semmap::renders::renderer(&m, settings).with_context(|| format!("{}", path.display()))?;
+    let ren =
+        semmap::renders::renderer(&m, settings).with_context(|| format!("{}", path.display()))?;
     let bar = indicatif::ProgressBar::new(views.len() as u64).with_style(
-        indicatif::ProgressStyle::with_template("render {bar:40} {pos}/{len} views  {elapsed} (eta {eta})")
-            .expect("template"),
+        indicatif::ProgressStyle::with_template(
+            "render {bar:40} {pos}/{len} views  {elapsed} (eta {eta})",
+        )
+        .expect("template"),
     );
     let rendered = ren.render_all(views, |i| bar.set_position(i as u64));
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     semmap::renders::write_views(out, &rendered, gbuffer)?;
-    let cover: f64 = rendered.iter().map(|r| r.gbuffer.coverage()).sum::<f64>() / rendered.len() as f64;
+    let cover: f64 =
+        rendered.iter().map(|r| r.gbuffer.coverage()).sum::<f64>() / rendered.len() as f64;
     println!(
         "rendered {} views of {} at {}² ({} spp, fov {:.2}°) in {:.2} s ({:.0} ms/view); mean coverage {:.1}%; wrote {}",
         rendered.len(),
@@ -594,7 +743,10 @@ fn check(meshes: &[PathBuf], json: bool) -> Result<ExitCode> {
             Err(e) => {
                 all_ok = false;
                 if json {
-                    println!("{}", serde_json::json!({ "path": path, "ok": false, "error": e.to_string() }));
+                    println!(
+                        "{}",
+                        serde_json::json!({ "path": path, "ok": false, "error": e.to_string() })
+                    );
                 } else {
                     println!("{}\n  error: {e}", path.display());
                 }
@@ -622,17 +774,27 @@ fn check(meshes: &[PathBuf], json: bool) -> Result<ExitCode> {
             }
         }
     }
-    Ok(if all_ok { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if all_ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn print_report(path: &Path, r: &ValidationReport, polygons: usize) {
     println!("{}", path.display());
-    println!("  vertices {}  faces {}  edges {}", r.vertices, r.faces, r.edges);
+    println!(
+        "  vertices {}  faces {}  edges {}",
+        r.vertices, r.faces, r.edges
+    );
     if polygons > 0 {
         println!("  polygons fan-triangulated {polygons}");
     }
     let genus = r.genus.map_or("-".to_string(), |g| g.to_string());
-    println!("  components {}  euler {}  genus {}", r.components, r.euler_characteristic, genus);
+    println!(
+        "  components {}  euler {}  genus {}",
+        r.components, r.euler_characteristic, genus
+    );
     let rows = [
         ("boundary edges", r.boundary_edges),
         ("boundary loops", r.boundary_loops),
@@ -659,18 +821,26 @@ fn doctor() -> Result<ExitCode> {
         &[[0, 1, 2]],
     )?;
     let mut hit = [None];
-    tracer.intersect(&[semmap_render::Ray::new([0.2, 0.2, 1.0], [0.0, 0.0, -1.0])], &mut hit);
+    tracer.intersect(
+        &[semmap_render::Ray::new([0.2, 0.2, 1.0], [0.0, 0.0, -1.0])],
+        &mut hit,
+    );
     if hit[0].is_none() {
         bail!("Embree: a ray through a triangle missed it");
     }
     println!("embree      ok");
     // ONNX Runtime and the default ViT.
-    let lib = semmap_onnx::runtime_library().context("ONNX Runtime library not configured (run scripts/setup.sh)")?;
+    let lib = semmap_onnx::runtime_library()
+        .context("ONNX Runtime library not configured (run scripts/setup.sh)")?;
     let model_path = semmap_onnx::default_model_path()?;
     let model = semmap_onnx::OnnxModel::load(&model_path, 0)?;
     let outs: Vec<&str> = model.outputs().iter().map(|o| o.name.as_str()).collect();
     println!("onnxruntime ok  {}", lib.display());
-    println!("default ViT ok  {} (outputs {})", model_path.display(), outs.join(", "));
+    println!(
+        "default ViT ok  {} (outputs {})",
+        model_path.display(),
+        outs.join(", ")
+    );
     // libtorch.
     semmap_models::seed(0);
     let t = semmap_models::tch_version_probe();
@@ -691,7 +861,8 @@ fn load_genus0(path: &Path, up: Option<&str>) -> Result<mesh::Mesh> {
 /// The mesh rotated so that its `up` axis becomes +y (unchanged without one).
 fn upright(mut m: mesh::Mesh, up: Option<&str>) -> Result<mesh::Mesh> {
     if let Some(axis) = up {
-        let r = semmap::up_rotation(axis).with_context(|| format!("--up {axis}: expected +y, -y, +z, -z, +x or -x"))?;
+        let r = semmap::up_rotation(axis)
+            .with_context(|| format!("--up {axis}: expected +y, -y, +z, -z, +x or -x"))?;
         semmap::rotate_mesh(&mut m, &r);
     }
     Ok(m)
@@ -702,15 +873,28 @@ fn load_gt(ga: &Path, gb: &Path, a: &mesh::Mesh, b: &mesh::Mesh) -> Result<(Vec<
     let va = semmap::eval::load_vts(ga, a.vertices.len())?;
     let vb = semmap::eval::load_vts(gb, b.vertices.len())?;
     if va.len() != vb.len() {
-        bail!("{} and {} list {} and {} vertices: they must pair up", ga.display(), gb.display(), va.len(), vb.len());
+        bail!(
+            "{} and {} list {} and {} vertices: they must pair up",
+            ga.display(),
+            gb.display(),
+            va.len(),
+            vb.len()
+        );
     }
     Ok((va, vb))
 }
 
 /// Fuzzy matches from `semmap matches`, checked to name faces of these two meshes.
-fn load_pair_matches(path: &Path, a: &mesh::Mesh, b: &mesh::Mesh) -> Result<Vec<semmap::matching::FuzzyMatch>> {
+fn load_pair_matches(
+    path: &Path,
+    a: &mesh::Mesh,
+    b: &mesh::Mesh,
+) -> Result<Vec<semmap::matching::FuzzyMatch>> {
     let ms = semmap::matching::load_matches(path)?;
-    if let Some(x) = ms.iter().find(|x| x.face_a as usize >= a.faces.len() || x.face_b as usize >= b.faces.len()) {
+    if let Some(x) = ms
+        .iter()
+        .find(|x| x.face_a as usize >= a.faces.len() || x.face_b as usize >= b.faces.len())
+    {
         bail!(
             "{}: a match names face {} of A / {} of B, but the meshes have {} / {} faces: matches of other shapes?",
             path.display(),
@@ -724,7 +908,9 @@ fn load_pair_matches(path: &Path, a: &mesh::Mesh, b: &mesh::Mesh) -> Result<Vec<
 }
 
 fn parse_grid(s: &str) -> Result<(usize, usize)> {
-    let (p, t) = s.split_once('x').with_context(|| format!("--views {s}: expected PxT, e.g. 20x10"))?;
+    let (p, t) = s
+        .split_once('x')
+        .with_context(|| format!("--views {s}: expected PxT, e.g. 20x10"))?;
     let p: usize = p.parse().with_context(|| format!("--views {s}"))?;
     let t: usize = t.parse().with_context(|| format!("--views {s}"))?;
     if p == 0 || t == 0 {
@@ -747,7 +933,15 @@ fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Resul
     let secs = t0.elapsed().as_secs_f64();
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     let errors = match &gt {
-        Some((va, vb)) => Some(semmap::eval::stats(semmap::eval::match_errors(&set.matches, &a, &b, va, vb, 2000, 0)?)),
+        Some((va, vb)) => Some(semmap::eval::stats(semmap::eval::match_errors(
+            &set.matches,
+            &a,
+            &b,
+            va,
+            vb,
+            2000,
+            0,
+        )?)),
         None => None,
     };
     let summary = serde_json::json!({
@@ -762,7 +956,10 @@ fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Resul
         "gt_error_x100_sqrt_area": errors,
     });
     semmap::matching::save_matches(&out.join("matches.bin"), &set.matches)?;
-    semmap::mesh::io::write_atomic(&out.join("matches.json"), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    semmap::mesh::io::write_atomic(
+        &out.join("matches.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
     println!("{}", serde_json::to_string(&summary)?);
     Ok(ExitCode::SUCCESS)
 }
@@ -773,18 +970,35 @@ fn bench_align(dir: &Path, up: &str, variants: &str, limit: Option<usize>) -> Re
         .split(',')
         .map(|v| {
             let t: Vec<&str> = v.split(':').collect();
-            if t.len() < 2 || !matches!(t[1], "pca" | "gbuffer") || (t.len() == 3 && t[2] != "refine") || t.len() > 3 {
+            if t.len() < 2
+                || !matches!(t[1], "pca" | "gbuffer")
+                || (t.len() == 3 && t[2] != "refine")
+                || t.len() > 3
+            {
                 bail!("variant {v}: expected SIZE:pca|gbuffer[:refine]");
             }
-            Ok((t[0].parse().with_context(|| format!("variant {v}"))?, t[1] == "gbuffer", t.len() == 3))
+            Ok((
+                t[0].parse().with_context(|| format!("variant {v}"))?,
+                t[1] == "gbuffer",
+                t.len() == 3,
+            ))
         })
         .collect::<Result<_>>()?;
     let model_path = semmap_onnx::default_model_path()?;
     let mut vit = semmap_onnx::Vit::load(&model_path, semmap_onnx::ModelSpec::dinov2_default(), 0)?;
-    let pairs: Vec<_> = ds.pairs.iter().take(limit.unwrap_or(usize::MAX)).cloned().collect();
+    let pairs: Vec<_> = ds
+        .pairs
+        .iter()
+        .take(limit.unwrap_or(usize::MAX))
+        .cloned()
+        .collect();
     let mut header = format!("{:<44} {:>7}", "pair", "GT°");
     for (s, g, r) in &variants {
-        let name = format!("{s}:{}{}", if *g { "gbuffer" } else { "pca" }, if *r { ":refine" } else { "" });
+        let name = format!(
+            "{s}:{}{}",
+            if *g { "gbuffer" } else { "pca" },
+            if *r { ":refine" } else { "" }
+        );
         header += &format!(" {name:>22}");
     }
     println!("{header}");
@@ -822,7 +1036,14 @@ fn bench_align(dir: &Path, up: &str, variants: &str, limit: Option<usize>) -> Re
     Ok(ExitCode::SUCCESS)
 }
 
-fn eval_cmd(a_path: &Path, b_path: &Path, ab: &Path, ba: Option<&Path>, gt: Option<(&Path, &Path)>, sample: usize) -> Result<ExitCode> {
+fn eval_cmd(
+    a_path: &Path,
+    b_path: &Path,
+    ab: &Path,
+    ba: Option<&Path>,
+    gt: Option<(&Path, &Path)>,
+    sample: usize,
+) -> Result<ExitCode> {
     let a = load_checked(a_path)?;
     let b = load_checked(b_path)?;
     let gt = match gt {
@@ -839,19 +1060,34 @@ fn eval_cmd(a_path: &Path, b_path: &Path, ab: &Path, ba: Option<&Path>, gt: Opti
         None => None,
     };
     let (inv, collapsed) = semmap::peers::table_inv(&a, &b, &a_to_b);
-    let bij = b_to_a.as_ref().map(|t| semmap::peers::table_bij(&a, &b, &a_to_b, t));
-    println!("{}", serde_json::json!({ "acc_x100": acc, "inv_percent": inv, "collapsed_percent": collapsed, "bij": bij }));
+    let bij = b_to_a
+        .as_ref()
+        .map(|t| semmap::peers::table_bij(&a, &b, &a_to_b, t));
+    println!(
+        "{}",
+        serde_json::json!({ "acc_x100": acc, "inv_percent": inv, "collapsed_percent": collapsed, "bij": bij })
+    );
     Ok(ExitCode::SUCCESS)
 }
 
-fn icp_cmd(a_path: &Path, b_path: &Path, report: &Path, iterations: usize, out: &Path) -> Result<ExitCode> {
+fn icp_cmd(
+    a_path: &Path,
+    b_path: &Path,
+    report: &Path,
+    iterations: usize,
+    out: &Path,
+) -> Result<ExitCode> {
     let a = load_genus0(a_path, None)?;
     let b = load_genus0(b_path, None)?;
-    let rep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report).with_context(|| format!("{}: cannot read", report.display()))?)
-        .with_context(|| format!("{}: not JSON", report.display()))?;
+    let rep: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(report)
+            .with_context(|| format!("{}: cannot read", report.display()))?,
+    )
+    .with_context(|| format!("{}: not JSON", report.display()))?;
     let rot = |k: &str| -> Result<semmap_render::Mat3> {
         match rep["orientation"].get(k) {
-            Some(v) => serde_json::from_value(v.clone()).with_context(|| format!("{}: orientation.{k}", report.display())),
+            Some(v) => serde_json::from_value(v.clone())
+                .with_context(|| format!("{}: orientation.{k}", report.display())),
             None => Ok(semmap_render::IDENTITY),
         }
     };
@@ -863,14 +1099,33 @@ fn icp_cmd(a_path: &Path, b_path: &Path, report: &Path, iterations: usize, out: 
     Ok(ExitCode::SUCCESS)
 }
 
-fn bench_orient(dir: &Path, up: &str, limit: Option<usize>, views: &str, sample: usize) -> Result<ExitCode> {
+fn bench_orient(
+    dir: &Path,
+    up: &str,
+    limit: Option<usize>,
+    views: &str,
+    sample: usize,
+) -> Result<ExitCode> {
     use semmap::matching::{fuzzy_matches, MatchSettings, UpChoice};
     use semmap_render::{matmul, rot_y, transpose};
     let ds = semmap::bench::Dataset::open(dir)?;
     let truth = semmap::up_rotation(up).with_context(|| format!("--up {up}"))?;
-    let views = if views == "0" { None } else { Some(parse_grid(views)?) };
-    let mut vit = semmap_onnx::Vit::load(&semmap_onnx::default_model_path()?, semmap_onnx::ModelSpec::dinov2_default(), 0)?;
-    let pairs: Vec<_> = ds.pairs.iter().take(limit.unwrap_or(usize::MAX)).cloned().collect();
+    let views = if views == "0" {
+        None
+    } else {
+        Some(parse_grid(views)?)
+    };
+    let mut vit = semmap_onnx::Vit::load(
+        &semmap_onnx::default_model_path()?,
+        semmap_onnx::ModelSpec::dinov2_default(),
+        0,
+    )?;
+    let pairs: Vec<_> = ds
+        .pairs
+        .iter()
+        .take(limit.unwrap_or(usize::MAX))
+        .cloned()
+        .collect();
     println!(
         "{:<44} {:>4} {:>4} {:>7} {:>7} {:>6} {:>6} {:>8} {:>8} {:>6}",
         "pair", "upA", "upB", "margin", "rel.m", "rot°", "s", "hand", "auto", "ratio"
@@ -892,27 +1147,57 @@ fn bench_orient(dir: &Path, up: &str, limit: Option<usize>, views: &str, sample:
                 Ok("fraction") => semmap::matching::OrientScore::Fraction,
                 _ => semmap::matching::OrientScore::Count,
             },
-            orient_verify: std::env::var("SEMMAP_ORIENT_VERIFY").ok().and_then(|v| v.parse().ok()).unwrap_or(3),
+            orient_verify: std::env::var("SEMMAP_ORIENT_VERIFY")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(3),
             ..Default::default()
         };
-        let auto = MatchSettings { up: UpChoice::default(), ..base.clone() };
-        let hand = MatchSettings { up: UpChoice { a: Some(up.to_string()), b: Some(up.to_string()) }, ..base };
+        let auto = MatchSettings {
+            up: UpChoice::default(),
+            ..base.clone()
+        };
+        let hand = MatchSettings {
+            up: UpChoice {
+                a: Some(up.to_string()),
+                b: Some(up.to_string()),
+            },
+            ..base
+        };
         let (o, e_auto, e_hand) = if views.is_some() {
             let sa = fuzzy_matches(&mut vit, &a, &b, &auto, |_, _, _| {})?;
             let sh = fuzzy_matches(&mut vit, &a, &b, &hand, |_, _, _| {})?;
-            let e = |m: &[semmap::matching::FuzzyMatch]| -> Result<f64> {
-                Ok(semmap::eval::stats(semmap::eval::match_errors(m, &a, &b, &ga, &gb, sample, 0)?).median)
-            };
-            (sa.orientation.context("orientation")?, Some(e(&sa.matches)?), Some(e(&sh.matches)?))
+            let e =
+                |m: &[semmap::matching::FuzzyMatch]| -> Result<f64> {
+                    Ok(semmap::eval::stats(semmap::eval::match_errors(
+                        m, &a, &b, &ga, &gb, sample, 0,
+                    )?)
+                    .median)
+                };
+            (
+                sa.orientation.context("orientation")?,
+                Some(e(&sa.matches)?),
+                Some(e(&sh.matches)?),
+            )
         } else {
-            (semmap::matching::orient(&mut vit, &a, &b, &auto, &UpChoice::default())?, None, None)
+            (
+                semmap::matching::orient(&mut vit, &a, &b, &auto, &UpChoice::default())?,
+                None,
+                None,
+            )
         };
         tracing::info!(scores = ?o.scores, verify = ?o.verify, "orientation scores (rows: A's +y -y +z -z +x -x)");
         let found_rel = matmul(&transpose(&o.rotation_a), &o.rotation_b);
         let rot_err = semmap::bench::rotation_angle(&found_rel, &true_rel);
         for alt in &o.alternatives {
-            let e = semmap::bench::rotation_angle(&matmul(&transpose(&alt.rotation_a), &alt.rotation_b), &true_rel);
-            println!("    rule {:?}: A {} B {}, relative rotation error {e:.0}°", alt.score, alt.up_a, alt.up_b);
+            let e = semmap::bench::rotation_angle(
+                &matmul(&transpose(&alt.rotation_a), &alt.rotation_b),
+                &true_rel,
+            );
+            println!(
+                "    rule {:?}: A {} B {}, relative rotation error {e:.0}°",
+                alt.score, alt.up_a, alt.up_b
+            );
         }
         n += 1;
         ok_a += (o.up_a == up) as usize;
@@ -977,12 +1262,19 @@ fn bench_matches(
             Ok(V {
                 name: v.to_string(),
                 settings: semmap::matching::MatchSettings {
-                    render: semmap_render::RenderSettings { size: t[0].parse()?, lights, ..Default::default() },
+                    render: semmap_render::RenderSettings {
+                        size: t[0].parse()?,
+                        lights,
+                        ..Default::default()
+                    },
                     views: parse_grid(t[1])?,
                     up: if t.len() == 5 {
                         semmap::matching::UpChoice::default()
                     } else {
-                        semmap::matching::UpChoice { a: Some(up.to_string()), b: Some(up_b.unwrap_or(up).to_string()) }
+                        semmap::matching::UpChoice {
+                            a: Some(up.to_string()),
+                            b: Some(up_b.unwrap_or(up).to_string()),
+                        }
                     },
                     ..Default::default()
                 },
@@ -991,16 +1283,28 @@ fn bench_matches(
         })
         .collect::<Result<_>>()?;
     let model_path = semmap_onnx::default_model_path()?;
-    let pairs: Vec<_> = ds.pairs.iter().take(limit.unwrap_or(usize::MAX)).cloned().collect();
+    let pairs: Vec<_> = ds
+        .pairs
+        .iter()
+        .take(limit.unwrap_or(usize::MAX))
+        .cloned()
+        .collect();
     println!(
         "{:<28} {:<44} {:>8} {:>7} {:>7} {:>6} {:>5} {:>7} {:>7}",
         "variant", "pair", "matches", "median", "mean", "<10", "IoU", "align°", "s"
     );
-    println!("{:>28} (then 'face': unique face pairs at face centroids, the thesis' Table 4.2 measure)", "");
+    println!(
+        "{:>28} (then 'face': unique face pairs at face centroids, the thesis' Table 4.2 measure)",
+        ""
+    );
     for v in &vs {
-        let spec = semmap_onnx::ModelSpec { matching_output: v.output.clone(), ..semmap_onnx::ModelSpec::dinov2_default() };
+        let spec = semmap_onnx::ModelSpec {
+            matching_output: v.output.clone(),
+            ..semmap_onnx::ModelSpec::dinov2_default()
+        };
         let mut vit = semmap_onnx::Vit::load(&model_path, spec, 0)?;
-        let (mut med, mut mean, mut face_mean, mut secs) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut med, mut mean, mut face_mean, mut secs) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (na, nb) in &pairs {
             let a = load_genus0(&ds.shape(na), None)?;
             let b = load_genus0(&ds.shape(nb), None)?;
@@ -1009,9 +1313,19 @@ fn bench_matches(
             let t = std::time::Instant::now();
             let set = semmap::matching::fuzzy_matches(&mut vit, &a, &b, &v.settings, |_, _, _| {})?;
             let dt = t.elapsed().as_secs_f64();
-            let st = semmap::eval::stats(semmap::eval::match_errors(&set.matches, &a, &b, &ga, &gb, sample, 0)?);
+            let st = semmap::eval::stats(semmap::eval::match_errors(
+                &set.matches,
+                &a,
+                &b,
+                &ga,
+                &gb,
+                sample,
+                0,
+            )?);
             let faces = semmap::eval::face_pairs(&set.matches);
-            let sf = semmap::eval::stats(semmap::eval::match_errors(&faces, &a, &b, &ga, &gb, sample, 0)?);
+            let sf = semmap::eval::stats(semmap::eval::match_errors(
+                &faces, &a, &b, &ga, &gb, sample, 0,
+            )?);
             println!(
                 "{:<28} {:<44} {:>8} {:>7.1} {:>7.1} {:>5.0}% {:>5.2} {:>7.0} {:>7.1}",
                 v.name,
@@ -1025,7 +1339,10 @@ fn bench_matches(
                 dt
             );
             if let Some(o) = &set.orientation {
-                println!("{:<28} ups found: A {} B {} (margin {:.3}, relative {:.3})", "  orient", o.up_a, o.up_b, o.margin, o.relative_margin);
+                println!(
+                    "{:<28} ups found: A {} B {} (margin {:.3}, relative {:.3})",
+                    "  orient", o.up_a, o.up_b, o.margin, o.relative_margin
+                );
             }
             println!(
                 "{:<28} {:<44} {:>8} {:>7.1} {:>7.1} {:>5.0}%",
@@ -1064,11 +1381,20 @@ fn mesh_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for p in paths {
         if p.is_dir() {
-            let d = if p.join("shapes").is_dir() { p.join("shapes") } else { p.clone() };
+            let d = if p.join("shapes").is_dir() {
+                p.join("shapes")
+            } else {
+                p.clone()
+            };
             let mut v: Vec<PathBuf> = std::fs::read_dir(&d)
                 .with_context(|| format!("{}", d.display()))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("obj" | "ply" | "off")))
+                .filter(|p| {
+                    matches!(
+                        p.extension().and_then(|e| e.to_str()),
+                        Some("obj" | "ply" | "off")
+                    )
+                })
                 .collect();
             v.sort();
             out.extend(v);
@@ -1087,7 +1413,11 @@ fn bench_param(paths: &[PathBuf], slim_iterations: usize, json: Option<&Path>) -
             println!("skip {} (not a closed genus-0 surface)", p.display());
             continue;
         }
-        meshes.push((p.file_stem().map_or(String::new(), |s| s.to_string_lossy().into_owned()), m));
+        meshes.push((
+            p.file_stem()
+                .map_or(String::new(), |s| s.to_string_lossy().into_owned()),
+            m,
+        ));
     }
     let rows = semmap::bench::param(&meshes, slim_iterations);
     let mut ok = Vec::new();
@@ -1097,7 +1427,9 @@ fn bench_param(paths: &[PathBuf], slim_iterations: usize, json: Option<&Path>) -
             Err(e) => println!("{name}: FAILED: {e}"),
         }
     }
-    let med = |f: &dyn Fn(&semmap::bench::ParamRow) -> f64| semmap::eval::median(&mut ok.iter().map(f).collect::<Vec<_>>());
+    let med = |f: &dyn Fn(&semmap::bench::ParamRow) -> f64| {
+        semmap::eval::median(&mut ok.iter().map(f).collect::<Vec<_>>())
+    };
     if !ok.is_empty() {
         println!(
             "median over {} shapes: cut {:.1} ms, Tutte {:.1} ms SD {:.2}, SLIM {:.1} ms SD {:.2} (max SD median: Tutte {:.1}, SLIM {:.1}); flipped total {}, seam error max {:.1e}",
@@ -1142,28 +1474,51 @@ fn map_from_matches(
     let t = std::time::Instant::now();
     let options = match cached_cones {
         Some(pick) => vec![pick],
-        None => semmap::param::pick_cone_options(a, b, ms, &cs, CONE_OPTIONS).context("picking cones")?,
+        None => semmap::param::pick_cone_options(a, b, ms, &cs, CONE_OPTIONS)
+            .context("picking cones")?,
     };
     let t_cones = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
     let (ta, tb) = (mesh::Topology::new(a), mesh::Topology::new(b));
-    let (pick, pa, pb) = semmap::param::param_pair_options((a, &ta), (b, &tb), &options, &ls).context("cut and layout")?;
+    let (pick, pa, pb) = semmap::param::param_pair_options((a, &ta), (b, &tb), &options, &ls)
+        .context("cut and layout")?;
     let t_param = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
-    let bar = if quiet { indicatif::ProgressBar::hidden() } else { indicatif::ProgressBar::new(ds.iterations as u64) };
-    bar.set_style(indicatif::ProgressStyle::with_template("map {bar:40} {pos}/{len} steps, loss {msg} (eta {eta})").expect("template"));
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(ds.iterations as u64)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "map {bar:40} {pos}/{len} steps, loss {msg} (eta {eta})",
+        )
+        .expect("template"),
+    );
     let (_, r) = semmap::map::map_pair(a, b, &pa, &pb, ms, ds, &mut |it, loss| {
         bar.set_position(it as u64);
         bar.set_message(format!("{loss:.3e}"));
     })?;
     bar.finish_and_clear();
-    Ok(MapRun { pick, pa, pb, r, seconds: [t_cones, t_param, t.elapsed().as_secs_f64()] })
+    Ok(MapRun {
+        pick,
+        pa,
+        pb,
+        r,
+        seconds: [t_cones, t_param, t.elapsed().as_secs_f64()],
+    })
 }
 
 /// Cone choices tried, in rank order, until both layouts are bijective (each failure costs ~50 ms).
 const CONE_OPTIONS: usize = 10;
 
-fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &Path, o: &CutOpts) -> Result<ExitCode> {
+fn cut_cmd(
+    a_path: &Path,
+    b_path: Option<&Path>,
+    matches: Option<&Path>,
+    out: &Path,
+    o: &CutOpts,
+) -> Result<ExitCode> {
     use semmap::param::SquareParam;
     let t0 = std::time::Instant::now();
     let a = load_genus0(a_path, None)?;
@@ -1180,7 +1535,10 @@ fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &P
     let (cs, ls) = o.settings();
     // With matches: cone choices for the pair; alone: SquareParam::for_shape spreads its own.
     let options = match (&b, &fuzzy) {
-        (Some(b), Some(ms)) => Some(semmap::param::pick_cone_options(&a, b, ms, &cs, CONE_OPTIONS).context("picking cones")?),
+        (Some(b), Some(ms)) => Some(
+            semmap::param::pick_cone_options(&a, b, ms, &cs, CONE_OPTIONS)
+                .context("picking cones")?,
+        ),
         _ => None,
     };
     let t_cones = t0.elapsed().as_secs_f64();
@@ -1189,22 +1547,33 @@ fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &P
     let mut pick = None;
     let (pa, pb) = match (&b, &options) {
         (Some(b), Some(options)) => {
-            let (p, pa, pb) = semmap::param::param_pair_options((&a, &ta), (b, &mesh::Topology::new(b)), options, &ls)
-                .context("cut and layout of the pair")?;
+            let (p, pa, pb) = semmap::param::param_pair_options(
+                (&a, &ta),
+                (b, &mesh::Topology::new(b)),
+                options,
+                &ls,
+            )
+            .context("cut and layout of the pair")?;
             pick = Some(p);
             (pa, Some(pb))
         }
-        _ => (SquareParam::for_shape(&a, &ta, &ls).with_context(|| format!("{}", a_path.display()))?, None),
+        _ => (
+            SquareParam::for_shape(&a, &ta, &ls)
+                .with_context(|| format!("{}", a_path.display()))?,
+            None,
+        ),
     };
     let t_param = t1.elapsed().as_secs_f64();
-    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the output folder", out.display()))?;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
     mesh::write_atomic(&out.join("a_cut.obj"), pa.obj_with_uv(&a).as_bytes())?;
     let mut items = vec![(&a, &pa)];
     if let (Some(b), Some(pb)) = (&b, &pb) {
         mesh::write_atomic(&out.join("b_cut.obj"), pb.obj_with_uv(b).as_bytes())?;
         items.push((b, pb));
     }
-    let png = semmap::param::draw::layouts_png(&items, 768).map_err(|e| anyhow::anyhow!("layout picture: {e}"))?;
+    let png = semmap::param::draw::layouts_png(&items, 768)
+        .map_err(|e| anyhow::anyhow!("layout picture: {e}"))?;
     mesh::write_atomic(&out.join("layouts.png"), &png)?;
     let shape_json = |p: &SquareParam, path: &Path| {
         serde_json::json!({
@@ -1227,7 +1596,10 @@ fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &P
     if let Some(p) = &pick {
         j["pick"] = serde_json::to_value(p)?;
     }
-    mesh::write_atomic(&out.join("cones.json"), serde_json::to_string_pretty(&j)?.as_bytes())?;
+    mesh::write_atomic(
+        &out.join("cones.json"),
+        serde_json::to_string_pretty(&j)?.as_bytes(),
+    )?;
     for (name, p) in [("A", Some(&pa)), ("B", pb.as_ref())] {
         if let Some(p) = p {
             let r = &p.report;
@@ -1238,9 +1610,15 @@ fn cut_cmd(a_path: &Path, b_path: Option<&Path>, matches: Option<&Path>, out: &P
         }
     }
     if let Some(p) = &pick {
-        println!("cone pairs: match counts {:?}, distances {:.2?} (÷ √area; τ = {:.2})", p.counts, p.distances, p.tau);
+        println!(
+            "cone pairs: match counts {:?}, distances {:.2?} (÷ √area; τ = {:.2})",
+            p.counts, p.distances, p.tau
+        );
     }
-    println!("cones {t_cones:.2} s, cut + layout {t_param:.2} s; wrote {}", out.display());
+    println!(
+        "cones {t_cones:.2} s, cut + layout {t_param:.2} s; wrote {}",
+        out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }
 
@@ -1248,11 +1626,21 @@ fn bench_cones(dir: &Path, matches_dir: &Path, patches: &str) -> Result<ExitCode
     use semmap::matching::FuzzyMatch;
     use semmap::param::{pick_cones, ConeSettings};
     let ds = semmap::bench::Dataset::open(dir)?;
-    let variants: Vec<usize> = patches.split(',').map(|s| s.trim().parse()).collect::<Result<_, _>>()?;
+    let variants: Vec<usize> = patches
+        .split(',')
+        .map(|s| s.trim().parse())
+        .collect::<Result<_, _>>()?;
     let mut errs: Vec<Vec<f64>> = vec![Vec::new(); variants.len()];
     let mut all_ok = vec![0usize; variants.len()];
     let mut n_pairs = 0;
-    println!("{:<50} {}", "pair", variants.iter().map(|p| format!("{:>24}", format!("patches {p}"))).collect::<String>());
+    println!(
+        "{:<50} {}",
+        "pair",
+        variants
+            .iter()
+            .map(|p| format!("{:>24}", format!("patches {p}")))
+            .collect::<String>()
+    );
     for (i, (na, nb)) in ds.pairs.iter().enumerate() {
         let mf = matches_dir.join(format!("{}", i + 1)).join("matches.bin");
         if !mf.exists() {
@@ -1265,21 +1653,46 @@ fn bench_cones(dir: &Path, matches_dir: &Path, patches: &str) -> Result<ExitCode
         let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
         let (ta, tb) = (mesh::Topology::new(&a), mesh::Topology::new(&b));
         let at = |m: &mesh::Mesh, t: &mesh::Topology, v: u32| {
-            mesh::SurfacePoint::Vertex(v).in_face(m, t).map(|(f, b)| (f, b.map(|x| x as f32))).context("vertex without faces")
+            mesh::SurfacePoint::Vertex(v)
+                .in_face(m, t)
+                .map(|(f, b)| (f, b.map(|x| x as f32)))
+                .context("vertex without faces")
         };
         let mut row = format!("{:<50}", format!("{na} → {nb} ({} matches)", ms.len()));
         for (k, &p) in variants.iter().enumerate() {
-            let pick = pick_cones(&a, &b, &ms, &ConeSettings { patches: p, ..Default::default() })?;
+            let pick = pick_cones(
+                &a,
+                &b,
+                &ms,
+                &ConeSettings {
+                    patches: p,
+                    ..Default::default()
+                },
+            )?;
             let mut cm = Vec::new();
-            for (va, vb) in [(pick.a.root, pick.b.root), (pick.a.a, pick.b.a), (pick.a.c, pick.b.c)] {
+            for (va, vb) in [
+                (pick.a.root, pick.b.root),
+                (pick.a.a, pick.b.a),
+                (pick.a.c, pick.b.c),
+            ] {
                 let ((fa, ba), (fb, bb)) = (at(&a, &ta, va)?, at(&b, &tb, vb)?);
-                cm.push(FuzzyMatch { face_a: fa, bary_a: ba, face_b: fb, bary_b: bb, view: 0, similarity: 1.0 });
+                cm.push(FuzzyMatch {
+                    face_a: fa,
+                    bary_a: ba,
+                    face_b: fb,
+                    bary_b: bb,
+                    view: 0,
+                    similarity: 1.0,
+                });
             }
             let e = semmap::eval::match_errors(&cm, &a, &b, &ga, &gb, 3, 0)?;
             if e.iter().all(|&x| x < 10.0) {
                 all_ok[k] += 1;
             }
-            row += &format!("{:>24}", format!("{:.0} {:.0} {:.0} (τ {:.2})", e[0], e[1], e[2], pick.tau));
+            row += &format!(
+                "{:>24}",
+                format!("{:.0} {:.0} {:.0} (τ {:.2})", e[0], e[1], e[2], pick.tau)
+            );
             errs[k].extend(e);
         }
         println!("{row}");
@@ -1314,7 +1727,10 @@ fn map_cmd(
 ) -> Result<ExitCode> {
     let t0 = std::time::Instant::now();
     if threads > 0 {
-        rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().ok();
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .ok();
     }
     semmap_models::set_threads(threads);
     let a = load_genus0(a_path, None)?;
@@ -1324,7 +1740,12 @@ fn map_cmd(
         Some((ga, gb)) => Some(load_gt(ga, gb, &a, &b)?),
         None => None,
     };
-    let mut ds = semmap_models::distil::DistilSettings { iterations, seed, jacobian_by_differences: !autograd_jacobian, ..Default::default() };
+    let mut ds = semmap_models::distil::DistilSettings {
+        iterations,
+        seed,
+        jacobian_by_differences: !autograd_jacobian,
+        ..Default::default()
+    };
     if no_filter {
         ds.filter_at.clear();
     }
@@ -1334,12 +1755,19 @@ fn map_cmd(
     if let Some(w) = w_seam {
         ds.w_seam = w;
     }
-    let MapRun { pick, pa, pb, r, seconds: [t_cones, t_param, t_map] } = map_from_matches(&a, &b, &ms, o, &ds, false, None)?;
+    let MapRun {
+        pick,
+        pa,
+        pb,
+        r,
+        seconds: [t_cones, t_param, t_map],
+    } = map_from_matches(&a, &b, &ms, o, &ds, false, None)?;
     let acc = match &gt {
         Some((ga, gb)) => Some(semmap::map::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
         None => None,
     };
-    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the output folder", out.display()))?;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
     semmap::map::write_table(&out.join("a_to_b.txt"), &r.a_to_b)?;
     semmap::map::write_table(&out.join("b_to_a.txt"), &r.b_to_a)?;
     let j = serde_json::json!({
@@ -1350,7 +1778,10 @@ fn map_cmd(
         "acc_x100": acc, "training": r.training, "settings": ds,
         "seconds": { "cones": t_cones, "cut_and_layout": t_param, "map": t_map, "total": t0.elapsed().as_secs_f64() },
     });
-    mesh::write_atomic(&out.join("map.json"), serde_json::to_string_pretty(&j)?.as_bytes())?;
+    mesh::write_atomic(
+        &out.join("map.json"),
+        serde_json::to_string_pretty(&j)?.as_bytes(),
+    )?;
     println!(
         "matches {} → kept {}; Inv {:.2}% (continuous map: {:.2}%); Bij {:.4}; inverse residual max {:.1e} ({} over 1e-4){}; cones {t_cones:.1} s, layouts {t_param:.1} s, map {t_map:.1} s",
         r.training.matches_in,
@@ -1367,7 +1798,11 @@ fn map_cmd(
 
 /// Fuzzy matches of two loaded (and oriented) meshes with the given options: the ViT is loaded and
 /// checked first, then renders, features and matches run with a progress bar.
-fn compute_matches(a: &mesh::Mesh, b: &mesh::Mesh, o: &MatchOpts) -> Result<semmap::matching::MatchSet> {
+fn compute_matches(
+    a: &mesh::Mesh,
+    b: &mesh::Mesh,
+    o: &MatchOpts,
+) -> Result<semmap::matching::MatchSet> {
     let plan = MatchPlan::new(o)?;
     run_matches(a, b, o, plan, false)
 }
@@ -1389,28 +1824,48 @@ impl MatchPlan {
         if let Some(m) = &o.match_output {
             spec.matching_output = m.clone();
         }
-        Ok(MatchPlan { model_path, spec, settings: match_settings(o)? })
+        Ok(MatchPlan {
+            model_path,
+            spec,
+            settings: match_settings(o)?,
+        })
     }
 
     /// The cache key of the matching stage: both meshes' files, the model file and spec, the settings.
     fn key(&self, a: &Path, b: &Path) -> Result<semmap::cache::Key> {
         let mut k = semmap::cache::Key::new("matches");
         k.add_file(a)?.add_file(b)?.add_file(&self.model_path)?;
-        k.add(format!("{:?}", self.spec).as_bytes()).add(format!("{:?}", self.settings).as_bytes());
+        k.add(format!("{:?}", self.spec).as_bytes())
+            .add(format!("{:?}", self.settings).as_bytes());
         Ok(k)
     }
 }
 
-fn run_matches(a: &mesh::Mesh, b: &mesh::Mesh, o: &MatchOpts, plan: MatchPlan, quiet: bool) -> Result<semmap::matching::MatchSet> {
+fn run_matches(
+    a: &mesh::Mesh,
+    b: &mesh::Mesh,
+    o: &MatchOpts,
+    plan: MatchPlan,
+    quiet: bool,
+) -> Result<semmap::matching::MatchSet> {
     if o.threads > 0 {
-        rayon::ThreadPoolBuilder::new().num_threads(o.threads).build_global().ok();
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(o.threads)
+            .build_global()
+            .ok();
     }
-    let MatchPlan { model_path, spec, settings } = plan;
+    let MatchPlan {
+        model_path,
+        spec,
+        settings,
+    } = plan;
     let views = settings.views;
     let mut vit = semmap_onnx::Vit::load(&model_path, spec, o.threads)?;
     let bar = indicatif::ProgressBar::new((views.0 * views.1) as u64).with_style(
-        indicatif::ProgressStyle::with_template("{msg} {bar:40} {pos}/{len} view pairs  {elapsed} (eta {eta})")
-            .expect("template"),
+        indicatif::ProgressStyle::with_template(
+            "{msg} {bar:40} {pos}/{len} view pairs  {elapsed} (eta {eta})",
+        )
+        .expect("template"),
     );
     if quiet {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
@@ -1470,8 +1925,15 @@ fn warn_orientation(set: &semmap::matching::MatchSet) {
 /// The up axes the user fixed (`--up`, `--up-a`, `--up-b`); the others are searched, or +y with
 /// `--no-orient`.
 fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
-    let pick = |x: &Option<String>| x.clone().or_else(|| o.up.clone()).or_else(|| o.no_orient.then(|| "+y".to_string()));
-    semmap::matching::UpChoice { a: pick(&o.up_a), b: pick(&o.up_b) }
+    let pick = |x: &Option<String>| {
+        x.clone()
+            .or_else(|| o.up.clone())
+            .or_else(|| o.no_orient.then(|| "+y".to_string()))
+    };
+    semmap::matching::UpChoice {
+        a: pick(&o.up_a),
+        b: pick(&o.up_b),
+    }
 }
 
 /// Every given up axis names one of the six (checked before any heavy work).
@@ -1493,8 +1955,13 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
     let o = &p.matching;
     let t0 = std::time::Instant::now();
     let mut times = serde_json::Map::new();
-    let lap = |times: &mut serde_json::Map<String, serde_json::Value>, name: &str, t: &mut std::time::Instant| {
-        times.insert(name.to_string(), serde_json::json!(t.elapsed().as_secs_f64()));
+    let lap = |times: &mut serde_json::Map<String, serde_json::Value>,
+               name: &str,
+               t: &mut std::time::Instant| {
+        times.insert(
+            name.to_string(),
+            serde_json::json!(t.elapsed().as_secs_f64()),
+        );
         *t = std::time::Instant::now();
     };
     let mut t = std::time::Instant::now();
@@ -1508,7 +1975,10 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
         _ => bail!("--gt-a and --gt-b go together"),
     };
     if o.threads > 0 {
-        rayon::ThreadPoolBuilder::new().num_threads(o.threads).build_global().ok();
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(o.threads)
+            .build_global()
+            .ok();
     }
     semmap_models::set_threads(o.threads);
     let plan = MatchPlan::new(o)?;
@@ -1516,16 +1986,29 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
     let mkey = plan.key(a_path, b_path)?;
     let ckey = {
         let mut k = semmap::cache::Key::new("cones");
-        k.add(mkey.hex().as_bytes()).add(format!("{:?}", p.cut).as_bytes());
+        k.add(mkey.hex().as_bytes())
+            .add(format!("{:?}", p.cut).as_bytes());
         k
     };
     lap(&mut times, "load", &mut t);
     use semmap::cache::Outcome;
-    let off_or = |hit: bool| if !cache.enabled() { Outcome::Off } else if hit { Outcome::Hit } else { Outcome::Miss };
+    let off_or = |hit: bool| {
+        if !cache.enabled() {
+            Outcome::Off
+        } else if hit {
+            Outcome::Hit
+        } else {
+            Outcome::Miss
+        }
+    };
     let (set, matches_cache) = match cache.get_matches(&mkey) {
         Some(set) => {
             if !p.quiet {
-                eprintln!("fuzzy matches: reused from {} ({} matches)", p.out.join("cache").display(), set.matches.len());
+                eprintln!(
+                    "fuzzy matches: reused from {} ({} matches)",
+                    p.out.join("cache").display(),
+                    set.matches.len()
+                );
             }
             warn_orientation(&set);
             (set, Outcome::Hit)
@@ -1538,10 +2021,20 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
     };
     lap(&mut times, "matches", &mut t);
     let (cs, ls) = p.cut.settings();
-    let ds = semmap_models::distil::DistilSettings { iterations: p.iterations, seed: p.seed, ..Default::default() };
+    let ds = semmap_models::distil::DistilSettings {
+        iterations: p.iterations,
+        seed: p.seed,
+        ..Default::default()
+    };
     let cached_cones: Option<semmap::param::ConePick> = cache.get_json("cones", &ckey);
     let cones_cache = off_or(cached_cones.is_some());
-    let MapRun { pick, pa, pb, r, seconds } = map_from_matches(&a, &b, &set.matches, &p.cut, &ds, p.quiet, cached_cones)?;
+    let MapRun {
+        pick,
+        pa,
+        pb,
+        r,
+        seconds,
+    } = map_from_matches(&a, &b, &set.matches, &p.cut, &ds, p.quiet, cached_cones)?;
     if cones_cache == Outcome::Miss {
         cache.put_json("cones", &ckey, &pick)?;
     }
@@ -1555,27 +2048,57 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
     };
     // Colours: A by position (its bounding box as RGB), carried to B through b_to_a.
     let (lo, hi) = a.bounds();
-    let col_a: Vec<[f64; 3]> = a.vertices.iter().map(|v| [0, 1, 2].map(|k| (v[k] - lo[k]) / (hi[k] - lo[k]).max(1e-12))).collect();
+    let col_a: Vec<[f64; 3]> = a
+        .vertices
+        .iter()
+        .map(|v| [0, 1, 2].map(|k| (v[k] - lo[k]) / (hi[k] - lo[k]).max(1e-12)))
+        .collect();
     let col_b: Vec<[f64; 3]> = r
         .b_to_a
         .iter()
         .map(|im| {
             let f = a.faces[im.face as usize];
-            [0, 1, 2].map(|k| (0..3).map(|c| im.bary[c] * col_a[f[c] as usize][k]).sum::<f64>())
+            [0, 1, 2].map(|k| {
+                (0..3)
+                    .map(|c| im.bary[c] * col_a[f[c] as usize][k])
+                    .sum::<f64>()
+            })
         })
         .collect();
-    let to_u8 = |c: &[[f64; 3]]| -> Vec<[u8; 3]> { c.iter().map(|x| x.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)).collect() };
-    std::fs::create_dir_all(&p.out).with_context(|| format!("{}: cannot create the output folder", p.out.display()))?;
+    let to_u8 = |c: &[[f64; 3]]| -> Vec<[u8; 3]> {
+        c.iter()
+            .map(|x| x.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
+            .collect()
+    };
+    std::fs::create_dir_all(&p.out)
+        .with_context(|| format!("{}: cannot create the output folder", p.out.display()))?;
     semmap::matching::save_matches(&p.out.join("matches.bin"), &set.matches)?;
     semmap::map::write_table(&p.out.join("a_to_b.txt"), &r.a_to_b)?;
     semmap::map::write_table(&p.out.join("b_to_a.txt"), &r.b_to_a)?;
     mesh::save_ply(&p.out.join("a.ply"), &a, Some(&to_u8(&col_a)))?;
     mesh::save_ply(&p.out.join("b.ply"), &b, Some(&to_u8(&col_b)))?;
-    let png = semmap::param::draw::layouts_png(&[(&a, &pa), (&b, &pb)], 768).map_err(|e| anyhow::anyhow!("layout picture: {e}"))?;
+    let png = semmap::param::draw::layouts_png(&[(&a, &pa), (&b, &pb)], 768)
+        .map_err(|e| anyhow::anyhow!("layout picture: {e}"))?;
     mesh::write_atomic(&p.out.join("layouts.png"), &png)?;
-    let (rot_a, rot_b) = set.orientation.as_ref().map_or((semmap_render::IDENTITY, semmap_render::IDENTITY), |o| (o.rotation_a, o.rotation_b));
-    let name = |x: &Path| x.file_name().map_or(x.display().to_string(), |n| n.to_string_lossy().to_string());
-    let up_of = |k: usize| set.orientation.as_ref().map_or("+y".to_string(), |o| if k == 0 { o.up_a.clone() } else { o.up_b.clone() });
+    let (rot_a, rot_b) = set
+        .orientation
+        .as_ref()
+        .map_or((semmap_render::IDENTITY, semmap_render::IDENTITY), |o| {
+            (o.rotation_a, o.rotation_b)
+        });
+    let name = |x: &Path| {
+        x.file_name()
+            .map_or(x.display().to_string(), |n| n.to_string_lossy().to_string())
+    };
+    let up_of = |k: usize| {
+        set.orientation.as_ref().map_or("+y".to_string(), |o| {
+            if k == 0 {
+                o.up_a.clone()
+            } else {
+                o.up_b.clone()
+            }
+        })
+    };
     let panels = [
         semmap::picture::Panel {
             mesh: &a,
@@ -1591,7 +2114,11 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
             colors: &col_b,
             cones: pick.b.as_array(),
             cuts: vec![&pb.cut.path_a, &pb.cut.path_c],
-            label: format!("B {} (up {}): A's colours through the map", name(b_path), up_of(1)),
+            label: format!(
+                "B {} (up {}): A's colours through the map",
+                name(b_path),
+                up_of(1)
+            ),
         },
     ];
     let secs = |k: &str| times.get(k).and_then(|v| v.as_f64()).unwrap_or(0.0);
@@ -1613,11 +2140,15 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
             r.training.matches_kept,
             r.inv_percent,
             r.bij,
-            acc.as_ref().map_or(String::new(), |x| format!("; Acc {:.1} (x100/sqrt area)", x.mean))
+            acc.as_ref().map_or(String::new(), |x| format!(
+                "; Acc {:.1} (x100/sqrt area)",
+                x.mean
+            ))
         ),
         "dots: cones (red root, green a, blue c); dark lines: the cut".to_string(),
     ];
-    let png = semmap::picture::summary_png(&panels, 4, 256, &footer).map_err(|e| anyhow::anyhow!("summary picture: {e}"))?;
+    let png = semmap::picture::summary_png(&panels, 4, 256, &footer)
+        .map_err(|e| anyhow::anyhow!("summary picture: {e}"))?;
     mesh::write_atomic(&p.out.join("summary.png"), &png)?;
     lap(&mut times, "write", &mut t);
     let input = |path: &Path, m: &mesh::Mesh| {
@@ -1648,7 +2179,10 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
             "acc_x100": acc,
         },
     });
-    mesh::write_atomic(&p.out.join("report.json"), serde_json::to_string_pretty(&report)?.as_bytes())?;
+    mesh::write_atomic(
+        &p.out.join("report.json"),
+        serde_json::to_string_pretty(&report)?.as_bytes(),
+    )?;
     println!(
         "{} → {}: {} fuzzy matches, {} kept; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}; {:.0} s (matches {:.0} s, map {:.0} s); wrote {}",
         a_path.display(),

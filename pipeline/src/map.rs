@@ -53,12 +53,17 @@ pub struct MapResult {
 /// Locate `uv` on a layout, pulling points a hair outside the square (rounding) back in.
 fn locate_clamped(p: &SquareParam, uv: Uv) -> Image {
     let q = [uv[0].clamp(-1.0, 1.0), uv[1].clamp(-1.0, 1.0)];
-    let hit = p.locate(q).or_else(|| p.locate([q[0] * (1.0 - 1e-9), q[1] * (1.0 - 1e-9)]));
+    let hit = p
+        .locate(q)
+        .or_else(|| p.locate([q[0] * (1.0 - 1e-9), q[1] * (1.0 - 1e-9)]));
     match hit {
         Some((face, bary)) => Image { face, bary },
         // The square is covered by the layout, so this only happens on a bad locator; keep the
         // nearest corner's face rather than fail the whole map.
-        None => Image { face: 0, bary: [1.0 / 3.0; 3] },
+        None => Image {
+            face: 0,
+            bary: [1.0 / 3.0; 3],
+        },
     }
 }
 
@@ -103,19 +108,44 @@ pub fn map_pair(
     let dev = semmap_models::device();
     let mut bn = b.clone();
     bn.normalize_unit_box();
-    let pos_b: Vec<[f64; 3]> = pb.cut.to_input.iter().map(|&v| bn.vertices[v as usize]).collect();
+    let pos_b: Vec<[f64; 3]> = pb
+        .cut
+        .to_input
+        .iter()
+        .map(|&v| bn.vertices[v as usize])
+        .collect();
     let surface_b = PlSurface::new(&pb.uv, &pos_b, &pb.cut.faces, dev)?;
-    let pos_a: Vec<[f64; 3]> = pa.cut.to_input.iter().map(|&v| a.vertices[v as usize]).collect();
+    let pos_a: Vec<[f64; 3]> = pa
+        .cut
+        .to_input
+        .iter()
+        .map(|&v| a.vertices[v as usize])
+        .collect();
     let surface_a = PlSurface::new(&pa.uv, &pos_a, &pa.cut.faces, dev)?;
     let jac_a = surface_a.all_jacobians();
     let locate_b = |uv: &[[f32; 2]]| -> Vec<i64> {
         uv.par_iter().map(|u| locate32(pb, u).face as i64).collect()
     };
-    let tri_uv_a: Vec<[[f32; 2]; 3]> = pa.cut.faces.iter().map(|f| f.map(|v| f32uv(pa.uv[v as usize]))).collect();
-    let match_uv_a: Vec<[f32; 2]> = matches.iter().map(|m| f32uv(pa.uv_in_face(m.face_a, m.bary_a.map(|x| x as f64)))).collect();
+    let tri_uv_a: Vec<[[f32; 2]; 3]> = pa
+        .cut
+        .faces
+        .iter()
+        .map(|f| f.map(|v| f32uv(pa.uv[v as usize])))
+        .collect();
+    let match_uv_a: Vec<[f32; 2]> = matches
+        .iter()
+        .map(|m| f32uv(pa.uv_in_face(m.face_a, m.bary_a.map(|x| x as f64))))
+        .collect();
     let match_q_b: Vec<[f32; 3]> = matches
         .iter()
-        .map(|m| SurfacePoint::Face { f: m.face_b, bary: m.bary_b.map(|x| x as f64) }.position(&bn).map(|x| x as f32))
+        .map(|m| {
+            SurfacePoint::Face {
+                f: m.face_b,
+                bary: m.bary_b.map(|x| x as f64),
+            }
+            .position(&bn)
+            .map(|x| x as f32)
+        })
         .collect();
     let b_ = &pa.cut.boundary;
     let [_, ia, ir, ic] = pa.cut.corners;
@@ -141,9 +171,21 @@ pub fn map_pair(
     let a_to_b: Vec<Image> = img_uv.par_iter().map(|u| locate32(pb, u)).collect();
 
     // B → A: invert h at B's vertex UVs, starting from the A vertex whose image is nearest.
-    let tree = RTree::bulk_load(img_uv.iter().enumerate().map(|(i, u)| GeomWithData::new([u[0] as f64, u[1] as f64], i)).collect());
+    let tree = RTree::bulk_load(
+        img_uv
+            .iter()
+            .enumerate()
+            .map(|(i, u)| GeomWithData::new([u[0] as f64, u[1] as f64], i))
+            .collect(),
+    );
     let uv_b = vertex_uvs(b, pb);
-    let start: Vec<[f32; 2]> = uv_b.iter().map(|u| tree.nearest_neighbor(*u).map_or([0.0, 0.0], |n| uv_a[n.data])).collect();
+    let start: Vec<[f32; 2]> = uv_b
+        .iter()
+        .map(|u| {
+            tree.nearest_neighbor(*u)
+                .map_or([0.0, 0.0], |n| uv_a[n.data])
+        })
+        .collect();
     let targets: Vec<[f32; 2]> = uv_b.into_iter().map(f32uv).collect();
     let (pre, res) = h.invert(&targets, &start, 12)?;
     // Where Newton does not reach the target (h need not cover every point of B's square), take the
@@ -159,11 +201,17 @@ pub fn map_pair(
     // B's normal where its centroid lands.
     let corners: Vec<[f32; 2]> = problem.tri_uv_a.iter().flatten().copied().collect();
     let corner_img = h.map(&corners)?;
-    let centroids: Vec<[f32; 2]> = (0..a.faces.len()).map(|f| f32uv(pa.uv_in_face(f as u32, [1.0 / 3.0; 3]))).collect();
+    let centroids: Vec<[f32; 2]> = (0..a.faces.len())
+        .map(|f| f32uv(pa.uv_in_face(f as u32, [1.0 / 3.0; 3])))
+        .collect();
     let centroid_img = h.map(&centroids)?;
     let pos_on_b = |u: &[f32; 2]| {
         let im = locate32(pb, u);
-        SurfacePoint::Face { f: im.face, bary: im.bary }.position(b)
+        SurfacePoint::Face {
+            f: im.face,
+            bary: im.bary,
+        }
+        .position(b)
     };
     let inverted = (0..a.faces.len())
         .into_par_iter()
@@ -176,9 +224,16 @@ pub fn map_pair(
         .count();
     // The same question asked of the continuous map: det J_h < 0 at the triangle's centroid (both
     // layouts preserve orientation, so this is the sign of Ψ's Jacobian).
-    let inverted_jacobian = h.jacobian_dets(&centroids)?.iter().filter(|&&d| d <= 0.0).count();
+    let inverted_jacobian = h
+        .jacobian_dets(&centroids)?
+        .iter()
+        .filter(|&&d| d <= 0.0)
+        .count();
     // Bij: A → B → A round trip of every vertex.
-    let back_targets: Vec<[f32; 2]> = a_to_b.iter().map(|im| f32uv(pb.uv_in_face(im.face, im.bary))).collect();
+    let back_targets: Vec<[f32; 2]> = a_to_b
+        .iter()
+        .map(|im| f32uv(pb.uv_in_face(im.face, im.bary)))
+        .collect();
     let (back, _) = h.invert(&back_targets, &uv_a, 12)?;
     let sa = a.area().sqrt();
     let bij = back
@@ -186,7 +241,14 @@ pub fn map_pair(
         .enumerate()
         .map(|(v, u)| {
             let im = locate32(pa, u);
-            crate::mesh::dist(SurfacePoint::Face { f: im.face, bary: im.bary }.position(a), a.vertices[v]) / sa
+            crate::mesh::dist(
+                SurfacePoint::Face {
+                    f: im.face,
+                    bary: im.bary,
+                }
+                .position(a),
+                a.vertices[v],
+            ) / sa
         })
         .sum::<f64>()
         / a.vertices.len().max(1) as f64;
@@ -210,14 +272,25 @@ pub fn write_table(path: &std::path::Path, images: &[Image]) -> Result<(), crate
     use std::fmt::Write;
     let mut s = String::with_capacity(images.len() * 40);
     for im in images {
-        let _ = writeln!(s, "{} {:.9} {:.9} {:.9}", im.face, im.bary[0], im.bary[1], im.bary[2]);
+        let _ = writeln!(
+            s,
+            "{} {:.9} {:.9} {:.9}",
+            im.face, im.bary[0], im.bary[1], im.bary[2]
+        );
     }
     crate::mesh::write_atomic(path, s.as_bytes())
 }
 
 /// Acc: geodesic error on B (Steiner geodesics, ×100 / √area(B)) of the images of A's ground-truth
 /// landmarks, on a seeded sample of up to `sample` landmarks.
-pub fn accuracy(b: &Mesh, a_to_b: &[Image], gt_a: &[u32], gt_b: &[u32], sample: usize, seed: u64) -> Result<crate::eval::ErrorStats, MapError> {
+pub fn accuracy(
+    b: &Mesh,
+    a_to_b: &[Image],
+    gt_a: &[u32],
+    gt_b: &[u32],
+    sample: usize,
+    seed: u64,
+) -> Result<crate::eval::ErrorStats, MapError> {
     use rand::seq::SliceRandom;
     use rand::SeedableRng;
     let mut idx: Vec<usize> = (0..gt_a.len().min(gt_b.len())).collect();
@@ -229,7 +302,13 @@ pub fn accuracy(b: &Mesh, a_to_b: &[Image], gt_a: &[u32], gt_b: &[u32], sample: 
         .par_iter()
         .map(|&k| {
             let im = a_to_b[gt_a[k] as usize];
-            let d = geo.distance_to(&SurfacePoint::Vertex(gt_b[k]), &[SurfacePoint::Face { f: im.face, bary: im.bary }])?;
+            let d = geo.distance_to(
+                &SurfacePoint::Vertex(gt_b[k]),
+                &[SurfacePoint::Face {
+                    f: im.face,
+                    bary: im.bary,
+                }],
+            )?;
             Ok(scale * d[0])
         })
         .collect::<Result<Vec<f64>, crate::geodesic::GeodesicError>>()?;

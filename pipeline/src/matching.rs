@@ -29,9 +29,16 @@ pub struct FuzzyMatch {
 /// sign is chosen so that the salient patches (CLS attention ≥ `saliency_threshold`) score positive.
 /// Without saliency the sign is chosen so the border patches (background in a centred render) score
 /// negative.
-pub fn pca_foreground(a: &PatchFeatures, b: &PatchFeatures, saliency_threshold: f32) -> (Vec<bool>, Vec<bool>) {
+pub fn pca_foreground(
+    a: &PatchFeatures,
+    b: &PatchFeatures,
+    saliency_threshold: f32,
+) -> (Vec<bool>, Vec<bool>) {
     let d = a.dim;
-    let rows: Vec<&[f32]> = (0..a.n()).map(|i| a.row(i)).chain((0..b.n()).map(|i| b.row(i))).collect();
+    let rows: Vec<&[f32]> = (0..a.n())
+        .map(|i| a.row(i))
+        .chain((0..b.n()).map(|i| b.row(i)))
+        .collect();
     let n = rows.len();
     let mut mean = vec![0.0f64; d];
     for r in &rows {
@@ -43,13 +50,20 @@ pub fn pca_foreground(a: &PatchFeatures, b: &PatchFeatures, saliency_threshold: 
     let x = Mat::<f64>::from_fn(n, d, |i, j| rows[i][j] as f64 - mean[j]);
     let cov = x.transpose() * &x;
     // Power iteration for the top eigenvector (deterministic start).
-    let mut v: Vec<f64> = (0..d).map(|j| 1.0 + (j as f64 * 0.618).sin() * 0.1).collect();
+    let mut v: Vec<f64> = (0..d)
+        .map(|j| 1.0 + (j as f64 * 0.618).sin() * 0.1)
+        .collect();
     for _ in 0..200 {
         let mut w = vec![0.0; d];
         for i in 0..d {
             w[i] = (0..d).map(|j| cov[(i, j)] * v[j]).sum();
         }
-        let nrm = w.iter().map(|x| x * x).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+        let nrm = w
+            .iter()
+            .map(|x| x * x)
+            .sum::<f64>()
+            .sqrt()
+            .max(f64::MIN_POSITIVE);
         let next: Vec<f64> = w.iter().map(|x| x / nrm).collect();
         let delta: f64 = next.iter().zip(&v).map(|(p, q)| (p - q).abs()).sum();
         v = next;
@@ -57,22 +71,40 @@ pub fn pca_foreground(a: &PatchFeatures, b: &PatchFeatures, saliency_threshold: 
             break;
         }
     }
-    let proj: Vec<f64> = (0..n).map(|i| (0..d).map(|j| x[(i, j)] * v[j]).sum()).collect();
+    let proj: Vec<f64> = (0..n)
+        .map(|i| (0..d).map(|j| x[(i, j)] * v[j]).sum())
+        .collect();
     // Orient the component.
     let sal: Option<Vec<f32>> = match (&a.saliency, &b.saliency) {
         (Some(sa), Some(sb)) => Some(sa.iter().chain(sb.iter()).copied().collect()),
         _ => None,
     };
     let score: f64 = match sal {
-        Some(s) => proj.iter().zip(&s).filter(|(_, &w)| w >= saliency_threshold).map(|(p, _)| *p).sum::<f64>()
-            - proj.iter().zip(&s).filter(|(_, &w)| w < saliency_threshold).map(|(p, _)| *p).sum::<f64>(),
+        Some(s) => {
+            proj.iter()
+                .zip(&s)
+                .filter(|(_, &w)| w >= saliency_threshold)
+                .map(|(p, _)| *p)
+                .sum::<f64>()
+                - proj
+                    .iter()
+                    .zip(&s)
+                    .filter(|(_, &w)| w < saliency_threshold)
+                    .map(|(p, _)| *p)
+                    .sum::<f64>()
+        }
         None => {
             let g = a.grid;
             let border = |i: usize| {
                 let (x, y) = (i % g, (i / g) % g);
                 x == 0 || y == 0 || x == g - 1 || y == g - 1
             };
-            -proj.iter().enumerate().filter(|(i, _)| border(*i % (g * g))).map(|(_, p)| *p).sum::<f64>()
+            -proj
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| border(*i % (g * g)))
+                .map(|(_, p)| *p)
+                .sum::<f64>()
         }
     };
     let sign = if score >= 0.0 { 1.0 } else { -1.0 };
@@ -82,7 +114,9 @@ pub fn pca_foreground(a: &PatchFeatures, b: &PatchFeatures, saliency_threshold: 
 
 /// Foreground masks from the renderer's G-buffer: a patch is foreground when its centre pixel hits.
 pub fn gbuffer_foreground(g: &GBuffer, grid: usize, patch: usize) -> Vec<bool> {
-    (0..grid * grid).map(|i| lift_patch(g, i, grid, patch).is_some()).collect()
+    (0..grid * grid)
+        .map(|i| lift_patch(g, i, grid, patch).is_some())
+        .collect()
 }
 
 /// IoU of two masks.
@@ -98,7 +132,10 @@ pub fn iou(a: &[bool], b: &[bool]) -> f64 {
 
 /// Centre pixel of patch `i` → the surface point under it.
 pub fn lift_patch(g: &GBuffer, i: usize, grid: usize, patch: usize) -> Option<(u32, [f32; 3])> {
-    let (px, py) = ((i % grid) * patch + patch / 2, (i / grid) * patch + patch / 2);
+    let (px, py) = (
+        (i % grid) * patch + patch / 2,
+        (i / grid) * patch + patch / 2,
+    );
     g.lift(px as u32, py as u32)
 }
 
@@ -108,7 +145,11 @@ fn normalized(f: &PatchFeatures, mask: &[bool]) -> (Mat<f32>, Vec<usize>) {
     let m = Mat::<f32>::from_fn(idx.len(), f.dim, |r, c| f.row(idx[r])[c]);
     let mut m = m;
     for r in 0..m.nrows() {
-        let n = (0..m.ncols()).map(|c| m[(r, c)] * m[(r, c)]).sum::<f32>().sqrt().max(f32::MIN_POSITIVE);
+        let n = (0..m.ncols())
+            .map(|c| m[(r, c)] * m[(r, c)])
+            .sum::<f32>()
+            .sqrt()
+            .max(f32::MIN_POSITIVE);
         for c in 0..m.ncols() {
             m[(r, c)] /= n;
         }
@@ -126,7 +167,12 @@ pub struct PatchMatches {
     pub mutual: Vec<(usize, usize, f32)>,
 }
 
-pub fn match_patches(a: &PatchFeatures, b: &PatchFeatures, mask_a: &[bool], mask_b: &[bool]) -> PatchMatches {
+pub fn match_patches(
+    a: &PatchFeatures,
+    b: &PatchFeatures,
+    mask_a: &[bool],
+    mask_b: &[bool],
+) -> PatchMatches {
     let (ma, ia) = normalized(a, mask_a);
     let (mb, ib) = normalized(b, mask_b);
     if ia.is_empty() || ib.is_empty() {
@@ -134,10 +180,18 @@ pub fn match_patches(a: &PatchFeatures, b: &PatchFeatures, mask_a: &[bool], mask
     }
     let s = &ma * mb.transpose();
     let best_row: Vec<usize> = (0..s.nrows())
-        .map(|r| (0..s.ncols()).max_by(|&x, &y| s[(r, x)].total_cmp(&s[(r, y)])).unwrap_or(0))
+        .map(|r| {
+            (0..s.ncols())
+                .max_by(|&x, &y| s[(r, x)].total_cmp(&s[(r, y)]))
+                .unwrap_or(0)
+        })
         .collect();
     let best_col: Vec<usize> = (0..s.ncols())
-        .map(|c| (0..s.nrows()).max_by(|&x, &y| s[(x, c)].total_cmp(&s[(y, c)])).unwrap_or(0))
+        .map(|c| {
+            (0..s.nrows())
+                .max_by(|&x, &y| s[(x, c)].total_cmp(&s[(y, c)]))
+                .unwrap_or(0)
+        })
         .collect();
     let mut out = PatchMatches::default();
     for (r, &c) in best_row.iter().enumerate() {
@@ -195,7 +249,10 @@ impl Default for MatchSettings {
     fn default() -> Self {
         MatchSettings {
             // 224²: the same per-match error as 448² at a quarter of the ViT time (docs/BENCHMARKS.md).
-            render: RenderSettings { size: 224, ..Default::default() },
+            render: RenderSettings {
+                size: 224,
+                ..Default::default()
+            },
             views: (20, 10),
             align_size: 224,
             align_views: 12,
@@ -245,22 +302,45 @@ pub use crate::renders::renderer_rotated;
 /// Render settings with one field of view for two shapes: the larger of their fitted fovs (or the
 /// fixed one). Rotations about the origin do not change a shape's bounding sphere, so the result holds
 /// for any rotation of either shape.
-fn pair_settings(a: &Mesh, b: &Mesh, settings: RenderSettings) -> Result<RenderSettings, semmap_render::RenderError> {
+fn pair_settings(
+    a: &Mesh,
+    b: &Mesh,
+    settings: RenderSettings,
+) -> Result<RenderSettings, semmap_render::RenderError> {
     Ok(match settings.fov {
         Fov::FitSphere { margin } => {
-            let fa = semmap_render::fitted_fov_degrees(&crate::renders::render_geometry(a).0, settings.distance, margin)?;
-            let fb = semmap_render::fitted_fov_degrees(&crate::renders::render_geometry(b).0, settings.distance, margin)?;
-            RenderSettings { fov: Fov::Degrees(fa.max(fb)), ..settings }
+            let fa = semmap_render::fitted_fov_degrees(
+                &crate::renders::render_geometry(a).0,
+                settings.distance,
+                margin,
+            )?;
+            let fb = semmap_render::fitted_fov_degrees(
+                &crate::renders::render_geometry(b).0,
+                settings.distance,
+                margin,
+            )?;
+            RenderSettings {
+                fov: Fov::Degrees(fa.max(fb)),
+                ..settings
+            }
         }
         Fov::Degrees(_) => settings,
     })
 }
 
 /// Features of rendered views, in batches.
-pub fn features(vit: &mut Vit, views: &[&RenderedView], purpose: Purpose, batch: usize) -> Result<Vec<PatchFeatures>, OnnxError> {
+pub fn features(
+    vit: &mut Vit,
+    views: &[&RenderedView],
+    purpose: Purpose,
+    batch: usize,
+) -> Result<Vec<PatchFeatures>, OnnxError> {
     let mut out = Vec::with_capacity(views.len());
     for chunk in views.chunks(batch.max(1)) {
-        let bytes: Vec<Vec<u8>> = chunk.iter().map(|v| v.rgb.iter().flatten().copied().collect()).collect();
+        let bytes: Vec<Vec<u8>> = chunk
+            .iter()
+            .map(|v| v.rgb.iter().flatten().copied().collect())
+            .collect();
         let refs: Vec<&[u8]> = bytes.iter().map(|b| b.as_slice()).collect();
         let size = chunk[0].gbuffer.size as usize;
         out.extend(vit.extract(&refs, size, purpose)?);
@@ -278,20 +358,37 @@ pub enum MatchError {
     #[error(transparent)]
     Mesh(#[from] MeshError),
     #[error("{path}: {msg}")]
-    File { path: std::path::PathBuf, msg: String },
+    File {
+        path: std::path::PathBuf,
+        msg: String,
+    },
 }
 
 /// Features and foreground masks of one shape's alignment views.
 type Described = Vec<(PatchFeatures, Vec<bool>)>;
 
-fn describe(vit: &mut Vit, ren: &Renderer, views: &[View], s: &MatchSettings) -> Result<Described, MatchError> {
+fn describe(
+    vit: &mut Vit,
+    ren: &Renderer,
+    views: &[View],
+    s: &MatchSettings,
+) -> Result<Described, MatchError> {
     let p = vit.spec().patch_size;
     let rendered = ren.render_all(views, |_| {});
-    let f = features(vit, &rendered.iter().collect::<Vec<_>>(), Purpose::Alignment, s.batch)?;
-    Ok(rendered.iter().zip(f).map(|(v, f)| {
-        let m = mask_single(v, &f, s, p);
-        (f, m)
-    }).collect())
+    let f = features(
+        vit,
+        &rendered.iter().collect::<Vec<_>>(),
+        Purpose::Alignment,
+        s.batch,
+    )?;
+    Ok(rendered
+        .iter()
+        .zip(f)
+        .map(|(v, f)| {
+            let m = mask_single(v, &f, s, p);
+            (f, m)
+        })
+        .collect())
 }
 
 fn best_buddies(x: &(PatchFeatures, Vec<bool>), y: &(PatchFeatures, Vec<bool>)) -> usize {
@@ -307,12 +404,21 @@ fn shift_scores(da: &Described, db: &Described) -> Vec<usize> {
             cross[i][j] = best_buddies(&da[i], &db[j]);
         }
     }
-    (0..n).map(|k| (0..n).map(|i| cross[i][(i + k) % n]).sum()).collect()
+    (0..n)
+        .map(|k| (0..n).map(|i| cross[i][(i + k) % n]).sum())
+        .collect()
 }
 
 /// The alignment settings with one field of view for both shapes (and any rotation of B).
 fn align_settings(a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<RenderSettings, MatchError> {
-    Ok(pair_settings(a, b, RenderSettings { size: s.align_size, ..s.render })?)
+    Ok(pair_settings(
+        a,
+        b,
+        RenderSettings {
+            size: s.align_size,
+            ..s.render
+        },
+    )?)
 }
 
 /// Pick the best shift of `scores`, refine it with B turned by the offsets in `s`, return the alignment.
@@ -330,28 +436,52 @@ fn finish_alignment(
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&x, &y| scores[y].cmp(&scores[x]).then(x.cmp(&y)));
     let shift = order[0];
-    let margin = scores[order[0]] as f64 / (scores[order.get(1).copied().unwrap_or(shift)] as f64).max(1.0);
+    let margin =
+        scores[order[0]] as f64 / (scores[order.get(1).copied().unwrap_or(shift)] as f64).max(1.0);
     // Refine: B turned by a few degrees more, scored at the winning shift.
     let (mut best, mut offset) = (scores[shift], 0.0f32);
     for &delta in &s.refine_degrees {
         let rb = renderer_rotated(b, &semmap_render::matmul(&rot_y(delta), rot_b), rs)?;
         let d2 = describe(vit, &rb, views, s)?;
-        let sc: usize = (0..n).map(|i| best_buddies(&da[i], &d2[(i + shift) % n])).sum();
+        let sc: usize = (0..n)
+            .map(|i| best_buddies(&da[i], &d2[(i + shift) % n]))
+            .sum();
         if sc > best {
             best = sc;
             offset = delta;
         }
     }
     let degrees = (360.0 * shift as f32 / n as f32 + offset).rem_euclid(360.0);
-    Ok(Alignment { shift, degrees, offset, scores, margin })
+    Ok(Alignment {
+        shift,
+        degrees,
+        offset,
+        scores,
+        margin,
+    })
 }
 
 /// Count best buddies for every cyclic shift of B's alignment views against A's.
-pub fn align(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<Alignment, MatchError> {
+pub fn align(
+    vit: &mut Vit,
+    a: &Mesh,
+    b: &Mesh,
+    s: &MatchSettings,
+) -> Result<Alignment, MatchError> {
     let rs = align_settings(a, b, s)?;
     let views = semmap_render::alignment_views(s.align_views);
-    let da = describe(vit, &renderer_rotated(a, &semmap_render::IDENTITY, rs)?, &views, s)?;
-    let db = describe(vit, &renderer_rotated(b, &semmap_render::IDENTITY, rs)?, &views, s)?;
+    let da = describe(
+        vit,
+        &renderer_rotated(a, &semmap_render::IDENTITY, rs)?,
+        &views,
+        s,
+    )?;
+    let db = describe(
+        vit,
+        &renderer_rotated(b, &semmap_render::IDENTITY, rs)?,
+        &views,
+        s,
+    )?;
     let scores = shift_scores(&da, &db);
     finish_alignment(vit, &da, scores, b, &semmap_render::IDENTITY, rs, &views, s)
 }
@@ -379,10 +509,18 @@ pub fn fuzzy_matches(
         (None, None, fixed_up(&s.up.a)?, fixed_up(&s.up.b)?)
     } else {
         let o = orient(vit, a, b, s, &s.up)?;
-        (Some(o.alignment.clone()), Some(o.clone()), o.rotation_a, o.rotation_b)
+        (
+            Some(o.alignment.clone()),
+            Some(o.clone()),
+            o.rotation_a,
+            o.rotation_b,
+        )
     };
     let rs = pair_settings(a, b, s.render)?;
-    let (ra, rb) = (renderer_rotated(a, &rot_a, rs)?, renderer_rotated(b, &rot_b, rs)?);
+    let (ra, rb) = (
+        renderer_rotated(a, &rot_a, rs)?,
+        renderer_rotated(b, &rot_b, rs)?,
+    );
     let views: Vec<View> = semmap_render::matching_views(s.views.0, s.views.1);
     let n = views.len();
     let p = vit.spec().patch_size;
@@ -392,27 +530,55 @@ pub fn fuzzy_matches(
     // `s.batch` views of both shapes go through the ViT together (2·batch images a run).
     let per_run = s.batch.max(1);
     for (c, chunk) in views.chunks(per_run).enumerate() {
-        let rendered: Vec<(RenderedView, RenderedView)> =
-            chunk.iter().map(|v| (ra.render_with(v, &mut scratch), rb.render_with(v, &mut scratch))).collect();
+        let rendered: Vec<(RenderedView, RenderedView)> = chunk
+            .iter()
+            .map(|v| {
+                (
+                    ra.render_with(v, &mut scratch),
+                    rb.render_with(v, &mut scratch),
+                )
+            })
+            .collect();
         let refs: Vec<&RenderedView> = rendered.iter().flat_map(|(x, y)| [x, y]).collect();
         let f = features(vit, &refs, Purpose::Matching, refs.len())?;
         for (t, (va, vb)) in rendered.iter().enumerate() {
             let k = c * per_run + t;
             let (fa, fb) = (&f[2 * t], &f[2 * t + 1]);
-            let (ga, gb) = (gbuffer_foreground(&va.gbuffer, fa.grid, p), gbuffer_foreground(&vb.gbuffer, fb.grid, p));
-            let (ma, mb) = if s.gbuffer_mask { (ga.clone(), gb.clone()) } else { pca_foreground(fa, fb, s.saliency_threshold) };
+            let (ga, gb) = (
+                gbuffer_foreground(&va.gbuffer, fa.grid, p),
+                gbuffer_foreground(&vb.gbuffer, fb.grid, p),
+            );
+            let (ma, mb) = if s.gbuffer_mask {
+                (ga.clone(), gb.clone())
+            } else {
+                pca_foreground(fa, fb, s.saliency_threshold)
+            };
             iou_sum += 0.5 * (iou(&ma, &ga) + iou(&mb, &gb));
             for (i, j, sim) in match_patches(fa, fb, &ma, &mb).pairs {
-                if let (Some((fa_, ba)), Some((fb_, bb))) =
-                    (lift_patch(&va.gbuffer, i, fa.grid, p), lift_patch(&vb.gbuffer, j, fb.grid, p))
-                {
-                    matches.push(FuzzyMatch { face_a: fa_, bary_a: ba, face_b: fb_, bary_b: bb, view: k as u16, similarity: sim });
+                if let (Some((fa_, ba)), Some((fb_, bb))) = (
+                    lift_patch(&va.gbuffer, i, fa.grid, p),
+                    lift_patch(&vb.gbuffer, j, fb.grid, p),
+                ) {
+                    matches.push(FuzzyMatch {
+                        face_a: fa_,
+                        bary_a: ba,
+                        face_b: fb_,
+                        bary_b: bb,
+                        view: k as u16,
+                        similarity: sim,
+                    });
                 }
             }
             progress("match", k + 1, n);
         }
     }
-    Ok(MatchSet { matches, alignment, orientation, foreground_iou: iou_sum / n as f64, views: n })
+    Ok(MatchSet {
+        matches,
+        alignment,
+        orientation,
+        foreground_iou: iou_sum / n as f64,
+        views: n,
+    })
 }
 
 /// Magic bytes of the match file format (see docs/FILES.md).
@@ -426,9 +592,13 @@ pub fn encode_matches(m: &[FuzzyMatch]) -> Vec<u8> {
     out.extend_from_slice(&(m.len() as u64).to_le_bytes());
     for x in m {
         out.extend_from_slice(&x.face_a.to_le_bytes());
-        x.bary_a.iter().for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+        x.bary_a
+            .iter()
+            .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
         out.extend_from_slice(&x.face_b.to_le_bytes());
-        x.bary_b.iter().for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
+        x.bary_b
+            .iter()
+            .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
         out.extend_from_slice(&x.view.to_le_bytes());
         out.extend_from_slice(&x.similarity.to_le_bytes());
     }
@@ -468,8 +638,14 @@ pub fn decode_matches(bytes: &[u8]) -> Result<Vec<FuzzyMatch>, String> {
 
 /// Read a match file written by [`save_matches`].
 pub fn load_matches(path: &Path) -> Result<Vec<FuzzyMatch>, MatchError> {
-    let bytes = std::fs::read(path).map_err(|e| MatchError::File { path: path.to_path_buf(), msg: format!("cannot read: {e}") })?;
-    decode_matches(&bytes).map_err(|msg| MatchError::File { path: path.to_path_buf(), msg })
+    let bytes = std::fs::read(path).map_err(|e| MatchError::File {
+        path: path.to_path_buf(),
+        msg: format!("cannot read: {e}"),
+    })?;
+    decode_matches(&bytes).map_err(|msg| MatchError::File {
+        path: path.to_path_buf(),
+        msg,
+    })
 }
 
 /// Which up axes the orientation search may choose for each shape.
@@ -555,15 +731,30 @@ fn fixed_up(axis: &Option<String>) -> Result<Mat3, MatchError> {
 fn up_rotation_checked(axis: &str) -> Result<Mat3, MatchError> {
     crate::up_rotation(axis).ok_or_else(|| MatchError::File {
         path: "--up".into(),
-        msg: format!("unknown axis {axis}: expected one of {}", UP_AXES.join(", ")),
+        msg: format!(
+            "unknown axis {axis}: expected one of {}",
+            UP_AXES.join(", ")
+        ),
     })
 }
 
-fn ring(vit: &mut Vit, m: &Mesh, axis: &str, rs: RenderSettings, views: &[View], s: &MatchSettings) -> Result<Ring, MatchError> {
+fn ring(
+    vit: &mut Vit,
+    m: &Mesh,
+    axis: &str,
+    rs: RenderSettings,
+    views: &[View],
+    s: &MatchSettings,
+) -> Result<Ring, MatchError> {
     let rotation = up_rotation_checked(axis)?;
     let d = describe(vit, &renderer_rotated(m, &rotation, rs)?, views, s)?;
     let unit = d.iter().map(|(f, mask)| normalized(f, mask).0).collect();
-    Ok(Ring { axis: axis.to_string(), rotation, views: d, unit })
+    Ok(Ring {
+        axis: axis.to_string(),
+        rotation,
+        views: d,
+        unit,
+    })
 }
 
 /// Best-buddy count between two images' normalised foreground descriptors.
@@ -572,11 +763,18 @@ fn mutual_count(a: &Mat<f32>, b: &Mat<f32>) -> usize {
         return 0;
     }
     let s = a * b.transpose();
-    let best_col: Vec<usize> =
-        (0..s.ncols()).map(|c| (0..s.nrows()).max_by(|&x, &y| s[(x, c)].total_cmp(&s[(y, c)])).unwrap_or(0)).collect();
+    let best_col: Vec<usize> = (0..s.ncols())
+        .map(|c| {
+            (0..s.nrows())
+                .max_by(|&x, &y| s[(x, c)].total_cmp(&s[(y, c)]))
+                .unwrap_or(0)
+        })
+        .collect();
     (0..s.nrows())
         .filter(|&r| {
-            let c = (0..s.ncols()).max_by(|&x, &y| s[(r, x)].total_cmp(&s[(r, y)])).unwrap_or(0);
+            let c = (0..s.ncols())
+                .max_by(|&x, &y| s[(r, x)].total_cmp(&s[(r, y)]))
+                .unwrap_or(0);
             best_col[c] == r
         })
         .count()
@@ -597,11 +795,23 @@ pub const ORIENT_SCORES: [OrientScore; 2] = [OrientScore::Count, OrientScore::Fr
 /// of [`ORIENT_SCORES`].
 fn ring_shift_scores(a: &Ring, b: &Ring) -> [Vec<f64>; 2] {
     let n = a.unit.len();
-    let cross: Vec<Vec<usize>> = (0..n).map(|i| (0..n).map(|j| mutual_count(&a.unit[i], &b.unit[j])).collect()).collect();
-    let frac = |i: usize, j: usize| cross[i][j] as f64 / (a.unit[i].nrows().min(b.unit[j].nrows()).max(1)) as f64;
+    let cross: Vec<Vec<usize>> = (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|j| mutual_count(&a.unit[i], &b.unit[j]))
+                .collect()
+        })
+        .collect();
+    let frac = |i: usize, j: usize| {
+        cross[i][j] as f64 / (a.unit[i].nrows().min(b.unit[j].nrows()).max(1)) as f64
+    };
     [
-        (0..n).map(|k| (0..n).map(|i| cross[i][(i + k) % n] as f64).sum()).collect(),
-        (0..n).map(|k| (0..n).map(|i| frac(i, (i + k) % n)).sum()).collect(),
+        (0..n)
+            .map(|k| (0..n).map(|i| cross[i][(i + k) % n] as f64).sum())
+            .collect(),
+        (0..n)
+            .map(|k| (0..n).map(|i| frac(i, (i + k) % n)).sum())
+            .collect(),
     ]
 }
 
@@ -610,7 +820,13 @@ fn ring_shift_scores(a: &Ring, b: &Ring) -> [Vec<f64>; 2] {
 /// highest count wins, then the heading is refined. With both shapes' up axes searched this covers
 /// the 24 axis-aligned rotations of each (with the headings between them) — ViT features agree best
 /// between two renders when both shapes stand as in the images the model was trained on.
-pub fn orient(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings, up: &UpChoice) -> Result<Orientation, MatchError> {
+pub fn orient(
+    vit: &mut Vit,
+    a: &Mesh,
+    b: &Mesh,
+    s: &MatchSettings,
+    up: &UpChoice,
+) -> Result<Orientation, MatchError> {
     use rayon::prelude::*;
     let t0 = std::time::Instant::now();
     let rs = align_settings(a, b, s)?;
@@ -630,9 +846,17 @@ pub fn orient(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings, up: &UpChoic
     for axis in &cb {
         rings_b.push(ring(vit, b, axis, rs, &views, s)?);
     }
-    let pairs: Vec<(usize, usize)> = (0..ca.len()).flat_map(|i| (0..cb.len()).map(move |j| (i, j))).collect();
-    let all: Vec<[Vec<f64>; 2]> = pairs.par_iter().map(|&(i, j)| ring_shift_scores(&rings_a[i], &rings_b[j])).collect();
-    let rule = ORIENT_SCORES.iter().position(|&r| r == s.orient_score).unwrap_or(0);
+    let pairs: Vec<(usize, usize)> = (0..ca.len())
+        .flat_map(|i| (0..cb.len()).map(move |j| (i, j)))
+        .collect();
+    let all: Vec<[Vec<f64>; 2]> = pairs
+        .par_iter()
+        .map(|&(i, j)| ring_shift_scores(&rings_a[i], &rings_b[j]))
+        .collect();
+    let rule = ORIENT_SCORES
+        .iter()
+        .position(|&r| r == s.orient_score)
+        .unwrap_or(0);
     let n_views = views.len();
     // What each rule alone would pick (diagnostics in the report).
     let alternatives: Vec<Alternative> = ORIENT_SCORES
@@ -640,29 +864,46 @@ pub fn orient(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings, up: &UpChoic
         .enumerate()
         .map(|(r, &score)| {
             let best = |x: usize| all[x][r].iter().copied().fold(f64::MIN, f64::max);
-            let x = (0..pairs.len()).max_by(|&p, &q| best(p).total_cmp(&best(q)).then(q.cmp(&p))).unwrap_or(0);
-            let k = (0..n_views).max_by(|&p, &q| all[x][r][p].total_cmp(&all[x][r][q]).then(q.cmp(&p))).unwrap_or(0);
+            let x = (0..pairs.len())
+                .max_by(|&p, &q| best(p).total_cmp(&best(q)).then(q.cmp(&p)))
+                .unwrap_or(0);
+            let k = (0..n_views)
+                .max_by(|&p, &q| all[x][r][p].total_cmp(&all[x][r][q]).then(q.cmp(&p)))
+                .unwrap_or(0);
             let (i, j) = pairs[x];
             Alternative {
                 score,
                 up_a: ca[i].clone(),
                 up_b: cb[j].clone(),
                 rotation_a: rings_a[i].rotation,
-                rotation_b: semmap_render::matmul(&rot_y(360.0 * k as f32 / n_views as f32), &rings_b[j].rotation),
+                rotation_b: semmap_render::matmul(
+                    &rot_y(360.0 * k as f32 / n_views as f32),
+                    &rings_b[j].rotation,
+                ),
             }
         })
         .collect();
     let shift: Vec<Vec<f64>> = all.iter().map(|x| x[rule].clone()).collect();
-    let counts: Vec<Vec<usize>> = all.iter().map(|x| x[0].iter().map(|&c| c as usize).collect()).collect();
+    let counts: Vec<Vec<usize>> = all
+        .iter()
+        .map(|x| x[0].iter().map(|&c| c as usize).collect())
+        .collect();
     let best = |k: usize| shift[k].iter().copied().fold(0.0f64, f64::max);
-    let argbest = |k: usize| (0..shift[k].len()).max_by(|&x, &y| shift[k][x].total_cmp(&shift[k][y]).then(y.cmp(&x))).unwrap_or(0);
+    let argbest = |k: usize| {
+        (0..shift[k].len())
+            .max_by(|&x, &y| shift[k][x].total_cmp(&shift[k][y]).then(y.cmp(&x)))
+            .unwrap_or(0)
+    };
     let mut ranked: Vec<usize> = (0..pairs.len()).collect();
     ranked.sort_by(|&x, &y| best(y).total_cmp(&best(x)).then(x.cmp(&y)));
     // The rotation of B into A's frame that candidate x stands for (A's up, B's up and best heading).
     let relative = |x: usize| {
         let (i, j) = pairs[x];
         let heading = rot_y(360.0 * argbest(x) as f32 / n_views as f32);
-        semmap_render::matmul(&semmap_render::transpose(&rings_a[i].rotation), &semmap_render::matmul(&heading, &rings_b[j].rotation))
+        semmap_render::matmul(
+            &semmap_render::transpose(&rings_a[i].rotation),
+            &semmap_render::matmul(&heading, &rings_b[j].rotation),
+        )
     };
     // Shortlist: the best candidates standing for different relative rotations (≥ 30° apart).
     let mut shortlist: Vec<usize> = Vec::new();
@@ -670,7 +911,10 @@ pub fn orient(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings, up: &UpChoic
         if shortlist.len() >= s.orient_verify.max(1) {
             break;
         }
-        if shortlist.iter().all(|&y| crate::bench::rotation_angle(&relative(x), &relative(y)) > 30.0) {
+        if shortlist
+            .iter()
+            .all(|&y| crate::bench::rotation_angle(&relative(x), &relative(y)) > 30.0)
+        {
             shortlist.push(x);
         }
     }
@@ -678,38 +922,74 @@ pub fn orient(vit: &mut Vit, a: &Mesh, b: &Mesh, s: &MatchSettings, up: &UpChoic
     let k = if shortlist.len() > 1 {
         // Verification over views from all around (the matching stage's kind of view set): the
         // relative rotation under which the two shapes' renders agree most.
-        let vviews = semmap_render::matching_views(s.orient_verify_views.0, s.orient_verify_views.1);
+        let vviews =
+            semmap_render::matching_views(s.orient_verify_views.0, s.orient_verify_views.1);
         for &x in &shortlist {
             let (i, j) = pairs[x];
             let heading = rot_y(360.0 * argbest(x) as f32 / n_views as f32);
-            let da = describe(vit, &renderer_rotated(a, &rings_a[i].rotation, rs)?, &vviews, s)?;
-            let db = describe(vit, &renderer_rotated(b, &semmap_render::matmul(&heading, &rings_b[j].rotation), rs)?, &vviews, s)?;
+            let da = describe(
+                vit,
+                &renderer_rotated(a, &rings_a[i].rotation, rs)?,
+                &vviews,
+                s,
+            )?;
+            let db = describe(
+                vit,
+                &renderer_rotated(
+                    b,
+                    &semmap_render::matmul(&heading, &rings_b[j].rotation),
+                    rs,
+                )?,
+                &vviews,
+                s,
+            )?;
             let sc: usize = da.iter().zip(&db).map(|(p, q)| best_buddies(p, q)).sum();
             verify_scores.push(sc);
         }
-        let w = (0..shortlist.len()).max_by(|&x, &y| verify_scores[x].cmp(&verify_scores[y]).then(y.cmp(&x))).unwrap_or(0);
+        let w = (0..shortlist.len())
+            .max_by(|&x, &y| verify_scores[x].cmp(&verify_scores[y]).then(y.cmp(&x)))
+            .unwrap_or(0);
         shortlist[w]
     } else {
         ranked[0]
     };
     let (ia, ib) = pairs[k];
     let top = best(k);
-    let other_pair = (0..pairs.len()).filter(|&x| x != k).map(best).fold(0.0f64, f64::max);
+    let other_pair = (0..pairs.len())
+        .filter(|&x| x != k)
+        .map(best)
+        .fold(0.0f64, f64::max);
     // Other relative rotations: the other B ups under A's chosen up, and the other headings.
     let other_heading = {
         let mut sc = shift[k].clone();
         sc.sort_unstable_by(|x, y| y.total_cmp(x));
         sc.get(1).copied().unwrap_or(0.0)
     };
-    let other_b = (0..pairs.len()).filter(|&x| x != k && pairs[x].0 == ia).map(best).fold(0.0f64, f64::max);
+    let other_b = (0..pairs.len())
+        .filter(|&x| x != k && pairs[x].0 == ia)
+        .map(best)
+        .fold(0.0f64, f64::max);
     let mut scores = vec![vec![0.0f64; cb.len()]; ca.len()];
     for (x, &(i, j)) in pairs.iter().enumerate() {
         scores[i][j] = best(x);
     }
     let (ra, rb) = (&rings_a[ia], &rings_b[ib]);
-    let alignment = finish_alignment(vit, &ra.views, counts[k].clone(), b, &rb.rotation, rs, &views, s)?;
+    let alignment = finish_alignment(
+        vit,
+        &ra.views,
+        counts[k].clone(),
+        b,
+        &rb.rotation,
+        rs,
+        &views,
+        s,
+    )?;
     let rotation_b = semmap_render::matmul(&rot_y(alignment.degrees), &rb.rotation);
-    let verify = shortlist.iter().zip(&verify_scores).map(|(&x, &sc)| (ca[pairs[x].0].clone(), cb[pairs[x].1].clone(), sc)).collect();
+    let verify = shortlist
+        .iter()
+        .zip(&verify_scores)
+        .map(|(&x, &sc)| (ca[pairs[x].0].clone(), cb[pairs[x].1].clone(), sc))
+        .collect();
     Ok(Orientation {
         alternatives,
         verify,

@@ -11,9 +11,20 @@ use crate::mesh::closest::ClosestPoint;
 use crate::mesh::{cross, dot, sub, Mesh, MeshError, SurfacePoint, Vec3};
 
 /// Read a map table (`f b0 b1 b2` per line, one line per vertex of the source) onto `target`.
-pub fn read_table(path: &Path, source_vertices: usize, target: &Mesh) -> Result<Vec<Image>, MeshError> {
-    let bad = |line: usize, msg: String| MeshError::Parse { path: path.to_path_buf(), line, msg };
-    let text = std::fs::read_to_string(path).map_err(|source| MeshError::Io { path: path.to_path_buf(), source })?;
+pub fn read_table(
+    path: &Path,
+    source_vertices: usize,
+    target: &Mesh,
+) -> Result<Vec<Image>, MeshError> {
+    let bad = |line: usize, msg: String| MeshError::Parse {
+        path: path.to_path_buf(),
+        line,
+        msg,
+    };
+    let text = std::fs::read_to_string(path).map_err(|source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let mut out = Vec::with_capacity(source_vertices);
     for (i, l) in text.lines().enumerate() {
         if l.trim().is_empty() {
@@ -21,29 +32,57 @@ pub fn read_table(path: &Path, source_vertices: usize, target: &Mesh) -> Result<
         }
         let t: Vec<&str> = l.split_whitespace().collect();
         if t.len() != 4 {
-            return Err(bad(i + 1, format!("expected `face b0 b1 b2`, found {} fields", t.len())));
+            return Err(bad(
+                i + 1,
+                format!("expected `face b0 b1 b2`, found {} fields", t.len()),
+            ));
         }
-        let face: u32 = t[0].parse().map_err(|_| bad(i + 1, format!("face index {:?} is not a non-negative integer", t[0])))?;
+        let face: u32 = t[0].parse().map_err(|_| {
+            bad(
+                i + 1,
+                format!("face index {:?} is not a non-negative integer", t[0]),
+            )
+        })?;
         if face as usize >= target.faces.len() {
-            return Err(bad(i + 1, format!("face {face} out of range (the target has {} faces)", target.faces.len())));
+            return Err(bad(
+                i + 1,
+                format!(
+                    "face {face} out of range (the target has {} faces)",
+                    target.faces.len()
+                ),
+            ));
         }
         let mut bary = [0.0f64; 3];
         for k in 0..3 {
-            bary[k] = t[k + 1].parse().map_err(|_| bad(i + 1, format!("barycentric {:?} is not a number", t[k + 1])))?;
+            bary[k] = t[k + 1]
+                .parse()
+                .map_err(|_| bad(i + 1, format!("barycentric {:?} is not a number", t[k + 1])))?;
         }
-        if bary.iter().any(|b| !b.is_finite() || *b < -1e-6) || (bary.iter().sum::<f64>() - 1.0).abs() > 1e-4 {
-            return Err(bad(i + 1, format!("barycentrics {bary:?} must be ≥ 0 and sum to 1")));
+        if bary.iter().any(|b| !b.is_finite() || *b < -1e-6)
+            || (bary.iter().sum::<f64>() - 1.0).abs() > 1e-4
+        {
+            return Err(bad(
+                i + 1,
+                format!("barycentrics {bary:?} must be ≥ 0 and sum to 1"),
+            ));
         }
         out.push(Image { face, bary });
     }
     if out.len() != source_vertices {
-        return Err(bad(out.len(), format!("{} lines for {source_vertices} source vertices", out.len())));
+        return Err(bad(
+            out.len(),
+            format!("{} lines for {source_vertices} source vertices", out.len()),
+        ));
     }
     Ok(out)
 }
 
 fn position(m: &Mesh, im: &Image) -> Vec3 {
-    SurfacePoint::Face { f: im.face, bary: im.bary }.position(m)
+    SurfacePoint::Face {
+        f: im.face,
+        bary: im.bary,
+    }
+    .position(m)
 }
 
 /// FORMATS.md Inv of a table: percent of A's triangles whose mapped triangle (the images of its three
@@ -57,7 +96,9 @@ pub fn table_inv(a: &Mesh, b: &Mesh, a_to_b: &[Image]) -> (f64, f64) {
         .map(|f| {
             let q = f.map(|v| position(b, &a_to_b[v as usize]));
             let n = cross(sub(q[1], q[0]), sub(q[2], q[0]));
-            let reference = f.iter().fold([0.0; 3], |acc, &v| crate::mesh::add(acc, normals[a_to_b[v as usize].face as usize]));
+            let reference = f.iter().fold([0.0; 3], |acc, &v| {
+                crate::mesh::add(acc, normals[a_to_b[v as usize].face as usize])
+            });
             let d = dot(n, reference);
             if dot(n, n) < 1e-30 {
                 (0, 1)
@@ -81,7 +122,12 @@ pub fn table_bij(a: &Mesh, b: &Mesh, a_to_b: &[Image], b_to_a: &[Image]) -> f64 
             let im = a_to_b[v];
             // Back through the barycentric blend of the three corner vertices' images.
             let f = b.faces[im.face as usize % nb.max(1)];
-            let back = (0..3).fold([0.0; 3], |acc, k| crate::mesh::add(acc, crate::mesh::scale3(position(a, &b_to_a[f[k] as usize]), im.bary[k])));
+            let back = (0..3).fold([0.0; 3], |acc, k| {
+                crate::mesh::add(
+                    acc,
+                    crate::mesh::scale3(position(a, &b_to_a[f[k] as usize]), im.bary[k]),
+                )
+            });
             crate::mesh::dist(back, a.vertices[v]) / sa
         })
         .sum();
@@ -99,7 +145,11 @@ fn placed(m: &Mesh, r: &semmap_render::Mat3) -> Mesh {
 /// Rigid-with-scale fit (Umeyama) of points `p` onto `q`: (s, R, t) minimizing Σ |s R p + t − q|².
 fn umeyama(p: &[Vec3], q: &[Vec3]) -> (f64, [[f64; 3]; 3], Vec3) {
     let n = p.len().max(1) as f64;
-    let mean = |x: &[Vec3]| x.iter().fold([0.0; 3], |a, v| crate::mesh::add(a, *v)).map(|c| c / n);
+    let mean = |x: &[Vec3]| {
+        x.iter()
+            .fold([0.0; 3], |a, v| crate::mesh::add(a, *v))
+            .map(|c| c / n)
+    };
     let (mp, mq) = (mean(p), mean(q));
     let mut cov = faer::Mat::<f64>::zeros(3, 3);
     let mut var = 0.0;
@@ -113,11 +163,18 @@ fn umeyama(p: &[Vec3], q: &[Vec3]) -> (f64, [[f64; 3]; 3], Vec3) {
         }
     }
     var /= n;
-    let Ok(svd) = cov.svd() else { return (1.0, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], sub(mq, mp)) };
+    let Ok(svd) = cov.svd() else {
+        return (
+            1.0,
+            [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            sub(mq, mp),
+        );
+    };
     let (u, v) = (svd.U(), svd.V());
     let sdiag = svd.S().column_vector();
     let det = |m: faer::MatRef<f64>| {
-        m[(0, 0)] * (m[(1, 1)] * m[(2, 2)] - m[(1, 2)] * m[(2, 1)]) - m[(0, 1)] * (m[(1, 0)] * m[(2, 2)] - m[(1, 2)] * m[(2, 0)])
+        m[(0, 0)] * (m[(1, 1)] * m[(2, 2)] - m[(1, 2)] * m[(2, 1)])
+            - m[(0, 1)] * (m[(1, 0)] * m[(2, 2)] - m[(1, 2)] * m[(2, 0)])
             + m[(0, 2)] * (m[(1, 0)] * m[(2, 1)] - m[(1, 1)] * m[(2, 0)])
     };
     let d = if det(u) * det(v) < 0.0 { -1.0 } else { 1.0 };
@@ -138,7 +195,13 @@ fn umeyama(p: &[Vec3], q: &[Vec3]) -> (f64, [[f64; 3]; 3], Vec3) {
 /// `iterations` rounds of rigid-with-scale ICP of A onto B (closest points on B's surface, from a
 /// fixed subsample of A's vertices); each vertex then maps to the closest point of the other shape
 /// (A → B, and B → A against the fitted copy of A). With 0 iterations: plain nearest points.
-pub fn icp_baseline(a: &Mesh, b: &Mesh, rot_a: &semmap_render::Mat3, rot_b: &semmap_render::Mat3, iterations: usize) -> (Vec<Image>, Vec<Image>) {
+pub fn icp_baseline(
+    a: &Mesh,
+    b: &Mesh,
+    rot_a: &semmap_render::Mat3,
+    rot_b: &semmap_render::Mat3,
+    iterations: usize,
+) -> (Vec<Image>, Vec<Image>) {
     let mut pa = placed(a, rot_a);
     let pb = placed(b, rot_b);
     let cp_b = ClosestPoint::new(&pb);
@@ -146,7 +209,10 @@ pub fn icp_baseline(a: &Mesh, b: &Mesh, rot_a: &semmap_render::Mat3, rot_b: &sem
     let sample: Vec<usize> = (0..pa.vertices.len()).step_by(step).collect();
     for _ in 0..iterations {
         let p: Vec<Vec3> = sample.iter().map(|&i| pa.vertices[i]).collect();
-        let q: Vec<Vec3> = p.par_iter().map(|&x| cp_b.query(x).map_or(x, |(sp, _)| sp.position(&pb))).collect();
+        let q: Vec<Vec3> = p
+            .par_iter()
+            .map(|&x| cp_b.query(x).map_or(x, |(sp, _)| sp.position(&pb)))
+            .collect();
         let (s, r, t) = umeyama(&p, &q);
         for v in &mut pa.vertices {
             let rv = [0, 1, 2].map(|i| (0..3).map(|j| r[i][j] * v[j]).sum::<f64>());
@@ -156,7 +222,10 @@ pub fn icp_baseline(a: &Mesh, b: &Mesh, rot_a: &semmap_render::Mat3, rot_b: &sem
     // `ClosestPoint::query` answers with a face point on any non-empty mesh.
     let closest = |cp: &ClosestPoint, x: Vec3| match cp.query(x) {
         Some((SurfacePoint::Face { f, bary }, _)) => Image { face: f, bary },
-        _ => Image { face: 0, bary: [1.0, 0.0, 0.0] },
+        _ => Image {
+            face: 0,
+            bary: [1.0, 0.0, 0.0],
+        },
     };
     let a_to_b = pa.vertices.par_iter().map(|&x| closest(&cp_b, x)).collect();
     let cp_a = ClosestPoint::new(&pa);

@@ -30,18 +30,29 @@ const GLYPH: u32 = 2; // scale of the 8-pixel glyphs
 
 /// The picture as PNG bytes: one row per panel, `headings` views of `cell`² pixels each, then the
 /// `footer` lines.
-pub fn summary_png(panels: &[Panel], headings: usize, cell: u32, footer: &[String]) -> Result<Vec<u8>, String> {
+pub fn summary_png(
+    panels: &[Panel],
+    headings: usize,
+    cell: u32,
+    footer: &[String],
+) -> Result<Vec<u8>, String> {
     let line_h = 10 * GLYPH;
     let label_h = line_h + 4;
     let width = cell * headings as u32;
     let footer = wrap(footer, ((width - 8) / (8 * GLYPH)) as usize);
     let height = panels.len() as u32 * (cell + label_h) + footer.len() as u32 * line_h + 8;
     let mut img = image::RgbImage::from_pixel(width, height, image::Rgb([255, 255, 255]));
-    let settings = RenderSettings { size: cell, shadows: false, spp: 1, ..Default::default() };
+    let settings = RenderSettings {
+        size: cell,
+        shadows: false,
+        spp: 1,
+        ..Default::default()
+    };
     for (row, p) in panels.iter().enumerate() {
         let y0 = row as u32 * (cell + label_h);
         text(&mut img, 4, y0 + 2, &p.label, [0, 0, 0]);
-        let ren = crate::renders::renderer_rotated(p.mesh, &p.rotation, settings).map_err(|e| e.to_string())?;
+        let ren = crate::renders::renderer_rotated(p.mesh, &p.rotation, settings)
+            .map_err(|e| e.to_string())?;
         // Marks in the renderer's (normalized, rotated) coordinates.
         let verts = ren.vertices();
         let mut marks = Vec::new();
@@ -53,7 +64,10 @@ pub fn summary_png(panels: &[Panel], headings: usize, cell: u32, footer: &[Strin
                 let n = (len / step).ceil().max(1.0) as usize;
                 for i in 0..=n {
                     let t = i as f32 / n as f32;
-                    marks.push(GeomWithData::new([0, 1, 2].map(|k| a[k] + t * (b[k] - a[k])), 3u8));
+                    marks.push(GeomWithData::new(
+                        [0, 1, 2].map(|k| a[k] + t * (b[k] - a[k])),
+                        3u8,
+                    ));
                 }
             }
         }
@@ -85,7 +99,11 @@ pub fn summary_png(panels: &[Panel], headings: usize, cell: u32, footer: &[Strin
                     if let Some(m) = tree.nearest_neighbor(q) {
                         let d2: f32 = (0..3).map(|k| (m.geom()[k] - q[k]).powi(2)).sum();
                         if m.data < 3 && d2 < 0.045f32.powi(2) {
-                            c = if d2 < 0.035f32.powi(2) { CONE_COLORS[m.data as usize] } else { [0.0; 3] };
+                            c = if d2 < 0.035f32.powi(2) {
+                                CONE_COLORS[m.data as usize]
+                            } else {
+                                [0.0; 3]
+                            };
                         } else if m.data == 3 && d2 < 0.006f32.powi(2) {
                             c = [0.1, 0.1, 0.1];
                         }
@@ -104,7 +122,8 @@ pub fn summary_png(panels: &[Panel], headings: usize, cell: u32, footer: &[Strin
         text(&mut img, 4, fy + k as u32 * line_h, l, [0, 0, 0]);
     }
     let mut out = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png).map_err(|e| e.to_string())?;
+    img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
+        .map_err(|e| e.to_string())?;
     Ok(out)
 }
 

@@ -16,7 +16,10 @@ pub fn render_geometry(mesh: &Mesh) -> (Vec<[f32; 3]>, Normalization) {
 }
 
 /// Build a renderer for `mesh` (normalized to the unit box).
-pub fn renderer(mesh: &Mesh, settings: RenderSettings) -> Result<Renderer, semmap_render::RenderError> {
+pub fn renderer(
+    mesh: &Mesh,
+    settings: RenderSettings,
+) -> Result<Renderer, semmap_render::RenderError> {
     renderer_rotated(mesh, &semmap_render::IDENTITY, settings)
 }
 
@@ -27,7 +30,10 @@ pub fn renderer_rotated(
     settings: RenderSettings,
 ) -> Result<Renderer, semmap_render::RenderError> {
     let (v, _) = render_geometry(mesh);
-    let v: Vec<[f32; 3]> = v.iter().map(|&p| semmap_render::apply(rotation, p)).collect();
+    let v: Vec<[f32; 3]> = v
+        .iter()
+        .map(|&p| semmap_render::apply(rotation, p))
+        .collect();
     Renderer::new(&v, &mesh.faces, settings)
 }
 
@@ -49,7 +55,11 @@ pub fn face_id_colors(v: &RenderedView) -> Vec<[u8; 3]> {
                 [0, 0, 0]
             } else {
                 let h = f.wrapping_mul(2654435761);
-                [(h >> 24) as u8 | 0x30, (h >> 16) as u8 | 0x30, (h >> 8) as u8 | 0x30]
+                [
+                    (h >> 24) as u8 | 0x30,
+                    (h >> 16) as u8 | 0x30,
+                    (h >> 8) as u8 | 0x30,
+                ]
             }
         })
         .collect()
@@ -62,7 +72,10 @@ pub fn view_name(i: usize, v: &View) -> String {
 
 /// Write `views` as `DIR/<view>.png` (and `DIR/<view>_faces.png` when `gbuffer_png`), each file atomically.
 pub fn write_views(dir: &Path, views: &[RenderedView], gbuffer_png: bool) -> Result<(), MeshError> {
-    std::fs::create_dir_all(dir).map_err(|source| MeshError::Write { path: dir.to_path_buf(), source })?;
+    std::fs::create_dir_all(dir).map_err(|source| MeshError::Write {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     for (i, v) in views.iter().enumerate() {
         let name = view_name(i, &v.view);
         let size = v.gbuffer.size;

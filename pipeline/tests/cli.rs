@@ -8,7 +8,10 @@ fn semmap() -> Command {
 }
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("repo").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("repo")
+        .to_path_buf()
 }
 
 #[test]
@@ -17,10 +20,20 @@ fn check_reports_ok_and_defects_with_exit_codes() {
     let out = semmap().arg("check").arg(&spot).output().expect("run");
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}");
-    assert!(text.contains("vertices 2930  faces 5856") && text.contains("genus 0") && text.contains("ok:"), "{text}");
+    assert!(
+        text.contains("vertices 2930  faces 5856")
+            && text.contains("genus 0")
+            && text.contains("ok:"),
+        "{text}"
+    );
 
     let torus = repo().join("tests/data/malformed/torus_genus1.obj");
-    let out = semmap().args(["check", "--json"]).arg(&spot).arg(&torus).output().expect("run");
+    let out = semmap()
+        .args(["check", "--json"])
+        .arg(&spot)
+        .arg(&torus)
+        .output()
+        .expect("run");
     assert_eq!(out.status.code(), Some(1));
     let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
         .lines()
@@ -31,7 +44,10 @@ fn check_reports_ok_and_defects_with_exit_codes() {
     assert_eq!(lines[0]["genus"], 0);
     assert_eq!(lines[1]["ok"], false);
     assert_eq!(lines[1]["genus"], 1);
-    assert!(lines[1]["error"].as_str().expect("error").contains("torus_genus1.obj"));
+    assert!(lines[1]["error"]
+        .as_str()
+        .expect("error")
+        .contains("torus_genus1.obj"));
 }
 
 #[test]
@@ -40,19 +56,30 @@ fn check_of_unreadable_file_names_it() {
     let out = semmap().arg("check").arg(&bad).output().expect("run");
     assert_eq!(out.status.code(), Some(1));
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("nan.obj:3") && text.contains("non-finite"), "{text}");
+    assert!(
+        text.contains("nan.obj:3") && text.contains("non-finite"),
+        "{text}"
+    );
 }
 
 #[test]
 fn shape_writes_a_valid_mesh_and_refuses_unknown_extensions() {
     let dir = tempfile::tempdir().expect("tmp");
     let p = dir.path().join("blob.ply");
-    let out = semmap().args(["shape", "blob", "--subdivisions", "2", "--out"]).arg(&p).output().expect("run");
+    let out = semmap()
+        .args(["shape", "blob", "--subdivisions", "2", "--out"])
+        .arg(&p)
+        .output()
+        .expect("run");
     assert!(out.status.success());
     let (m, _) = semmap::mesh::load_mesh(&p).expect("load");
     assert!(semmap::mesh::validate(&m).is_genus0_surface());
     let q = dir.path().join("blob.stl");
-    let out = semmap().args(["shape", "blob", "--out"]).arg(&q).output().expect("run");
+    let out = semmap()
+        .args(["shape", "blob", "--out"])
+        .arg(&q)
+        .output()
+        .expect("run");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("blob.stl"));
     assert!(!q.exists());
@@ -67,17 +94,27 @@ fn cut_one_shape_writes_uvs_cones_and_picture() {
     let dir = tempfile::tempdir().expect("tmp");
     let out = dir.path().join("cut");
     let spot = repo().join("examples/spot.obj");
-    let r = run(&["cut", spot.to_str().expect("path"), "--out", out.to_str().expect("path")]);
+    let r = run(&[
+        "cut",
+        spot.to_str().expect("path"),
+        "--out",
+        out.to_str().expect("path"),
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let obj = std::fs::read_to_string(out.join("a_cut.obj")).expect("a_cut.obj");
-    let (v, vt, f) = obj.lines().fold((0, 0, 0), |(v, vt, f), l| match l.split_whitespace().next() {
-        Some("v") => (v + 1, vt, f),
-        Some("vt") => (v, vt + 1, f),
-        Some("f") => (v, vt, f + 1),
-        _ => (v, vt, f),
+    let (v, vt, f) = obj.lines().fold((0, 0, 0), |(v, vt, f), l| {
+        match l.split_whitespace().next() {
+            Some("v") => (v + 1, vt, f),
+            Some("vt") => (v, vt + 1, f),
+            Some("f") => (v, vt, f + 1),
+            _ => (v, vt, f),
+        }
     });
-    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("cones.json")).expect("json")).expect("parse");
-    let paths = j["a"]["path_to_a"].as_array().expect("path").len() + j["a"]["path_to_c"].as_array().expect("path").len();
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("cones.json")).expect("json"))
+            .expect("parse");
+    let paths = j["a"]["path_to_a"].as_array().expect("path").len()
+        + j["a"]["path_to_c"].as_array().expect("path").len();
     // Seam vertices have two UVs: every path vertex but the two ends, the root counted on both paths.
     assert_eq!(vt, v + paths - 3, "vt count");
     assert_eq!(j["a"]["cut_vertices"].as_u64(), Some(vt as u64));
@@ -103,17 +140,36 @@ fn cut_rejects_matches_of_other_shapes_and_writes_nothing() {
     let out = dir.path().join("cut");
     let spot = repo().join("examples/spot.obj");
     let s = spot.to_str().expect("path");
-    let r = run(&["cut", s, s, "--matches", bin.to_str().expect("path"), "--out", out.to_str().expect("path")]);
+    let r = run(&[
+        "cut",
+        s,
+        s,
+        "--matches",
+        bin.to_str().expect("path"),
+        "--out",
+        out.to_str().expect("path"),
+    ]);
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(!r.status.success() && err.contains("m.bin") && err.contains("other shapes"), "{err}");
+    assert!(
+        !r.status.success() && err.contains("m.bin") && err.contains("other shapes"),
+        "{err}"
+    );
     assert!(!out.exists(), "nothing may be written");
     let r = run(&["cut", s, s, "--out", out.to_str().expect("path")]);
     assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("--matches"));
     // A genus-1 input names the file and the genus.
     let torus = repo().join("tests/data/malformed/torus_genus1.obj");
-    let r = run(&["cut", torus.to_str().expect("path"), "--out", out.to_str().expect("path")]);
+    let r = run(&[
+        "cut",
+        torus.to_str().expect("path"),
+        "--out",
+        out.to_str().expect("path"),
+    ]);
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(!r.status.success() && err.contains("torus_genus1.obj") && err.contains("genus 1"), "{err}");
+    assert!(
+        !r.status.success() && err.contains("torus_genus1.obj") && err.contains("genus 1"),
+        "{err}"
+    );
     assert!(!out.exists());
 }
 
@@ -128,7 +184,22 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
     let s = spot.to_str().expect("path");
     let o = out.to_str().expect("path");
     // Upright as given (the orientation search has its own tests; here it would only add time).
-    let args = |its: &'static str| vec![s, s, "--views", "2x1", "--iterations", its, "--threads", "1", "--up=+y", "--quiet", "--out", o];
+    let args = |its: &'static str| {
+        vec![
+            s,
+            s,
+            "--views",
+            "2x1",
+            "--iterations",
+            its,
+            "--threads",
+            "1",
+            "--up=+y",
+            "--quiet",
+            "--out",
+            o,
+        ]
+    };
     let r = run(&args("60"));
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let (nv, nf) = (2930, 5856);
@@ -137,34 +208,70 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), rows, "{name}: one line per vertex");
         for l in lines {
-            let t: Vec<f64> = l.split_whitespace().map(|x| x.parse().expect("number")).collect();
+            let t: Vec<f64> = l
+                .split_whitespace()
+                .map(|x| x.parse().expect("number"))
+                .collect();
             assert_eq!(t.len(), 4, "{name}: {l}");
-            assert!(t[0] >= 0.0 && (t[0] as usize) < faces && t[0].fract() == 0.0, "{name}: face {l}");
-            assert!(t[1..].iter().all(|&b| (-1e-6..=1.0 + 1e-6).contains(&b)) && (t[1] + t[2] + t[3] - 1.0).abs() < 1e-6, "{name}: {l}");
+            assert!(
+                t[0] >= 0.0 && (t[0] as usize) < faces && t[0].fract() == 0.0,
+                "{name}: face {l}"
+            );
+            assert!(
+                t[1..].iter().all(|&b| (-1e-6..=1.0 + 1e-6).contains(&b))
+                    && (t[1] + t[2] + t[3] - 1.0).abs() < 1e-6,
+                "{name}: {l}"
+            );
         }
     }
-    let rep: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report")).expect("json");
-    assert_eq!(rep["metrics"]["inv_jacobian_percent"].as_f64(), Some(0.0), "{rep}");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json");
+    assert_eq!(
+        rep["metrics"]["inv_jacobian_percent"].as_f64(),
+        Some(0.0),
+        "{rep}"
+    );
     assert_eq!(rep["inputs"]["a"]["vertices"].as_u64(), Some(nv as u64));
     assert!(rep["fuzzy_matches"].as_u64().unwrap_or(0) > 50, "{rep}");
-    for f in ["a.ply", "b.ply", "layouts.png", "summary.png", "matches.bin"] {
+    for f in [
+        "a.ply",
+        "b.ply",
+        "layouts.png",
+        "summary.png",
+        "matches.bin",
+    ] {
         assert!(out.join(f).is_file(), "{f}");
     }
     // Stage cache: the first run computed and stored; a run with another distillation setting reuses
     // matches and cones (same matches, same cones); a damaged entry is not trusted.
-    let report = || -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report")).expect("json") };
+    let report = || -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json")
+    };
     assert_eq!(rep["cache"]["matches"], "miss", "{rep}");
     let r = run(&args("30"));
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let rep2 = report();
-    assert_eq!((rep2["cache"]["matches"].as_str(), rep2["cache"]["cones"].as_str()), (Some("hit"), Some("hit")), "{rep2}");
+    assert_eq!(
+        (
+            rep2["cache"]["matches"].as_str(),
+            rep2["cache"]["cones"].as_str()
+        ),
+        (Some("hit"), Some("hit")),
+        "{rep2}"
+    );
     assert_eq!(rep2["fuzzy_matches"], rep["fuzzy_matches"]);
     assert_eq!(rep2["cones"], rep["cones"]);
     assert_eq!(rep2["settings"]["map"]["iterations"].as_u64(), Some(30));
     let bin = std::fs::read_dir(out.join("cache"))
         .expect("cache dir")
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("matches-")) && p.extension().is_some_and(|x| x == "bin"))
+        .find(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with("matches-"))
+                && p.extension().is_some_and(|x| x == "bin")
+        })
         .expect("matches entry");
     let mut bytes = std::fs::read(&bin).expect("entry");
     let last = bytes.len() - 1;
@@ -172,14 +279,32 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
     std::fs::write(&bin, &bytes).expect("damage");
     let r = run(&args("30"));
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    assert_eq!(report()["cache"]["matches"], "miss", "a damaged entry was trusted");
-    assert_eq!(report()["fuzzy_matches"], rep["fuzzy_matches"], "recomputed matches differ");
+    assert_eq!(
+        report()["cache"]["matches"],
+        "miss",
+        "a damaged entry was trusted"
+    );
+    assert_eq!(
+        report()["fuzzy_matches"],
+        rep["fuzzy_matches"],
+        "recomputed matches differ"
+    );
     // Bad second input: reported before the model is even opened (a missing model would be the
     // error otherwise), and nothing is written.
     let out2 = dir.path().join("bad");
     let torus = repo().join("tests/data/malformed/torus_genus1.obj");
-    let r = run(&[s, torus.to_str().expect("path"), "--model", "/nonexistent/model.onnx", "--out", out2.to_str().expect("path")]);
+    let r = run(&[
+        s,
+        torus.to_str().expect("path"),
+        "--model",
+        "/nonexistent/model.onnx",
+        "--out",
+        out2.to_str().expect("path"),
+    ]);
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(!r.status.success() && err.contains("torus_genus1.obj") && err.contains("genus 1"), "{err}");
+    assert!(
+        !r.status.success() && err.contains("torus_genus1.obj") && err.contains("genus 1"),
+        "{err}"
+    );
     assert!(!out2.exists());
 }

@@ -7,8 +7,9 @@ mod render;
 mod trace;
 
 pub use render::{
-    alignment_views, apply, fitted_fov_degrees, matching_views, matmul, rot_x, rot_y, rot_z, transpose, Fov, GBuffer, LightColors, Mat3,
-    RenderSettings, RenderedView, Renderer, Scratch, View, IDENTITY, LIGHT_INTENSITY, LIGHT_POSITIONS, NO_FACE,
+    alignment_views, apply, fitted_fov_degrees, matching_views, matmul, rot_x, rot_y, rot_z,
+    transpose, Fov, GBuffer, LightColors, Mat3, RenderSettings, RenderedView, Renderer, Scratch,
+    View, IDENTITY, LIGHT_INTENSITY, LIGHT_POSITIONS, NO_FACE,
 };
 pub use trace::{build_tracer, Backend, Hit, Ray, Tracer};
 
@@ -18,7 +19,11 @@ pub enum RenderError {
     #[error("cannot trace an empty mesh (no faces)")]
     EmptyMesh,
     #[error("face {face} has vertex index {index}, but the mesh has {vertices} vertices")]
-    IndexOutOfRange { face: usize, index: u32, vertices: usize },
+    IndexOutOfRange {
+        face: usize,
+        index: u32,
+        vertices: usize,
+    },
     #[error("Embree: {0}")]
     Embree(String),
     #[error("render settings: {0}")]

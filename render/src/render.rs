@@ -42,7 +42,11 @@ pub fn matmul(a: &Mat3, b: &Mat3) -> Mat3 {
 }
 
 pub fn transpose(a: &Mat3) -> Mat3 {
-    [[a[0][0], a[1][0], a[2][0]], [a[0][1], a[1][1], a[2][1]], [a[0][2], a[1][2], a[2][2]]]
+    [
+        [a[0][0], a[1][0], a[2][0]],
+        [a[0][1], a[1][1], a[2][1]],
+        [a[0][2], a[1][2], a[2][2]],
+    ]
 }
 
 pub fn apply(a: &Mat3, v: [f32; 3]) -> [f32; 3] {
@@ -61,13 +65,19 @@ pub struct View {
 impl View {
     /// The shape rotated about y by `phi`, then about z by `theta` (degrees), as the reference does.
     pub fn from_angles(phi: f32, theta: f32) -> Self {
-        View { rotation: matmul(&rot_z(theta), &rot_y(phi)), phi, theta }
+        View {
+            rotation: matmul(&rot_z(theta), &rot_y(phi)),
+            phi,
+            theta,
+        }
     }
 }
 
 /// `n` headings about the up axis (the alignment set: 12 steps of 30°).
 pub fn alignment_views(n: usize) -> Vec<View> {
-    (0..n).map(|i| View::from_angles(360.0 * i as f32 / n as f32, 0.0)).collect()
+    (0..n)
+        .map(|i| View::from_angles(360.0 * i as f32 / n as f32, 0.0))
+        .collect()
 }
 
 /// `n_phi` headings × `n_theta` tilts with θ = linspace(−90°, 90°, n_theta, endpoint excluded)
@@ -94,8 +104,13 @@ pub enum LightColors {
 }
 
 /// The five light positions of the reference, in world coordinates.
-pub const LIGHT_POSITIONS: [[f32; 3]; 5] =
-    [[-0.5, 3.0, 0.5], [0.5, -1.0, 0.5], [1.0, 1.0, 1.0], [-1.0, 1.0, 1.0], [0.0, 1.5, 0.0]];
+pub const LIGHT_POSITIONS: [[f32; 3]; 5] = [
+    [-0.5, 3.0, 0.5],
+    [0.5, -1.0, 0.5],
+    [1.0, 1.0, 1.0],
+    [-1.0, 1.0, 1.0],
+    [0.0, 1.5, 0.0],
+];
 
 /// Radiant intensity of each light (the reference's white lights have intensity 4).
 pub const LIGHT_INTENSITY: f32 = 4.0;
@@ -103,9 +118,13 @@ pub const LIGHT_INTENSITY: f32 = 4.0;
 impl LightColors {
     pub fn colors(self) -> [[f32; 3]; 5] {
         match self {
-            LightColors::Colored => {
-                [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0]]
-            }
+            LightColors::Colored => [
+                [1.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.0, 1.0, 0.0],
+                [1.0, 1.0, 0.0],
+                [1.0, 1.0, 1.0],
+            ],
             LightColors::White => [[1.0; 3]; 5],
         }
     }
@@ -124,10 +143,19 @@ pub enum Fov {
 
 /// The full field of view (degrees) that [`Fov::FitSphere`] gives for `vertices` seen from `distance`:
 /// the bounding sphere about the origin fits every view, with `margin` of the half-width to spare.
-pub fn fitted_fov_degrees(vertices: &[[f32; 3]], distance: f32, margin: f32) -> Result<f32, RenderError> {
-    let r = vertices.iter().map(|v| dot(*v, *v).sqrt()).fold(0.0f32, f32::max);
+pub fn fitted_fov_degrees(
+    vertices: &[[f32; 3]],
+    distance: f32,
+    margin: f32,
+) -> Result<f32, RenderError> {
+    let r = vertices
+        .iter()
+        .map(|v| dot(*v, *v).sqrt())
+        .fold(0.0f32, f32::max);
     if r >= distance {
-        return Err(RenderError::Settings(format!("the shape (radius {r}) reaches the camera at distance {distance}")));
+        return Err(RenderError::Settings(format!(
+            "the shape (radius {r}) reaches the camera at distance {distance}"
+        )));
     }
     // The sphere's silhouette half-angle is asin(r / d).
     let half = (r / distance).asin();
@@ -223,7 +251,11 @@ fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 fn normalize(a: [f32; 3]) -> [f32; 3] {
     let n = dot(a, a).sqrt();
@@ -244,12 +276,20 @@ fn hash01(mut x: u32) -> f32 {
 impl Renderer {
     /// Build the renderer. `vertices`/`faces` are the mesh as it should appear in the identity view
     /// (typically normalized to a unit bounding box centred at the origin).
-    pub fn new(vertices: &[[f32; 3]], faces: &[[u32; 3]], settings: RenderSettings) -> Result<Self, RenderError> {
+    pub fn new(
+        vertices: &[[f32; 3]],
+        faces: &[[u32; 3]],
+        settings: RenderSettings,
+    ) -> Result<Self, RenderError> {
         if settings.size == 0 || settings.spp == 0 {
-            return Err(RenderError::Settings("size and spp must be positive".into()));
+            return Err(RenderError::Settings(
+                "size and spp must be positive".into(),
+            ));
         }
         if settings.distance.is_nan() || settings.distance <= 0.0 {
-            return Err(RenderError::Settings("camera distance must be positive".into()));
+            return Err(RenderError::Settings(
+                "camera distance must be positive".into(),
+            ));
         }
         let tracer = build_tracer(settings.backend, vertices, faces)?;
         let mut vn = vec![[0.0f32; 3]; vertices.len()];
@@ -265,13 +305,24 @@ impl Renderer {
         let tan_half = match settings.fov {
             Fov::Degrees(d) => {
                 if d.is_nan() || d <= 0.0 || d >= 180.0 {
-                    return Err(RenderError::Settings(format!("fov {d}° is not in (0°, 180°)")));
+                    return Err(RenderError::Settings(format!(
+                        "fov {d}° is not in (0°, 180°)"
+                    )));
                 }
                 (d.to_radians() / 2.0).tan()
             }
-            Fov::FitSphere { margin } => (fitted_fov_degrees(vertices, settings.distance, margin)?.to_radians() / 2.0).tan(),
+            Fov::FitSphere { margin } => {
+                (fitted_fov_degrees(vertices, settings.distance, margin)?.to_radians() / 2.0).tan()
+            }
         };
-        Ok(Renderer { tracer, vertices: vertices.to_vec(), faces: faces.to_vec(), vertex_normals, settings, tan_half })
+        Ok(Renderer {
+            tracer,
+            vertices: vertices.to_vec(),
+            faces: faces.to_vec(),
+            vertex_normals,
+            settings,
+            tan_half,
+        })
     }
 
     pub fn settings(&self) -> &RenderSettings {
@@ -362,7 +413,11 @@ impl Renderer {
         let origin = apply(&inv, self.camera());
         let s = size as f32;
         // Camera-space direction (x·tan, y·tan, −1) rotated into mesh space, normalised per ray.
-        let (ax, ay, az) = ([inv[0][0], inv[1][0], inv[2][0]], [inv[0][1], inv[1][1], inv[2][1]], [inv[0][2], inv[1][2], inv[2][2]]);
+        let (ax, ay, az) = (
+            [inv[0][0], inv[1][0], inv[2][0]],
+            [inv[0][1], inv[1][1], inv[2][1]],
+            [inv[0][2], inv[1][2], inv[2][2]],
+        );
         out.clear();
         out.reserve(size as usize * size as usize);
         for y in 0..size {
@@ -414,7 +469,12 @@ impl Renderer {
             let edge = |x: u32, y: u32| {
                 let i = (y * size + x) as usize;
                 let (f0, d0) = (gbuffer.face[i], gbuffer.depth[i]);
-                let (x0, x1, y0, y1) = (x.saturating_sub(1), (x + 1).min(size - 1), y.saturating_sub(1), (y + 1).min(size - 1));
+                let (x0, x1, y0, y1) = (
+                    x.saturating_sub(1),
+                    (x + 1).min(size - 1),
+                    y.saturating_sub(1),
+                    (y + 1).min(size - 1),
+                );
                 (y0..=y1).any(|yy| {
                     (x0..=x1).any(|xx| {
                         let j = (yy * size + xx) as usize;
@@ -434,7 +494,10 @@ impl Renderer {
                         let seed = ((y * size + x) * spp + s).wrapping_mul(2);
                         let (u, v) = (hash01(seed), hash01(seed + 1));
                         let (jx, jy) = if stratified {
-                            (((s % grid) as f32 + u) / grid as f32, ((s / grid) as f32 + v) / grid as f32)
+                            (
+                                ((s % grid) as f32 + u) / grid as f32,
+                                ((s / grid) as f32 + v) / grid as f32,
+                            )
                         } else {
                             (u, v)
                         };
@@ -467,10 +530,17 @@ impl Renderer {
                 let r2 = dot(d, d);
                 let cos = dot(n, d) / r2.sqrt();
                 if cos > 0.0 {
-                    scratch.shade.push((i as u32, l as u8, LIGHT_INTENSITY * cos / r2 * albedo));
+                    scratch
+                        .shade
+                        .push((i as u32, l as u8, LIGHT_INTENSITY * cos / r2 * albedo));
                     if self.settings.shadows {
                         let o = [0, 1, 2].map(|a| p[a] + eps * n[a]);
-                        scratch.shadow.push(Ray { origin: o, dir: sub(light, o), tnear: 0.0, tfar: 1.0 - 1e-4 });
+                        scratch.shadow.push(Ray {
+                            origin: o,
+                            dir: sub(light, o),
+                            tnear: 0.0,
+                            tfar: 1.0 - 1e-4,
+                        });
                     }
                 }
             }
@@ -503,14 +573,22 @@ impl Renderer {
         for (r, &n) in scratch.radiance.iter_mut().zip(&scratch.count) {
             *r = r.map(|a| a / n.max(1) as f32);
         }
-        let max = scratch.radiance.iter().flat_map(|c| c.iter().copied()).fold(0.0f32, f32::max);
+        let max = scratch
+            .radiance
+            .iter()
+            .flat_map(|c| c.iter().copied())
+            .fold(0.0f32, f32::max);
         let scale = if max > 0.0 { 1.0 / max } else { 0.0 };
         let rgb = scratch
             .radiance
             .iter()
             .map(|c| c.map(|v| ((v * scale).powf(1.0 / 2.2) * 255.0 + 0.5).clamp(0.0, 255.0) as u8))
             .collect();
-        RenderedView { view: *view, rgb, gbuffer }
+        RenderedView {
+            view: *view,
+            rgb,
+            gbuffer,
+        }
     }
 
     /// Shading normal turned towards the viewer (two-sided shading: inconsistently oriented inputs

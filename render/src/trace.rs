@@ -19,7 +19,12 @@ pub struct Ray {
 
 impl Ray {
     pub fn new(origin: [f32; 3], dir: [f32; 3]) -> Self {
-        Ray { origin, dir, tnear: 0.0, tfar: f32::INFINITY }
+        Ray {
+            origin,
+            dir,
+            tnear: 0.0,
+            tfar: f32::INFINITY,
+        }
     }
 }
 
@@ -75,8 +80,16 @@ pub fn build_tracer(
         return Err(RenderError::EmptyMesh);
     }
     let n = vertices.len();
-    if let Some((fi, f)) = faces.iter().enumerate().find(|(_, f)| f.iter().any(|&v| v as usize >= n)) {
-        return Err(RenderError::IndexOutOfRange { face: fi, index: f.iter().copied().max().unwrap_or(0), vertices: n });
+    if let Some((fi, f)) = faces
+        .iter()
+        .enumerate()
+        .find(|(_, f)| f.iter().any(|&v| v as usize >= n))
+    {
+        return Err(RenderError::IndexOutOfRange {
+            face: fi,
+            index: f.iter().copied().max().unwrap_or(0),
+            vertices: n,
+        });
     }
     Ok(match backend {
         Backend::Embree => Box::new(embree_backend::EmbreeTracer::new(vertices, faces)?),
@@ -134,7 +147,9 @@ mod embree_backend {
                     sys::rtcReleaseGeometry(geom);
                     sys::rtcReleaseScene(scene);
                     sys::rtcReleaseDevice(device);
-                    return Err(RenderError::Embree("could not allocate geometry buffers".into()));
+                    return Err(RenderError::Embree(
+                        "could not allocate geometry buffers".into(),
+                    ));
                 }
                 ptr::copy_nonoverlapping(vertices.as_ptr(), vb, vertices.len());
                 *vb.add(vertices.len()) = [0.0; 3];
@@ -147,7 +162,10 @@ mod embree_backend {
                 if err != sys::RTCError::NONE {
                     sys::rtcReleaseScene(scene);
                     sys::rtcReleaseDevice(device);
-                    return Err(RenderError::Embree(format!("scene commit failed: error {:?}", err)));
+                    return Err(RenderError::Embree(format!(
+                        "scene commit failed: error {:?}",
+                        err
+                    )));
                 }
                 Ok(EmbreeTracer { device, scene })
             }
@@ -194,69 +212,73 @@ mod embree_backend {
     impl Tracer for EmbreeTracer {
         fn intersect(&self, rays: &[Ray], out: &mut [Option<Hit>]) {
             assert_eq!(rays.len(), out.len(), "one output slot per ray");
-            rays.par_chunks(CHUNK).zip(out.par_chunks_mut(CHUNK)).for_each_init(
-                || Vec::with_capacity(CHUNK),
-                |buf: &mut Vec<sys::RTCRayHit>, (rs, os)| {
-                    buf.clear();
-                    buf.extend(rs.iter().map(|r| sys::RTCRayHit {
-                        ray: to_embree(r),
-                        hit: sys::RTCHit {
-                            Ng_x: 0.0,
-                            Ng_y: 0.0,
-                            Ng_z: 0.0,
-                            u: 0.0,
-                            v: 0.0,
-                            primID: INVALID,
-                            geomID: INVALID,
-                            instID: [INVALID; 1],
-                        },
-                    }));
-                    let mut ctx = context();
-                    // SAFETY: `buf` holds `rs.len()` contiguous RTCRayHit records of the stated stride.
-                    unsafe {
-                        sys::rtcIntersect1M(
-                            self.scene,
-                            &mut ctx,
-                            buf.as_mut_ptr(),
-                            buf.len() as u32,
-                            std::mem::size_of::<sys::RTCRayHit>(),
-                        );
-                    }
-                    for (o, rh) in os.iter_mut().zip(buf.iter()) {
-                        *o = (rh.hit.geomID != INVALID).then(|| Hit {
-                            face: rh.hit.primID,
-                            bary: [1.0 - rh.hit.u - rh.hit.v, rh.hit.u, rh.hit.v],
-                            t: rh.ray.tfar,
-                        });
-                    }
-                },
-            );
+            rays.par_chunks(CHUNK)
+                .zip(out.par_chunks_mut(CHUNK))
+                .for_each_init(
+                    || Vec::with_capacity(CHUNK),
+                    |buf: &mut Vec<sys::RTCRayHit>, (rs, os)| {
+                        buf.clear();
+                        buf.extend(rs.iter().map(|r| sys::RTCRayHit {
+                            ray: to_embree(r),
+                            hit: sys::RTCHit {
+                                Ng_x: 0.0,
+                                Ng_y: 0.0,
+                                Ng_z: 0.0,
+                                u: 0.0,
+                                v: 0.0,
+                                primID: INVALID,
+                                geomID: INVALID,
+                                instID: [INVALID; 1],
+                            },
+                        }));
+                        let mut ctx = context();
+                        // SAFETY: `buf` holds `rs.len()` contiguous RTCRayHit records of the stated stride.
+                        unsafe {
+                            sys::rtcIntersect1M(
+                                self.scene,
+                                &mut ctx,
+                                buf.as_mut_ptr(),
+                                buf.len() as u32,
+                                std::mem::size_of::<sys::RTCRayHit>(),
+                            );
+                        }
+                        for (o, rh) in os.iter_mut().zip(buf.iter()) {
+                            *o = (rh.hit.geomID != INVALID).then(|| Hit {
+                                face: rh.hit.primID,
+                                bary: [1.0 - rh.hit.u - rh.hit.v, rh.hit.u, rh.hit.v],
+                                t: rh.ray.tfar,
+                            });
+                        }
+                    },
+                );
         }
 
         fn occluded(&self, rays: &[Ray], out: &mut [bool]) {
             assert_eq!(rays.len(), out.len(), "one output slot per ray");
-            rays.par_chunks(CHUNK).zip(out.par_chunks_mut(CHUNK)).for_each_init(
-                || Vec::with_capacity(CHUNK),
-                |buf: &mut Vec<sys::RTCRay>, (rs, os)| {
-                    buf.clear();
-                    buf.extend(rs.iter().map(to_embree));
-                    let mut ctx = context();
-                    // SAFETY: as in `intersect`.
-                    unsafe {
-                        sys::rtcOccluded1M(
-                            self.scene,
-                            &mut ctx,
-                            buf.as_mut_ptr(),
-                            buf.len() as u32,
-                            std::mem::size_of::<sys::RTCRay>(),
-                        );
-                    }
-                    // Embree marks an occluded ray by setting tfar to -inf.
-                    for (o, r) in os.iter_mut().zip(buf.iter()) {
-                        *o = r.tfar == f32::NEG_INFINITY;
-                    }
-                },
-            );
+            rays.par_chunks(CHUNK)
+                .zip(out.par_chunks_mut(CHUNK))
+                .for_each_init(
+                    || Vec::with_capacity(CHUNK),
+                    |buf: &mut Vec<sys::RTCRay>, (rs, os)| {
+                        buf.clear();
+                        buf.extend(rs.iter().map(to_embree));
+                        let mut ctx = context();
+                        // SAFETY: as in `intersect`.
+                        unsafe {
+                            sys::rtcOccluded1M(
+                                self.scene,
+                                &mut ctx,
+                                buf.as_mut_ptr(),
+                                buf.len() as u32,
+                                std::mem::size_of::<sys::RTCRay>(),
+                            );
+                        }
+                        // Embree marks an occluded ray by setting tfar to -inf.
+                        for (o, r) in os.iter_mut().zip(buf.iter()) {
+                            *o = r.tfar == f32::NEG_INFINITY;
+                        }
+                    },
+                );
         }
 
         fn backend(&self) -> Backend {
@@ -299,13 +321,19 @@ mod obvhs_backend {
             let mut hit = OHit::none();
             let tris = &self.tris;
             let prims = &self.bvh.primitive_indices;
-            if !self.bvh.ray_traverse(ray, &mut hit, |ray, id| tris[prims[id] as usize].intersect(ray)) {
+            if !self.bvh.ray_traverse(ray, &mut hit, |ray, id| {
+                tris[prims[id] as usize].intersect(ray)
+            }) {
                 return None;
             }
             let face = prims[hit.primitive_id as usize];
             let tri = &tris[face as usize];
             let p = ray.origin + ray.direction * hit.t;
-            Some(Hit { face, bary: barycentric(tri, p), t: hit.t })
+            Some(Hit {
+                face,
+                bary: barycentric(tri, p),
+                t: hit.t,
+            })
         }
     }
 
@@ -322,20 +350,24 @@ mod obvhs_backend {
     impl Tracer for ObvhsTracer {
         fn intersect(&self, rays: &[Ray], out: &mut [Option<Hit>]) {
             assert_eq!(rays.len(), out.len(), "one output slot per ray");
-            rays.par_chunks(CHUNK).zip(out.par_chunks_mut(CHUNK)).for_each(|(rs, os)| {
-                for (o, r) in os.iter_mut().zip(rs) {
-                    *o = self.closest(r);
-                }
-            });
+            rays.par_chunks(CHUNK)
+                .zip(out.par_chunks_mut(CHUNK))
+                .for_each(|(rs, os)| {
+                    for (o, r) in os.iter_mut().zip(rs) {
+                        *o = self.closest(r);
+                    }
+                });
         }
 
         fn occluded(&self, rays: &[Ray], out: &mut [bool]) {
             assert_eq!(rays.len(), out.len(), "one output slot per ray");
-            rays.par_chunks(CHUNK).zip(out.par_chunks_mut(CHUNK)).for_each(|(rs, os)| {
-                for (o, r) in os.iter_mut().zip(rs) {
-                    *o = self.closest(r).is_some();
-                }
-            });
+            rays.par_chunks(CHUNK)
+                .zip(out.par_chunks_mut(CHUNK))
+                .for_each(|(rs, os)| {
+                    for (o, r) in os.iter_mut().zip(rs) {
+                        *o = self.closest(r).is_some();
+                    }
+                });
         }
 
         fn backend(&self) -> Backend {
@@ -349,7 +381,10 @@ mod tests {
     use super::*;
 
     fn triangle() -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
-        (vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], vec![[0, 1, 2]])
+        (
+            vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            vec![[0, 1, 2]],
+        )
     }
 
     fn check_backend(b: Backend) {
@@ -368,7 +403,11 @@ mod tests {
         assert!((h.t - 5.0).abs() < 1e-5, "t = {}", h.t);
         let want = [0.5, 0.2, 0.3];
         for k in 0..3 {
-            assert!((h.bary[k] - want[k]).abs() < 1e-5, "{b:?} bary {:?}", h.bary);
+            assert!(
+                (h.bary[k] - want[k]).abs() < 1e-5,
+                "{b:?} bary {:?}",
+                h.bary
+            );
         }
         assert!(hits[1].is_none());
         let h2 = hits[2].expect("ray 2 hits from behind");
@@ -377,7 +416,10 @@ mod tests {
         tracer.occluded(&rays, &mut occ);
         assert_eq!(occ, [true, false, true]);
         // A shadow ray stopping before the triangle is not occluded.
-        let short = [Ray { tfar: 4.0, ..rays[0] }];
+        let short = [Ray {
+            tfar: 4.0,
+            ..rays[0]
+        }];
         let mut occ1 = [true];
         tracer.occluded(&short, &mut occ1);
         assert!(!occ1[0]);
@@ -396,7 +438,9 @@ mod tests {
     #[test]
     fn rejects_bad_index() {
         let (v, _) = triangle();
-        let err = build_tracer(Backend::Embree, &v, &[[0, 1, 3]]).err().expect("error");
+        let err = build_tracer(Backend::Embree, &v, &[[0, 1, 3]])
+            .err()
+            .expect("error");
         assert!(err.to_string().contains("index 3"), "{err}");
     }
 }

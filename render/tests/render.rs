@@ -34,14 +34,29 @@ fn cuboid(s: [f32; 3]) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
         .map(|i| [0, 1, 2].map(|k| if i & (1 << k) == 0 { -s[k] } else { s[k] }))
         .collect();
     let f = vec![
-        [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-        [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+        [0, 2, 1],
+        [1, 2, 3],
+        [4, 5, 6],
+        [5, 7, 6],
+        [0, 1, 4],
+        [1, 5, 4],
+        [2, 6, 3],
+        [3, 6, 7],
+        [0, 4, 2],
+        [2, 4, 6],
+        [1, 3, 5],
+        [3, 7, 5],
     ];
     (v, f)
 }
 
 fn settings(size: u32) -> RenderSettings {
-    RenderSettings { size, fov: Fov::Degrees(4.5), spp: 1, ..Default::default() }
+    RenderSettings {
+        size,
+        fov: Fov::Degrees(4.5),
+        spp: 1,
+        ..Default::default()
+    }
 }
 
 fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
@@ -112,16 +127,31 @@ fn box_front_face_is_flat_at_the_right_depth() {
 #[test]
 fn lifted_points_reproject_into_their_pixel_in_every_view() {
     let (v, f) = uv_sphere(0.45, 32, 64);
-    let ren = Renderer::new(&v, &f, RenderSettings { size: 64, spp: 1, ..Default::default() }).expect("renderer");
+    let ren = Renderer::new(
+        &v,
+        &f,
+        RenderSettings {
+            size: 64,
+            spp: 1,
+            ..Default::default()
+        },
+    )
+    .expect("renderer");
     for view in matching_views(4, 3) {
         let g = ren.gbuffer(&view);
         for y in (0..64).step_by(3) {
             for x in (0..64).step_by(3) {
-                let Some((face, b)) = g.lift(x, y) else { continue };
+                let Some((face, b)) = g.lift(x, y) else {
+                    continue;
+                };
                 let c = f[face as usize].map(|i| v[i as usize]);
                 let p = [0, 1, 2].map(|k| b[0] * c[0][k] + b[1] * c[1][k] + b[2] * c[2][k]);
                 let q = ren.project(apply(&view.rotation, p));
-                assert!((q[0] - (x as f32 + 0.5)).abs() < 1e-2 && (q[1] - (y as f32 + 0.5)).abs() < 1e-2, "{q:?} vs ({x},{y})");
+                assert!(
+                    (q[0] - (x as f32 + 0.5)).abs() < 1e-2
+                        && (q[1] - (y as f32 + 0.5)).abs() < 1e-2,
+                    "{q:?} vs ({x},{y})"
+                );
             }
         }
     }
@@ -132,11 +162,22 @@ fn rotating_the_shape_equals_rotating_the_view() {
     let (v, f) = cuboid([0.3, 0.2, 0.25]);
     let view = View::from_angles(40.0, -25.0);
     let rotated: Vec<[f32; 3]> = v.iter().map(|&p| apply(&view.rotation, p)).collect();
-    let st = RenderSettings { size: 64, spp: 1, fov: Fov::Degrees(4.0), ..Default::default() };
+    let st = RenderSettings {
+        size: 64,
+        spp: 1,
+        fov: Fov::Degrees(4.0),
+        ..Default::default()
+    };
     let a = Renderer::new(&v, &f, st).expect("a").gbuffer(&view);
-    let b = Renderer::new(&rotated, &f, st).expect("b").gbuffer(&View::from_angles(0.0, 0.0));
+    let b = Renderer::new(&rotated, &f, st)
+        .expect("b")
+        .gbuffer(&View::from_angles(0.0, 0.0));
     let same = a.face.iter().zip(&b.face).filter(|(x, y)| x == y).count();
-    assert!(same as f64 >= 0.999 * a.face.len() as f64, "{same} of {}", a.face.len());
+    assert!(
+        same as f64 >= 0.999 * a.face.len() as f64,
+        "{same} of {}",
+        a.face.len()
+    );
     for i in 0..a.face.len() {
         if a.face[i] != NO_FACE && a.face[i] == b.face[i] {
             assert!((0..3).all(|k| (a.bary[i][k] - b.bary[i][k]).abs() < 1e-3));
@@ -148,11 +189,19 @@ fn rotating_the_shape_equals_rotating_the_view() {
 #[test]
 fn embree_and_obvhs_agree() {
     let (v, f) = uv_sphere(0.45, 40, 80);
-    let mut st = RenderSettings { size: 96, spp: 4, ..Default::default() };
+    let mut st = RenderSettings {
+        size: 96,
+        spp: 4,
+        ..Default::default()
+    };
     let views = alignment_views(3);
-    let e = Renderer::new(&v, &f, st).expect("embree").render_all(&views, |_| {});
+    let e = Renderer::new(&v, &f, st)
+        .expect("embree")
+        .render_all(&views, |_| {});
     st.backend = Backend::Obvhs;
-    let o = Renderer::new(&v, &f, st).expect("obvhs").render_all(&views, |_| {});
+    let o = Renderer::new(&v, &f, st)
+        .expect("obvhs")
+        .render_all(&views, |_| {});
     let (mut hits, mut same, mut diff, mut n) = (0usize, 0usize, 0f64, 0usize);
     for (a, b) in e.iter().zip(&o) {
         for i in 0..a.gbuffer.face.len() {
@@ -167,23 +216,53 @@ fn embree_and_obvhs_agree() {
         }
     }
     assert!(same as f64 >= 0.9999 * hits as f64, "{same} of {hits}");
-    assert!(diff / (n as f64) < 0.5, "mean abs difference {} of 255", diff / n as f64);
+    assert!(
+        diff / (n as f64) < 0.5,
+        "mean abs difference {} of 255",
+        diff / n as f64
+    );
 }
 
 #[test]
 fn images_are_lit_coloured_and_normalised() {
     let (v, f) = uv_sphere(0.45, 32, 64);
     let view = View::from_angles(0.0, 0.0);
-    let col = Renderer::new(&v, &f, RenderSettings { size: 64, ..Default::default() }).expect("r").render(&view);
-    let white = Renderer::new(&v, &f, RenderSettings { size: 64, lights: LightColors::White, ..Default::default() })
-        .expect("r")
-        .render(&view);
-    let max = col.rgb.iter().flat_map(|c| c.iter().copied()).max().expect("pixels");
+    let col = Renderer::new(
+        &v,
+        &f,
+        RenderSettings {
+            size: 64,
+            ..Default::default()
+        },
+    )
+    .expect("r")
+    .render(&view);
+    let white = Renderer::new(
+        &v,
+        &f,
+        RenderSettings {
+            size: 64,
+            lights: LightColors::White,
+            ..Default::default()
+        },
+    )
+    .expect("r")
+    .render(&view);
+    let max = col
+        .rgb
+        .iter()
+        .flat_map(|c| c.iter().copied())
+        .max()
+        .expect("pixels");
     assert_eq!(max, 255, "normalised by the image maximum");
     for (i, (c, w)) in col.rgb.iter().zip(&white.rgb).enumerate() {
         let (x, y) = ((i % 64) as i32, (i / 64) as i32);
         let near_shape = (-1..=1).any(|dy| {
-            (-1..=1).any(|dx| col.gbuffer.lift((x + dx).clamp(0, 63) as u32, (y + dy).clamp(0, 63) as u32).is_some())
+            (-1..=1).any(|dx| {
+                col.gbuffer
+                    .lift((x + dx).clamp(0, 63) as u32, (y + dy).clamp(0, 63) as u32)
+                    .is_some()
+            })
         });
         if !near_shape {
             assert_eq!(*c, [0, 0, 0], "background is black");
@@ -191,13 +270,33 @@ fn images_are_lit_coloured_and_normalised() {
         assert!(w[0] == w[1] && w[1] == w[2], "white lights give grey");
     }
     // Coloured lights colour the image: some pixels are clearly not grey.
-    let chroma = col.rgb.iter().filter(|c| c.iter().max().expect("c") - c.iter().min().expect("c") > 40).count();
+    let chroma = col
+        .rgb
+        .iter()
+        .filter(|c| c.iter().max().expect("c") - c.iter().min().expect("c") > 40)
+        .count();
     assert!(chroma > 100, "{chroma} coloured pixels");
     // Shadows darken: the same scene without shadow rays is never darker.
-    let ns = Renderer::new(&v, &f, RenderSettings { size: 64, shadows: false, ..Default::default() }).expect("r").render(&view);
+    let ns = Renderer::new(
+        &v,
+        &f,
+        RenderSettings {
+            size: 64,
+            shadows: false,
+            ..Default::default()
+        },
+    )
+    .expect("r")
+    .render(&view);
     let (s1, s2): (u64, u64) = (
-        col.rgb.iter().map(|c| c.iter().map(|&x| x as u64).sum::<u64>()).sum(),
-        ns.rgb.iter().map(|c| c.iter().map(|&x| x as u64).sum::<u64>()).sum(),
+        col.rgb
+            .iter()
+            .map(|c| c.iter().map(|&x| x as u64).sum::<u64>())
+            .sum(),
+        ns.rgb
+            .iter()
+            .map(|c| c.iter().map(|&x| x as u64).sum::<u64>())
+            .sum(),
     );
     assert!(s1 < s2, "shadows {s1} vs none {s2}");
 }
@@ -215,9 +314,33 @@ fn view_sets_have_the_reference_sizes_and_angles() {
 #[test]
 fn bad_settings_are_rejected() {
     let (v, f) = cuboid([0.3, 0.2, 0.25]);
-    assert!(Renderer::new(&v, &f, RenderSettings { size: 0, ..Default::default() }).is_err());
-    let e = Renderer::new(&v, &f, RenderSettings { fov: Fov::Degrees(190.0), ..Default::default() }).err();
+    assert!(Renderer::new(
+        &v,
+        &f,
+        RenderSettings {
+            size: 0,
+            ..Default::default()
+        }
+    )
+    .is_err());
+    let e = Renderer::new(
+        &v,
+        &f,
+        RenderSettings {
+            fov: Fov::Degrees(190.0),
+            ..Default::default()
+        },
+    )
+    .err();
     assert!(e.expect("error").to_string().contains("190"));
-    let e = Renderer::new(&v, &f, RenderSettings { distance: 0.1, ..Default::default() }).err();
+    let e = Renderer::new(
+        &v,
+        &f,
+        RenderSettings {
+            distance: 0.1,
+            ..Default::default()
+        },
+    )
+    .err();
     assert!(e.expect("error").to_string().contains("reaches the camera"));
 }

@@ -15,13 +15,22 @@ fn golden(name: &str) -> Vec<Golden> {
     let p = repo_root().join(format!("tests/golden/{name}.geodesics.txt"));
     let text = std::fs::read_to_string(&p).expect("golden file");
     let mut out = Vec::new();
-    let nums = |l: &str| l.split_whitespace().skip(1).map(|x| x.parse::<f64>().expect("number")).collect::<Vec<_>>();
+    let nums = |l: &str| {
+        l.split_whitespace()
+            .skip(1)
+            .map(|x| x.parse::<f64>().expect("number"))
+            .collect::<Vec<_>>()
+    };
     let mut lines = text.lines().filter(|l| !l.starts_with('#'));
     while let Some(src) = lines.next() {
         let source = src.trim_start_matches("source ").parse().expect("source");
         let exact = nums(lines.next().expect("exact"));
         let heat = nums(lines.next().expect("heat"));
-        out.push(Golden { source, exact, heat });
+        out.push(Golden {
+            source,
+            exact,
+            heat,
+        });
     }
     out
 }
@@ -37,19 +46,30 @@ fn mean_rel(ours: &[f64], truth: &[f64]) -> f64 {
         .iter()
         .zip(truth)
         .filter(|(_, &t)| t > far)
-        .fold((0.0, 0usize), |(s, n), (o, t)| (s + (o - t).abs() / t, n + 1));
+        .fold((0.0, 0usize), |(s, n), (o, t)| {
+            (s + (o - t).abs() / t, n + 1)
+        });
     s / n as f64
 }
 
 #[test]
 fn steiner_geodesics_match_exact_oracle() {
-    for (name, rel) in [("spot", "examples/spot.obj"), ("blob", "tests/data/blob.obj")] {
+    for (name, rel) in [
+        ("spot", "examples/spot.obj"),
+        ("blob", "tests/data/blob.obj"),
+    ] {
         let m = mesh(rel);
         let g = SteinerGeodesics::new(&m, 8).expect("solver");
         for gold in golden(name) {
-            let d = g.distance(&SurfacePoint::Vertex(gold.source)).expect("distance");
+            let d = g
+                .distance(&SurfacePoint::Vertex(gold.source))
+                .expect("distance");
             let err = mean_rel(&d, &gold.exact);
-            eprintln!("{name} source {}: Steiner(8) mean relative error {:.4}%", gold.source, 100.0 * err);
+            eprintln!(
+                "{name} source {}: Steiner(8) mean relative error {:.4}%",
+                gold.source,
+                100.0 * err
+            );
             assert!(err < 0.005, "{name}: Steiner error {err}");
             // Graph paths are never shorter than the geodesic (up to the oracle's rounding).
             assert!(d.iter().zip(&gold.exact).all(|(o, t)| *o >= t - 1e-6));
@@ -59,11 +79,16 @@ fn steiner_geodesics_match_exact_oracle() {
 
 #[test]
 fn heat_method_matches_oracle_within_known_error() {
-    for (name, rel) in [("spot", "examples/spot.obj"), ("blob", "tests/data/blob.obj")] {
+    for (name, rel) in [
+        ("spot", "examples/spot.obj"),
+        ("blob", "tests/data/blob.obj"),
+    ] {
         let m = mesh(rel);
         let h = HeatSolver::new(&m, 1.0).expect("factor");
         for gold in golden(name) {
-            let d = h.distance(&[SurfacePoint::Vertex(gold.source)]).expect("distance");
+            let d = h
+                .distance(&[SurfacePoint::Vertex(gold.source)])
+                .expect("distance");
             let err_exact = mean_rel(&d, &gold.exact);
             let err_pp3d = mean_rel(&d, &gold.heat);
             eprintln!(
@@ -86,14 +111,23 @@ fn invariants_symmetry_triangle_inequality_euclidean_bound() {
     let m = mesh("examples/spot.obj");
     let g = SteinerGeodesics::new(&m, 4).expect("solver");
     let picks = [0u32, 100, 1000, 2000, 2900];
-    let rows: Vec<Vec<f64>> = picks.iter().map(|&s| g.distance(&SurfacePoint::Vertex(s)).expect("d")).collect();
+    let rows: Vec<Vec<f64>> = picks
+        .iter()
+        .map(|&s| g.distance(&SurfacePoint::Vertex(s)).expect("d"))
+        .collect();
     for (i, &a) in picks.iter().enumerate() {
         for (j, &b) in picks.iter().enumerate() {
             let (dab, dba) = (rows[i][b as usize], rows[j][a as usize]);
-            assert!((dab - dba).abs() < 1e-9 * (1.0 + dab), "symmetry {a} {b}: {dab} {dba}");
+            assert!(
+                (dab - dba).abs() < 1e-9 * (1.0 + dab),
+                "symmetry {a} {b}: {dab} {dba}"
+            );
             assert!(dab + 1e-12 >= dist(m.vertices[a as usize], m.vertices[b as usize]));
             for (k, &c) in picks.iter().enumerate() {
-                assert!(rows[i][c as usize] <= dab + rows[j][c as usize] + 1e-9, "triangle {a} {b} {c} {k}");
+                assert!(
+                    rows[i][c as usize] <= dab + rows[j][c as usize] + 1e-9,
+                    "triangle {a} {b} {c} {k}"
+                );
             }
         }
     }
@@ -114,14 +148,19 @@ fn distances_from_surface_points() {
     // A face centroid: distances to its own corners are straight segments; far away it is between
     // the corners' distances (± the in-face offset).
     let f = 400u32;
-    let c = SurfacePoint::Face { f, bary: [1.0 / 3.0; 3] };
+    let c = SurfacePoint::Face {
+        f,
+        bary: [1.0 / 3.0; 3],
+    };
     let dc = g.distance(&c).expect("d");
     let p = c.position(&m);
     for &k in &m.faces[f as usize] {
         assert!((dc[k as usize] - dist(p, m.vertices[k as usize])).abs() < 1e-12);
     }
-    let corners: Vec<Vec<f64>> =
-        m.faces[f as usize].iter().map(|&k| g.distance(&SurfacePoint::Vertex(k)).expect("d")).collect();
+    let corners: Vec<Vec<f64>> = m.faces[f as usize]
+        .iter()
+        .map(|&k| g.distance(&SurfacePoint::Vertex(k)).expect("d"))
+        .collect();
     let edge = m.mean_edge_length() * 2.0;
     for t in (0..m.vertices.len()).step_by(37) {
         let lo = corners.iter().map(|d| d[t]).fold(f64::INFINITY, f64::min);

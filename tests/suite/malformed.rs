@@ -6,35 +6,88 @@ use semmap_tests::data;
 
 fn load_err(name: &str) -> (MeshError, String) {
     let p = data(&format!("malformed/{name}"));
-    let e = load_mesh(&p).err().unwrap_or_else(|| panic!("{name} should not load"));
+    let e = load_mesh(&p)
+        .err()
+        .unwrap_or_else(|| panic!("{name} should not load"));
     let msg = e.to_string();
-    assert!(msg.contains(&*p.to_string_lossy()), "error does not name the file: {msg}");
+    assert!(
+        msg.contains(&*p.to_string_lossy()),
+        "error does not name the file: {msg}"
+    );
     (e, msg)
 }
 
 fn defect(name: &str) -> (MeshError, String) {
     let p = data(&format!("malformed/{name}"));
     let (m, _) = load_mesh(&p).unwrap_or_else(|e| panic!("{name} should parse: {e}"));
-    let e = validate(&m).require_genus0(&p).err().unwrap_or_else(|| panic!("{name} should be rejected"));
+    let e = validate(&m)
+        .require_genus0(&p)
+        .err()
+        .unwrap_or_else(|| panic!("{name} should be rejected"));
     let msg = e.to_string();
-    assert!(msg.contains(&*p.to_string_lossy()), "error does not name the file: {msg}");
+    assert!(
+        msg.contains(&*p.to_string_lossy()),
+        "error does not name the file: {msg}"
+    );
     (e, msg)
 }
 
 #[test]
 fn parse_level_errors() {
-    assert!(matches!(load_err("empty.obj").0, MeshError::EmptyFile { .. }));
+    assert!(matches!(
+        load_err("empty.obj").0,
+        MeshError::EmptyFile { .. }
+    ));
     let (e, m) = load_err("garbage.obj");
     assert!(matches!(e, MeshError::Parse { line: 1, .. }), "{m}");
     let (e, m) = load_err("nan.obj");
-    assert!(matches!(e, MeshError::NonFinite { line: 3, vertex: 2, .. }), "{m}");
+    assert!(
+        matches!(
+            e,
+            MeshError::NonFinite {
+                line: 3,
+                vertex: 2,
+                ..
+            }
+        ),
+        "{m}"
+    );
     let (e, m) = load_err("index_out_of_range.off");
-    assert!(matches!(e, MeshError::IndexOutOfRange { line: 9, face: 2, index: 4, vertices: 4, .. }), "{m}");
+    assert!(
+        matches!(
+            e,
+            MeshError::IndexOutOfRange {
+                line: 9,
+                face: 2,
+                index: 4,
+                vertices: 4,
+                ..
+            }
+        ),
+        "{m}"
+    );
     let (e, m) = load_err("index_out_of_range.ply");
-    assert!(matches!(e, MeshError::IndexOutOfRange { line: 17, face: 3, index: 9, .. }), "{m}");
+    assert!(
+        matches!(
+            e,
+            MeshError::IndexOutOfRange {
+                line: 17,
+                face: 3,
+                index: 9,
+                ..
+            }
+        ),
+        "{m}"
+    );
     let (e, m) = load_err("truncated.ply");
-    assert!(matches!(e, MeshError::Parse { .. }) && m.contains("ends inside element 'vertex'"), "{m}");
-    assert!(matches!(load_err("no_faces.obj").0, MeshError::NoFaces { .. }));
+    assert!(
+        matches!(e, MeshError::Parse { .. }) && m.contains("ends inside element 'vertex'"),
+        "{m}"
+    );
+    assert!(matches!(
+        load_err("no_faces.obj").0,
+        MeshError::NoFaces { .. }
+    ));
     let missing = data("malformed/does_not_exist.obj");
     let e = load_mesh(&missing).err().expect("missing file");
     assert!(matches!(e, MeshError::Io { .. }) && e.to_string().contains("does_not_exist.obj"));
@@ -45,21 +98,68 @@ fn parse_level_errors() {
 #[test]
 fn topology_level_errors() {
     let (e, m) = defect("non_manifold_edge.obj");
-    assert!(matches!(e, MeshError::NonManifoldEdge { a: 0, b: 1, count: 3, .. }), "{m}");
+    assert!(
+        matches!(
+            e,
+            MeshError::NonManifoldEdge {
+                a: 0,
+                b: 1,
+                count: 3,
+                ..
+            }
+        ),
+        "{m}"
+    );
     let (e, m) = defect("non_manifold_vertex.obj");
-    assert!(matches!(e, MeshError::NonManifoldVertex { vertex: 0, fans: 2, .. }), "{m}");
+    assert!(
+        matches!(
+            e,
+            MeshError::NonManifoldVertex {
+                vertex: 0,
+                fans: 2,
+                ..
+            }
+        ),
+        "{m}"
+    );
     let (e, m) = defect("open.obj");
-    assert!(matches!(e, MeshError::OpenBoundary { loops: 1, edges: 3, .. }), "{m}");
+    assert!(
+        matches!(
+            e,
+            MeshError::OpenBoundary {
+                loops: 1,
+                edges: 3,
+                ..
+            }
+        ),
+        "{m}"
+    );
     let (e, m) = defect("two_components.obj");
     assert!(matches!(e, MeshError::Components { count: 2, .. }), "{m}");
     let (e, m) = defect("torus_genus1.obj");
     assert!(matches!(e, MeshError::Genus { genus: 1, .. }), "{m}");
     let (e, m) = defect("inconsistent_orientation.obj");
-    assert!(matches!(e, MeshError::InconsistentOrientation { .. }), "{m}");
+    assert!(
+        matches!(e, MeshError::InconsistentOrientation { .. }),
+        "{m}"
+    );
     let (e, m) = defect("degenerate_collinear.obj");
-    assert!(matches!(e, MeshError::DegenerateFace { face: 4, .. }), "{m}");
+    assert!(
+        matches!(e, MeshError::DegenerateFace { face: 4, .. }),
+        "{m}"
+    );
     let (e, m) = defect("duplicate_face.obj");
-    assert!(matches!(e, MeshError::DuplicateFace { face: 4, other: 3, .. }), "{m}");
+    assert!(
+        matches!(
+            e,
+            MeshError::DuplicateFace {
+                face: 4,
+                other: 3,
+                ..
+            }
+        ),
+        "{m}"
+    );
 }
 
 #[test]

@@ -14,9 +14,20 @@ fn same_point_matches(m: &Mesh, n: usize, outliers: f64, seed: u64) -> Vec<Fuzzy
     (0..n)
         .map(|k| {
             let (fa, ba) = rng.point(m);
-            let (fb, bb) = if rng.next() < outliers { rng.point(m) } else { (fa, ba) };
+            let (fb, bb) = if rng.next() < outliers {
+                rng.point(m)
+            } else {
+                (fa, ba)
+            };
             let (ba, bb) = (ba.map(|x| x as f32), bb.map(|x| x as f32));
-            FuzzyMatch { face_a: fa, bary_a: ba, face_b: fb, bary_b: bb, view: (k % 100) as u16, similarity: 0.5 }
+            FuzzyMatch {
+                face_a: fa,
+                bary_a: ba,
+                face_b: fb,
+                bary_b: bb,
+                view: (k % 100) as u16,
+                similarity: 0.5,
+            }
         })
         .collect()
 }
@@ -24,7 +35,14 @@ fn same_point_matches(m: &Mesh, n: usize, outliers: f64, seed: u64) -> Vec<Fuzzy
 fn layouts(a: &Mesh, b: &Mesh, ms: &[FuzzyMatch]) -> (SquareParam, SquareParam) {
     let pick = pick_cones(a, b, ms, &ConeSettings::default()).expect("cones");
     let (ta, tb) = (Topology::new(a), Topology::new(b));
-    param_pair((a, &ta), (b, &tb), pick.a, pick.b, &LayoutSettings::default()).expect("layouts")
+    param_pair(
+        (a, &ta),
+        (b, &tb),
+        pick.a,
+        pick.b,
+        &LayoutSettings::default(),
+    )
+    .expect("layouts")
 }
 
 /// Mean and max distance (÷ √area(B)) of each vertex's image from the same vertex on B.
@@ -33,12 +51,29 @@ fn identity_error(b: &Mesh, images: &[Image]) -> (f64, f64) {
     let e: Vec<f64> = images
         .iter()
         .enumerate()
-        .map(|(v, im)| dist(SurfacePoint::Face { f: im.face, bary: im.bary }.position(b), b.vertices[v]) / s)
+        .map(|(v, im)| {
+            dist(
+                SurfacePoint::Face {
+                    f: im.face,
+                    bary: im.bary,
+                }
+                .position(b),
+                b.vertices[v],
+            ) / s
+        })
         .collect();
-    (e.iter().sum::<f64>() / e.len() as f64, e.iter().copied().fold(0.0, f64::max))
+    (
+        e.iter().sum::<f64>() / e.len() as f64,
+        e.iter().copied().fold(0.0, f64::max),
+    )
 }
 
-fn run(a: &Mesh, b: &Mesh, ms: &[FuzzyMatch], s: &DistilSettings) -> (SquareParam, SquareParam, MapH, MapResult) {
+fn run(
+    a: &Mesh,
+    b: &Mesh,
+    ms: &[FuzzyMatch],
+    s: &DistilSettings,
+) -> (SquareParam, SquareParam, MapH, MapResult) {
     // One libtorch thread: the suite runs tests side by side, and libtorch's spinning worker threads
     // slow everything down when the cores are oversubscribed (measured: 10× on 2 cores).
     semmap_models::set_threads(1);
@@ -50,20 +85,32 @@ fn run(a: &Mesh, b: &Mesh, ms: &[FuzzyMatch], s: &DistilSettings) -> (SquarePara
 /// Largest 3D distance on B between the images of the two copies of A's seam vertices.
 fn seam_gap(b: &Mesh, pa: &SquareParam, pb: &SquareParam, h: &MapH) -> f64 {
     let uv = |v: u32| [pa.uv[v as usize][0] as f32, pa.uv[v as usize][1] as f32];
-    let pts: Vec<[f32; 2]> = pa.seams.iter().flat_map(|p| [uv(p.first), uv(p.second)]).collect();
+    let pts: Vec<[f32; 2]> = pa
+        .seams
+        .iter()
+        .flat_map(|p| [uv(p.first), uv(p.second)])
+        .collect();
     let img = h.map(&pts).expect("map");
     let on_b = |u: [f32; 2]| {
-        let (f, bary) = pb.locate([u[0] as f64, u[1] as f64]).expect("in the square");
+        let (f, bary) = pb
+            .locate([u[0] as f64, u[1] as f64])
+            .expect("in the square");
         SurfacePoint::Face { f, bary }.position(b)
     };
-    img.chunks_exact(2).map(|c| dist(on_b(c[0]), on_b(c[1]))).fold(0.0, f64::max)
+    img.chunks_exact(2)
+        .map(|c| dist(on_b(c[0]), on_b(c[1])))
+        .fold(0.0, f64::max)
 }
 
 fn check_tables(a: &Mesh, b: &Mesh, r: &MapResult) {
     assert_eq!(r.a_to_b.len(), a.vertices.len());
     assert_eq!(r.b_to_a.len(), b.vertices.len());
     for im in r.a_to_b.iter().chain(&r.b_to_a) {
-        assert!(im.bary.iter().all(|&x| (-1e-9..=1.0 + 1e-9).contains(&x)) && (im.bary.iter().sum::<f64>() - 1.0).abs() < 1e-6, "{im:?}");
+        assert!(
+            im.bary.iter().all(|&x| (-1e-9..=1.0 + 1e-9).contains(&x))
+                && (im.bary.iter().sum::<f64>() - 1.0).abs() < 1e-6,
+            "{im:?}"
+        );
     }
 }
 
@@ -72,11 +119,17 @@ fn check_tables(a: &Mesh, b: &Mesh, r: &MapResult) {
 fn exact_self_matches_give_the_identity() {
     let (m, _) = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot");
     let ms = same_point_matches(&m, 3000, 0.0, 5);
-    let s = DistilSettings { iterations: 150, ..Default::default() };
+    let s = DistilSettings {
+        iterations: 150,
+        ..Default::default()
+    };
     let (_, _, _, r) = run(&m, &m, &ms, &s);
     check_tables(&m, &m, &r);
     let (mean, max) = identity_error(&m, &r.a_to_b);
-    assert!(mean < 0.005 && max < 0.05, "identity error mean {mean} max {max} (÷ √area)");
+    assert!(
+        mean < 0.005 && max < 0.05,
+        "identity error mean {mean} max {max} (÷ √area)"
+    );
     let (mean_back, _) = identity_error(&m, &r.b_to_a);
     assert!(mean_back < 0.005, "inverse: {mean_back}");
     assert_eq!(r.inv_percent, 0.0);
@@ -95,7 +148,10 @@ fn non_isometric_pair_with_outliers_is_recovered() {
         *v = [1.6 * x, y + 0.5 * x * x, 0.8 * z + 0.2 * y * y];
     }
     let ms = same_point_matches(&a, 3000, 0.3, 9);
-    let s = DistilSettings { iterations: 1000, ..Default::default() };
+    let s = DistilSettings {
+        iterations: 1000,
+        ..Default::default()
+    };
     let (pa, pb, h, r) = run(&a, &b, &ms, &s);
     check_tables(&a, &b, &r);
     let (mean, _) = identity_error(&b, &r.a_to_b);
@@ -115,15 +171,31 @@ fn non_isometric_pair_with_outliers_is_recovered() {
             .sum::<f64>()
             / 500.0
     };
-    assert!(mean < outlier / 20.0, "map error {mean} vs outliers {outlier}");
+    assert!(
+        mean < outlier / 20.0,
+        "map error {mean} vs outliers {outlier}"
+    );
     assert_eq!(r.inv_percent, 0.0, "inverted triangles");
-    assert!(r.training.matches_kept < r.training.matches_in, "filtering dropped nothing");
+    assert!(
+        r.training.matches_kept < r.training.matches_in,
+        "filtering dropped nothing"
+    );
     // Seams: the two copies of each seam vertex of A land on the same point of B.
     let seam = seam_gap(&b, &pa, &pb, &h) / b.area().sqrt();
     assert!(seam < 0.04, "seam copies land {seam} (÷ √area) apart");
     // Without filtering the outliers pull the map off.
-    let (_, _, _, r0) = run(&a, &b, &ms, &DistilSettings { filter_at: vec![], ..s.clone() });
+    let (_, _, _, r0) = run(
+        &a,
+        &b,
+        &ms,
+        &DistilSettings {
+            filter_at: vec![],
+            ..s.clone()
+        },
+    );
     let (mean0, _) = identity_error(&b, &r0.a_to_b);
-    assert!(mean < mean0, "filtering must help: {mean} with vs {mean0} without");
+    assert!(
+        mean < mean0,
+        "filtering must help: {mean} with vs {mean0} without"
+    );
 }
-

@@ -23,27 +23,47 @@ fn shuffled(m: &Mesh, seed: u64) -> (Mesh, Vec<u32>) {
     let mut perm: Vec<u32> = (0..n as u32).collect();
     let mut s = seed;
     for i in (1..n).rev() {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         perm.swap(i, (s >> 33) as usize % (i + 1));
     }
     let mut v = vec![[0.0; 3]; n];
     for (old, &new) in perm.iter().enumerate() {
         v[new as usize] = m.vertices[old];
     }
-    let mut f: Vec<[u32; 3]> = m.faces.iter().map(|f| f.map(|i| perm[i as usize])).collect();
+    let mut f: Vec<[u32; 3]> = m
+        .faces
+        .iter()
+        .map(|f| f.map(|i| perm[i as usize]))
+        .collect();
     f.reverse();
     (Mesh::new(v, f), perm)
 }
 
 fn settings() -> MatchSettings {
     // The test shapes stand upright (+y): the up-axis search is tested on its own below.
-    let up = semmap::matching::UpChoice { a: Some("+y".into()), b: Some("+y".into()) };
-    MatchSettings { render: RenderSettings { size: 224, ..Default::default() }, views: (4, 2), up, ..Default::default() }
+    let up = semmap::matching::UpChoice {
+        a: Some("+y".into()),
+        b: Some("+y".into()),
+    };
+    MatchSettings {
+        render: RenderSettings {
+            size: 224,
+            ..Default::default()
+        },
+        views: (4, 2),
+        up,
+        ..Default::default()
+    }
 }
 
 fn check_alignment(vit: &mut Vit, m: &Mesh, name: &str) {
     // The shift search itself (the refinement finer than 30° is measured by `semmap bench align`).
-    let s = MatchSettings { refine_degrees: vec![], ..settings() };
+    let s = MatchSettings {
+        refine_degrees: vec![],
+        ..settings()
+    };
     let (copy, _) = shuffled(m, 3);
     for k in 0..12usize {
         // B = A rotated by −(k·30° + 7°): the alignment must rotate B back by ≈ k·30°.
@@ -57,10 +77,14 @@ fn check_alignment(vit: &mut Vit, m: &Mesh, name: &str) {
 #[test]
 fn alignment_recovers_every_heading() {
     let mut vit = vit();
-    let spot = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot").0;
+    let spot = load_mesh(&repo_root().join("examples/spot.obj"))
+        .expect("spot")
+        .0;
     check_alignment(&mut vit, &spot, "spot");
     if let Some(sh) = shared() {
-        let human = load_mesh(&sh.join("data/FAUST_5k/shapes/tr_reg_000.off")).expect("faust").0;
+        let human = load_mesh(&sh.join("data/FAUST_5k/shapes/tr_reg_000.off"))
+            .expect("faust")
+            .0;
         check_alignment(&mut vit, &human, "tr_reg_000");
     }
 }
@@ -68,12 +92,19 @@ fn alignment_recovers_every_heading() {
 #[test]
 fn self_matches_land_near_the_truth() {
     let mut vit = vit();
-    let spot = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot").0;
+    let spot = load_mesh(&repo_root().join("examples/spot.obj"))
+        .expect("spot")
+        .0;
     let (copy, perm) = shuffled(&spot, 11);
     let b = rotated(&copy, 90.0);
     let set = fuzzy_matches(&mut vit, &spot, &b, &settings(), |_, _, _| {}).expect("matches");
     // B = R_y(90°)·A, so B is turned back by 270° (shift 9 of 12).
-    assert_eq!(set.alignment.as_ref().map(|a| a.shift), Some(9), "{:?}", set.alignment);
+    assert_eq!(
+        set.alignment.as_ref().map(|a| a.shift),
+        Some(9),
+        "{:?}",
+        set.alignment
+    );
     assert!(set.matches.len() > 300, "{} matches", set.matches.len());
     // Truth: the identity through the vertex permutation; measure on B (exact geodesics, sampled).
     let g = semmap::geodesic::SteinerGeodesics::new(&b, 2).expect("geodesics");
@@ -85,15 +116,23 @@ fn self_matches_land_near_the_truth() {
         .map(|m| {
             let fa = spot.faces[m.face_a as usize];
             // The image of A's point on B: the same barycentrics in the permuted face.
-            let k = (0..3).max_by(|&i, &j| m.bary_a[i].total_cmp(&m.bary_a[j])).expect("corner");
+            let k = (0..3)
+                .max_by(|&i, &j| m.bary_a[i].total_cmp(&m.bary_a[j]))
+                .expect("corner");
             let truth = SurfacePoint::Vertex(perm[fa[k] as usize]);
-            let q = SurfacePoint::Face { f: m.face_b, bary: m.bary_b.map(|x| x as f64) };
+            let q = SurfacePoint::Face {
+                f: m.face_b,
+                bary: m.bary_b.map(|x| x as f64),
+            };
             scale * g.distance_to(&truth, &[q]).expect("distance")[0]
         })
         .collect();
     err.sort_by(f64::total_cmp);
     let median = err[err.len() / 2];
-    eprintln!("self-match median error {median:.2} (×100/√area) over {} sampled matches", err.len());
+    eprintln!(
+        "self-match median error {median:.2} (×100/√area) over {} sampled matches",
+        err.len()
+    );
     assert!(median < 5.0, "median {median}");
     // The match file round-trips.
     let dir = tempfile::tempdir().expect("tmp");
@@ -101,7 +140,11 @@ fn self_matches_land_near_the_truth() {
     save_matches(&p, &set.matches).expect("save");
     assert_eq!(load_matches(&p).expect("load"), set.matches);
     std::fs::write(&p, b"SEMMAPM1\x05\0\0\0\0\0\0\0").expect("write");
-    assert!(load_matches(&p).err().expect("truncated").to_string().contains("truncated"));
+    assert!(load_matches(&p)
+        .err()
+        .expect("truncated")
+        .to_string()
+        .contains("truncated"));
 }
 
 #[test]
@@ -110,7 +153,11 @@ fn upright_animals_get_a_sensible_front() {
     let ds = semmap::bench::Dataset::open(&sh.join("data/SMAL_r")).expect("SMAL_r");
     let mut vit = vit();
     let up = semmap::up_rotation("-y").expect("axis");
-    for (na, nb) in [("MaleLion800", "hippo_alpha"), ("hippo_alpha", "MaleLion800"), ("cow2", "450-122410176-lions-natural-habitat")] {
+    for (na, nb) in [
+        ("MaleLion800", "hippo_alpha"),
+        ("hippo_alpha", "MaleLion800"),
+        ("cow2", "450-122410176-lions-natural-habitat"),
+    ] {
         let load = |n: &str| {
             let mut m = load_mesh(&ds.shape(n)).expect("shape").0;
             semmap::rotate_mesh(&mut m, &up);
@@ -123,8 +170,15 @@ fn upright_animals_get_a_sensible_front() {
         let gt = semmap::bench::gt_heading(&a, &b, &ga, &gb);
         let al = align(&mut vit, &a, &b, &settings()).expect("align");
         let err = semmap::bench::angle_diff(al.degrees as f64, gt);
-        eprintln!("{na} → {nb}: GT {gt:.0}°, found {}° (error {err:.0}°)", al.degrees);
-        assert!(err <= 30.0, "{na} → {nb}: GT {gt:.0}°, found {}°", al.degrees);
+        eprintln!(
+            "{na} → {nb}: GT {gt:.0}°, found {}° (error {err:.0}°)",
+            al.degrees
+        );
+        assert!(
+            err <= 30.0,
+            "{na} → {nb}: GT {gt:.0}°, found {}°",
+            al.degrees
+        );
     }
 }
 
@@ -136,12 +190,28 @@ fn upright_animals_get_a_sensible_front() {
 fn orientation_search_recovers_all_24_rotations() {
     use semmap::matching::{orient, UpChoice, UP_AXES};
     let mut vit = vit();
-    let s = MatchSettings { refine_degrees: vec![], ..settings() };
-    let mut shapes = vec![("spot", load_mesh(&repo_root().join("examples/spot.obj")).expect("spot").0)];
+    let s = MatchSettings {
+        refine_degrees: vec![],
+        ..settings()
+    };
+    let mut shapes = vec![(
+        "spot",
+        load_mesh(&repo_root().join("examples/spot.obj"))
+            .expect("spot")
+            .0,
+    )];
     if let Some(sh) = shared() {
-        shapes.push(("tr_reg_000", load_mesh(&sh.join("data/FAUST_5k/shapes/tr_reg_000.off")).expect("FAUST").0));
+        shapes.push((
+            "tr_reg_000",
+            load_mesh(&sh.join("data/FAUST_5k/shapes/tr_reg_000.off"))
+                .expect("FAUST")
+                .0,
+        ));
     }
-    let up = UpChoice { a: Some("+y".into()), b: None };
+    let up = UpChoice {
+        a: Some("+y".into()),
+        b: None,
+    };
     for (name, a) in &shapes {
         let mut a = a.clone();
         a.normalize_unit_box();
@@ -165,9 +235,15 @@ fn orientation_search_recovers_all_24_rotations() {
                     })
                     .sum::<f32>()
                     / a.vertices.len() as f32;
-                eprintln!("{name} {axis} {deg}°: found {} {}° (mean distance {mean:.3}, margin {:.3})", o.up_b, o.alignment.degrees, o.relative_margin);
+                eprintln!(
+                    "{name} {axis} {deg}°: found {} {}° (mean distance {mean:.3}, margin {:.3})",
+                    o.up_b, o.alignment.degrees, o.relative_margin
+                );
                 if mean > 0.12 {
-                    wrong.push(format!("{axis} {deg}°: found {} {}° ({mean:.3})", o.up_b, o.alignment.degrees));
+                    wrong.push(format!(
+                        "{axis} {deg}°: found {} {}° ({mean:.3})",
+                        o.up_b, o.alignment.degrees
+                    ));
                 }
             }
         }

@@ -5,24 +5,40 @@ use semmap::geodesic::SteinerGeodesics;
 use semmap::matching::FuzzyMatch;
 use semmap::mesh::{dist, load_mesh, shapes, validate, Mesh, SurfacePoint, Topology};
 use semmap::param::cones::farthest_cones;
-use semmap::param::{cut_through, pick_cones, ConeSettings, Cones, Layout, LayoutSettings, ParamError, SquareParam};
+use semmap::param::{
+    cut_through, pick_cones, ConeSettings, Cones, Layout, LayoutSettings, ParamError, SquareParam,
+};
 use semmap_tests::{data, repo_root, shared, Lcg};
 
 /// Every check the next stage relies on; returns the mean symmetric Dirichlet energy.
 fn check_param(name: &str, m: &Mesh, p: &SquareParam) -> f64 {
     let cut = &p.cut;
-    assert_eq!(cut.euler_characteristic(), 1, "{name}: the cut is not a disk");
+    assert_eq!(
+        cut.euler_characteristic(),
+        1,
+        "{name}: the cut is not a disk"
+    );
     assert_eq!(cut.boundary_loops(), 1, "{name}: boundary loops");
     assert_eq!(p.report.flipped, 0, "{name}: flipped UV triangles");
-    assert!(p.report.min_area_ratio > 0.0, "{name}: degenerate UV triangle");
-    assert!(p.report.seam_error < 1e-9, "{name}: seam pairing off by {:e}", p.report.seam_error);
+    assert!(
+        p.report.min_area_ratio > 0.0,
+        "{name}: degenerate UV triangle"
+    );
+    assert!(
+        p.report.seam_error < 1e-9,
+        "{name}: seam pairing off by {:e}",
+        p.report.seam_error
+    );
     // Every referenced vertex has UVs; path vertices (not the ends) have two copies, the root two.
     let mut copies = vec![0u32; m.vertices.len()];
     for &v in &cut.to_input {
         copies[v as usize] += 1;
     }
     let mut used = vec![false; m.vertices.len()];
-    m.faces.iter().flatten().for_each(|&v| used[v as usize] = true);
+    m.faces
+        .iter()
+        .flatten()
+        .for_each(|&v| used[v as usize] = true);
     let mut expect = used.iter().map(|&u| u as u32).collect::<Vec<_>>();
     for path in [&cut.path_a, &cut.path_c] {
         for &v in &path[1..path.len() - 1] {
@@ -33,32 +49,54 @@ fn check_param(name: &str, m: &Mesh, p: &SquareParam) -> f64 {
     assert_eq!(copies, expect, "{name}: copies per input vertex");
     // Corners where they belong.
     let corner = |i: usize| p.uv[cut.boundary[cut.corners[i]] as usize];
-    assert_eq!([corner(0), corner(1), corner(2), corner(3)], semmap::param::CORNERS, "{name}: corners");
+    assert_eq!(
+        [corner(0), corner(1), corner(2), corner(3)],
+        semmap::param::CORNERS,
+        "{name}: corners"
+    );
     // UV → (face, barycentrics) → 3D and back, on seeded random points.
     let mut rng = Lcg(7);
     for _ in 0..300 {
         let (f, bary) = rng.point(m);
         let uv = p.uv_in_face(f, bary);
-        let (g, b) = p.locate(uv).unwrap_or_else(|| panic!("{name}: {uv:?} (face {f}) not located"));
+        let (g, b) = p
+            .locate(uv)
+            .unwrap_or_else(|| panic!("{name}: {uv:?} (face {f}) not located"));
         let p3 = SurfacePoint::Face { f, bary }.position(m);
         let q3 = SurfacePoint::Face { f: g, bary: b }.position(m);
         // Exact up to rounding: a UV in f64 (~1e-16) pins a point of a face to (3D size / UV size)
         // × 1e-16, which is large where a few SLIM steps leave faces squeezed to 1e-20 of the mean
         // area; allow 1e4 × that, plus 1e-9 of an edge.
-        let diam = |pts: &[[f64; 3]; 3]| (0..3).map(|k| dist(pts[k], pts[(k + 1) % 3])).fold(0.0, f64::max);
+        let diam = |pts: &[[f64; 3]; 3]| {
+            (0..3)
+                .map(|k| dist(pts[k], pts[(k + 1) % 3]))
+                .fold(0.0, f64::max)
+        };
         let g3 = m.corners(g as usize);
         let guv = p.cut.faces[g as usize].map(|v| [p.uv[v as usize][0], p.uv[v as usize][1], 0.0]);
         let tol = 1e-9 * m.mean_edge_length() + 1e-12 * diam(&g3) / diam(&guv);
-        assert!(dist(p3, q3) < tol, "{name}: UV → 3D off by {} (allowed {tol})", dist(p3, q3));
+        assert!(
+            dist(p3, q3) < tol,
+            "{name}: UV → 3D off by {} (allowed {tol})",
+            dist(p3, q3)
+        );
         let back = p.uv_in_face(g, b);
-        assert!((back[0] - uv[0]).hypot(back[1] - uv[1]) < 1e-9, "{name}: UV round trip");
+        assert!(
+            (back[0] - uv[0]).hypot(back[1] - uv[1]) < 1e-9,
+            "{name}: UV round trip"
+        );
     }
     p.report.sd_mean
 }
 
 fn genus0_shapes(root: &std::path::Path) -> Vec<(String, Mesh)> {
     let mut files = Vec::new();
-    for d in ["FAUST_5k/shapes", "SMAL_r/shapes", "TOSCA_nonIsometric_5k/shapes", "meshes"] {
+    for d in [
+        "FAUST_5k/shapes",
+        "SMAL_r/shapes",
+        "TOSCA_nonIsometric_5k/shapes",
+        "meshes",
+    ] {
         let mut v: Vec<_> = std::fs::read_dir(root.join("data").join(d))
             .expect("dataset folder")
             .filter_map(|e| e.ok().map(|e| e.path()))
@@ -71,7 +109,12 @@ fn genus0_shapes(root: &std::path::Path) -> Vec<(String, Mesh)> {
         .into_par_iter()
         .filter_map(|p| {
             let (m, _) = load_mesh(&p).expect("load");
-            validate(&m).is_genus0_surface().then(|| (p.file_stem().expect("name").to_string_lossy().into_owned(), m))
+            validate(&m).is_genus0_surface().then(|| {
+                (
+                    p.file_stem().expect("name").to_string_lossy().into_owned(),
+                    m,
+                )
+            })
         })
         .collect()
 }
@@ -85,16 +128,27 @@ fn every_shared_genus0_shape_cuts_into_a_bijective_square() {
     let shapes = genus0_shapes(&root);
     assert_eq!(shapes.len(), 20 + 25 + 24 + 5, "genus-0 shapes found");
     // A few SLIM steps (the guarantees hold after each); convergence is measured by `semmap bench param`.
-    let s = LayoutSettings { slim_iterations: 4, ..Default::default() };
+    let s = LayoutSettings {
+        slim_iterations: 4,
+        ..Default::default()
+    };
     shapes.par_iter().for_each(|(name, m)| {
         let topo = Topology::new(m);
         let p = SquareParam::for_shape(m, &topo, &s).unwrap_or_else(|e| panic!("{name}: {e}"));
         let c = p.cut.cones.as_array();
-        assert!(c[0] != c[1] && c[0] != c[2] && c[1] != c[2], "{name}: cones {c:?}");
+        assert!(
+            c[0] != c[1] && c[0] != c[2] && c[1] != c[2],
+            "{name}: cones {c:?}"
+        );
         let geo = SteinerGeodesics::new(m, 2).expect("geodesics");
         let d = geo.distance(&SurfacePoint::Vertex(c[0])).expect("distance");
         let sa = m.area().sqrt();
-        assert!(d[c[1] as usize] / sa >= 0.3 && d[c[2] as usize] / sa >= 0.3, "{name}: cones too close: {} {}", d[c[1] as usize] / sa, d[c[2] as usize] / sa);
+        assert!(
+            d[c[1] as usize] / sa >= 0.3 && d[c[2] as usize] / sa >= 0.3,
+            "{name}: cones too close: {} {}",
+            d[c[1] as usize] / sa,
+            d[c[2] as usize] / sa
+        );
         check_param(name, m, &p);
     });
 }
@@ -105,11 +159,31 @@ fn slim_lowers_distortion_on_spot() {
     let (m, _) = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot");
     let topo = Topology::new(&m);
     let cones = farthest_cones(&m).expect("cones");
-    let tutte = SquareParam::new(&m, &topo, cones, &LayoutSettings { layout: Layout::Tutte, ..Default::default() }).expect("tutte");
+    let tutte = SquareParam::new(
+        &m,
+        &topo,
+        cones,
+        &LayoutSettings {
+            layout: Layout::Tutte,
+            ..Default::default()
+        },
+    )
+    .expect("tutte");
     let slim = SquareParam::new(&m, &topo, cones, &LayoutSettings::default()).expect("slim");
-    let (e0, e1) = (check_param("spot tutte", &m, &tutte), check_param("spot slim", &m, &slim));
-    assert!(e0 > 10.0 && e1 < 6.0 && e1 >= 4.0, "symmetric Dirichlet: Tutte {e0}, SLIM {e1}");
-    assert!(slim.report.sd_max < tutte.report.sd_max / 5.0, "max: {} vs {}", slim.report.sd_max, tutte.report.sd_max);
+    let (e0, e1) = (
+        check_param("spot tutte", &m, &tutte),
+        check_param("spot slim", &m, &slim),
+    );
+    assert!(
+        e0 > 10.0 && e1 < 6.0 && e1 >= 4.0,
+        "symmetric Dirichlet: Tutte {e0}, SLIM {e1}"
+    );
+    assert!(
+        slim.report.sd_max < tutte.report.sd_max / 5.0,
+        "max: {} vs {}",
+        slim.report.sd_max,
+        tutte.report.sd_max
+    );
 }
 
 #[test]
@@ -117,26 +191,62 @@ fn bad_cones_and_genus_one_fail_clearly() {
     let m = shapes::icosphere(3);
     let topo = Topology::new(&m);
     let far = farthest_cones(&m).expect("cones");
-    let same = Cones { root: far.root, a: far.root, c: far.c };
-    let e = cut_through(&m, &topo, same).expect_err("same vertex").to_string();
+    let same = Cones {
+        root: far.root,
+        a: far.root,
+        c: far.c,
+    };
+    let e = cut_through(&m, &topo, same)
+        .expect_err("same vertex")
+        .to_string();
     assert!(e.contains("not distinct"), "{e}");
-    let nb = topo.vertex_neighbors(far.root as usize).next().expect("neighbour");
-    let e = cut_through(&m, &topo, Cones { root: far.root, a: nb, c: far.c }).expect_err("adjacent").to_string();
+    let nb = topo
+        .vertex_neighbors(far.root as usize)
+        .next()
+        .expect("neighbour");
+    let e = cut_through(
+        &m,
+        &topo,
+        Cones {
+            root: far.root,
+            a: nb,
+            c: far.c,
+        },
+    )
+    .expect_err("adjacent")
+    .to_string();
     assert!(e.contains("adjacent"), "{e}");
-    let e = cut_through(&m, &topo, Cones { root: far.root, a: far.a, c: m.vertices.len() as u32 + 5 }).expect_err("range").to_string();
+    let e = cut_through(
+        &m,
+        &topo,
+        Cones {
+            root: far.root,
+            a: far.a,
+            c: m.vertices.len() as u32 + 5,
+        },
+    )
+    .expect_err("range")
+    .to_string();
     assert!(e.contains("not a vertex"), "{e}");
     // A torus: the tree cut cannot make a disk.
     let (t, _) = load_mesh(&data("malformed/torus_genus1.obj")).expect("torus");
     let tt = Topology::new(&t);
     let cones = farthest_cones(&t).expect("cones on a torus");
     match cut_through(&t, &tt, cones) {
-        Err(ParamError::Cut(msg)) => assert!(msg.contains("not a disk") && msg.contains("genus"), "{msg}"),
-        other => panic!("a torus must not cut into a disk: {:?}", other.map(|c| c.euler_characteristic())),
+        Err(ParamError::Cut(msg)) => {
+            assert!(msg.contains("not a disk") && msg.contains("genus"), "{msg}")
+        }
+        other => panic!(
+            "a torus must not cut into a disk: {:?}",
+            other.map(|c| c.euler_characteristic())
+        ),
     }
 }
 
 fn vertex_match(m: &Mesh, topo: &Topology, v: u32) -> (u32, [f32; 3]) {
-    let (f, b) = SurfacePoint::Vertex(v).in_face(m, topo).expect("vertex in a face");
+    let (f, b) = SurfacePoint::Vertex(v)
+        .in_face(m, topo)
+        .expect("vertex in a face");
     (f, b.map(|x| x as f32))
 }
 
@@ -147,29 +257,68 @@ fn cones_from_noisy_ground_truth_correspond() {
     let Some(root) = shared() else { return };
     let d = root.join("data/FAUST_5k");
     let pairs = std::fs::read_to_string(d.join("pairs.txt")).expect("pairs");
-    let (na, nb) = pairs.lines().next().and_then(|l| l.split_once(' ')).expect("a pair");
+    let (na, nb) = pairs
+        .lines()
+        .next()
+        .and_then(|l| l.split_once(' '))
+        .expect("a pair");
     let (a, _) = load_mesh(&d.join(format!("shapes/{na}.off"))).expect("a");
     let (b, _) = load_mesh(&d.join(format!("shapes/{nb}.off"))).expect("b");
-    let ga = semmap::eval::load_vts(&d.join(format!("corres/{na}.vts")), a.vertices.len()).expect("vts");
-    let gb = semmap::eval::load_vts(&d.join(format!("corres/{nb}.vts")), b.vertices.len()).expect("vts");
+    let ga =
+        semmap::eval::load_vts(&d.join(format!("corres/{na}.vts")), a.vertices.len()).expect("vts");
+    let gb =
+        semmap::eval::load_vts(&d.join(format!("corres/{nb}.vts")), b.vertices.len()).expect("vts");
     let (ta, tb) = (Topology::new(&a), Topology::new(&b));
     let mut rng = Lcg(11);
     let mut matches = Vec::new();
     for (k, (&va, &vb)) in ga.iter().zip(&gb).enumerate() {
-        let vb = if rng.next() < 0.3 { gb[(rng.next() * gb.len() as f64) as usize % gb.len()] } else { vb };
+        let vb = if rng.next() < 0.3 {
+            gb[(rng.next() * gb.len() as f64) as usize % gb.len()]
+        } else {
+            vb
+        };
         let ((fa, ba), (fb, bb)) = (vertex_match(&a, &ta, va), vertex_match(&b, &tb, vb));
-        matches.push(FuzzyMatch { face_a: fa, bary_a: ba, face_b: fb, bary_b: bb, view: (k % 200) as u16, similarity: 0.5 });
+        matches.push(FuzzyMatch {
+            face_a: fa,
+            bary_a: ba,
+            face_b: fb,
+            bary_b: bb,
+            view: (k % 200) as u16,
+            similarity: 0.5,
+        });
     }
     let pick = pick_cones(&a, &b, &matches, &ConeSettings::default()).expect("cones");
-    assert!((pick.tau - 0.3).abs() < 1e-12, "τ was lowered to {}", pick.tau);
-    assert!(pick.distances.iter().all(|&x| x >= 0.3), "distances {:?}", pick.distances);
-    let cone_matches: Vec<FuzzyMatch> = [(pick.a.root, pick.b.root), (pick.a.a, pick.b.a), (pick.a.c, pick.b.c)]
-        .iter()
-        .map(|&(va, vb)| {
-            let ((fa, ba), (fb, bb)) = (vertex_match(&a, &ta, va), vertex_match(&b, &tb, vb));
-            FuzzyMatch { face_a: fa, bary_a: ba, face_b: fb, bary_b: bb, view: 0, similarity: 1.0 }
-        })
-        .collect();
+    assert!(
+        (pick.tau - 0.3).abs() < 1e-12,
+        "τ was lowered to {}",
+        pick.tau
+    );
+    assert!(
+        pick.distances.iter().all(|&x| x >= 0.3),
+        "distances {:?}",
+        pick.distances
+    );
+    let cone_matches: Vec<FuzzyMatch> = [
+        (pick.a.root, pick.b.root),
+        (pick.a.a, pick.b.a),
+        (pick.a.c, pick.b.c),
+    ]
+    .iter()
+    .map(|&(va, vb)| {
+        let ((fa, ba), (fb, bb)) = (vertex_match(&a, &ta, va), vertex_match(&b, &tb, vb));
+        FuzzyMatch {
+            face_a: fa,
+            bary_a: ba,
+            face_b: fb,
+            bary_b: bb,
+            view: 0,
+            similarity: 1.0,
+        }
+    })
+    .collect();
     let err = semmap::eval::match_errors(&cone_matches, &a, &b, &ga, &gb, 3, 0).expect("errors");
-    assert!(err.iter().all(|&e| e < 5.0), "cone errors ×100/√area: {err:?} ({pick:?})");
+    assert!(
+        err.iter().all(|&e| e < 5.0),
+        "cone errors ×100/√area: {err:?} ({pick:?})"
+    );
 }

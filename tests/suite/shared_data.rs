@@ -11,26 +11,44 @@ fn single_meshes_match_the_readme_table() {
     let dir = root.join("data/meshes");
     let readme = std::fs::read_to_string(dir.join("README.md")).expect("README");
     let mut checked = 0;
-    for line in readme.lines().filter(|l| l.starts_with("| ") && l.contains(".obj |")) {
+    for line in readme
+        .lines()
+        .filter(|l| l.starts_with("| ") && l.contains(".obj |"))
+    {
         let c: Vec<&str> = line.split('|').map(str::trim).collect();
         let name = c[1];
-        let num = |i: usize| c[i].parse::<i64>().unwrap_or_else(|_| panic!("{name}: column {i} = {}", c[i]));
+        let num = |i: usize| {
+            c[i].parse::<i64>()
+                .unwrap_or_else(|_| panic!("{name}: column {i} = {}", c[i]))
+        };
         let (m, _) = load_mesh(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"));
         let r = validate(&m);
         assert_eq!(r.vertices as i64, num(2), "{name} V");
         assert_eq!(r.faces as i64, num(3), "{name} F");
         assert_eq!(r.edges as i64, num(4), "{name} E");
         assert_eq!(r.boundary_edges as i64, num(5), "{name} boundary edges");
-        assert_eq!(r.non_manifold_edges as i64, num(6), "{name} non-manifold edges");
+        assert_eq!(
+            r.non_manifold_edges as i64,
+            num(6),
+            "{name} non-manifold edges"
+        );
         assert_eq!(r.components as i64, num(7), "{name} components");
         assert_eq!(r.euler_characteristic, num(8), "{name} Euler");
         let suitable = c[10] == "yes";
         assert_eq!(r.is_genus0_surface(), suitable, "{name}: suitability");
         match c[9] {
-            "-" => assert!(r.genus.is_none() || r.boundary_edges > 0, "{name}: genus {:?}", r.genus),
+            "-" => assert!(
+                r.genus.is_none() || r.boundary_edges > 0,
+                "{name}: genus {:?}",
+                r.genus
+            ),
             // cow: odd χ on an edge-manifold closed mesh — a pinched vertex, which we report as such.
             "0.5" => assert!(r.genus.is_none() && r.non_manifold_vertices > 0, "{name}"),
-            g => assert_eq!(r.genus, Some(g.parse::<i64>().expect("genus")), "{name} genus"),
+            g => assert_eq!(
+                r.genus,
+                Some(g.parse::<i64>().expect("genus")),
+                "{name} genus"
+            ),
         }
         if line.contains("unreferenced vertices") {
             assert!(r.unreferenced_vertices > 0, "{name}");
@@ -46,7 +64,10 @@ fn every_benchmark_shape_is_a_closed_genus0_surface() {
     let mut n = 0;
     for set in ["FAUST_5k", "SMAL_r", "TOSCA_nonIsometric_5k"] {
         let dir = root.join("data").join(set).join("shapes");
-        let mut files: Vec<_> = std::fs::read_dir(&dir).expect("shapes dir").map(|e| e.expect("entry").path()).collect();
+        let mut files: Vec<_> = std::fs::read_dir(&dir)
+            .expect("shapes dir")
+            .map(|e| e.expect("entry").path())
+            .collect();
         files.sort();
         for p in files {
             let (m, _) = load_mesh(&p).unwrap_or_else(|e| panic!("{e}"));

@@ -34,10 +34,18 @@ impl HeatSolver {
         let t = factor * h * h;
         let lt = cotan_laplacian_triplets(mesh);
         let mass = lumped_mass(mesh);
-        let mut heat_t: Vec<Triplet<usize, usize, f64>> = lt.iter().map(|e| Triplet::new(e.row, e.col, t * e.val)).collect();
+        let mut heat_t: Vec<Triplet<usize, usize, f64>> = lt
+            .iter()
+            .map(|e| Triplet::new(e.row, e.col, t * e.val))
+            .collect();
         // Unreferenced vertices have no mass and no Laplacian row: give them an identity row.
-        heat_t.extend(mass.iter().enumerate().map(|(i, &m)| Triplet::new(i, i, if m > 0.0 { m } else { 1.0 })));
-        let fact = |e: faer::sparse::linalg::LltError| GeodesicError::Factorization(format!("{e:?}"));
+        heat_t.extend(
+            mass.iter()
+                .enumerate()
+                .map(|(i, &m)| Triplet::new(i, i, if m > 0.0 { m } else { 1.0 })),
+        );
+        let fact =
+            |e: faer::sparse::linalg::LltError| GeodesicError::Factorization(format!("{e:?}"));
         let heat_m = SparseColMat::try_new_from_triplets(n, n, &heat_t)
             .map_err(|e| GeodesicError::Factorization(format!("{e:?}")))?;
         let heat = heat_m.sp_cholesky(Side::Lower).map_err(fact)?;
@@ -46,7 +54,13 @@ impl HeatSolver {
             .filter(|e| e.row > 0 && e.col > 0)
             .map(|e| Triplet::new(e.row - 1, e.col - 1, e.val))
             .collect();
-        pois_t.extend(mass.iter().enumerate().skip(1).filter(|(_, &m)| m == 0.0).map(|(i, _)| Triplet::new(i - 1, i - 1, 1.0)));
+        pois_t.extend(
+            mass.iter()
+                .enumerate()
+                .skip(1)
+                .filter(|(_, &m)| m == 0.0)
+                .map(|(i, _)| Triplet::new(i - 1, i - 1, 1.0)),
+        );
         let pois_m = SparseColMat::try_new_from_triplets(n - 1, n - 1, &pois_t)
             .map_err(|e| GeodesicError::Factorization(format!("{e:?}")))?;
         let poisson = pois_m.sp_cholesky(Side::Lower).map_err(fact)?;
@@ -55,7 +69,11 @@ impl HeatSolver {
                 let p = mesh.corners(f);
                 let nrm = mesh.face_normal_scaled(f);
                 let a2 = norm(nrm);
-                let unit = if a2 > 0.0 { scale3(nrm, 1.0 / a2) } else { [0.0; 3] };
+                let unit = if a2 > 0.0 {
+                    scale3(nrm, 1.0 / a2)
+                } else {
+                    [0.0; 3]
+                };
                 let cots = [
                     cot_at(p[0], p[1], p[2]),
                     cot_at(p[1], p[2], p[0]),
@@ -64,7 +82,13 @@ impl HeatSolver {
                 (unit, a2, cots)
             })
             .collect();
-        Ok(HeatSolver { mesh: mesh.clone(), heat, poisson, faces, t })
+        Ok(HeatSolver {
+            mesh: mesh.clone(),
+            heat,
+            poisson,
+            faces,
+            t,
+        })
     }
 
     /// Distance from a set of source points to every vertex.
@@ -75,8 +99,12 @@ impl HeatSolver {
         for s in sources {
             let w = match *s {
                 SurfacePoint::Vertex(v) if (v as usize) < n => s.weights(&self.mesh),
-                SurfacePoint::Edge { a, b, .. } if (a as usize) < n && (b as usize) < n => s.weights(&self.mesh),
-                SurfacePoint::Face { f, .. } if (f as usize) < self.mesh.faces.len() => s.weights(&self.mesh),
+                SurfacePoint::Edge { a, b, .. } if (a as usize) < n && (b as usize) < n => {
+                    s.weights(&self.mesh)
+                }
+                SurfacePoint::Face { f, .. } if (f as usize) < self.mesh.faces.len() => {
+                    s.weights(&self.mesh)
+                }
                 _ => return Err(GeodesicError::BadSource(*s)),
             };
             for (v, wt) in w {
@@ -122,7 +150,12 @@ impl HeatSolver {
             phi[i] = x[(i - 1, 0)];
         }
         // Shift so the distance at the (closest) source is zero.
-        let at = |s: &SurfacePoint| s.weights(&self.mesh).iter().map(|&(v, w)| w * phi[v as usize]).sum::<f64>();
+        let at = |s: &SurfacePoint| {
+            s.weights(&self.mesh)
+                .iter()
+                .map(|&(v, w)| w * phi[v as usize])
+                .sum::<f64>()
+        };
         let shift = sources.iter().map(at).fold(f64::INFINITY, f64::min);
         for p in &mut phi {
             *p -= shift;

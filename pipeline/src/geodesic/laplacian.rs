@@ -37,7 +37,8 @@ pub fn cotan_laplacian_triplets(mesh: &Mesh) -> Vec<Triplet<usize, usize, f64>> 
 /// The cotangent Laplacian as a sparse matrix (#V × #V).
 pub fn cotan_laplacian(mesh: &Mesh) -> SparseColMat<usize, f64> {
     let n = mesh.vertices.len();
-    SparseColMat::try_new_from_triplets(n, n, &cotan_laplacian_triplets(mesh)).expect("valid triplets")
+    SparseColMat::try_new_from_triplets(n, n, &cotan_laplacian_triplets(mesh))
+        .expect("valid triplets")
 }
 
 /// Lumped (barycentric) vertex areas: a third of each incident face's area.
@@ -59,7 +60,11 @@ mod tests {
 
     #[test]
     fn laplacian_kills_constants_and_is_symmetric() {
-        for m in [shapes::icosphere(2), shapes::blob(2), shapes::cuboid(1.0, 2.0, 0.5)] {
+        for m in [
+            shapes::icosphere(2),
+            shapes::blob(2),
+            shapes::cuboid(1.0, 2.0, 0.5),
+        ] {
             let l = cotan_laplacian(&m);
             let n = m.vertices.len();
             let dense = l.to_dense();

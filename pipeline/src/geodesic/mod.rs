@@ -19,7 +19,9 @@ pub use steiner::SteinerGeodesics;
 pub enum GeodesicError {
     #[error("the mesh has no faces")]
     Empty,
-    #[error("sparse factorization failed ({0}): is the mesh connected and free of degenerate faces?")]
+    #[error(
+        "sparse factorization failed ({0}): is the mesh connected and free of degenerate faces?"
+    )]
     Factorization(String),
     #[error("source {0:?} is not on the mesh")]
     BadSource(crate::mesh::SurfacePoint),

@@ -34,7 +34,11 @@ impl SteinerGeodesics {
         if mesh.faces.is_empty() {
             return Err(GeodesicError::Empty);
         }
-        Ok(SteinerGeodesics { mesh: mesh.clone(), topo: Topology::new(mesh), k })
+        Ok(SteinerGeodesics {
+            mesh: mesh.clone(),
+            topo: Topology::new(mesh),
+            k,
+        })
     }
 
     fn n_nodes(&self) -> usize {
@@ -50,7 +54,10 @@ impl SteinerGeodesics {
         let (e, j) = ((node - nv) / self.k, (node - nv) % self.k);
         let [a, b] = self.topo.edges[e];
         let s = (j + 1) as f64 / (self.k + 1) as f64;
-        add(scale3(self.mesh.vertices[a as usize], 1.0 - s), scale3(self.mesh.vertices[b as usize], s))
+        add(
+            scale3(self.mesh.vertices[a as usize], 1.0 - s),
+            scale3(self.mesh.vertices[b as usize], s),
+        )
     }
 
     /// Calls `visit` with every node on the boundary of face `f`.
@@ -98,7 +105,9 @@ impl SteinerGeodesics {
         let nv = self.mesh.vertices.len();
         let p = match *source {
             SurfacePoint::Vertex(v) if (v as usize) < nv => source.position(&self.mesh),
-            SurfacePoint::Edge { a, b, .. } if (a as usize) < nv && (b as usize) < nv => source.position(&self.mesh),
+            SurfacePoint::Edge { a, b, .. } if (a as usize) < nv && (b as usize) < nv => {
+                source.position(&self.mesh)
+            }
             SurfacePoint::Face { f, .. } if (f as usize) < nf => source.position(&self.mesh),
             _ => return Err(GeodesicError::BadSource(*source)),
         };
@@ -144,10 +153,18 @@ impl SteinerGeodesics {
 
     /// Distances from `source` to each of `targets` (any surface points): graph distance to the nodes
     /// of the target's face, then a straight segment inside it.
-    pub fn distance_to(&self, source: &SurfacePoint, targets: &[SurfacePoint]) -> Result<Vec<f64>, GeodesicError> {
+    pub fn distance_to(
+        &self,
+        source: &SurfacePoint,
+        targets: &[SurfacePoint],
+    ) -> Result<Vec<f64>, GeodesicError> {
         let faces_of = targets
             .iter()
-            .map(|t| t.in_face(&self.mesh, &self.topo).map(|(f, _)| f).ok_or(GeodesicError::BadSource(*t)))
+            .map(|t| {
+                t.in_face(&self.mesh, &self.topo)
+                    .map(|(f, _)| f)
+                    .ok_or(GeodesicError::BadSource(*t))
+            })
             .collect::<Result<Vec<u32>, _>>()?;
         let d = self.run(source)?;
         let sp = source.position(&self.mesh);
@@ -157,8 +174,14 @@ impl SteinerGeodesics {
             .zip(faces_of)
             .map(|(t, f)| {
                 let q = t.position(&self.mesh);
-                let mut best = if src_faces.contains(&f) { dist(sp, q) } else { f64::INFINITY };
-                self.face_nodes(f as usize, |n| best = best.min(d[n as usize] + dist(self.node_pos(n), q)));
+                let mut best = if src_faces.contains(&f) {
+                    dist(sp, q)
+                } else {
+                    f64::INFINITY
+                };
+                self.face_nodes(f as usize, |n| {
+                    best = best.min(d[n as usize] + dist(self.node_pos(n), q))
+                });
                 best
             })
             .collect())

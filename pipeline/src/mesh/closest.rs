@@ -68,7 +68,10 @@ pub fn closest_on_triangle(q: Vec3, p: &[Vec3; 3]) -> (Vec3, [f64; 3]) {
     let denom = 1.0 / (va + vb + vc);
     let v = vb * denom;
     let w = vc * denom;
-    (add(a, add(scale3(ab, v), scale3(ac, w))), [1.0 - v - w, v, w])
+    (
+        add(a, add(scale3(ab, v), scale3(ac, w))),
+        [1.0 - v - w, v, w],
+    )
 }
 
 /// A closest-point query structure over a mesh's faces.
@@ -78,15 +81,25 @@ pub struct ClosestPoint {
 
 impl ClosestPoint {
     pub fn new(mesh: &Mesh) -> Self {
-        let tris = (0..mesh.faces.len()).map(|f| Tri { f: f as u32, p: mesh.corners(f) }).collect();
-        ClosestPoint { tree: RTree::bulk_load(tris) }
+        let tris = (0..mesh.faces.len())
+            .map(|f| Tri {
+                f: f as u32,
+                p: mesh.corners(f),
+            })
+            .collect();
+        ClosestPoint {
+            tree: RTree::bulk_load(tris),
+        }
     }
 
     /// The closest point of the mesh to `q` (as face + barycentrics) and its distance.
     pub fn query(&self, q: Vec3) -> Option<(SurfacePoint, f64)> {
         let t = self.tree.nearest_neighbor(q)?;
         let (c, bary) = closest_on_triangle(q, &t.p);
-        Some((SurfacePoint::Face { f: t.f, bary }, dot(sub(c, q), sub(c, q)).sqrt()))
+        Some((
+            SurfacePoint::Face { f: t.f, bary },
+            dot(sub(c, q), sub(c, q)).sqrt(),
+        ))
     }
 }
 

@@ -25,14 +25,20 @@ pub struct LoadInfo {
 /// topology is checked by [`super::validate`].
 pub fn load_mesh(path: &Path) -> Result<(Mesh, LoadInfo), MeshError> {
     let p = path.to_path_buf();
-    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
     let format = match ext.as_deref() {
         Some("obj") => "obj",
         Some("ply") => "ply",
         Some("off") => "off",
         _ => return Err(MeshError::UnsupportedFormat { path: p }),
     };
-    let bytes = fs::read(path).map_err(|source| MeshError::Io { path: p.clone(), source })?;
+    let bytes = fs::read(path).map_err(|source| MeshError::Io {
+        path: p.clone(),
+        source,
+    })?;
     if bytes.iter().all(|b| b.is_ascii_whitespace()) {
         return Err(MeshError::EmptyFile { path: p });
     }
@@ -43,9 +49,18 @@ pub fn load_mesh(path: &Path) -> Result<(Mesh, LoadInfo), MeshError> {
     };
     let (mesh, polygons) = raw.into_mesh(&p)?;
     if polygons > 0 {
-        tracing::warn!("{}: {polygons} polygon faces were fan-triangulated", path.display());
+        tracing::warn!(
+            "{}: {polygons} polygon faces were fan-triangulated",
+            path.display()
+        );
     }
-    Ok((mesh, LoadInfo { format, polygons_triangulated: polygons }))
+    Ok((
+        mesh,
+        LoadInfo {
+            format,
+            polygons_triangulated: polygons,
+        },
+    ))
 }
 
 /// Parsed file content before checks: vertices with their lines, polygons with theirs.
@@ -98,41 +113,90 @@ impl Raw {
             }
         }
         if faces.is_empty() {
-            return Err(MeshError::NoFaces { path: path.to_path_buf() });
+            return Err(MeshError::NoFaces {
+                path: path.to_path_buf(),
+            });
         }
         Ok((Mesh::new(self.vertices, faces), polygons))
     }
 }
 
 fn parse_err(path: &Path, line: usize, msg: impl Into<String>) -> MeshError {
-    MeshError::Parse { path: path.to_path_buf(), line, msg: msg.into() }
+    MeshError::Parse {
+        path: path.to_path_buf(),
+        line,
+        msg: msg.into(),
+    }
 }
 
 fn text<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a str, MeshError> {
     std::str::from_utf8(bytes).map_err(|e| {
-        let line = 1 + bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count();
+        let line = 1 + bytes[..e.valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count();
         parse_err(path, line, "not a text file (invalid UTF-8)")
     })
 }
 
 fn parse_f64(path: &Path, line: usize, tok: Option<&str>, what: &str) -> Result<f64, MeshError> {
     let tok = tok.ok_or_else(|| parse_err(path, line, format!("missing {what}")))?;
-    tok.parse::<f64>().map_err(|_| parse_err(path, line, format!("{what} '{tok}' is not a number")))
+    tok.parse::<f64>()
+        .map_err(|_| parse_err(path, line, format!("{what} '{tok}' is not a number")))
 }
 
 fn parse_i64(path: &Path, line: usize, tok: &str, what: &str) -> Result<i64, MeshError> {
-    tok.parse::<i64>().map_err(|_| parse_err(path, line, format!("{what} '{tok}' is not an integer")))
+    tok.parse::<i64>()
+        .map_err(|_| parse_err(path, line, format!("{what} '{tok}' is not an integer")))
 }
 
 const OBJ_KEYWORDS: &[&str] = &[
-    "vt", "vn", "vp", "l", "p", "o", "g", "s", "mg", "usemtl", "mtllib", "usemap", "maplib", "cstype", "deg",
-    "bmat", "step", "curv", "curv2", "surf", "parm", "trim", "hole", "scrv", "sp", "end", "con", "bevel",
-    "c_interp", "d_interp", "lod", "shadow_obj", "trace_obj", "ctech", "stech", "call", "csh",
+    "vt",
+    "vn",
+    "vp",
+    "l",
+    "p",
+    "o",
+    "g",
+    "s",
+    "mg",
+    "usemtl",
+    "mtllib",
+    "usemap",
+    "maplib",
+    "cstype",
+    "deg",
+    "bmat",
+    "step",
+    "curv",
+    "curv2",
+    "surf",
+    "parm",
+    "trim",
+    "hole",
+    "scrv",
+    "sp",
+    "end",
+    "con",
+    "bevel",
+    "c_interp",
+    "d_interp",
+    "lod",
+    "shadow_obj",
+    "trace_obj",
+    "ctech",
+    "stech",
+    "call",
+    "csh",
 ];
 
 fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Raw, MeshError> {
     let src = text(path, bytes)?;
-    let mut raw = Raw { vertices: Vec::new(), vertex_lines: Vec::new(), polygons: Vec::new() };
+    let mut raw = Raw {
+        vertices: Vec::new(),
+        vertex_lines: Vec::new(),
+        polygons: Vec::new(),
+    };
     for (i, line) in src.lines().enumerate() {
         let ln = i + 1;
         let line = line.split('#').next().unwrap_or("");
@@ -172,7 +236,11 @@ fn parse_obj(path: &Path, bytes: &[u8]) -> Result<Raw, MeshError> {
             kw if OBJ_KEYWORDS.contains(&kw) => {}
             kw => {
                 let shown: String = kw.chars().take(20).collect();
-                return Err(parse_err(path, ln, format!("unknown OBJ statement '{shown}'")));
+                return Err(parse_err(
+                    path,
+                    ln,
+                    format!("unknown OBJ statement '{shown}'"),
+                ));
             }
         }
     }
@@ -187,31 +255,49 @@ fn parse_off(path: &Path, bytes: &[u8]) -> Result<Raw, MeshError> {
         .enumerate()
         .map(|(i, l)| (i + 1, l.split('#').next().unwrap_or("").trim()))
         .filter(|(_, l)| !l.is_empty());
-    let (ln, first) = lines.next().ok_or_else(|| MeshError::EmptyFile { path: path.to_path_buf() })?;
+    let (ln, first) = lines.next().ok_or_else(|| MeshError::EmptyFile {
+        path: path.to_path_buf(),
+    })?;
     let counts_line = if first.ends_with("OFF") {
         let rest = first.trim_end_matches("OFF").trim();
         if !rest.is_empty() && !rest.chars().all(|c| c.is_ascii_alphabetic()) {
             return Err(parse_err(path, ln, format!("unexpected header '{first}'")));
         }
-        lines.next().ok_or_else(|| parse_err(path, ln, "missing vertex/face counts after OFF"))?
+        lines
+            .next()
+            .ok_or_else(|| parse_err(path, ln, "missing vertex/face counts after OFF"))?
     } else if first.split_whitespace().all(|t| t.parse::<u64>().is_ok()) {
         (ln, first)
     } else {
-        return Err(parse_err(path, ln, "not an OFF file (expected 'OFF' header)"));
+        return Err(parse_err(
+            path,
+            ln,
+            "not an OFF file (expected 'OFF' header)",
+        ));
     };
     let (cl, counts) = counts_line;
     let c: Vec<&str> = counts.split_whitespace().collect();
     if c.len() < 2 {
-        return Err(parse_err(path, cl, "expected 'vertices faces [edges]' counts"));
+        return Err(parse_err(
+            path,
+            cl,
+            "expected 'vertices faces [edges]' counts",
+        ));
     }
     let nv = parse_i64(path, cl, c[0], "vertex count")?;
     let nf = parse_i64(path, cl, c[1], "face count")?;
     if nv < 0 || nf < 0 {
         return Err(parse_err(path, cl, "negative count"));
     }
-    let mut raw = Raw { vertices: Vec::new(), vertex_lines: Vec::new(), polygons: Vec::new() };
+    let mut raw = Raw {
+        vertices: Vec::new(),
+        vertex_lines: Vec::new(),
+        polygons: Vec::new(),
+    };
     for _ in 0..nv {
-        let (ln, l) = lines.next().ok_or_else(|| parse_err(path, cl, format!("file ends before its {nv} vertices")))?;
+        let (ln, l) = lines
+            .next()
+            .ok_or_else(|| parse_err(path, cl, format!("file ends before its {nv} vertices")))?;
         let mut t = l.split_whitespace();
         let x = parse_f64(path, ln, t.next(), "x coordinate")?;
         let y = parse_f64(path, ln, t.next(), "y coordinate")?;
@@ -220,11 +306,17 @@ fn parse_off(path: &Path, bytes: &[u8]) -> Result<Raw, MeshError> {
         raw.vertex_lines.push(ln);
     }
     for _ in 0..nf {
-        let (ln, l) = lines.next().ok_or_else(|| parse_err(path, cl, format!("file ends before its {nf} faces")))?;
+        let (ln, l) = lines
+            .next()
+            .ok_or_else(|| parse_err(path, cl, format!("file ends before its {nf} faces")))?;
         let t: Vec<&str> = l.split_whitespace().collect();
         let k = parse_i64(path, ln, t[0], "corner count")?;
         if k < 0 || t.len() < 1 + k as usize {
-            return Err(parse_err(path, ln, format!("face declares {k} corners but lists {}", t.len() - 1)));
+            return Err(parse_err(
+                path,
+                ln,
+                format!("face declares {k} corners but lists {}", t.len() - 1),
+            ));
         }
         let poly = t[1..=k as usize]
             .iter()
@@ -274,7 +366,11 @@ impl Scalar {
             ($t:ty, $n:expr) => {{
                 let mut a = [0u8; $n];
                 a.copy_from_slice(&b[..$n]);
-                (if big { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f64
+                (if big {
+                    <$t>::from_be_bytes(a)
+                } else {
+                    <$t>::from_le_bytes(a)
+                }) as f64
             }};
         }
         match self {
@@ -308,12 +404,21 @@ fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Raw, MeshError> {
         .windows(marker.len())
         .position(|w| w == marker)
         .ok_or_else(|| parse_err(path, 1, "not a PLY file (no end_header)"))?;
-    let header_end = bytes[end..].iter().position(|&b| b == b'\n').map_or(bytes.len(), |p| end + p + 1);
+    let header_end = bytes[end..]
+        .iter()
+        .position(|&b| b == b'\n')
+        .map_or(bytes.len(), |p| end + p + 1);
     let header = text(path, &bytes[..header_end])?;
     let mut lines = header.lines().enumerate().map(|(i, l)| (i + 1, l.trim()));
     match lines.next() {
         Some((_, "ply")) => {}
-        _ => return Err(parse_err(path, 1, "not a PLY file (first line is not 'ply')")),
+        _ => {
+            return Err(parse_err(
+                path,
+                1,
+                "not a PLY file (first line is not 'ply')",
+            ))
+        }
     }
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
@@ -325,44 +430,74 @@ fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Raw, MeshError> {
                     Some("ascii") => 0,
                     Some("binary_little_endian") => 1,
                     Some("binary_big_endian") => 2,
-                    other => return Err(parse_err(path, ln, format!("unknown PLY format {other:?}"))),
+                    other => {
+                        return Err(parse_err(path, ln, format!("unknown PLY format {other:?}")))
+                    }
                 })
             }
             Some("element") => {
                 let (Some(name), Some(count)) = (t.get(1), t.get(2)) else {
                     return Err(parse_err(path, ln, "element needs a name and a count"));
                 };
-                let count = count.parse().map_err(|_| parse_err(path, ln, format!("bad element count '{count}'")))?;
-                elements.push(Element { name: name.to_string(), count, props: Vec::new() });
+                let count = count
+                    .parse()
+                    .map_err(|_| parse_err(path, ln, format!("bad element count '{count}'")))?;
+                elements.push(Element {
+                    name: name.to_string(),
+                    count,
+                    props: Vec::new(),
+                });
             }
             Some("property") => {
-                let el = elements.last_mut().ok_or_else(|| parse_err(path, ln, "property before any element"))?;
+                let el = elements
+                    .last_mut()
+                    .ok_or_else(|| parse_err(path, ln, "property before any element"))?;
                 let bad = || parse_err(path, ln, format!("bad property declaration '{l}'"));
                 if t.get(1) == Some(&"list") {
                     let c = t.get(2).and_then(|s| Scalar::parse(s)).ok_or_else(bad)?;
                     let i = t.get(3).and_then(|s| Scalar::parse(s)).ok_or_else(bad)?;
-                    el.props.push(Prop::List(t.get(4).ok_or_else(bad)?.to_string(), c, i));
+                    el.props
+                        .push(Prop::List(t.get(4).ok_or_else(bad)?.to_string(), c, i));
                 } else {
                     let s = t.get(1).and_then(|s| Scalar::parse(s)).ok_or_else(bad)?;
-                    el.props.push(Prop::Scalar(t.get(2).ok_or_else(bad)?.to_string(), s));
+                    el.props
+                        .push(Prop::Scalar(t.get(2).ok_or_else(bad)?.to_string(), s));
                 }
             }
             Some("comment") | Some("obj_info") | Some("end_header") | None => {}
-            Some(other) => return Err(parse_err(path, ln, format!("unknown PLY header keyword '{other}'"))),
+            Some(other) => {
+                return Err(parse_err(
+                    path,
+                    ln,
+                    format!("unknown PLY header keyword '{other}'"),
+                ))
+            }
         }
     }
     let format = format.ok_or_else(|| parse_err(path, 2, "missing 'format' line"))?;
     let header_lines = header.lines().count();
-    let mut raw = Raw { vertices: Vec::new(), vertex_lines: Vec::new(), polygons: Vec::new() };
+    let mut raw = Raw {
+        vertices: Vec::new(),
+        vertex_lines: Vec::new(),
+        polygons: Vec::new(),
+    };
     let body = &bytes[header_end..];
     if format == 0 {
         let body = text(path, body)?;
-        let mut rows = body.lines().enumerate().map(|(i, l)| (header_lines + i + 1, l)).filter(|(_, l)| !l.trim().is_empty());
+        let mut rows = body
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (header_lines + i + 1, l))
+            .filter(|(_, l)| !l.trim().is_empty());
         for el in &elements {
             for _ in 0..el.count {
-                let (ln, row) = rows
-                    .next()
-                    .ok_or_else(|| parse_err(path, header_lines, format!("file ends inside element '{}'", el.name)))?;
+                let (ln, row) = rows.next().ok_or_else(|| {
+                    parse_err(
+                        path,
+                        header_lines,
+                        format!("file ends inside element '{}'", el.name),
+                    )
+                })?;
                 let mut tok = row.split_whitespace();
                 let mut next = |what: &str| parse_f64(path, ln, tok.next(), what);
                 read_element(path, ln, el, &mut raw, &mut next)?;
@@ -429,13 +564,21 @@ fn read_element_typed(
             Prop::List(name, c, i) => {
                 let n = next(name, *c)?;
                 if !(0.0..=1e6).contains(&n) || n.fract() != 0.0 {
-                    return Err(parse_err(path, ln, format!("bad list length {n} in '{name}'")));
+                    return Err(parse_err(
+                        path,
+                        ln,
+                        format!("bad list length {n} in '{name}'"),
+                    ));
                 }
                 let mut poly = Vec::with_capacity(n as usize);
                 for _ in 0..n as usize {
                     let v = next(name, *i)?;
                     if v.fract() != 0.0 {
-                        return Err(parse_err(path, ln, format!("vertex index {v} is not an integer")));
+                        return Err(parse_err(
+                            path,
+                            ln,
+                            format!("vertex index {v} is not an integer"),
+                        ));
                     }
                     poly.push(v as i64);
                 }
@@ -457,9 +600,18 @@ fn read_element_typed(
 
 /// Write `bytes` to `path` atomically: a temporary file in the same folder, then a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MeshError> {
-    let werr = |source| MeshError::Write { path: path.to_path_buf(), source };
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let werr = |source| MeshError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
     let tmp: PathBuf = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let res = (|| {
         let mut f = fs::File::create(&tmp)?;
@@ -483,7 +635,10 @@ pub fn save_ply(path: &Path, mesh: &Mesh, colors: Option<&[[u8; 3]]>) -> Result<
     if colors.is_some() {
         h.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\n");
     }
-    h.push_str(&format!("element face {}\nproperty list uchar int vertex_indices\nend_header\n", mesh.faces.len()));
+    h.push_str(&format!(
+        "element face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        mesh.faces.len()
+    ));
     out.extend_from_slice(h.as_bytes());
     for (i, v) in mesh.vertices.iter().enumerate() {
         for c in v {
@@ -541,7 +696,11 @@ mod tests {
     fn obj_keeps_file_order_including_unreferenced_and_late_vertices() {
         let d = tempfile::tempdir().expect("tmp");
         // Vertex 1 (0-based) is referenced last; vertex 4 is unreferenced.
-        let p = write(d.path(), "a.obj", b"v 0 0 0\nv 9 9 9\nv 1 0 0\nv 0 1 0\nv 5 5 5\nf 1 3 4\nf 1/1/1 4//2 2\n");
+        let p = write(
+            d.path(),
+            "a.obj",
+            b"v 0 0 0\nv 9 9 9\nv 1 0 0\nv 0 1 0\nv 5 5 5\nf 1 3 4\nf 1/1/1 4//2 2\n",
+        );
         let (m, info) = load_mesh(&p).expect("load");
         assert_eq!(m.vertices.len(), 5);
         assert_eq!(m.vertices[1], [9.0, 9.0, 9.0]);
@@ -552,7 +711,11 @@ mod tests {
     #[test]
     fn obj_negative_indices_and_quads() {
         let d = tempfile::tempdir().expect("tmp");
-        let p = write(d.path(), "q.obj", b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf -4 -3 -2 -1\n");
+        let p = write(
+            d.path(),
+            "q.obj",
+            b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf -4 -3 -2 -1\n",
+        );
         let (m, info) = load_mesh(&p).expect("load");
         assert_eq!(m.faces, vec![[0, 1, 2], [0, 2, 3]]);
         assert_eq!(info.polygons_triangulated, 1);
@@ -578,7 +741,10 @@ mod tests {
         );
         let mut be = ascii.replace("ascii", "binary_big_endian").into_bytes();
         for v in &m.vertices {
-            ascii.push_str(&format!("{} {} {}\n", v[0] as f32, v[1] as f32, v[2] as f32));
+            ascii.push_str(&format!(
+                "{} {} {}\n",
+                v[0] as f32, v[1] as f32, v[2] as f32
+            ));
             for c in v {
                 be.extend_from_slice(&(*c as f32).to_be_bytes());
             }
@@ -605,7 +771,12 @@ mod tests {
         for f in &m.faces {
             off.push_str(&format!("3 {} {} {}\n", f[0], f[1], f[2]));
         }
-        assert_eq!(load_mesh(&write(d.path(), "m.off", off.as_bytes())).expect("off").0, m);
+        assert_eq!(
+            load_mesh(&write(d.path(), "m.off", off.as_bytes()))
+                .expect("off")
+                .0,
+            m
+        );
     }
 
     #[test]
@@ -613,10 +784,21 @@ mod tests {
         let d = tempfile::tempdir().expect("tmp");
         let p = d.path().join("x.ply");
         save_ply(&p, &shapes::cuboid(1.0, 1.0, 1.0), None).expect("save");
-        let names: Vec<_> = fs::read_dir(d.path()).expect("ls").map(|e| e.expect("e").file_name()).collect();
+        let names: Vec<_> = fs::read_dir(d.path())
+            .expect("ls")
+            .map(|e| e.expect("e").file_name())
+            .collect();
         assert_eq!(names.len(), 1, "{names:?}");
         // Writing into a missing folder fails and names the file.
-        let err = save_ply(&d.path().join("no/such/dir/x.ply"), &shapes::cuboid(1.0, 1.0, 1.0), None).err();
-        assert!(err.expect("error").to_string().contains("no/such/dir/x.ply"));
+        let err = save_ply(
+            &d.path().join("no/such/dir/x.ply"),
+            &shapes::cuboid(1.0, 1.0, 1.0),
+            None,
+        )
+        .err();
+        assert!(err
+            .expect("error")
+            .to_string()
+            .contains("no/such/dir/x.ply"));
     }
 }

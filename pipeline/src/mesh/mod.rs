@@ -28,9 +28,15 @@ pub struct Mesh {
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
     #[error("{path}: cannot read: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: cannot write: {source}")]
-    Write { path: PathBuf, source: std::io::Error },
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: unsupported mesh format (expected .obj, .ply or .off)")]
     UnsupportedFormat { path: PathBuf },
     #[error("{path}: the file is empty")]
@@ -38,25 +44,76 @@ pub enum MeshError {
     #[error("{path}: no faces (a triangle mesh needs at least one face)")]
     NoFaces { path: PathBuf },
     #[error("{path}:{line}: {msg}")]
-    Parse { path: PathBuf, line: usize, msg: String },
+    Parse {
+        path: PathBuf,
+        line: usize,
+        msg: String,
+    },
     #[error("{path}:{line}: vertex {vertex} has a non-finite coordinate ({value})")]
-    NonFinite { path: PathBuf, line: usize, vertex: usize, value: String },
+    NonFinite {
+        path: PathBuf,
+        line: usize,
+        vertex: usize,
+        value: String,
+    },
     #[error("{path}:{line}: face {face} uses vertex index {index}, but the file has {vertices} vertices")]
-    IndexOutOfRange { path: PathBuf, line: usize, face: usize, index: i64, vertices: usize },
+    IndexOutOfRange {
+        path: PathBuf,
+        line: usize,
+        face: usize,
+        index: i64,
+        vertices: usize,
+    },
     #[error("{path}: face {face} {what}")]
-    DegenerateFace { path: PathBuf, face: usize, what: String },
+    DegenerateFace {
+        path: PathBuf,
+        face: usize,
+        what: String,
+    },
     #[error("{path}: face {face} duplicates face {other} (same vertices)")]
-    DuplicateFace { path: PathBuf, face: usize, other: usize },
+    DuplicateFace {
+        path: PathBuf,
+        face: usize,
+        other: usize,
+    },
     #[error("{path}: edge ({a}, {b}) is non-manifold: shared by {count} faces (e.g. face {face}); {total} such edges")]
-    NonManifoldEdge { path: PathBuf, a: u32, b: u32, count: usize, face: usize, total: usize },
+    NonManifoldEdge {
+        path: PathBuf,
+        a: u32,
+        b: u32,
+        count: usize,
+        face: usize,
+        total: usize,
+    },
     #[error("{path}: vertex {vertex} is non-manifold (its faces form {fans} separate fans); {total} such vertices")]
-    NonManifoldVertex { path: PathBuf, vertex: u32, fans: usize, total: usize },
+    NonManifoldVertex {
+        path: PathBuf,
+        vertex: u32,
+        fans: usize,
+        total: usize,
+    },
     #[error("{path}: faces {face} and {other} traverse edge ({a}, {b}) in the same direction (inconsistent orientation); {total} such edges")]
-    InconsistentOrientation { path: PathBuf, face: usize, other: usize, a: u32, b: u32, total: usize },
+    InconsistentOrientation {
+        path: PathBuf,
+        face: usize,
+        other: usize,
+        a: u32,
+        b: u32,
+        total: usize,
+    },
     #[error("{path}: the surface is open: {loops} boundary loop(s), {edges} boundary edges (first at vertex {vertex}); a closed surface is needed")]
-    OpenBoundary { path: PathBuf, loops: usize, edges: usize, vertex: u32 },
+    OpenBoundary {
+        path: PathBuf,
+        loops: usize,
+        edges: usize,
+        vertex: u32,
+    },
     #[error("{path}: the mesh has {count} connected components (sizes in faces: {sizes}); one is needed")]
-    Components { path: PathBuf, count: usize, sizes: String },
+    Components {
+        path: PathBuf,
+        count: usize,
+        sizes: String,
+    },
     #[error("{path}: the surface has genus {genus}; semmap needs genus 0 (a sphere-like surface)")]
     Genus { path: PathBuf, genus: i64 },
 }
@@ -68,7 +125,11 @@ impl Mesh {
 
     pub fn corners(&self, f: usize) -> [Vec3; 3] {
         let [a, b, c] = self.faces[f];
-        [self.vertices[a as usize], self.vertices[b as usize], self.vertices[c as usize]]
+        [
+            self.vertices[a as usize],
+            self.vertices[b as usize],
+            self.vertices[c as usize],
+        ]
     }
 
     /// Area-weighted (unnormalised, length = 2·area) normal of face `f`.
@@ -91,7 +152,9 @@ impl Mesh {
 
     /// Unit face normals (zero for a degenerate face).
     pub fn face_normals(&self) -> Vec<Vec3> {
-        (0..self.faces.len()).map(|f| normalize(self.face_normal_scaled(f))).collect()
+        (0..self.faces.len())
+            .map(|f| normalize(self.face_normal_scaled(f)))
+            .collect()
     }
 
     /// Area-weighted unit vertex normals (zero for an unreferenced vertex).
@@ -155,14 +218,25 @@ impl Mesh {
             c = add(c, scale3(add(add(p, q), r), a / 3.0));
             total += a;
         }
-        let centre = if total > 0.0 { scale3(c, 1.0 / total) } else { c };
-        let scale = if total > 0.0 { (target / total).sqrt() } else { 1.0 };
+        let centre = if total > 0.0 {
+            scale3(c, 1.0 / total)
+        } else {
+            c
+        };
+        let scale = if total > 0.0 {
+            (target / total).sqrt()
+        } else {
+            1.0
+        };
         self.transform(centre, scale)
     }
 
     /// Vertex positions as `f32`, for the renderer.
     pub fn vertices_f32(&self) -> Vec<[f32; 3]> {
-        self.vertices.iter().map(|v| [v[0] as f32, v[1] as f32, v[2] as f32]).collect()
+        self.vertices
+            .iter()
+            .map(|v| [v[0] as f32, v[1] as f32, v[2] as f32])
+            .collect()
     }
 }
 
@@ -201,7 +275,11 @@ pub fn dot(a: Vec3, b: Vec3) -> f64 {
 }
 #[inline]
 pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 #[inline]
 pub fn norm(a: Vec3) -> f64 {
@@ -274,7 +352,11 @@ pub mod shapes {
                 let key = (a.min(b), a.max(b));
                 *mid.entry(key).or_insert_with(|| {
                     let (p, q) = (v[a as usize], v[b as usize]);
-                    v.push(normalize([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0]));
+                    v.push(normalize([
+                        (p[0] + q[0]) / 2.0,
+                        (p[1] + q[1]) / 2.0,
+                        (p[2] + q[2]) / 2.0,
+                    ]));
                     (v.len() - 1) as u32
                 })
             };
@@ -295,7 +377,10 @@ pub mod shapes {
         let mut m = icosphere(subdivisions);
         for p in &mut m.vertices {
             let [x, y, z] = *p;
-            let r = 1.0 + 0.25 * (3.0 * x).sin() * (2.0 * y).cos() + 0.15 * (4.0 * z).cos() * x + 0.3 * y * y;
+            let r = 1.0
+                + 0.25 * (3.0 * x).sin() * (2.0 * y).cos()
+                + 0.15 * (4.0 * z).cos() * x
+                + 0.3 * y * y;
             *p = [x * r * 1.3, y * r, z * r * 0.8];
         }
         m
@@ -336,7 +421,11 @@ pub mod shapes {
             let a = i as f64 / n as f64 * std::f64::consts::TAU;
             for j in 0..m {
                 let b = j as f64 / m as f64 * std::f64::consts::TAU;
-                v.push([(big + small * b.cos()) * a.cos(), small * b.sin(), (big + small * b.cos()) * a.sin()]);
+                v.push([
+                    (big + small * b.cos()) * a.cos(),
+                    small * b.sin(),
+                    (big + small * b.cos()) * a.sin(),
+                ]);
             }
         }
         let id = |i: u32, j: u32| (i % n) * m + (j % m);
@@ -360,7 +449,10 @@ mod tests {
         let m = shapes::icosphere(4);
         assert_eq!(m.faces.len(), 20 * 256);
         let a = m.area();
-        assert!((a - 4.0 * std::f64::consts::PI).abs() < 0.02 * a, "area {a}");
+        assert!(
+            (a - 4.0 * std::f64::consts::PI).abs() < 0.02 * a,
+            "area {a}"
+        );
         // Vertex normals of the unit sphere are the positions.
         for (p, n) in m.vertices.iter().zip(m.vertex_normals()) {
             assert!(dot(*p, n) > 0.999);

@@ -18,12 +18,16 @@ impl SurfacePoint {
     pub fn position(&self, mesh: &Mesh) -> Vec3 {
         match *self {
             SurfacePoint::Vertex(v) => mesh.vertices[v as usize],
-            SurfacePoint::Edge { a, b, t } => {
-                add(scale3(mesh.vertices[a as usize], 1.0 - t), scale3(mesh.vertices[b as usize], t))
-            }
+            SurfacePoint::Edge { a, b, t } => add(
+                scale3(mesh.vertices[a as usize], 1.0 - t),
+                scale3(mesh.vertices[b as usize], t),
+            ),
             SurfacePoint::Face { f, bary } => {
                 let c = mesh.corners(f as usize);
-                add(add(scale3(c[0], bary[0]), scale3(c[1], bary[1])), scale3(c[2], bary[2]))
+                add(
+                    add(scale3(c[0], bary[0]), scale3(c[1], bary[1])),
+                    scale3(c[2], bary[2]),
+                )
             }
         }
     }

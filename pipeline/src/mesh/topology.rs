@@ -70,11 +70,18 @@ impl Topology {
         };
         let (vertex_face_start, vertex_face_list) = csr(
             nv,
-            &mut mesh.faces.iter().enumerate().flat_map(|(f, face)| face.iter().map(move |&v| (v, f as u32))),
+            &mut mesh
+                .faces
+                .iter()
+                .enumerate()
+                .flat_map(|(f, face)| face.iter().map(move |&v| (v, f as u32))),
         );
         let (vertex_edge_start, vertex_edge_list) = csr(
             nv,
-            &mut edges.iter().enumerate().flat_map(|(e, &[a, b])| [(a, e as u32), (b, e as u32)]),
+            &mut edges
+                .iter()
+                .enumerate()
+                .flat_map(|(e, &[a, b])| [(a, e as u32), (b, e as u32)]),
         );
         Topology {
             edges,
@@ -93,11 +100,13 @@ impl Topology {
     }
 
     pub fn vertex_faces(&self, v: usize) -> &[u32] {
-        &self.vertex_face_list[self.vertex_face_start[v] as usize..self.vertex_face_start[v + 1] as usize]
+        &self.vertex_face_list
+            [self.vertex_face_start[v] as usize..self.vertex_face_start[v + 1] as usize]
     }
 
     pub fn vertex_edges(&self, v: usize) -> &[u32] {
-        &self.vertex_edge_list[self.vertex_edge_start[v] as usize..self.vertex_edge_start[v + 1] as usize]
+        &self.vertex_edge_list
+            [self.vertex_edge_start[v] as usize..self.vertex_edge_start[v + 1] as usize]
     }
 
     /// The vertex at the other end of edge `e` from `v`.
@@ -112,13 +121,19 @@ impl Topology {
 
     /// Neighbouring vertices of `v`.
     pub fn vertex_neighbors(&self, v: usize) -> impl Iterator<Item = u32> + '_ {
-        self.vertex_edges(v).iter().map(move |&e| self.other(e as usize, v as u32))
+        self.vertex_edges(v)
+            .iter()
+            .map(move |&e| self.other(e as usize, v as u32))
     }
 
     /// Faces across each edge of face `f` (`NONE` on a boundary; the first other face on a non-manifold edge).
     pub fn face_neighbors(&self, f: usize) -> [u32; 3] {
         self.face_edges[f].map(|e| {
-            self.edge_faces(e as usize).iter().copied().find(|&g| g as usize != f).unwrap_or(NONE)
+            self.edge_faces(e as usize)
+                .iter()
+                .copied()
+                .find(|&g| g as usize != f)
+                .unwrap_or(NONE)
         })
     }
 }
@@ -130,7 +145,9 @@ pub struct UnionFind {
 
 impl UnionFind {
     pub fn new(n: usize) -> Self {
-        UnionFind { parent: (0..n as u32).collect() }
+        UnionFind {
+            parent: (0..n as u32).collect(),
+        }
     }
     pub fn find(&mut self, mut x: u32) -> u32 {
         while self.parent[x as usize] != x {
@@ -165,7 +182,10 @@ mod tests {
             assert!(t.vertex_neighbors(v).all(|w| w as usize != v));
         }
         for f in 0..m.faces.len() {
-            assert!(t.face_neighbors(f).iter().all(|&g| g != NONE && g as usize != f));
+            assert!(t
+                .face_neighbors(f)
+                .iter()
+                .all(|&g| g != NONE && g as usize != f));
         }
     }
 }

@@ -60,20 +60,42 @@ impl ValidationReport {
             return Err(MeshError::DegenerateFace {
                 path,
                 face,
-                what: format!("is degenerate (repeated vertex or zero area); {} such faces", self.degenerate_faces),
+                what: format!(
+                    "is degenerate (repeated vertex or zero area); {} such faces",
+                    self.degenerate_faces
+                ),
             });
         }
         if let Some((face, other)) = self.first_duplicate_face {
             return Err(MeshError::DuplicateFace { path, face, other });
         }
         if let Some((a, b, count, face)) = self.first_non_manifold_edge {
-            return Err(MeshError::NonManifoldEdge { path, a, b, count, face, total: self.non_manifold_edges });
+            return Err(MeshError::NonManifoldEdge {
+                path,
+                a,
+                b,
+                count,
+                face,
+                total: self.non_manifold_edges,
+            });
         }
         if let Some((vertex, fans)) = self.first_non_manifold_vertex {
-            return Err(MeshError::NonManifoldVertex { path, vertex, fans, total: self.non_manifold_vertices });
+            return Err(MeshError::NonManifoldVertex {
+                path,
+                vertex,
+                fans,
+                total: self.non_manifold_vertices,
+            });
         }
         if let Some((face, other, a, b)) = self.first_inconsistent_edge {
-            return Err(MeshError::InconsistentOrientation { path, face, other, a, b, total: self.inconsistent_edges });
+            return Err(MeshError::InconsistentOrientation {
+                path,
+                face,
+                other,
+                a,
+                b,
+                total: self.inconsistent_edges,
+            });
         }
         if self.boundary_edges > 0 {
             return Err(MeshError::OpenBoundary {
@@ -84,15 +106,31 @@ impl ValidationReport {
             });
         }
         if self.components != 1 {
-            let sizes: Vec<String> = self.component_sizes.iter().take(8).map(|s| s.to_string()).collect();
-            let more = if self.component_sizes.len() > 8 { ", …" } else { "" };
-            return Err(MeshError::Components { path, count: self.components, sizes: sizes.join(", ") + more });
+            let sizes: Vec<String> = self
+                .component_sizes
+                .iter()
+                .take(8)
+                .map(|s| s.to_string())
+                .collect();
+            let more = if self.component_sizes.len() > 8 {
+                ", …"
+            } else {
+                ""
+            };
+            return Err(MeshError::Components {
+                path,
+                count: self.components,
+                sizes: sizes.join(", ") + more,
+            });
         }
         match self.genus {
             Some(0) => Ok(()),
             Some(genus) => Err(MeshError::Genus { path, genus }),
             // Closed, manifold and connected always has a genus; keep a clear error all the same.
-            None => Err(MeshError::Genus { path, genus: (2 - self.euler_characteristic) / 2 }),
+            None => Err(MeshError::Genus {
+                path,
+                genus: (2 - self.euler_characteristic) / 2,
+            }),
         }
     }
 }
@@ -102,7 +140,12 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
     let topo = Topology::new(mesh);
     let nv = mesh.vertices.len();
     let nf = mesh.faces.len();
-    let mut r = ValidationReport { vertices: nv, faces: nf, edges: topo.edges.len(), ..Default::default() };
+    let mut r = ValidationReport {
+        vertices: nv,
+        faces: nf,
+        edges: topo.edges.len(),
+        ..Default::default()
+    };
 
     // Vertices.
     let mut used = vec![false; nv];
@@ -161,16 +204,24 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
                 };
                 if dir(faces[0]) == dir(faces[1]) {
                     r.inconsistent_edges += 1;
-                    r.first_inconsistent_edge.get_or_insert((faces[0] as usize, faces[1] as usize, a, b));
+                    r.first_inconsistent_edge.get_or_insert((
+                        faces[0] as usize,
+                        faces[1] as usize,
+                        a,
+                        b,
+                    ));
                 }
             }
             n => {
                 r.non_manifold_edges += 1;
-                r.first_non_manifold_edge.get_or_insert((a, b, n, faces[0] as usize));
+                r.first_non_manifold_edge
+                    .get_or_insert((a, b, n, faces[0] as usize));
             }
         }
     }
-    r.boundary_loops = (0..nv as u32).filter(|&v| on_boundary[v as usize] && boundary_uf.find(v) == v).count();
+    r.boundary_loops = (0..nv as u32)
+        .filter(|&v| on_boundary[v as usize] && boundary_uf.find(v) == v)
+        .count();
 
     // Vertices: fans around each vertex, joined across manifold edges containing it.
     let mut local: Vec<u32> = Vec::new();
@@ -194,7 +245,10 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
         }
         let fans = (0..faces.len() as u32).filter(|&i| uf.find(i) == i).count();
         // A vertex on a non-manifold edge is already reported through that edge.
-        let on_nm_edge = topo.vertex_edges(v).iter().any(|&e| topo.edge_faces(e as usize).len() > 2);
+        let on_nm_edge = topo
+            .vertex_edges(v)
+            .iter()
+            .any(|&e| topo.edge_faces(e as usize).len() > 2);
         if fans > 1 && !on_nm_edge {
             r.non_manifold_vertices += 1;
             r.first_non_manifold_vertex.get_or_insert((v as u32, fans));
@@ -226,8 +280,10 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
     r.component_sizes = sizes;
 
     r.euler_characteristic = n_used as i64 - topo.edges.len() as i64 + nf as i64;
-    let closed_manifold =
-        r.boundary_edges == 0 && r.non_manifold_edges == 0 && r.non_manifold_vertices == 0 && r.inconsistent_edges == 0;
+    let closed_manifold = r.boundary_edges == 0
+        && r.non_manifold_edges == 0
+        && r.non_manifold_vertices == 0
+        && r.inconsistent_edges == 0;
     if closed_manifold {
         let twice = 2 * r.components as i64 - r.euler_characteristic;
         if twice % 2 == 0 {
@@ -245,12 +301,24 @@ mod tests {
     #[test]
     fn sphere_box_torus() {
         let s = validate(&shapes::icosphere(3));
-        assert_eq!((s.genus, s.components, s.boundary_edges, s.euler_characteristic), (Some(0), 1, 0, 2));
+        assert_eq!(
+            (
+                s.genus,
+                s.components,
+                s.boundary_edges,
+                s.euler_characteristic
+            ),
+            (Some(0), 1, 0, 2)
+        );
         assert!(s.is_genus0_surface());
         assert!(validate(&shapes::cuboid(1.0, 2.0, 3.0)).is_genus0_surface());
         let t = validate(&shapes::torus(12, 8, 1.0, 0.3));
         assert_eq!(t.genus, Some(1));
-        let err = t.require_genus0(Path::new("t.off")).err().expect("genus error").to_string();
+        let err = t
+            .require_genus0(Path::new("t.off"))
+            .err()
+            .expect("genus error")
+            .to_string();
         assert!(err.contains("t.off") && err.contains("genus 1"), "{err}");
     }
 
@@ -264,6 +332,9 @@ mod tests {
         m.faces[0].swap(0, 1);
         let r = validate(&m);
         assert_eq!(r.inconsistent_edges, 3);
-        assert!(matches!(r.require_genus0(Path::new("x")), Err(MeshError::InconsistentOrientation { .. })));
+        assert!(matches!(
+            r.require_genus0(Path::new("x")),
+            Err(MeshError::InconsistentOrientation { .. })
+        ));
     }
 }

@@ -30,7 +30,11 @@ pub struct ConeSettings {
 impl Default for ConeSettings {
     fn default() -> Self {
         // 64 measured best on SMAL_r with real fuzzy matches (semmap bench cones; docs/BENCHMARKS.md).
-        ConeSettings { tau: 0.3, patches: 64, candidates: 400 }
+        ConeSettings {
+            tau: 0.3,
+            patches: 64,
+            candidates: 400,
+        }
     }
 }
 
@@ -60,8 +64,18 @@ pub fn face_regions(mesh: &Mesh, topo: &Topology, n: usize) -> Vec<u32> {
     let mut seed = mesh.faces[0][0];
     for id in 0..n as u32 {
         label[seed as usize] = id;
-        edge_dijkstra(mesh, topo, seed, &mut d, |_| true, None, |w, _| label[w as usize] = id);
-        let far = (0..nv).filter(|&v| label[v] != NONE).max_by(|&x, &y| d[x].total_cmp(&d[y]));
+        edge_dijkstra(
+            mesh,
+            topo,
+            seed,
+            &mut d,
+            |_| true,
+            None,
+            |w, _| label[w as usize] = id,
+        );
+        let far = (0..nv)
+            .filter(|&v| label[v] != NONE)
+            .max_by(|&x, &y| d[x].total_cmp(&d[y]));
         match far {
             Some(v) if d[v] > 0.0 => seed = v as u32,
             _ => break,
@@ -71,7 +85,11 @@ pub fn face_regions(mesh: &Mesh, topo: &Topology, n: usize) -> Vec<u32> {
 }
 
 fn point(mesh: &Mesh, f: u32, b: [f32; 3]) -> Vec3 {
-    SurfacePoint::Face { f, bary: b.map(|x| x as f64) }.position(mesh)
+    SurfacePoint::Face {
+        f,
+        bary: b.map(|x| x as f64),
+    }
+    .position(mesh)
 }
 
 /// The vertex nearest the medoid of some surface points.
@@ -92,36 +110,64 @@ fn medoid_vertex(mesh: &Mesh, pts: &[(u32, [f32; 3])]) -> u32 {
 /// Index of the most central of three points given pairwise distances [01, 02, 12].
 fn most_central(d: [f64; 3]) -> usize {
     let sums = [d[0] + d[1], d[0] + d[2], d[1] + d[2]];
-    (0..3).min_by(|&x, &y| sums[x].total_cmp(&sums[y])).unwrap_or(0)
+    (0..3)
+        .min_by(|&x, &y| sums[x].total_cmp(&sums[y]))
+        .unwrap_or(0)
 }
 
 fn order(tri: [u32; 3], root: usize) -> Cones {
     let others: Vec<u32> = (0..3).filter(|&i| i != root).map(|i| tri[i]).collect();
-    Cones { root: tri[root], a: others[0], c: others[1] }
+    Cones {
+        root: tri[root],
+        a: others[0],
+        c: others[1],
+    }
 }
 
 /// Pick three corresponding cones on A and B from fuzzy matches.
-pub fn pick_cones(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSettings) -> Result<ConePick, ParamError> {
+pub fn pick_cones(
+    a: &Mesh,
+    b: &Mesh,
+    matches: &[FuzzyMatch],
+    s: &ConeSettings,
+) -> Result<ConePick, ParamError> {
     let mut options = pick_cone_options(a, b, matches, s, 1)?;
     Ok(options.remove(0))
 }
 
 /// Up to `n` cone choices: the greedy pick, then the greedy pick that skips the best-ranked pair,
 /// the two best, and so on (for when a pick's layouts fail). The first is [`pick_cones`]' choice.
-pub fn pick_cone_options(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSettings, n: usize) -> Result<Vec<ConePick>, ParamError> {
+pub fn pick_cone_options(
+    a: &Mesh,
+    b: &Mesh,
+    matches: &[FuzzyMatch],
+    s: &ConeSettings,
+    n: usize,
+) -> Result<Vec<ConePick>, ParamError> {
     let (ta, tb) = (Topology::new(a), Topology::new(b));
-    let (ra, rb) = (face_regions(a, &ta, s.patches), face_regions(b, &tb, s.patches));
+    let (ra, rb) = (
+        face_regions(a, &ta, s.patches),
+        face_regions(b, &tb, s.patches),
+    );
     let mut counts: HashMap<(u32, u32), (u32, f64)> = HashMap::new();
     for m in matches {
         let (Some(&x), Some(&y)) = (ra.get(m.face_a as usize), rb.get(m.face_b as usize)) else {
-            return Err(ParamError::Cones(format!("match face {} / {} is not on the meshes", m.face_a, m.face_b)));
+            return Err(ParamError::Cones(format!(
+                "match face {} / {} is not on the meshes",
+                m.face_a, m.face_b
+            )));
         };
         let e = counts.entry((x, y)).or_default();
         e.0 += 1;
         e.1 += m.similarity as f64;
     }
     let mut entries: Vec<((u32, u32), (u32, f64))> = counts.iter().map(|(&k, &v)| (k, v)).collect();
-    entries.sort_by(|x, y| y.1 .0.cmp(&x.1 .0).then(y.1 .1.total_cmp(&x.1 .1)).then(x.0.cmp(&y.0)));
+    entries.sort_by(|x, y| {
+        y.1 .0
+            .cmp(&x.1 .0)
+            .then(y.1 .1.total_cmp(&x.1 .1))
+            .then(x.0.cmp(&y.0))
+    });
     entries.truncate(s.candidates);
     let mut rows: Vec<u32> = entries.iter().map(|e| e.0 .0).collect();
     let mut cols: Vec<u32> = entries.iter().map(|e| e.0 .1).collect();
@@ -130,11 +176,17 @@ pub fn pick_cone_options(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSet
     cols.sort_unstable();
     cols.dedup();
     if rows.is_empty() {
-        return Err(ParamError::Cones("no fuzzy matches to pick cones from".into()));
+        return Err(ParamError::Cones(
+            "no fuzzy matches to pick cones from".into(),
+        ));
     }
     // Maximum-weight assignment (kuhn_munkres wants rows ≤ columns).
     let transpose = rows.len() > cols.len();
-    let (r, c) = if transpose { (&cols, &rows) } else { (&rows, &cols) };
+    let (r, c) = if transpose {
+        (&cols, &rows)
+    } else {
+        (&rows, &cols)
+    };
     let weight = |i: u32, j: u32| -> i64 {
         let key = if transpose { (j, i) } else { (i, j) };
         counts.get(&key).map_or(0, |v| v.0 as i64)
@@ -149,13 +201,25 @@ pub fn pick_cone_options(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSet
     let mut pairs: Vec<((u32, u32), (u32, f64))> = assign
         .iter()
         .enumerate()
-        .map(|(i, &j)| if transpose { (c[j], r[i]) } else { (r[i], c[j]) })
+        .map(|(i, &j)| {
+            if transpose {
+                (c[j], r[i])
+            } else {
+                (r[i], c[j])
+            }
+        })
         .filter_map(|k| counts.get(&k).map(|&v| (k, v)))
         .collect();
-    pairs.sort_by(|x, y| y.1 .0.cmp(&x.1 .0).then(y.1 .1.total_cmp(&x.1 .1)).then(x.0.cmp(&y.0)));
+    pairs.sort_by(|x, y| {
+        y.1 .0
+            .cmp(&x.1 .0)
+            .then(y.1 .1.total_cmp(&x.1 .1))
+            .then(x.0.cmp(&y.0))
+    });
 
     // Candidate cone vertices per ranked pair.
-    let mut members: HashMap<(u32, u32), Vec<usize>> = pairs.iter().map(|p| (p.0, Vec::new())).collect();
+    let mut members: HashMap<(u32, u32), Vec<usize>> =
+        pairs.iter().map(|p| (p.0, Vec::new())).collect();
     for (i, m) in matches.iter().enumerate() {
         if let Some(list) = members.get_mut(&(ra[m.face_a as usize], rb[m.face_b as usize])) {
             list.push(i);
@@ -166,8 +230,16 @@ pub fn pick_cone_options(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSet
         .map(|(k, (n, _))| {
             let ms = &members[k];
             let step = ms.len().div_ceil(200).max(1);
-            let pa: Vec<(u32, [f32; 3])> = ms.iter().step_by(step).map(|&i| (matches[i].face_a, matches[i].bary_a)).collect();
-            let pb: Vec<(u32, [f32; 3])> = ms.iter().step_by(step).map(|&i| (matches[i].face_b, matches[i].bary_b)).collect();
+            let pa: Vec<(u32, [f32; 3])> = ms
+                .iter()
+                .step_by(step)
+                .map(|&i| (matches[i].face_a, matches[i].bary_a))
+                .collect();
+            let pb: Vec<(u32, [f32; 3])> = ms
+                .iter()
+                .step_by(step)
+                .map(|&i| (matches[i].face_b, matches[i].bary_b))
+                .collect();
             (medoid_vertex(a, &pa), medoid_vertex(b, &pb), *n)
         })
         .collect();
@@ -184,10 +256,15 @@ pub fn pick_cone_options(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSet
             if chosen.len() == 3 {
                 break;
             }
-            let far = fields.iter().all(|(da, db)| 0.5 * (da[va as usize] / sa + db[vb as usize] / sb) >= tau);
+            let far = fields
+                .iter()
+                .all(|(da, db)| 0.5 * (da[va as usize] / sa + db[vb as usize] / sb) >= tau);
             if far {
                 chosen.push(ci);
-                fields.push((ha.distance(&SurfacePoint::Vertex(va))?, hb.distance(&SurfacePoint::Vertex(vb))?));
+                fields.push((
+                    ha.distance(&SurfacePoint::Vertex(va))?,
+                    hb.distance(&SurfacePoint::Vertex(vb))?,
+                ));
             }
         }
         if chosen.len() < 3 {
@@ -228,7 +305,9 @@ pub fn pick_cone_options(a: &Mesh, b: &Mesh, matches: &[FuzzyMatch], s: &ConeSet
                     )));
                 }
                 tau *= 0.7;
-                tracing::warn!("cones: fewer than 3 matched pairs at least τ apart; lowering τ to {tau:.3}");
+                tracing::warn!(
+                    "cones: fewer than 3 matched pairs at least τ apart; lowering τ to {tau:.3}"
+                );
             }
         }
     };
@@ -258,7 +337,10 @@ pub fn spread_cone_triples(mesh: &Mesh, k: usize) -> Result<Vec<Cones>, ParamErr
     let geo = SteinerGeodesics::new(mesh, 2)?;
     let used = used_vertices(mesh);
     let argmax = |d: &[f64]| -> u32 {
-        (0..d.len()).filter(|&v| used[v]).max_by(|&x, &y| d[x].total_cmp(&d[y])).unwrap_or(0) as u32
+        (0..d.len())
+            .filter(|&v| used[v])
+            .max_by(|&x, &y| d[x].total_cmp(&d[y]))
+            .unwrap_or(0) as u32
     };
     let d0 = geo.distance(&SurfacePoint::Vertex(mesh.faces[0][0]))?;
     let mut pts = vec![argmax(&d0)];
@@ -275,7 +357,11 @@ pub fn spread_cone_triples(mesh: &Mesh, k: usize) -> Result<Vec<Cones>, ParamErr
     for i in 0..pts.len() {
         for j in i + 1..pts.len() {
             for l in j + 1..pts.len() {
-                let d = [fields[i][pts[j] as usize], fields[i][pts[l] as usize], fields[j][pts[l] as usize]];
+                let d = [
+                    fields[i][pts[j] as usize],
+                    fields[i][pts[l] as usize],
+                    fields[j][pts[l] as usize],
+                ];
                 let spread = d[0].min(d[1]).min(d[2]);
                 triples.push((spread, order([pts[i], pts[j], pts[l]], most_central(d))));
             }

@@ -82,7 +82,10 @@ impl CutMesh {
                 on_boundary[b as usize] = true;
             }
         }
-        let mut roots: Vec<u32> = (0..self.n_vertices() as u32).filter(|&v| on_boundary[v as usize]).map(|v| uf.find(v)).collect();
+        let mut roots: Vec<u32> = (0..self.n_vertices() as u32)
+            .filter(|&v| on_boundary[v as usize])
+            .map(|v| uf.find(v))
+            .collect();
         roots.sort_unstable();
         roots.dedup();
         roots.len()
@@ -130,11 +133,25 @@ pub fn edge_dijkstra(
 
 /// Shortest edge path (Dijkstra on edge lengths) from `from` to `to`, never entering a `blocked`
 /// vertex.
-pub fn shortest_path(mesh: &Mesh, topo: &Topology, from: u32, to: u32, blocked: &[bool]) -> Option<Vec<u32>> {
+pub fn shortest_path(
+    mesh: &Mesh,
+    topo: &Topology,
+    from: u32,
+    to: u32,
+    blocked: &[bool],
+) -> Option<Vec<u32>> {
     let n = mesh.vertices.len();
     let mut d = vec![f64::INFINITY; n];
     let mut prev = vec![NONE; n];
-    edge_dijkstra(mesh, topo, from, &mut d, |w| !blocked[w as usize] || w == to, Some(to), |w, v| prev[w as usize] = v);
+    edge_dijkstra(
+        mesh,
+        topo,
+        from,
+        &mut d,
+        |w| !blocked[w as usize] || w == to,
+        Some(to),
+        |w, v| prev[w as usize] = v,
+    );
     if !d[to as usize].is_finite() {
         return None;
     }
@@ -147,7 +164,10 @@ pub fn shortest_path(mesh: &Mesh, topo: &Topology, from: u32, to: u32, blocked: 
 }
 
 fn edge_between(topo: &Topology, u: u32, v: u32) -> Option<u32> {
-    topo.vertex_edges(u as usize).iter().copied().find(|&e| topo.other(e as usize, u) == v)
+    topo.vertex_edges(u as usize)
+        .iter()
+        .copied()
+        .find(|&e| topo.other(e as usize, u) == v)
 }
 
 /// Cut a closed genus-0 mesh into a disk through `cones`.
@@ -156,45 +176,64 @@ pub fn cut_through(mesh: &Mesh, topo: &Topology, cones: Cones) -> Result<CutMesh
     let n = mesh.vertices.len();
     for v in [r, a, c] {
         if v as usize >= n || topo.vertex_faces(v as usize).is_empty() {
-            return Err(ParamError::Cones(format!("cone vertex {v} is not a vertex of the surface")));
+            return Err(ParamError::Cones(format!(
+                "cone vertex {v} is not a vertex of the surface"
+            )));
         }
     }
     if r == a || r == c || a == c {
-        return Err(ParamError::Cones(format!("the cones are not distinct (root {r}, a {a}, c {c})")));
+        return Err(ParamError::Cones(format!(
+            "the cones are not distinct (root {r}, a {a}, c {c})"
+        )));
     }
     for (x, y) in [(r, a), (r, c), (a, c)] {
         if edge_between(topo, x, y).is_some() {
-            return Err(ParamError::Cones(format!("cones {x} and {y} are adjacent; cones must be apart")));
+            return Err(ParamError::Cones(format!(
+                "cones {x} and {y} are adjacent; cones must be apart"
+            )));
         }
     }
     let mut blocked = vec![false; n];
     blocked[c as usize] = true;
-    let path_a = shortest_path(mesh, topo, r, a, &blocked)
-        .ok_or_else(|| ParamError::Cut(format!("no edge path from the root {r} to cone {a} avoiding cone {c}")))?;
+    let path_a = shortest_path(mesh, topo, r, a, &blocked).ok_or_else(|| {
+        ParamError::Cut(format!(
+            "no edge path from the root {r} to cone {a} avoiding cone {c}"
+        ))
+    })?;
     blocked[c as usize] = false;
     for &v in &path_a[1..] {
         blocked[v as usize] = true;
     }
-    let path_c = shortest_path(mesh, topo, r, c, &blocked)
-        .ok_or_else(|| ParamError::Cut(format!("no edge path from the root {r} to cone {c} avoiding the path to {a}")))?;
+    let path_c = shortest_path(mesh, topo, r, c, &blocked).ok_or_else(|| {
+        ParamError::Cut(format!(
+            "no edge path from the root {r} to cone {c} avoiding the path to {a}"
+        ))
+    })?;
 
     let mut is_cut = vec![false; topo.edges.len()];
     for p in [&path_a, &path_c] {
         for w in p.windows(2) {
-            let e = edge_between(topo, w[0], w[1]).ok_or_else(|| ParamError::Cut("cut path left the edges".into()))?;
+            let e = edge_between(topo, w[0], w[1])
+                .ok_or_else(|| ParamError::Cut("cut path left the edges".into()))?;
             is_cut[e as usize] = true;
         }
     }
     // Corner classes: corner 3f+k is vertex faces[f][k] seen from face f.
     let corner = |f: u32, v: u32| -> u32 {
-        let k = mesh.faces[f as usize].iter().position(|&x| x == v).expect("vertex of its face");
+        let k = mesh.faces[f as usize]
+            .iter()
+            .position(|&x| x == v)
+            .expect("vertex of its face");
         3 * f + k as u32
     };
     let mut uf = UnionFind::new(3 * mesh.faces.len());
     for (e, &[u, v]) in topo.edges.iter().enumerate() {
         let fs = topo.edge_faces(e);
         if fs.len() != 2 {
-            return Err(ParamError::Cut(format!("edge ({u}, {v}) has {} faces: the surface must be closed and manifold", fs.len())));
+            return Err(ParamError::Cut(format!(
+                "edge ({u}, {v}) has {} faces: the surface must be closed and manifold",
+                fs.len()
+            )));
         }
         if !is_cut[e] {
             uf.union(corner(fs[0], u), corner(fs[1], u));
@@ -229,7 +268,10 @@ pub fn cut_through(mesh: &Mesh, topo: &Topology, cones: Cones) -> Result<CutMesh
             if is_cut[topo.face_edges[f][k] as usize] {
                 let (x, y) = (face[k], face[(k + 1) % 3]);
                 if next[x as usize] != NONE {
-                    return Err(ParamError::Cut(format!("the cut boundary is not a simple loop at vertex {}", to_input[x as usize])));
+                    return Err(ParamError::Cut(format!(
+                        "the cut boundary is not a simple loop at vertex {}",
+                        to_input[x as usize]
+                    )));
                 }
                 next[x as usize] = y;
             }
@@ -237,29 +279,51 @@ pub fn cut_through(mesh: &Mesh, topo: &Topology, cones: Cones) -> Result<CutMesh
     }
     let first_a = path_a[1];
     let start = (0..nc as u32)
-        .find(|&x| to_input[x as usize] == r && next[x as usize] != NONE && to_input[next[x as usize] as usize] == first_a)
-        .ok_or_else(|| ParamError::Cut("the root has no boundary copy facing the path to a".into()))?;
+        .find(|&x| {
+            to_input[x as usize] == r
+                && next[x as usize] != NONE
+                && to_input[next[x as usize] as usize] == first_a
+        })
+        .ok_or_else(|| {
+            ParamError::Cut("the root has no boundary copy facing the path to a".into())
+        })?;
     let mut boundary = vec![start];
     let mut x = next[start as usize];
     while x != start {
         if x == NONE || boundary.len() > nc {
-            return Err(ParamError::Cut("the cut boundary is not one closed loop".into()));
+            return Err(ParamError::Cut(
+                "the cut boundary is not one closed loop".into(),
+            ));
         }
         boundary.push(x);
         x = next[x as usize];
     }
     let expected = 2 * (path_a.len() - 1) + 2 * (path_c.len() - 1);
     if boundary.len() != expected {
-        return Err(ParamError::Cut(format!("the boundary loop has {} vertices, expected {expected}", boundary.len())));
+        return Err(ParamError::Cut(format!(
+            "the boundary loop has {} vertices, expected {expected}",
+            boundary.len()
+        )));
     }
     let ia = path_a.len() - 1;
     let ir = 2 * ia;
     let ic = ir + path_c.len() - 1;
     let inp = |i: usize| to_input[boundary[i] as usize];
     if inp(ia) != a || inp(ir) != r || inp(ic) != c {
-        return Err(ParamError::Cut("the boundary loop does not pass root → a → root → c in order".into()));
+        return Err(ParamError::Cut(
+            "the boundary loop does not pass root → a → root → c in order".into(),
+        ));
     }
-    let cut = CutMesh { cones, to_input, from_input, faces, boundary, corners: [0, ia, ir, ic], path_a, path_c };
+    let cut = CutMesh {
+        cones,
+        to_input,
+        from_input,
+        faces,
+        boundary,
+        corners: [0, ia, ir, ic],
+        path_a,
+        path_c,
+    };
     let chi = cut.euler_characteristic();
     if chi != 1 || cut.boundary_loops() != 1 {
         return Err(ParamError::Cut(format!(

@@ -10,17 +10,25 @@ use crate::mesh::Mesh;
 fn to_px(p: Uv, size: f32, x0: f32) -> (f32, f32) {
     let m = 0.04 * size;
     let s = (size - 2.0 * m) / 2.0;
-    (x0 + m + (p[0] as f32 + 1.0) * s, m + (1.0 - p[1] as f32) * s)
+    (
+        x0 + m + (p[0] as f32 + 1.0) * s,
+        m + (1.0 - p[1] as f32) * s,
+    )
 }
 
 /// Draw one layout into `pix` at horizontal offset `x0`, in a `size`² square.
 fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f32) {
     let energies = triangle_energies(mesh, &p.cut, &p.uv);
-    let mut paint = Paint { anti_alias: true, ..Default::default() };
+    let mut paint = Paint {
+        anti_alias: true,
+        ..Default::default()
+    };
     for (f, face) in p.cut.faces.iter().enumerate() {
         // Symmetric Dirichlet 4 (isometric) → white; ≥ 40 → full red.
         let t = ((energies[f] / 4.0).ln() / 10f64.ln()).clamp(0.0, 1.0) as f32;
-        paint.set_color(Color::from_rgba(1.0, 1.0 - 0.8 * t, 1.0 - 0.8 * t, 1.0).unwrap_or(Color::WHITE));
+        paint.set_color(
+            Color::from_rgba(1.0, 1.0 - 0.8 * t, 1.0 - 0.8 * t, 1.0).unwrap_or(Color::WHITE),
+        );
         let mut pb = PathBuilder::new();
         for (k, &v) in face.iter().enumerate() {
             let (x, y) = to_px(p.uv[v as usize], size, x0);
@@ -32,15 +40,37 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
         }
         pb.close();
         if let Some(path) = pb.finish() {
-            pix.fill_path(&path, &paint, FillRule::Winding, Transform::identity(), None);
+            pix.fill_path(
+                &path,
+                &paint,
+                FillRule::Winding,
+                Transform::identity(),
+                None,
+            );
             paint.set_color_rgba8(90, 90, 90, 60);
-            pix.stroke_path(&path, &paint, &Stroke { width: 0.4, ..Default::default() }, Transform::identity(), None);
+            pix.stroke_path(
+                &path,
+                &paint,
+                &Stroke {
+                    width: 0.4,
+                    ..Default::default()
+                },
+                Transform::identity(),
+                None,
+            );
         }
     }
     let b = &p.cut.boundary;
     let side_colour = [(200, 30, 30), (200, 30, 30), (30, 60, 200), (30, 60, 200)];
     for side in 0..4 {
-        let (s, e) = (p.cut.corners[side], if side == 3 { b.len() } else { p.cut.corners[side + 1] });
+        let (s, e) = (
+            p.cut.corners[side],
+            if side == 3 {
+                b.len()
+            } else {
+                p.cut.corners[side + 1]
+            },
+        );
         let mut pb = PathBuilder::new();
         for i in s..=e {
             let (x, y) = to_px(p.uv[b[i % b.len()] as usize], size, x0);
@@ -53,10 +83,24 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
         let (r, g, bl) = side_colour[side];
         paint.set_color_rgba8(r, g, bl, 255);
         if let Some(path) = pb.finish() {
-            pix.stroke_path(&path, &paint, &Stroke { width: 3.0, ..Default::default() }, Transform::identity(), None);
+            pix.stroke_path(
+                &path,
+                &paint,
+                &Stroke {
+                    width: 3.0,
+                    ..Default::default()
+                },
+                Transform::identity(),
+                None,
+            );
         }
     }
-    for (corner, (r, g, bl)) in [(0usize, (20, 160, 40)), (1, (200, 30, 30)), (2, (20, 160, 40)), (3, (30, 60, 200))] {
+    for (corner, (r, g, bl)) in [
+        (0usize, (20, 160, 40)),
+        (1, (200, 30, 30)),
+        (2, (20, 160, 40)),
+        (3, (30, 60, 200)),
+    ] {
         let (x, y) = to_px(p.uv[b[p.cut.corners[corner]] as usize], size, x0);
         paint.set_color_rgba8(r, g, bl, 255);
         if let Some(c) = PathBuilder::from_circle(x, y, 0.012 * size) {

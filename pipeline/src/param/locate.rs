@@ -46,9 +46,20 @@ impl UvLocator {
             .iter()
             .map(|f| {
                 let t = f.map(|v| uv[v as usize]);
-                let lo = [t[0][0].min(t[1][0]).min(t[2][0]), t[0][1].min(t[1][1]).min(t[2][1])];
-                let hi = [t[0][0].max(t[1][0]).max(t[2][0]), t[0][1].max(t[1][1]).max(t[2][1])];
-                [key(lo[0], min[0]), key(hi[0], min[0]), key(lo[1], min[1]), key(hi[1], min[1])]
+                let lo = [
+                    t[0][0].min(t[1][0]).min(t[2][0]),
+                    t[0][1].min(t[1][1]).min(t[2][1]),
+                ];
+                let hi = [
+                    t[0][0].max(t[1][0]).max(t[2][0]),
+                    t[0][1].max(t[1][1]).max(t[2][1]),
+                ];
+                [
+                    key(lo[0], min[0]),
+                    key(hi[0], min[0]),
+                    key(lo[1], min[1]),
+                    key(hi[1], min[1]),
+                ]
             })
             .collect();
         let mut start = vec![0u32; n * n + 1];
@@ -72,7 +83,15 @@ impl UvLocator {
                 }
             }
         }
-        UvLocator { uv: uv.to_vec(), faces: faces.to_vec(), min, cell, n, start, list }
+        UvLocator {
+            uv: uv.to_vec(),
+            faces: faces.to_vec(),
+            min,
+            cell,
+            n,
+            start,
+            list,
+        }
     }
 
     fn cell_of(&self, p: Uv) -> Option<(usize, usize)> {
@@ -81,7 +100,10 @@ impl UvLocator {
         if !(fx >= -1e-9 && fy >= -1e-9 && fx < self.n as f64 + 1e-9 && fy < self.n as f64 + 1e-9) {
             return None;
         }
-        Some(((fx.max(0.0) as usize).min(self.n - 1), (fy.max(0.0) as usize).min(self.n - 1)))
+        Some((
+            (fx.max(0.0) as usize).min(self.n - 1),
+            (fy.max(0.0) as usize).min(self.n - 1),
+        ))
     }
 
     /// The triangle containing `p` and `p`'s barycentric coordinates in it (clamped into the

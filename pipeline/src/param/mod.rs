@@ -36,7 +36,19 @@ pub enum ParamError {
 /// The cones with each of the three as the root (the given one first); the same index in two lists
 /// re-roots two corresponding cone triples alike.
 pub fn rerootings(c: Cones) -> [Cones; 3] {
-    [c, Cones { root: c.a, a: c.root, c: c.c }, Cones { root: c.c, a: c.a, c: c.root }]
+    [
+        c,
+        Cones {
+            root: c.a,
+            a: c.root,
+            c: c.c,
+        },
+        Cones {
+            root: c.c,
+            a: c.a,
+            c: c.root,
+        },
+    ]
 }
 
 /// Both shapes of a pair laid out with corresponding cones: the first root choice (see
@@ -63,7 +75,11 @@ pub fn param_pair(
             Err(e @ ParamError::NotBijective { .. }) => last = Some(e),
             Err(e) => return Err(e),
         }
-        tracing::warn!("layouts with roots {} / {} not bijective; trying another root", ca.root, cb.root);
+        tracing::warn!(
+            "layouts with roots {} / {} not bijective; trying another root",
+            ca.root,
+            cb.root
+        );
     }
     Err(last.unwrap_or(ParamError::NotBijective { flipped: 0 }))
 }
@@ -103,17 +119,33 @@ pub struct SquareParam {
 }
 
 impl SquareParam {
-    pub fn new(mesh: &Mesh, topo: &Topology, cones: Cones, s: &LayoutSettings) -> Result<Self, ParamError> {
+    pub fn new(
+        mesh: &Mesh,
+        topo: &Topology,
+        cones: Cones,
+        s: &LayoutSettings,
+    ) -> Result<Self, ParamError> {
         let cut = cut_through(mesh, topo, cones)?;
         let (uv, seams, report) = square::layout(mesh, &cut, s)?;
         let locator = UvLocator::new(&uv, &cut.faces);
-        Ok(SquareParam { cut, uv, seams, report, locator })
+        Ok(SquareParam {
+            cut,
+            uv,
+            seams,
+            report,
+            locator,
+        })
     }
 
     /// [`Self::new`], and when the layout is not bijective in floating point (a Tutte start squeezes
     /// long protrusions off the cut by 1e-30 and more), again with each other cone as the root: the
     /// cut paths change and so does what is squeezed. Returns the cones used.
-    pub fn new_any_root(mesh: &Mesh, topo: &Topology, cones: Cones, s: &LayoutSettings) -> Result<Self, ParamError> {
+    pub fn new_any_root(
+        mesh: &Mesh,
+        topo: &Topology,
+        cones: Cones,
+        s: &LayoutSettings,
+    ) -> Result<Self, ParamError> {
         let mut first = None;
         for c in rerootings(cones) {
             match SquareParam::new(mesh, topo, c, s) {
@@ -166,8 +198,11 @@ impl SquareParam {
     /// vertex (seam vertices have two), faces `v/vt` in input order.
     pub fn obj_with_uv(&self, mesh: &Mesh) -> String {
         use std::fmt::Write;
-        let mut s = String::with_capacity(64 * (mesh.vertices.len() + self.uv.len() + mesh.faces.len()));
-        s.push_str("# semmap cut: square parametrization ([-1,1]^2); seam vertices have one vt per side\n");
+        let mut s =
+            String::with_capacity(64 * (mesh.vertices.len() + self.uv.len() + mesh.faces.len()));
+        s.push_str(
+            "# semmap cut: square parametrization ([-1,1]^2); seam vertices have one vt per side\n",
+        );
         for v in &mesh.vertices {
             let _ = writeln!(s, "v {} {} {}", v[0], v[1], v[2]);
         }
@@ -175,7 +210,16 @@ impl SquareParam {
             let _ = writeln!(s, "vt {} {}", t[0], t[1]);
         }
         for (f, c) in mesh.faces.iter().zip(&self.cut.faces) {
-            let _ = writeln!(s, "f {}/{} {}/{} {}/{}", f[0] + 1, c[0] + 1, f[1] + 1, c[1] + 1, f[2] + 1, c[2] + 1);
+            let _ = writeln!(
+                s,
+                "f {}/{} {}/{} {}/{}",
+                f[0] + 1,
+                c[0] + 1,
+                f[1] + 1,
+                c[1] + 1,
+                f[2] + 1,
+                c[2] + 1
+            );
         }
         s
     }

@@ -40,7 +40,11 @@ pub struct LayoutSettings {
 
 impl Default for LayoutSettings {
     fn default() -> Self {
-        LayoutSettings { layout: Layout::Slim, slim_iterations: 300, slim_tolerance: 1e-3 }
+        LayoutSettings {
+            layout: Layout::Slim,
+            slim_iterations: 300,
+            slim_tolerance: 1e-3,
+        }
     }
 }
 
@@ -105,7 +109,10 @@ fn rest_frames(mesh: &Mesh) -> Vec<([[f64; 2]; 2], f64)> {
 /// Jacobian of the UV map on a triangle: [u1 − u0, u2 − u0] · D⁻¹ (rows u, v).
 #[inline]
 fn jacobian(u: [Uv; 3], inv: &[[f64; 2]; 2]) -> [[f64; 2]; 2] {
-    let e = [[u[1][0] - u[0][0], u[2][0] - u[0][0]], [u[1][1] - u[0][1], u[2][1] - u[0][1]]];
+    let e = [
+        [u[1][0] - u[0][0], u[2][0] - u[0][0]],
+        [u[1][1] - u[0][1], u[2][1] - u[0][1]],
+    ];
     let mut j = [[0.0; 2]; 2];
     for r in 0..2 {
         for c in 0..2 {
@@ -151,14 +158,20 @@ fn boundary_layout(mesh: &Mesh, cut: &CutMesh) -> (Vec<(u32, Uv)>, Vec<SeamPair>
     let pos = |i: usize| mesh.vertices[cut.to_input[b[i % nb] as usize] as usize];
     let mut out = Vec::with_capacity(nb);
     for side in 0..4 {
-        let (s, e) = (cut.corners[side], if side == 3 { nb } else { cut.corners[side + 1] });
+        let (s, e) = (
+            cut.corners[side],
+            if side == 3 { nb } else { cut.corners[side + 1] },
+        );
         let lens: Vec<f64> = (s..e).map(|i| dist(pos(i), pos(i + 1))).collect();
         let total: f64 = lens.iter().sum();
         let (p0, p1) = (CORNERS[side], CORNERS[(side + 1) % 4]);
         let mut acc = 0.0;
         for (k, i) in (s..e).enumerate() {
             let t = acc / total;
-            out.push((b[i], [p0[0] + t * (p1[0] - p0[0]), p0[1] + t * (p1[1] - p0[1])]));
+            out.push((
+                b[i],
+                [p0[0] + t * (p1[0] - p0[0]), p0[1] + t * (p1[1] - p0[1])],
+            ));
             acc += lens[k];
         }
     }
@@ -167,10 +180,18 @@ fn boundary_layout(mesh: &Mesh, cut: &CutMesh) -> (Vec<(u32, Uv)>, Vec<SeamPair>
     let mut pairs = Vec::new();
     let [_, ia, ir, ic] = cut.corners;
     for k in 1..=ia {
-        pairs.push(SeamPair { first: b[ia - k], second: b[ia + k], cone: 1 });
+        pairs.push(SeamPair {
+            first: b[ia - k],
+            second: b[ia + k],
+            cone: 1,
+        });
     }
     for k in 1..=(ic - ir) {
-        pairs.push(SeamPair { first: b[ic - k], second: b[(ic + k) % nb], cone: 3 });
+        pairs.push(SeamPair {
+            first: b[ic - k],
+            second: b[(ic + k) % nb],
+            cone: 3,
+        });
     }
     (out, pairs)
 }
@@ -189,7 +210,12 @@ fn free_index(fixed: &[Option<Uv>]) -> (Vec<usize>, usize) {
 }
 
 /// Mean-value (Floater) Tutte embedding with the boundary fixed.
-fn tutte(mesh: &Mesh, cut: &CutMesh, fixed: &[Option<Uv>], uniform: bool) -> Result<Vec<Uv>, ParamError> {
+fn tutte(
+    mesh: &Mesh,
+    cut: &CutMesh,
+    fixed: &[Option<Uv>],
+    uniform: bool,
+) -> Result<Vec<Uv>, ParamError> {
     let n = cut.n_vertices();
     let (index, ni) = free_index(fixed);
     let mut trip = Vec::with_capacity(7 * ni);
@@ -224,8 +250,11 @@ fn tutte(mesh: &Mesh, cut: &CutMesh, fixed: &[Option<Uv>], uniform: bool) -> Res
     if ni == 0 {
         return Ok(uv);
     }
-    let m = SparseColMat::try_new_from_triplets(ni, ni, &trip).map_err(|e| ParamError::Solve(format!("{e:?}")))?;
-    let lu = m.sp_lu().map_err(|e| ParamError::Solve(format!("Tutte system: {e:?}")))?;
+    let m = SparseColMat::try_new_from_triplets(ni, ni, &trip)
+        .map_err(|e| ParamError::Solve(format!("{e:?}")))?;
+    let lu = m
+        .sp_lu()
+        .map_err(|e| ParamError::Solve(format!("Tutte system: {e:?}")))?;
     let x = lu.solve(&rhs);
     for v in 0..n {
         if index[v] != usize::MAX {
@@ -238,7 +267,11 @@ fn tutte(mesh: &Mesh, cut: &CutMesh, fixed: &[Option<Uv>], uniform: bool) -> Res
 /// Symmetric Dirichlet energy of every triangle of a layout (3D scaled to the square's area).
 pub fn triangle_energies(mesh: &Mesh, cut: &CutMesh, uv: &[Uv]) -> Vec<f64> {
     let frames = rest_frames(mesh);
-    cut.faces.iter().zip(&frames).map(|(f, (inv, _))| sym_dirichlet(&jacobian(f.map(|v| uv[v as usize]), inv))).collect()
+    cut.faces
+        .iter()
+        .zip(&frames)
+        .map(|(f, (inv, _))| sym_dirichlet(&jacobian(f.map(|v| uv[v as usize]), inv)))
+        .collect()
 }
 
 /// Area-weighted mean and max symmetric Dirichlet energy.
@@ -251,12 +284,19 @@ fn energy(cut: &CutMesh, frames: &[([[f64; 2]; 2], f64)], uv: &[Uv]) -> (f64, f6
             let e = sym_dirichlet(&jacobian(f.map(|v| uv[v as usize]), inv));
             (a * e, *a, e)
         })
-        .reduce(|| (0.0, 0.0, 0.0), |x, y| (x.0 + y.0, x.1 + y.1, x.2.max(y.2)));
+        .reduce(
+            || (0.0, 0.0, 0.0),
+            |x, y| (x.0 + y.0, x.1 + y.1, x.2.max(y.2)),
+        );
     (sum / area, max)
 }
 
 /// The SLIM system's pattern, value order and symbolic Cholesky, shared by a layout's iterations.
-type SlimSystem = (SymbolicSparseColMat<usize>, Argsort<usize>, SymbolicLlt<usize>);
+type SlimSystem = (
+    SymbolicSparseColMat<usize>,
+    Argsort<usize>,
+    SymbolicLlt<usize>,
+);
 
 /// Reference frames for one step (progressive parametrization, Liu et al. 2018): a Tutte start can
 /// hold triangles shrunk by 1e-20 or more (long protrusions), whose exact SLIM weights (~σ⁻²) make
@@ -291,13 +331,20 @@ fn reference_frames(
             // A ratchet: references only move toward the rest shape, so a triangle that shrinks
             // further is pushed harder instead of being followed down.
             if prev.is_finite() {
-                m = if *prev < 1.0 { m.max(*prev).min(1.0) } else { m.min(*prev).max(1.0) };
+                m = if *prev < 1.0 {
+                    m.max(*prev).min(1.0)
+                } else {
+                    m.min(*prev).max(1.0)
+                };
             }
             *prev = m;
             if m == 1.0 {
                 return ((inv, area), false);
             }
-            let ri = [[inv[0][0] / m, inv[0][1] / m], [inv[1][0] / m, inv[1][1] / m]];
+            let ri = [
+                [inv[0][0] / m, inv[0][1] / m],
+                [inv[1][0] / m, inv[1][1] / m],
+            ];
             ((ri, area * m * m), true)
         })
         .collect();
@@ -347,7 +394,11 @@ fn slim_step(
                 }
             }
             // Basis gradients: J = Σ_k u_k g_kᵀ, g1 = row 0 of D⁻¹, g2 = row 1, g0 = −g1 − g2.
-            let g = [[-inv[0][0] - inv[1][0], -inv[0][1] - inv[1][1]], inv[0], inv[1]];
+            let g = [
+                [-inv[0][0] - inv[1][0], -inv[0][1] - inv[1][1]],
+                inv[0],
+                inv[1],
+            ];
             // Residual rows (r, c): Σ_{k,m} W[r][m] g_k[c] x_{k,m} − (WR)[r][c]; unknown (k, m) → 2k + m.
             let mut h = [[0.0; 6]; 6];
             let mut b = [0.0; 6];
@@ -373,7 +424,11 @@ fn slim_step(
     // Lower triangle only (the Cholesky reads that side), in a fixed order, so the sparsity pattern
     // and its symbolic factorization are computed once per layout.
     let mut vals = Vec::with_capacity(cut.faces.len() * 21);
-    let mut idx = if system.is_none() { Vec::with_capacity(cut.faces.len() * 21) } else { Vec::new() };
+    let mut idx = if system.is_none() {
+        Vec::with_capacity(cut.faces.len() * 21)
+    } else {
+        Vec::new()
+    };
     let mut rhs = Mat::<f64>::zeros(2 * ni, 1);
     for (f, (h, b)) in cut.faces.iter().zip(&per_face) {
         for x in 0..6 {
@@ -401,16 +456,29 @@ fn slim_step(
     }
     let err = |e: String| ParamError::Solve(format!("SLIM system: {e}"));
     if system.is_none() {
-        let (sym, order) = SymbolicSparseColMat::try_new_from_indices(2 * ni, 2 * ni, &idx).map_err(|e| err(format!("{e:?}")))?;
-        let llt = SymbolicLlt::try_new(sym.as_ref(), Side::Lower).map_err(|e| err(format!("{e:?}")))?;
+        let (sym, order) = SymbolicSparseColMat::try_new_from_indices(2 * ni, 2 * ni, &idx)
+            .map_err(|e| err(format!("{e:?}")))?;
+        let llt =
+            SymbolicLlt::try_new(sym.as_ref(), Side::Lower).map_err(|e| err(format!("{e:?}")))?;
         *system = Some((sym, order, llt));
     }
     let (sym, order, sllt) = system.as_ref().ok_or_else(|| err("no system".into()))?;
-    let m = SparseColMat::new_from_argsort(sym.clone(), order, &vals).map_err(|e| err(format!("{e:?}")))?;
-    let llt = Llt::try_new_with_symbolic(sllt.clone(), m.as_ref(), Side::Lower).map_err(|e| err(format!("{e:?}")))?;
+    let m = SparseColMat::new_from_argsort(sym.clone(), order, &vals)
+        .map_err(|e| err(format!("{e:?}")))?;
+    let llt = Llt::try_new_with_symbolic(sllt.clone(), m.as_ref(), Side::Lower)
+        .map_err(|e| err(format!("{e:?}")))?;
     let x = llt.solve(&rhs);
     let dir: Vec<Uv> = (0..uv.len())
-        .map(|v| if index[v] == usize::MAX { [0.0, 0.0] } else { [x[(2 * index[v], 0)] - uv[v][0], x[(2 * index[v] + 1, 0)] - uv[v][1]] })
+        .map(|v| {
+            if index[v] == usize::MAX {
+                [0.0, 0.0]
+            } else {
+                [
+                    x[(2 * index[v], 0)] - uv[v][0],
+                    x[(2 * index[v] + 1, 0)] - uv[v][1],
+                ]
+            }
+        })
         .collect();
     // Largest step keeping every triangle's signed area positive (smallest positive root of a quadratic).
     let max_step = cut
@@ -419,8 +487,14 @@ fn slim_step(
         .map(|f| {
             let u = f.map(|v| uv[v as usize]);
             let d = f.map(|v| dir[v as usize]);
-            let (a0, a1) = ([u[1][0] - u[0][0], u[1][1] - u[0][1]], [u[2][0] - u[0][0], u[2][1] - u[0][1]]);
-            let (b0, b1) = ([d[1][0] - d[0][0], d[1][1] - d[0][1]], [d[2][0] - d[0][0], d[2][1] - d[0][1]]);
+            let (a0, a1) = (
+                [u[1][0] - u[0][0], u[1][1] - u[0][1]],
+                [u[2][0] - u[0][0], u[2][1] - u[0][1]],
+            );
+            let (b0, b1) = (
+                [d[1][0] - d[0][0], d[1][1] - d[0][1]],
+                [d[2][0] - d[0][0], d[2][1] - d[0][1]],
+            );
             let cr = |p: [f64; 2], q: [f64; 2]| p[0] * q[1] - p[1] * q[0];
             let (qa, qb, qc) = (cr(b0, b1), cr(a0, b1) + cr(b0, a1), cr(a0, a1));
             smallest_positive_root(qa, qb, qc)
@@ -430,7 +504,10 @@ fn slim_step(
     let start: Vec<Uv> = uv.to_vec();
     while step > 1e-10 {
         for v in 0..uv.len() {
-            uv[v] = [start[v][0] + step * dir[v][0], start[v][1] + step * dir[v][1]];
+            uv[v] = [
+                start[v][0] + step * dir[v][0],
+                start[v][1] + step * dir[v][1],
+            ];
         }
         let (e, _) = energy(cut, frames, uv);
         if e < e0 {
@@ -468,12 +545,19 @@ fn smallest_positive_root(a: f64, b: f64, c: f64) -> f64 {
 }
 
 fn uv_flips(cut: &CutMesh, uv: &[Uv]) -> usize {
-    cut.faces.iter().filter(|f| signed_area(f.map(|v| uv[v as usize])) <= 0.0).count()
+    cut.faces
+        .iter()
+        .filter(|f| signed_area(f.map(|v| uv[v as usize])) <= 0.0)
+        .count()
 }
 
 /// Lay the cut mesh out on the square. Returns the UVs (per cut-mesh vertex), the seam pairs and the
 /// checked report. Fails if the result is not a bijection.
-pub fn layout(mesh: &Mesh, cut: &CutMesh, s: &LayoutSettings) -> Result<(Vec<Uv>, Vec<SeamPair>, LayoutReport), ParamError> {
+pub fn layout(
+    mesh: &Mesh,
+    cut: &CutMesh,
+    s: &LayoutSettings,
+) -> Result<(Vec<Uv>, Vec<SeamPair>, LayoutReport), ParamError> {
     let n = cut.n_vertices();
     let (bnd, pairs) = boundary_layout(mesh, cut);
     let mut fixed = vec![None; n];
@@ -484,12 +568,17 @@ pub fn layout(mesh: &Mesh, cut: &CutMesh, s: &LayoutSettings) -> Result<(Vec<Uv>
     // Mean-value weights can squeeze long protrusions below f64's resolution (flipped or zero-area
     // triangles); uniform (Tutte's own) weights squeeze them less on the FAUST shape where that happens.
     if uv_flips(cut, &uv) > 0 {
-        tracing::warn!("mean-value Tutte layout is degenerate in floating point; using uniform weights");
+        tracing::warn!(
+            "mean-value Tutte layout is degenerate in floating point; using uniform weights"
+        );
         uv = tutte(mesh, cut, &fixed, true)?;
     }
     let frames = rest_frames(mesh);
     let (mut e, _) = energy(cut, &frames, &uv);
-    let mut report = LayoutReport { sd_tutte_mean: e, ..Default::default() };
+    let mut report = LayoutReport {
+        sd_tutte_mean: e,
+        ..Default::default()
+    };
     if s.layout == Layout::Slim && e.is_finite() {
         let (index, ni) = free_index(&fixed);
         let mut scales = vec![f64::NAN; cut.faces.len()];
@@ -512,9 +601,14 @@ pub fn layout(mesh: &Mesh, cut: &CutMesh, s: &LayoutSettings) -> Result<(Vec<Uv>
     let (mean, max) = energy(cut, &frames, &uv);
     report.sd_mean = mean;
     report.sd_max = max;
-    let areas: Vec<f64> = cut.faces.iter().map(|f| signed_area(f.map(|v| uv[v as usize]))).collect();
+    let areas: Vec<f64> = cut
+        .faces
+        .iter()
+        .map(|f| signed_area(f.map(|v| uv[v as usize])))
+        .collect();
     report.flipped = areas.iter().filter(|&&a| a <= 0.0).count();
-    report.min_area_ratio = areas.iter().copied().fold(f64::INFINITY, f64::min) / (4.0 / areas.len() as f64);
+    report.min_area_ratio =
+        areas.iter().copied().fold(f64::INFINITY, f64::min) / (4.0 / areas.len() as f64);
     report.seam_error = pairs
         .iter()
         .map(|p| {
@@ -525,7 +619,9 @@ pub fn layout(mesh: &Mesh, cut: &CutMesh, s: &LayoutSettings) -> Result<(Vec<Uv>
         })
         .fold(0.0, f64::max);
     if report.flipped > 0 {
-        return Err(ParamError::NotBijective { flipped: report.flipped });
+        return Err(ParamError::NotBijective {
+            flipped: report.flipped,
+        });
     }
     Ok((uv, pairs, report))
 }
@@ -536,7 +632,11 @@ mod tests {
 
     #[test]
     fn svd2_reconstructs() {
-        for j in [[[1.0, 0.3], [-0.2, 2.0]], [[0.5, -1.0], [1.5, 0.1]], [[2.0, 0.0], [0.0, 0.5]]] {
+        for j in [
+            [[1.0, 0.3], [-0.2, 2.0]],
+            [[0.5, -1.0], [1.5, 0.1]],
+            [[2.0, 0.0], [0.0, 0.5]],
+        ] {
             let (phi, s1, s2, theta) = svd2(&j);
             let rot = |a: f64| [[a.cos(), -a.sin()], [a.sin(), a.cos()]];
             let (u, vt) = (rot(phi), rot(theta));

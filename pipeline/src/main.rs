@@ -251,7 +251,7 @@ enum Bench {
         #[arg(long, allow_hyphen_values = true, default_value = "+y")]
         up: String,
         /// Settings, comma-separated, each SIZE/PxT/OUTPUT/LIGHTS[/orient] (e.g. 224/8x4/keys9/colored;
-        /// "/orient" searches both up axes instead of taking --up / --up-b).
+        /// "/orient" searches B's up axis instead of taking --up-b).
         #[arg(long, default_value = "224/8x4/keys9/colored")]
         variants: String,
         /// Up axis of the B shapes, when it differs from --up (e.g. to test the orientation search).
@@ -295,6 +295,9 @@ enum Bench {
         views: String,
         #[arg(long, default_value_t = 2000)]
         sample: usize,
+        /// Which up axes are searched: both, or only B's (A taken as given, +y).
+        #[arg(long, default_value = "both")]
+        search: String,
     },
     /// Renderer: ms per view and rays per second on both backends, against the raw Embree ray rate.
     Render {
@@ -367,8 +370,9 @@ struct MatchOpts {
     align_size: u32,
     #[arg(long, value_enum, default_value_t = Lights::Colored)]
     lights: Lights,
-    /// Up axis of both shapes (+y, -y, +z, -z, +x, -x); --up-a / --up-b set one shape's. Axes not
-    /// given are found by the orientation search (both shapes' ups among the six, B's heading).
+    /// Up axis of both shapes (+y, -y, +z, -z, +x, -x); --up-a / --up-b set one shape's. Without
+    /// them A is taken as given (+y up) and B's up axis and heading are searched against A (the 24
+    /// axis-aligned rotations × 12 headings, refined ±10°).
     #[arg(long, allow_hyphen_values = true)]
     up: Option<String>,
     #[arg(long, allow_hyphen_values = true)]
@@ -378,10 +382,14 @@ struct MatchOpts {
     /// The shapes are already aligned about the up axis: skip the alignment search.
     #[arg(long)]
     no_align: bool,
-    /// No up-axis search: shapes whose up is not given are taken as +y up (the heading about the up
-    /// axis is still searched, unless --no-align).
-    #[arg(long)]
+    /// No up-axis search: B is taken as +y up too, unless --up-b (the heading about the up axis is
+    /// still searched, unless --no-align).
+    #[arg(long, conflicts_with = "orient_both")]
     no_orient: bool,
+    /// Search A's up axis too (6 × 6 up pairs). Measured less reliable than taking A as given
+    /// (docs/BENCHMARKS.md: on SMAL_r and TOSCA it picks sideways pairs), so off by default.
+    #[arg(long)]
+    orient_both: bool,
     /// Foreground from the renderer's coverage instead of the PCA mask, for matching.
     #[arg(long)]
     gbuffer_mask: bool,
@@ -631,8 +639,9 @@ fn run(cmd: Command) -> Result<ExitCode> {
                     pairs,
                     views,
                     sample,
+                    search,
                 },
-        } => bench_orient(&dataset, &up, pairs, &views, sample),
+        } => bench_orient(&dataset, &up, pairs, &views, sample, &search),
         Command::Bench {
             what:
                 Bench::Render {
@@ -1105,7 +1114,16 @@ fn bench_orient(
     limit: Option<usize>,
     views: &str,
     sample: usize,
+    search: &str,
 ) -> Result<ExitCode> {
+    let searched = match search {
+        "both" => UpChoice::default(),
+        "b" => UpChoice {
+            a: Some("+y".into()),
+            b: None,
+        },
+        x => bail!("--search {x}: expected both or b"),
+    };
     use semmap::matching::{fuzzy_matches, MatchSettings, UpChoice};
     use semmap_render::{matmul, rot_y, transpose};
     let ds = semmap::bench::Dataset::open(dir)?;
@@ -1150,11 +1168,11 @@ fn bench_orient(
             orient_verify: std::env::var("SEMMAP_ORIENT_VERIFY")
                 .ok()
                 .and_then(|v| v.parse().ok())
-                .unwrap_or(3),
+                .unwrap_or(1),
             ..Default::default()
         };
         let auto = MatchSettings {
-            up: UpChoice::default(),
+            up: searched.clone(),
             ..base.clone()
         };
         let hand = MatchSettings {
@@ -1181,7 +1199,7 @@ fn bench_orient(
             )
         } else {
             (
-                semmap::matching::orient(&mut vit, &a, &b, &auto, &UpChoice::default())?,
+                semmap::matching::orient(&mut vit, &a, &b, &auto, &searched)?,
                 None,
                 None,
             )
@@ -1214,7 +1232,7 @@ fn bench_orient(
             format!("{na} → {nb}"),
             o.up_a,
             o.up_b,
-            o.margin,
+            o.margin.unwrap_or(f64::NAN),
             o.relative_margin,
             rot_err,
             o.seconds,
@@ -1269,7 +1287,10 @@ fn bench_matches(
                     },
                     views: parse_grid(t[1])?,
                     up: if t.len() == 5 {
-                        semmap::matching::UpChoice::default()
+                        semmap::matching::UpChoice {
+                            a: Some(up.to_string()),
+                            b: None,
+                        }
                     } else {
                         semmap::matching::UpChoice {
                             a: Some(up.to_string()),
@@ -1341,7 +1362,11 @@ fn bench_matches(
             if let Some(o) = &set.orientation {
                 println!(
                     "{:<28} ups found: A {} B {} (margin {:.3}, relative {:.3})",
-                    "  orient", o.up_a, o.up_b, o.margin, o.relative_margin
+                    "  orient",
+                    o.up_a,
+                    o.up_b,
+                    o.margin.unwrap_or(f64::NAN),
+                    o.relative_margin
                 );
             }
             println!(
@@ -1905,34 +1930,24 @@ fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSettings> {
 /// Warn about an uncertain orientation (the user sees it; report.json has the numbers).
 fn warn_orientation(set: &semmap::matching::MatchSet) {
     if let Some(or) = &set.orientation {
-        tracing::info!(up_a = %or.up_a, up_b = %or.up_b, margin = or.margin, relative_margin = or.relative_margin, "orientation");
+        tracing::info!(up_a = %or.up_a, up_b = %or.up_b, margin = ?or.margin, relative_margin = or.relative_margin, "orientation");
         let low = semmap::matching::Orientation::LOW_MARGIN;
-        if (or.searched[0] || or.searched[1]) && or.margin < low {
+        if let Some(m) = or.margin.filter(|&m| m < low) {
             eprintln!(
-                "warning: uncertain up axes (A {}, B {}; score margin {:.3} < {low}): if the map looks wrong, give --up-a/--up-b",
-                or.up_a, or.up_b, or.margin
-            );
-        }
-        if or.relative_margin < low {
-            eprintln!(
-                "warning: uncertain relative orientation of B (heading {:.0}°; score margin {:.3} < {low})",
-                or.alignment.degrees, or.relative_margin
+                "warning: near tie between up axes (A {}, B {}; score margin {m:.3} < {low}): if the map looks wrong, give --up-a/--up-b",
+                or.up_a, or.up_b
             );
         }
     }
 }
 
-/// The up axes the user fixed (`--up`, `--up-a`, `--up-b`); the others are searched, or +y with
-/// `--no-orient`.
+/// The up axes the user fixed (`--up`, `--up-a`, `--up-b`). A is +y (as given) unless
+/// `--orient-both`; B is searched unless `--no-orient`.
 fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
-    let pick = |x: &Option<String>| {
-        x.clone()
-            .or_else(|| o.up.clone())
-            .or_else(|| o.no_orient.then(|| "+y".to_string()))
-    };
+    let given = |x: &Option<String>| x.clone().or_else(|| o.up.clone());
     semmap::matching::UpChoice {
-        a: pick(&o.up_a),
-        b: pick(&o.up_b),
+        a: given(&o.up_a).or_else(|| (!o.orient_both).then(|| "+y".to_string())),
+        b: given(&o.up_b).or_else(|| o.no_orient.then(|| "+y".to_string())),
     }
 }
 

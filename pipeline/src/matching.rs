@@ -228,13 +228,15 @@ pub struct MatchSettings {
     pub align_gbuffer_mask: bool,
     /// Offsets (degrees) tried around the winning heading; kept when they raise the best-buddy count.
     pub refine_degrees: Vec<f32>,
-    /// Up axes: fixed ones are used as given, the others are searched by [`orient`] (both searched by
-    /// default; both fixed reduces the search to the heading alignment).
+    /// Up axes: fixed ones are used as given, the others are searched by [`orient`] (default: A as
+    /// given, +y; B searched — measured more reliable than searching both; both fixed reduces the
+    /// search to the heading alignment).
     pub up: UpChoice,
     /// How ring pairings are scored in the orientation search.
     pub orient_score: OrientScore,
     /// Candidates (distinct relative rotations, best first) re-scored over views from all around;
-    /// 1 = the ring score alone decides.
+    /// 1 = the ring score alone decides (default: re-scoring 3 was measured no better on SMAL_r,
+    /// docs/BENCHMARKS.md).
     pub orient_verify: usize,
     /// Headings × tilts of the verification views.
     pub orient_verify_views: (usize, usize),
@@ -260,9 +262,12 @@ impl Default for MatchSettings {
             gbuffer_mask: false,
             align_gbuffer_mask: true,
             refine_degrees: vec![-10.0, 10.0],
-            up: UpChoice::default(),
+            up: UpChoice {
+                a: Some("+y".into()),
+                b: None,
+            },
             orient_score: OrientScore::Count,
-            orient_verify: 3,
+            orient_verify: 1,
             orient_verify_views: (4, 3),
             skip_alignment: false,
             batch: 2,
@@ -682,8 +687,9 @@ pub struct Orientation {
     /// The shortlisted candidates (A up, B up) and their verification scores (best buddies over
     /// views from all around), when more than one was verified.
     pub verify: Vec<(String, String, usize)>,
-    /// Best score over the best score of any other up pair (≥ 1; near 1 is uncertain).
-    pub margin: f64,
+    /// Best score over the best score of any other up pair (≥ 1; near 1 is uncertain); `None` when
+    /// both up axes were given.
+    pub margin: Option<f64>,
     /// How sure the relative rotation of B against A is: the best verification score over the
     /// second (when candidates were verified), else the best ring score over the best with another
     /// B up for A's chosen up or another heading.
@@ -693,8 +699,9 @@ pub struct Orientation {
 }
 
 impl Orientation {
-    /// Margins under this are reported as a warning: measured on ../shared/data (docs/BENCHMARKS.md),
-    /// wrong picks had margins under it.
+    /// A margin under this is a near tie between up candidates, reported as a warning. Measured on
+    /// SMAL_r with A as given (docs/BENCHMARKS.md): 2 of 15 pairs fall under it, one of them a
+    /// wrong pick; the other wrong pick had 1.16 — a hint, not a test.
     pub const LOW_MARGIN: f64 = 1.05;
 }
 
@@ -974,6 +981,7 @@ pub fn orient(
         scores[i][j] = best(x);
     }
     let (ra, rb) = (&rings_a[ia], &rings_b[ib]);
+    // The heading within the chosen up pair is decided (and refined) on best-buddy counts.
     let alignment = finish_alignment(
         vit,
         &ra.views,
@@ -1001,7 +1009,7 @@ pub fn orient(
         alignment,
         candidates: [ca, cb],
         scores,
-        margin: top / other_pair.max(1e-9),
+        margin: (pairs.len() > 1).then(|| top / other_pair.max(1e-9)),
         relative_margin: if verify_scores.len() > 1 {
             let mut v = verify_scores.clone();
             v.sort_unstable_by(|x, y| y.cmp(x));

@@ -111,17 +111,17 @@ pub fn table_inv(a: &Mesh, b: &Mesh, a_to_b: &[Image]) -> (f64, f64) {
     (100.0 * inv as f64 / n, 100.0 * collapsed as f64 / n)
 }
 
-/// Bij of a pair of tables, as `semmap A B` measures it: each vertex of A to B and back, the
-/// distance to where it started ÷ √area(A), mean (Euclidean, like the map's own Bij).
+/// Bij of a pair of tables (faces checked by [`read_table`]): each vertex of A to B, back through the
+/// barycentric blend of its B face's corner images, the distance to where it started ÷ √area(A),
+/// mean (Euclidean, like the map's own Bij).
 pub fn table_bij(a: &Mesh, b: &Mesh, a_to_b: &[Image], b_to_a: &[Image]) -> f64 {
     let sa = a.area().sqrt();
-    let nb = b.faces.len();
     let total: f64 = (0..a.vertices.len())
         .into_par_iter()
         .map(|v| {
             let im = a_to_b[v];
             // Back through the barycentric blend of the three corner vertices' images.
-            let f = b.faces[im.face as usize % nb.max(1)];
+            let f = b.faces[im.face as usize];
             let back = (0..3).fold([0.0; 3], |acc, k| {
                 crate::mesh::add(
                     acc,
@@ -231,4 +231,88 @@ pub fn icp_baseline(
     let cp_a = ClosestPoint::new(&pa);
     let b_to_a = pb.vertices.par_iter().map(|&x| closest(&cp_a, x)).collect();
     (a_to_b, b_to_a)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::shapes;
+
+    fn vertex_image(m: &Mesh, v: usize) -> Image {
+        let (f, k) = m
+            .faces
+            .iter()
+            .enumerate()
+            .find_map(|(f, t)| t.iter().position(|&x| x as usize == v).map(|k| (f, k)))
+            .expect("used vertex");
+        let mut bary = [0.0; 3];
+        bary[k] = 1.0;
+        Image {
+            face: f as u32,
+            bary,
+        }
+    }
+
+    #[test]
+    fn identity_tables_have_no_inversions_and_no_round_trip_error() {
+        let m = shapes::blob(3);
+        let id: Vec<Image> = (0..m.vertices.len()).map(|v| vertex_image(&m, v)).collect();
+        assert_eq!(table_inv(&m, &m, &id), (0.0, 0.0));
+        assert!(table_bij(&m, &m, &id, &id) < 1e-12);
+        // Onto the same surface with every face turned over, every mapped triangle faces against it.
+        let mut flipped = m.clone();
+        flipped.faces.iter_mut().for_each(|f| f.swap(1, 2));
+        let id_flipped: Vec<Image> = (0..m.vertices.len())
+            .map(|v| vertex_image(&flipped, v))
+            .collect();
+        assert!(table_inv(&m, &flipped, &id_flipped).0 > 99.0);
+    }
+
+    #[test]
+    fn icp_recovers_a_small_rotation_and_scale() {
+        let a = shapes::blob(3);
+        let mut b = a.clone();
+        crate::rotate_mesh(&mut b, &semmap_render::rot_y(20.0));
+        b.vertices
+            .iter_mut()
+            .for_each(|v| *v = v.map(|x| 1.7 * x + 0.3));
+        let id = semmap_render::IDENTITY;
+        let err = |t: &[Image]| {
+            t.iter()
+                .enumerate()
+                .map(|(v, im)| crate::mesh::dist(position(&b, im), b.vertices[v]))
+                .sum::<f64>()
+                / t.len() as f64
+        };
+        let (none, _) = icp_baseline(&a, &b, &id, &id, 0);
+        let (fitted, back) = icp_baseline(&a, &b, &id, &id, 30);
+        let (e0, e1) = (err(&none), err(&fitted));
+        assert!(
+            e1 < 0.1 * e0 && e1 < 0.02,
+            "ICP error {e1} vs nearest points without it {e0}"
+        );
+        assert_eq!(back.len(), b.vertices.len());
+    }
+
+    #[test]
+    fn bad_tables_name_file_and_line() {
+        let m = shapes::blob(2);
+        let dir = tempfile::tempdir().expect("tmp");
+        let p = dir.path().join("t.txt");
+        for (text, needle) in [
+            ("0 1 0 0\n9999999 1 0 0\n", "out of range"),
+            ("0 0.5 0.2 0.2\n", "sum to 1"),
+            ("0 1 0\n", "found 3 fields"),
+            ("x 1 0 0\n", "non-negative"),
+        ] {
+            std::fs::write(&p, text).expect("write");
+            let e = read_table(&p, 2, &m).expect_err(text).to_string();
+            assert!(e.contains("t.txt") && e.contains(needle), "{e}");
+        }
+        std::fs::write(&p, "0 1 0 0\n").expect("write");
+        assert!(read_table(&p, 2, &m)
+            .expect_err("short")
+            .to_string()
+            .contains("1 lines for 2"));
+    }
 }

@@ -184,6 +184,7 @@ fn upright_animals_get_a_sensible_front() {
 
 /// The 24 axis-aligned rotations of B (each up axis × four quarter turns about it), each with a 7°
 /// heading offset, on shuffled copies: the search recovers B's rotation against A (upright, fixed).
+/// All 24 on spot; on a FAUST human one rotation per up axis (the suite's time).
 /// Judged by the mean distance between corresponding vertices after the found rotation (unit box):
 /// a wrong up axis or a heading off by ≥ 30° moves them by ≥ 0.2; the true rotation leaves ~0.04.
 #[test]
@@ -199,6 +200,7 @@ fn orientation_search_recovers_all_24_rotations() {
         load_mesh(&repo_root().join("examples/spot.obj"))
             .expect("spot")
             .0,
+        4,
     )];
     if let Some(sh) = shared() {
         shapes.push((
@@ -206,18 +208,19 @@ fn orientation_search_recovers_all_24_rotations() {
             load_mesh(&sh.join("data/FAUST_5k/shapes/tr_reg_000.off"))
                 .expect("FAUST")
                 .0,
+            1,
         ));
     }
     let up = UpChoice {
         a: Some("+y".into()),
         b: None,
     };
-    for (name, a) in &shapes {
+    for (name, a, turns) in &shapes {
         let mut a = a.clone();
         a.normalize_unit_box();
         let mut wrong = Vec::new();
         for (k, axis) in UP_AXES.iter().enumerate() {
-            for quarter in 0..4 {
+            for quarter in (0..4).filter(|q| *turns == 4 || *q == k % 4) {
                 let deg = 90.0 * quarter as f32 + 7.0;
                 let tip = semmap_render::transpose(&semmap::up_rotation(axis).expect("axis"));
                 let mut b = rotated(&a, deg);

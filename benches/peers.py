@@ -90,7 +90,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("dataset", type=Path)
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench")
-    ap.add_argument("--pairs", type=int)
+    ap.add_argument("--pairs", type=int, help="only the first N pairs")
+    ap.add_argument("--start", type=int, default=1, help="first pair (line of pairs.txt, 1-based); earlier rows are kept from OUT/<dataset>.json")
     ap.add_argument("--semmap", type=Path, default=ROOT / "target" / "release" / "semmap")
     ap.add_argument("--methods", default="ours,icp,zoomout")
     args, extra = ap.parse_known_args()
@@ -105,7 +106,12 @@ def main():
         pairs = pairs[: args.pairs]
     shape = lambda n: next((ds / "shapes").glob(n + ".*"))
     rows = []
+    done = args.out / f"{name}.json"
+    if args.start > 1 and done.exists():
+        rows = [r for r in json.loads(done.read_text())][: args.start - 1]
     for i, (na, nb) in enumerate(pairs, start=1):
+        if i < args.start:
+            continue
         d = args.out / name / str(i)
         d.mkdir(parents=True, exist_ok=True)
         a, b = shape(na), shape(nb)

@@ -2061,6 +2061,10 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
         Some((ga, gb)) => Some(semmap::map::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
         None => None,
     };
+    if acc.is_some() {
+        // Scoring against ground truth (Steiner geodesics on B) is not part of making the map.
+        lap(&mut times, "evaluate", &mut t);
+    }
     // Colours: A by position (its bounding box as RGB), carried to B through b_to_a.
     let (lo, hi) = a.bounds();
     let col_a: Vec<[f64; 3]> = a

@@ -2203,9 +2203,10 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
         serde_json::to_string_pretty(&report)?.as_bytes(),
     )?;
     println!(
-        "{} → {}: {} fuzzy matches, {} kept; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}; {:.0} s (matches {:.0} s, map {:.0} s); wrote {}",
+        "{} → {}: {}{} fuzzy matches, {} kept; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}; {:.0} s (matches {:.0} s, map {:.0} s); wrote {}",
         a_path.display(),
         b_path.display(),
+        set.orientation.as_ref().map_or(String::new(), |o| format!("up A {} / B {}, B turned {:.0}°; ", o.up_a, o.up_b, o.alignment.degrees)),
         set.matches.len(),
         r.training.matches_kept,
         r.inv_percent,

@@ -131,6 +131,15 @@ impl Dataset {
     }
 
     /// The shape file of `name` (first of .off, .obj, .ply that exists).
+    /// The first `limit` pairs (all without a limit).
+    pub fn first(&self, limit: Option<usize>) -> Vec<(String, String)> {
+        self.pairs
+            .iter()
+            .take(limit.unwrap_or(usize::MAX))
+            .cloned()
+            .collect()
+    }
+
     pub fn shape(&self, name: &str) -> std::path::PathBuf {
         for ext in ["off", "obj", "ply"] {
             let p = self.dir.join("shapes").join(format!("{name}.{ext}"));

@@ -993,14 +993,8 @@ fn bench_align(dir: &Path, up: &str, variants: &str, limit: Option<usize>) -> Re
             ))
         })
         .collect::<Result<_>>()?;
-    let model_path = semmap_onnx::default_model_path()?;
-    let mut vit = semmap_onnx::Vit::load(&model_path, semmap_onnx::ModelSpec::dinov2_default(), 0)?;
-    let pairs: Vec<_> = ds
-        .pairs
-        .iter()
-        .take(limit.unwrap_or(usize::MAX))
-        .cloned()
-        .collect();
+    let mut vit = default_vit()?;
+    let pairs = ds.first(limit);
     let mut header = format!("{:<44} {:>7}", "pair", "GT°");
     for (s, g, r) in &variants {
         let name = format!(
@@ -1108,6 +1102,15 @@ fn icp_cmd(
     Ok(ExitCode::SUCCESS)
 }
 
+/// The default model with its built-in spec, as the benchmarks use it.
+fn default_vit() -> Result<semmap_onnx::Vit> {
+    Ok(semmap_onnx::Vit::load(
+        &semmap_onnx::default_model_path()?,
+        semmap_onnx::ModelSpec::dinov2_default(),
+        0,
+    )?)
+}
+
 fn bench_orient(
     dir: &Path,
     up: &str,
@@ -1133,17 +1136,8 @@ fn bench_orient(
     } else {
         Some(parse_grid(views)?)
     };
-    let mut vit = semmap_onnx::Vit::load(
-        &semmap_onnx::default_model_path()?,
-        semmap_onnx::ModelSpec::dinov2_default(),
-        0,
-    )?;
-    let pairs: Vec<_> = ds
-        .pairs
-        .iter()
-        .take(limit.unwrap_or(usize::MAX))
-        .cloned()
-        .collect();
+    let mut vit = default_vit()?;
+    let pairs = ds.first(limit);
     println!(
         "{:<44} {:>4} {:>4} {:>7} {:>7} {:>6} {:>6} {:>8} {:>8} {:>6}",
         "pair", "upA", "upB", "margin", "rel.m", "rot°", "s", "hand", "auto", "ratio"
@@ -1304,12 +1298,7 @@ fn bench_matches(
         })
         .collect::<Result<_>>()?;
     let model_path = semmap_onnx::default_model_path()?;
-    let pairs: Vec<_> = ds
-        .pairs
-        .iter()
-        .take(limit.unwrap_or(usize::MAX))
-        .cloned()
-        .collect();
+    let pairs = ds.first(limit);
     println!(
         "{:<28} {:<44} {:>8} {:>7} {:>7} {:>6} {:>5} {:>7} {:>7}",
         "variant", "pair", "matches", "median", "mean", "<10", "IoU", "align°", "s"

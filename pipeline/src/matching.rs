@@ -179,20 +179,7 @@ pub fn match_patches(
         return PatchMatches::default();
     }
     let s = &ma * mb.transpose();
-    let best_row: Vec<usize> = (0..s.nrows())
-        .map(|r| {
-            (0..s.ncols())
-                .max_by(|&x, &y| s[(r, x)].total_cmp(&s[(r, y)]))
-                .unwrap_or(0)
-        })
-        .collect();
-    let best_col: Vec<usize> = (0..s.ncols())
-        .map(|c| {
-            (0..s.nrows())
-                .max_by(|&x, &y| s[(x, c)].total_cmp(&s[(y, c)]))
-                .unwrap_or(0)
-        })
-        .collect();
+    let (best_row, best_col) = nearest_both_ways(&s);
     let mut out = PatchMatches::default();
     for (r, &c) in best_row.iter().enumerate() {
         let m = (ia[r], ib[c], s[(r, c)]);
@@ -207,6 +194,25 @@ pub fn match_patches(
         }
     }
     out
+}
+
+/// For a similarity matrix: each row's most similar column and each column's most similar row.
+fn nearest_both_ways(s: &Mat<f32>) -> (Vec<usize>, Vec<usize>) {
+    let best_row = (0..s.nrows())
+        .map(|r| {
+            (0..s.ncols())
+                .max_by(|&x, &y| s[(r, x)].total_cmp(&s[(r, y)]))
+                .unwrap_or(0)
+        })
+        .collect();
+    let best_col = (0..s.ncols())
+        .map(|c| {
+            (0..s.nrows())
+                .max_by(|&x, &y| s[(x, c)].total_cmp(&s[(y, c)]))
+                .unwrap_or(0)
+        })
+        .collect();
+    (best_row, best_col)
 }
 
 /// Settings of the matching stage.
@@ -400,20 +406,6 @@ fn best_buddies(x: &(PatchFeatures, Vec<bool>), y: &(PatchFeatures, Vec<bool>)) 
     match_patches(&x.0, &y.0, &x.1, &y.1).mutual.len()
 }
 
-/// Best-buddy count of every cyclic shift k: Σ_i BB(A_i, B_{i+k}).
-fn shift_scores(da: &Described, db: &Described) -> Vec<usize> {
-    let n = da.len();
-    let mut cross = vec![vec![0usize; n]; n];
-    for i in 0..n {
-        for j in 0..n {
-            cross[i][j] = best_buddies(&da[i], &db[j]);
-        }
-    }
-    (0..n)
-        .map(|k| (0..n).map(|i| cross[i][(i + k) % n]).sum())
-        .collect()
-}
-
 /// The alignment settings with one field of view for both shapes (and any rotation of B).
 fn align_settings(a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<RenderSettings, MatchError> {
     Ok(pair_settings(
@@ -466,29 +458,19 @@ fn finish_alignment(
     })
 }
 
-/// Count best buddies for every cyclic shift of B's alignment views against A's.
+/// Count best buddies for every cyclic shift of B's alignment views against A's (both as given,
+/// +y up): [`orient`] with both up axes fixed.
 pub fn align(
     vit: &mut Vit,
     a: &Mesh,
     b: &Mesh,
     s: &MatchSettings,
 ) -> Result<Alignment, MatchError> {
-    let rs = align_settings(a, b, s)?;
-    let views = semmap_render::alignment_views(s.align_views);
-    let da = describe(
-        vit,
-        &renderer_rotated(a, &semmap_render::IDENTITY, rs)?,
-        &views,
-        s,
-    )?;
-    let db = describe(
-        vit,
-        &renderer_rotated(b, &semmap_render::IDENTITY, rs)?,
-        &views,
-        s,
-    )?;
-    let scores = shift_scores(&da, &db);
-    finish_alignment(vit, &da, scores, b, &semmap_render::IDENTITY, rs, &views, s)
+    let up = UpChoice {
+        a: Some("+y".into()),
+        b: Some("+y".into()),
+    };
+    Ok(orient(vit, a, b, s, &up)?.alignment)
 }
 
 fn mask_single(v: &RenderedView, f: &PatchFeatures, s: &MatchSettings, patch: usize) -> Vec<bool> {
@@ -769,21 +751,11 @@ fn mutual_count(a: &Mat<f32>, b: &Mat<f32>) -> usize {
     if a.nrows() == 0 || b.nrows() == 0 {
         return 0;
     }
-    let s = a * b.transpose();
-    let best_col: Vec<usize> = (0..s.ncols())
-        .map(|c| {
-            (0..s.nrows())
-                .max_by(|&x, &y| s[(x, c)].total_cmp(&s[(y, c)]))
-                .unwrap_or(0)
-        })
-        .collect();
-    (0..s.nrows())
-        .filter(|&r| {
-            let c = (0..s.ncols())
-                .max_by(|&x, &y| s[(r, x)].total_cmp(&s[(r, y)]))
-                .unwrap_or(0);
-            best_col[c] == r
-        })
+    let (best_row, best_col) = nearest_both_ways(&(a * b.transpose()));
+    best_row
+        .iter()
+        .enumerate()
+        .filter(|&(r, &c)| best_col[c] == r)
         .count()
 }
 

@@ -12,7 +12,7 @@ Every map is scored by the same code (`semmap eval`: Acc ×100/√area on Steine
 seeded landmarks, FORMATS.md Inv, Bij). Wall time and peak RSS are measured per pair and method
 (os.wait4 of the child process; ZoomOut runs in a child too).
 
-  .venv/bin/python benches/peers.py ../shared/data/SMAL_r --out out/bench [--pairs N] [-- semmap args]
+  .venv/bin/python benches/peers.py ../shared/data/SMAL_r --out out/bench [--pairs N] [--start K] [--only I,J] [-- semmap args]
 
 Writes OUT/<dataset>/<line>/{ours,icp,zoomout}/ and OUT/<dataset>.json, and prints a Markdown table.
 pyfmaps is installed into the running interpreter's environment on first use.
@@ -92,6 +92,7 @@ def main():
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench")
     ap.add_argument("--pairs", type=int, help="only the first N pairs")
     ap.add_argument("--start", type=int, default=1, help="first pair (line of pairs.txt, 1-based); earlier rows are kept from OUT/<dataset>.json")
+    ap.add_argument("--only", help="rerun only these pairs (comma-separated lines of pairs.txt); the other rows, and the other methods of these, are kept from OUT/<dataset>.json")
     ap.add_argument("--semmap", type=Path, default=ROOT / "target" / "release" / "semmap")
     ap.add_argument("--methods", default="ours,icp,zoomout")
     args, extra = ap.parse_known_args()
@@ -107,16 +108,20 @@ def main():
     shape = lambda n: next((ds / "shapes").glob(n + ".*"))
     rows = []
     done = args.out / f"{name}.json"
-    if args.start > 1 and done.exists():
-        rows = [r for r in json.loads(done.read_text())][: args.start - 1]
+    old = json.loads(done.read_text()) if done.exists() and (args.start > 1 or args.only) else []
+    only = {int(x) for x in args.only.split(",")} if args.only else None
     for i, (na, nb) in enumerate(pairs, start=1):
-        if i < args.start:
+        if i < args.start or (only is not None and i not in only):
+            if i <= len(old):
+                rows.append(old[i - 1])
             continue
         d = args.out / name / str(i)
         d.mkdir(parents=True, exist_ok=True)
         a, b = shape(na), shape(nb)
         ga, gb = ds / "corres" / f"{na}.vts", ds / "corres" / f"{nb}.vts"
         row = {"pair": f"{na} → {nb}"}
+        if only is not None and i <= len(old):
+            row = old[i - 1]
         for m in methods:
             md = d / m
             if m == "ours":

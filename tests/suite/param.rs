@@ -186,6 +186,31 @@ fn slim_lowers_distortion_on_spot() {
     );
 }
 
+/// The lying lion of SMAL_r with the cones its fuzzy matches to dog2 pick: a leg far from the cut is
+/// squeezed below f64's resolution by mean-value and uniform Tutte weights alike (every root: 79–123
+/// degenerate triangles before); weights stiffened away from the cut give a bijective start.
+#[test]
+fn squeezed_limb_still_lays_out_bijectively() {
+    let Some(root) = shared() else { return };
+    let (m, _) = load_mesh(&root.join("data/SMAL_r/shapes/lion3.off")).expect("lion3");
+    let topo = Topology::new(&m);
+    let cones = Cones {
+        root: 1003,
+        a: 3662,
+        c: 38,
+    };
+    for layout in [Layout::Tutte, Layout::Slim] {
+        let s = LayoutSettings {
+            layout,
+            slim_iterations: 4,
+            ..Default::default()
+        };
+        let p = SquareParam::new(&m, &topo, cones, &s)
+            .unwrap_or_else(|e| panic!("lion3 {layout:?}: {e}"));
+        check_param("lion3", &m, &p);
+    }
+}
+
 #[test]
 fn bad_cones_and_genus_one_fail_clearly() {
     let m = shapes::icosphere(3);

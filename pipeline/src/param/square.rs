@@ -209,12 +209,62 @@ fn free_index(fixed: &[Option<Uv>]) -> (Vec<usize>, usize) {
     (index, ni)
 }
 
-/// Mean-value (Floater) Tutte embedding with the boundary fixed.
+/// Edge weights of a Tutte embedding. Any positive weights give a bijection for a convex boundary
+/// (Floater 2003); they differ in how much they squeeze what lies far from the boundary.
+enum Weights {
+    /// Floater's mean-value weights.
+    MeanValue,
+    /// Tutte's own: 1 on every edge.
+    Uniform,
+    /// Uniform, times 1 + k·c² where c = |Δd| / length for d the edge-path distance from the cut:
+    /// edges running away from the cut (along a limb) are stiffer by up to 1 + k. On a tube of m
+    /// vertices around, a harmonic layout shrinks by e^(−2π/m) per ring; stiffening the rings' links
+    /// by 1 + k slows that to e^(−2π/(m·√(1+k))), which keeps a long limb off the cut above f64's
+    /// resolution.
+    Stretched { from_cut: Vec<f64>, k: f64 },
+}
+
+/// Edge-path distance of every cut-mesh vertex from the boundary (the cut).
+fn distance_from_cut(mesh: &Mesh, cut: &CutMesh) -> Vec<f64> {
+    use std::cmp::Reverse;
+    let n = cut.n_vertices();
+    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for f in &cut.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            adj[a as usize].push(b);
+            adj[b as usize].push(a);
+        }
+    }
+    let pos = |v: u32| mesh.vertices[cut.to_input[v as usize] as usize];
+    let mut d = vec![f64::INFINITY; n];
+    let mut heap = std::collections::BinaryHeap::new();
+    for &v in &cut.boundary {
+        d[v as usize] = 0.0;
+        heap.push(Reverse((0u64, v)));
+    }
+    // Non-negative f64 bit patterns order like the values.
+    while let Some(Reverse((bits, v))) = heap.pop() {
+        if f64::from_bits(bits) > d[v as usize] {
+            continue;
+        }
+        for &w in &adj[v as usize] {
+            let nd = d[v as usize] + dist(pos(v), pos(w));
+            if nd < d[w as usize] {
+                d[w as usize] = nd;
+                heap.push(Reverse((nd.to_bits(), w)));
+            }
+        }
+    }
+    d
+}
+
+/// Tutte embedding with the boundary fixed.
 fn tutte(
     mesh: &Mesh,
     cut: &CutMesh,
     fixed: &[Option<Uv>],
-    uniform: bool,
+    weights: Weights,
 ) -> Result<Vec<Uv>, ParamError> {
     let n = cut.n_vertices();
     let (index, ni) = free_index(fixed);
@@ -234,7 +284,14 @@ fn tutte(
             let t = (0.5 * angle).tan();
             for (j, l) in [(face[j1] as usize, l1), (face[j2] as usize, l2)] {
                 // Uniform: each interior edge counted from its two faces, weight 1 in all.
-                let w = if uniform { 0.5 } else { t / l };
+                let w = match &weights {
+                    Weights::MeanValue => t / l,
+                    Weights::Uniform => 0.5,
+                    Weights::Stretched { from_cut, k } => {
+                        let c = (from_cut[i] - from_cut[j]).abs() / l.max(1e-300);
+                        0.5 * (1.0 + k * c.min(1.0).powi(2))
+                    }
+                };
                 trip.push(Triplet::new(index[i], index[i], w));
                 match fixed[j] {
                     Some(uv) => {
@@ -551,6 +608,45 @@ fn uv_flips(cut: &CutMesh, uv: &[Uv]) -> usize {
         .count()
 }
 
+/// The Tutte start: mean-value weights; when those are degenerate in floating point, uniform ones;
+/// then uniform ones stretched away from the cut ([`Weights::Stretched`], k = 10², 10⁴).
+fn tutte_start(mesh: &Mesh, cut: &CutMesh, fixed: &[Option<Uv>]) -> Result<Vec<Uv>, ParamError> {
+    let uv = tutte(mesh, cut, fixed, Weights::MeanValue)?;
+    // Mean-value weights can squeeze long protrusions below f64's resolution (flipped or zero-area
+    // triangles); uniform (Tutte's own) weights squeeze them less on the FAUST shape where that happens.
+    let flips = uv_flips(cut, &uv);
+    if flips == 0 {
+        return Ok(uv);
+    }
+    tracing::debug!("mean-value Tutte layout: {flips} degenerate triangles in floating point");
+    let uv = tutte(mesh, cut, fixed, Weights::Uniform)?;
+    let flips = uv_flips(cut, &uv);
+    if flips == 0 {
+        return Ok(uv);
+    }
+    tracing::debug!("uniform Tutte layout: {flips} degenerate triangles in floating point");
+    let from_cut = distance_from_cut(mesh, cut);
+    let mut last = uv;
+    for k in [1e2, 1e4] {
+        let uv = tutte(
+            mesh,
+            cut,
+            fixed,
+            Weights::Stretched {
+                from_cut: from_cut.clone(),
+                k,
+            },
+        )?;
+        let flips = uv_flips(cut, &uv);
+        tracing::debug!("stretched Tutte layout (k = {k}): {flips} degenerate triangles");
+        last = uv;
+        if flips == 0 {
+            break;
+        }
+    }
+    Ok(last)
+}
+
 /// Lay the cut mesh out on the square. Returns the UVs (per cut-mesh vertex), the seam pairs and the
 /// checked report. Fails if the result is not a bijection.
 pub fn layout(
@@ -564,15 +660,7 @@ pub fn layout(
     for &(v, uv) in &bnd {
         fixed[v as usize] = Some(uv);
     }
-    let mut uv = tutte(mesh, cut, &fixed, false)?;
-    // Mean-value weights can squeeze long protrusions below f64's resolution (flipped or zero-area
-    // triangles); uniform (Tutte's own) weights squeeze them less on the FAUST shape where that happens.
-    if uv_flips(cut, &uv) > 0 {
-        tracing::warn!(
-            "mean-value Tutte layout is degenerate in floating point; using uniform weights"
-        );
-        uv = tutte(mesh, cut, &fixed, true)?;
-    }
+    let mut uv = tutte_start(mesh, cut, &fixed)?;
     let frames = rest_frames(mesh);
     let (mut e, _) = energy(cut, &frames, &uv);
     let mut report = LayoutReport {

@@ -157,6 +157,7 @@ def main():
             print(f"{row['pair']:<44} {m:<8} " + (f"Acc {r['acc']:6.1f}  Inv {r['inv']:5.2f}%  Bij {r['bij']:.4f}  {wall:6.1f} s  {rss:6.0f} MiB" if "acc" in r else f"failed: {r.get('error', '')[-120:]!r}"), flush=True)
         rows.append(row)
         (args.out / f"{name}.json").write_text(json.dumps(rows, indent=1, ensure_ascii=False))
+    (args.out / f"{name}.json").write_text(json.dumps(rows, indent=1, ensure_ascii=False))
     # Summary table.
     print(f"\n| {name} | " + " | ".join(f"{m} Acc mean / median" for m in methods) + " | " + " | ".join(f"{m} Inv %" for m in methods) + " | ours s (median) | ours peak MiB (max) |")
     print("|---" * (2 * len(methods) + 3) + "|")

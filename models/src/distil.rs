@@ -286,9 +286,17 @@ impl MapH {
 /// Map a batch through h, fold, and evaluate B there: points `[N, 3]`.
 fn f_b_of_h(h: &MapH, p: &MapProblem, u: &Tensor) -> Result<Tensor, ModelError> {
     let y = fold(&h.raw(u));
-    let tri: Vec<i64> = (p.locate_b)(&uv_vec(&y)?);
-    let tri = Tensor::from_slice(&tri).to_device(h.device());
+    let tri = triangles_b(p, &y, h.device())?;
     Ok(p.surface_b.points(&y, &tri))
+}
+
+/// B's triangles at UVs `y` when B's surface needs them (an empty tensor otherwise).
+fn triangles_b(p: &MapProblem, y: &Tensor, dev: Device) -> Result<Tensor, ModelError> {
+    if !p.surface_b.needs_triangles() {
+        return Ok(Tensor::zeros([0], (Kind::Int64, dev)));
+    }
+    let tri: Vec<i64> = (p.locate_b)(&uv_vec(y)?);
+    Ok(Tensor::from_slice(&tri).to_device(dev))
 }
 
 /// One step of the seeded 64-bit LCG (Knuth's MMIX constants) that drives sampling; returns the new
@@ -400,8 +408,8 @@ fn psi_jacobian(
         .reshape([-1, 2, 2]);
         (y, rot)
     };
-    let tri_b = Tensor::from_slice(&(p.locate_b)(&uv_vec(&y)?)).to_device(h.device());
-    let jb = p.surface_b.jacobians(&tri_b).matmul(&rot); // [N, 3, 2]
+    let tri_b = triangles_b(p, &y, h.device())?;
+    let jb = p.surface_b.jacobians(&y, &tri_b).matmul(&rot); // [N, 3, 2]
     Ok((jb.matmul(&jh).matmul(&pinv_a.index_select(0, tri_a)), det))
 }
 

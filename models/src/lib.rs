@@ -4,9 +4,12 @@
 //! CUDA when present (`Device::cuda_if_available`), never required.
 
 pub mod distil;
+pub mod neural;
 pub mod surface;
 
-use tch::{nn, nn::Module, Device, Kind, Tensor};
+/// libtorch's device type, for callers that choose one.
+pub use tch::Device;
+use tch::{nn, nn::Module, Kind, Tensor};
 
 /// Errors of the model layer.
 #[derive(Debug, thiserror::Error)]
@@ -22,8 +25,13 @@ pub fn seed(seed: u64) {
     tch::manual_seed(seed as i64);
 }
 
-/// Use `threads` intra-op threads (0 = all cores).
+/// Use `threads` intra-op threads (0 = all cores); the environment variable `SEMMAP_TORCH_THREADS`
+/// overrides it (for measuring).
 pub fn set_threads(threads: usize) {
+    let threads = std::env::var("SEMMAP_TORCH_THREADS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(threads);
     let n = if threads == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
     } else {
@@ -32,9 +40,32 @@ pub fn set_threads(threads: usize) {
     tch::set_num_threads(n as i32);
 }
 
-/// The compute device: CUDA when available, else CPU.
+static DEVICE: std::sync::RwLock<Option<Device>> = std::sync::RwLock::new(None);
+
+/// The compute device: the one [`set_device`] chose, else CUDA when available, else CPU.
 pub fn device() -> Device {
-    Device::cuda_if_available()
+    DEVICE
+        .read()
+        .ok()
+        .and_then(|d| *d)
+        .unwrap_or_else(Device::cuda_if_available)
+}
+
+/// Choose the device for everything after (`None`: CUDA when available). Fails when CUDA is asked
+/// for and libtorch sees no GPU.
+pub fn set_device(d: Option<Device>) -> Result<(), ModelError> {
+    if let Some(Device::Cuda(_)) = d {
+        if !tch::Cuda::is_available() {
+            return Err(ModelError::Shape(
+                "CUDA was asked for, but libtorch sees no CUDA device (a CPU-only libtorch, or no GPU)"
+                    .into(),
+            ));
+        }
+    }
+    if let Ok(mut g) = DEVICE.write() {
+        *g = d;
+    }
+    Ok(())
 }
 
 /// A residual Softplus MLP `in → width → (blocks × residual) → out`, the building block of both the
@@ -87,14 +118,21 @@ impl ResMlp {
     }
 }
 
-impl Module for ResMlp {
-    fn forward(&self, x: &Tensor) -> Tensor {
+impl ResMlp {
+    /// The features the last layer sees `[N, width]`.
+    pub fn hidden(&self, x: &Tensor) -> Tensor {
         let mut h = self.first.forward(x).softplus();
         for (a, b) in &self.blocks {
             let r = b.forward(&a.forward(&h).softplus());
             h = (r + &h).softplus();
         }
-        self.last.forward(&h)
+        h
+    }
+}
+
+impl Module for ResMlp {
+    fn forward(&self, x: &Tensor) -> Tensor {
+        self.last.forward(&self.hidden(x))
     }
 }
 

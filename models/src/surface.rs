@@ -10,8 +10,12 @@ use crate::ModelError;
 pub trait Surface {
     /// Points `[N, 3]` at `u` `[N, 2]` (differentiable in `u`), given the triangle of each point.
     fn points(&self, u: &Tensor, tri: &Tensor) -> Tensor;
-    /// Jacobians `[N, 3, 2]` at the given triangles.
-    fn jacobians(&self, tri: &Tensor) -> Tensor;
+    /// Jacobians `[N, 3, 2]` at `u`, given the triangle of each point.
+    fn jacobians(&self, u: &Tensor, tri: &Tensor) -> Tensor;
+    /// Whether `points` and `jacobians` use the triangles (the caller may skip locating them).
+    fn needs_triangles(&self) -> bool {
+        true
+    }
 }
 
 /// The exact piecewise-linear map of a UV layout.
@@ -92,7 +96,7 @@ impl Surface for PlSurface {
         let c = self.offset.index_select(0, tri);
         a.matmul(&u.unsqueeze(-1)).squeeze_dim(-1) + c
     }
-    fn jacobians(&self, tri: &Tensor) -> Tensor {
+    fn jacobians(&self, _u: &Tensor, tri: &Tensor) -> Tensor {
         self.jac.index_select(0, tri)
     }
 }
@@ -143,7 +147,7 @@ mod tests {
         let y = s.points(&u, &tri);
         let j = crate::batch_jacobian(&y, &u).expect("jacobian");
         let jv: Vec<f32> = Vec::<f32>::try_from(j.reshape([-1])).expect("vec");
-        let jr: Vec<f32> = Vec::<f32>::try_from(s.jacobians(&tri).reshape([-1])).expect("vec");
+        let jr: Vec<f32> = Vec::<f32>::try_from(s.jacobians(&u, &tri).reshape([-1])).expect("vec");
         let e = 1e-3f32;
         for k in 0..2 {
             let mut a = u0;

@@ -16,6 +16,7 @@ pub mod param;
 pub mod peers;
 pub mod picture;
 pub mod renders;
+pub mod surfaces;
 
 pub use mesh::{Mesh, MeshError, SurfacePoint};
 

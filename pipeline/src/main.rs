@@ -51,6 +51,8 @@ struct PairArgs {
     matching: MatchOpts,
     #[command(flatten)]
     cut: CutOpts,
+    #[command(flatten)]
+    surface: SurfaceOpts,
 }
 
 #[derive(Subcommand)]
@@ -147,6 +149,8 @@ enum Command {
         out: PathBuf,
         #[command(flatten)]
         cut: CutOpts,
+        #[command(flatten)]
+        surface: SurfaceOpts,
         /// Training iterations of h.
         #[arg(long, default_value_t = 2000)]
         iterations: usize,
@@ -299,6 +303,20 @@ enum Bench {
         #[arg(long, default_value = "both")]
         search: String,
     },
+    /// Neural surface fits (unit box, cones spread by farthest points): fidelity against time for
+    /// several sizes and schedules. Errors in ‰ of the bounding-box diagonal: |f(u) − f_PL(u)| over
+    /// area-weighted samples, and the distance from f to the mesh over a 200² grid of the square.
+    Surface {
+        #[arg(required = true)]
+        meshes: Vec<PathBuf>,
+        /// Comma-separated WIDTHxBLOCKS/fFREQUENCIES/ITERATIONS/OPTIMIZER/LR/BATCH/WNORMAL (adam or rmsprop; a
+        /// missing tail keeps the defaults).
+        #[arg(long, default_value = "64x3/f2/3000")]
+        variants: String,
+        /// Write the rows as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Renderer: ms per view and rays per second on both backends, against the raw Embree ray rate.
     Render {
         /// Mesh to render (default: a generated 81,920-face sphere-like blob).
@@ -313,6 +331,55 @@ enum Bench {
         #[arg(long, default_value_t = 4)]
         spp: u32,
     },
+}
+
+/// B's surface in the map's match term.
+#[derive(clap::Args, Clone, Debug)]
+struct SurfaceOpts {
+    /// The exact piecewise-linear map of B's layout, or a neural surface fitted to it first (cached).
+    #[arg(long, value_enum, default_value_t = SurfaceKind::Pl)]
+    surface: SurfaceKind,
+    /// The neural surface's size and schedule: WIDTHxBLOCKS/fFREQUENCIES/ITERATIONS/OPTIMIZER/LR/
+    /// BATCH/WNORMAL (see `semmap bench surface`; a missing tail keeps the defaults).
+    #[arg(long, default_value = "64x3/f2/3000")]
+    neural: String,
+    /// Where libtorch runs the map h and neural surfaces: CUDA when present (auto), or forced.
+    #[arg(long, value_enum, default_value_t = TorchDevice::Auto)]
+    device: TorchDevice,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum TorchDevice {
+    Auto,
+    Cpu,
+    Cuda,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum SurfaceKind {
+    Pl,
+    Neural,
+}
+
+impl SurfaceOpts {
+    /// Apply `--device` (before any libtorch work).
+    fn apply_device(&self) -> Result<()> {
+        semmap_models::set_device(match self.device {
+            TorchDevice::Auto => None,
+            TorchDevice::Cpu => Some(semmap_models::Device::Cpu),
+            TorchDevice::Cuda => Some(semmap_models::Device::Cuda(0)),
+        })?;
+        Ok(())
+    }
+
+    fn settings(&self) -> Result<Option<semmap_models::neural::NeuralSettings>> {
+        match self.surface {
+            SurfaceKind::Pl => Ok(None),
+            SurfaceKind::Neural => Ok(Some(
+                semmap::surfaces::parse_variant(&self.neural).map_err(|e| anyhow::anyhow!(e))?,
+            )),
+        }
+    }
 }
 
 #[derive(clap::Args, Clone, Debug)]
@@ -537,6 +604,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             matches,
             out,
             cut,
+            surface,
             iterations,
             no_filter,
             autograd_jacobian,
@@ -553,7 +621,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 &b,
                 &matches,
                 &out,
-                &cut,
+                (&cut, &surface),
                 iterations,
                 flags,
                 seed,
@@ -642,6 +710,30 @@ fn run(cmd: Command) -> Result<ExitCode> {
                     search,
                 },
         } => bench_orient(&dataset, &up, pairs, &views, sample, &search),
+        Command::Bench {
+            what:
+                Bench::Surface {
+                    meshes,
+                    variants,
+                    json,
+                },
+        } => {
+            let mut ms = Vec::new();
+            for p in mesh_files(&meshes)? {
+                let (m, _) = mesh::load_mesh(&p)?;
+                mesh::validate::validate(&m).require_genus0(&p)?;
+                let name = p
+                    .file_stem()
+                    .map_or(String::new(), |s| s.to_string_lossy().into_owned());
+                ms.push((name, m));
+            }
+            let variants: Vec<String> = variants.split(',').map(str::to_owned).collect();
+            let rows = semmap::surfaces::bench(&ms, &variants).map_err(|e| anyhow::anyhow!(e))?;
+            if let Some(j) = json {
+                mesh::write_atomic(&j, serde_json::to_string_pretty(&rows)?.as_bytes())?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench {
             what:
                 Bench::Render {
@@ -1471,8 +1563,10 @@ struct MapRun {
     pa: semmap::param::SquareParam,
     pb: semmap::param::SquareParam,
     r: semmap::map::MapResult,
-    /// Seconds for cones, cut + layouts, map.
-    seconds: [f64; 3],
+    /// B's neural surface fit, when one was used, and whether it came from the cache.
+    surface: Option<(semmap_models::neural::FitReport, bool)>,
+    /// Seconds for cones, cut + layouts, surface fit, map.
+    seconds: [f64; 4],
 }
 
 fn map_from_matches(
@@ -1483,6 +1577,11 @@ fn map_from_matches(
     ds: &semmap_models::distil::DistilSettings,
     quiet: bool,
     cached_cones: Option<semmap::param::ConePick>,
+    neural: Option<(
+        &semmap_models::neural::NeuralSettings,
+        &semmap::cache::StageCache,
+        &semmap::cache::Key,
+    )>,
 ) -> Result<MapRun> {
     let (cs, ls) = cut.settings();
     let t = std::time::Instant::now();
@@ -1498,6 +1597,51 @@ fn map_from_matches(
         .context("cut and layout")?;
     let t_param = t.elapsed().as_secs_f64();
     let t = std::time::Instant::now();
+    let surface = match neural {
+        None => None,
+        Some((ns, cache, key)) => {
+            let mut k = semmap::cache::Key::new("surface_b");
+            k.add(key.hex().as_bytes())
+                .add(serde_json::to_string(&pick.b)?.as_bytes())
+                .add(format!("{cut:?}").as_bytes())
+                .add(serde_json::to_string(ns)?.as_bytes());
+            let cached = cache
+                .get::<semmap_models::neural::FitReport>("surface_b", &k)
+                .and_then(|(bytes, rep)| {
+                    semmap_models::neural::NeuralSurface::from_bytes(
+                        &bytes,
+                        ns,
+                        semmap_models::device(),
+                    )
+                    .ok()
+                    .map(|f| (f, rep))
+                });
+            match cached {
+                Some((f, rep)) => Some((f, rep, true)),
+                None => {
+                    let bar = step_bar(quiet, ns.iterations, "B's neural surface");
+                    let (f, rep) = semmap::surfaces::fit_for_map(b, &pb, ns, &mut |it, loss| {
+                        bar.set_position(it as u64);
+                        bar.set_message(format!("{loss:.3e}"));
+                    })?;
+                    bar.finish_and_clear();
+                    cache.put("surface_b", &k, &f.to_bytes()?, &rep)?;
+                    Some((f, rep, false))
+                }
+            }
+        }
+    };
+    if let Some((_, rep, hit)) = &surface {
+        tracing::info!(
+            "B's neural surface ({}): mean error {:.2}‰ of the diagonal, max {:.1}‰, seam {:.2}‰",
+            if *hit { "cached" } else { "fitted" },
+            1e3 * rep.mean_error,
+            1e3 * rep.max_error,
+            1e3 * rep.seam_error
+        );
+    }
+    let t_surface = t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
     let bar = if quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -1509,18 +1653,44 @@ fn map_from_matches(
         )
         .expect("template"),
     );
-    let (_, r) = semmap::map::map_pair(a, b, &pa, &pb, ms, ds, &mut |it, loss| {
-        bar.set_position(it as u64);
-        bar.set_message(format!("{loss:.3e}"));
-    })?;
+    let (_, r) = semmap::map::map_pair(
+        a,
+        b,
+        &pa,
+        &pb,
+        ms,
+        ds,
+        surface.as_ref().map(|s| &s.0),
+        &mut |it, loss| {
+            bar.set_position(it as u64);
+            bar.set_message(format!("{loss:.3e}"));
+        },
+    )?;
     bar.finish_and_clear();
     Ok(MapRun {
         pick,
         pa,
         pb,
         r,
-        seconds: [t_cones, t_param, t.elapsed().as_secs_f64()],
+        surface: surface.map(|(_, rep, hit)| (rep, hit)),
+        seconds: [t_cones, t_param, t_surface, t.elapsed().as_secs_f64()],
     })
+}
+
+/// A progress bar over training steps (hidden when quiet).
+fn step_bar(quiet: bool, steps: usize, what: &str) -> indicatif::ProgressBar {
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(steps as u64)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{what} {{bar:40}} {{pos}}/{{len}} steps, loss {{msg}} (eta {{eta}})"
+        ))
+        .expect("template"),
+    );
+    bar
 }
 
 /// Cone choices tried, in rank order, until both layouts are bijective (each failure costs ~50 ms).
@@ -1732,7 +1902,7 @@ fn map_cmd(
     b_path: &Path,
     matches: &Path,
     out: &Path,
-    o: &CutOpts,
+    (o, so): (&CutOpts, &SurfaceOpts),
     iterations: usize,
     (no_filter, autograd_jacobian, w_smooth, w_seam): (bool, bool, Option<f64>, Option<f64>),
     seed: u64,
@@ -1747,6 +1917,7 @@ fn map_cmd(
             .ok();
     }
     semmap_models::set_threads(threads);
+    so.apply_device()?;
     let a = load_genus0(a_path, None)?;
     let b = load_genus0(b_path, None)?;
     let ms = load_pair_matches(matches, &a, &b)?;
@@ -1774,8 +1945,24 @@ fn map_cmd(
         pa,
         pb,
         r,
-        seconds: [t_cones, t_param, t_map],
-    } = map_from_matches(&a, &b, &ms, o, &ds, false, None)?;
+        surface,
+        seconds: [t_cones, t_param, t_surface, t_map],
+    } = {
+        let ns = so.settings()?;
+        let cache = semmap::cache::StageCache::new(out, true);
+        let mut key = semmap::cache::Key::new("mesh");
+        key.add_file(b_path)?;
+        map_from_matches(
+            &a,
+            &b,
+            &ms,
+            o,
+            &ds,
+            false,
+            None,
+            ns.as_ref().map(|ns| (ns, &cache, &key)),
+        )?
+    };
     let acc = match &gt {
         Some((ga, gb)) => Some(semmap::map::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
         None => None,
@@ -1790,7 +1977,8 @@ fn map_cmd(
         "inv_percent": r.inv_percent, "inv_jacobian_percent": r.inv_jacobian_percent, "bij": r.bij, "inverse_residual_max": r.inverse_residual_max,
         "inverse_failures": r.inverse_failures,
         "acc_x100": acc, "training": r.training, "settings": ds,
-        "seconds": { "cones": t_cones, "cut_and_layout": t_param, "map": t_map, "total": t0.elapsed().as_secs_f64() },
+        "surface_b": surface.as_ref().map(|(rep, hit)| serde_json::json!({ "fit": rep, "cached": hit })),
+        "seconds": { "cones": t_cones, "cut_and_layout": t_param, "surface": t_surface, "map": t_map, "total": t0.elapsed().as_secs_f64() },
     });
     mesh::write_atomic(
         &out.join("map.json"),
@@ -1985,6 +2173,7 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
             .ok();
     }
     semmap_models::set_threads(o.threads);
+    p.surface.apply_device()?;
     let plan = MatchPlan::new(o)?;
     let cache = semmap::cache::StageCache::new(&p.out, !p.no_cache);
     let mkey = plan.key(a_path, b_path)?;
@@ -2037,12 +2226,28 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
         pa,
         pb,
         r,
+        surface,
         seconds,
-    } = map_from_matches(&a, &b, &set.matches, &p.cut, &ds, p.quiet, cached_cones)?;
+    } = {
+        let ns = p.surface.settings()?;
+        map_from_matches(
+            &a,
+            &b,
+            &set.matches,
+            &p.cut,
+            &ds,
+            p.quiet,
+            cached_cones,
+            ns.as_ref().map(|ns| (ns, &cache, &mkey)),
+        )?
+    };
     if cones_cache == Outcome::Miss {
         cache.put_json("cones", &ckey, &pick)?;
     }
-    for (name, secs) in ["cones", "cut_and_layout", "map"].into_iter().zip(seconds) {
+    for (name, secs) in ["cones", "cut_and_layout", "surface", "map"]
+        .into_iter()
+        .zip(seconds)
+    {
         times.insert(name.to_string(), serde_json::json!(secs));
     }
     t = std::time::Instant::now();
@@ -2140,7 +2345,7 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
             },
             seconds[0],
             seconds[1],
-            seconds[2]
+            seconds[3]
         ),
         format!(
             "{} fuzzy matches, {} kept; Inv {:.2}%, Bij {:.4}{}",
@@ -2169,7 +2374,9 @@ fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
             "model": o.model.as_ref().map_or("default (DinoV2 ViT-S/14)".to_string(), |m| m.display().to_string()),
             "views": o.views, "size": o.size, "align_size": o.align_size, "up": up_choice(o),
             "cones": cs, "layout": ls, "map": ds, "seed": p.seed,
+            "surface_b": p.surface.settings()?.map_or(serde_json::json!("pl"), |n| serde_json::json!({ "neural": n })),
         },
+        "surface_b": surface.as_ref().map(|(rep, hit)| serde_json::json!({ "fit": rep, "cached": hit })),
         "seconds": times,
         "seconds_total": t0.elapsed().as_secs_f64(),
         "cache": { "matches": matches_cache, "cones": cones_cache, "key": mkey.hex() },

@@ -6,7 +6,8 @@ use rayon::prelude::*;
 use rstar::primitives::GeomWithData;
 use rstar::RTree;
 use semmap_models::distil::{distil, DistilReport, DistilSettings, MapH, MapProblem};
-use semmap_models::surface::PlSurface;
+use semmap_models::neural::NeuralSurface;
+use semmap_models::surface::{PlSurface, Surface};
 
 use crate::matching::FuzzyMatch;
 use crate::mesh::{cross, dot, sub, ClosestPoint, Mesh, SurfacePoint};
@@ -95,7 +96,9 @@ fn locate32(p: &SquareParam, u: &[f32; 2]) -> Image {
 }
 
 /// Distil the map from A to B and evaluate it. `a` and `b` are the meshes as parametrized (any
-/// scale: B is normalized to the unit box inside, as the reference does).
+/// scale: B is normalized to the unit box inside, as the reference does). B's surface in the match
+/// term is the exact piecewise-linear map, or `neural_b` (fitted to B in the unit box:
+/// [`crate::surfaces::fit_for_map`]); the tables are located on B's layout either way.
 pub fn map_pair(
     a: &Mesh,
     b: &Mesh,
@@ -103,6 +106,7 @@ pub fn map_pair(
     pb: &SquareParam,
     matches: &[FuzzyMatch],
     s: &DistilSettings,
+    neural_b: Option<&NeuralSurface>,
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<(MapH, MapResult), MapError> {
     let dev = semmap_models::device();
@@ -153,8 +157,12 @@ pub fn map_pair(
         .map(|i| (f32uv(pa.uv[b_[i] as usize]), 1u8))
         .chain((ir..ic).map(|i| (f32uv(pa.uv[b_[i] as usize]), 3u8)))
         .collect();
+    let surface: &dyn Surface = match neural_b {
+        Some(n) => n,
+        None => &surface_b,
+    };
     let problem = MapProblem {
-        surface_b: &surface_b,
+        surface_b: surface,
         locate_b: &locate_b,
         jac_a,
         tri_uv_a,

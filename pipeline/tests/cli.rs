@@ -289,6 +289,30 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
         rep["fuzzy_matches"],
         "recomputed matches differ"
     );
+    // B's neural surface in the match term: fitted and cached on the first run, reused on the second;
+    // the tables stay valid and the continuous map inverts nothing.
+    let mut neural = args("30");
+    neural.extend(["--surface", "neural", "--neural", "32x2/f2/150"]);
+    for cached in [false, true] {
+        let r = run(&neural);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let rep = report();
+        assert_eq!(rep["surface_b"]["cached"], cached, "{}", rep["surface_b"]);
+        let err = rep["surface_b"]["fit"]["mean_error"]
+            .as_f64()
+            .unwrap_or(1.0);
+        // A plumbing check at a tiny budget (an untrained surface is off by more than the diagonal);
+        // fidelity is measured by `semmap bench surface` and the models crate's fit test.
+        assert!(err < 0.3, "neural surface error {err} of the diagonal");
+        assert_eq!(rep["metrics"]["inv_jacobian_percent"].as_f64(), Some(0.0));
+        assert_eq!(
+            std::fs::read_to_string(out.join("a_to_b.txt"))
+                .expect("table")
+                .lines()
+                .count(),
+            nv
+        );
+    }
     // Bad second input: reported before the model is even opened (a missing model would be the
     // error otherwise), and nothing is written.
     let out2 = dir.path().join("bad");

@@ -457,12 +457,11 @@ mod tests {
                 }
             }
         }
-        // The left and right edges as a "seam" (a cylinder would glue them): only checks the term runs.
-        let seams = (0..=n).map(|j| (at(0, j).0, at(n, j).0)).take(0).collect();
+        // No seams: a height field is a disk; the seam term is exercised by the CLI test on spot.
         FitData {
             tri_uv,
             tri_pos,
-            seams,
+            seams: Vec::new(),
         }
     }
 

@@ -339,8 +339,8 @@ struct SurfaceOpts {
     /// The exact piecewise-linear map of B's layout, or a neural surface fitted to it first (cached).
     #[arg(long, value_enum, default_value_t = SurfaceKind::Pl)]
     surface: SurfaceKind,
-    /// The neural surface's size and schedule: WIDTHxBLOCKS/fFREQUENCIES/ITERATIONS/OPTIMIZER/LR/
-    /// BATCH/WNORMAL (see `semmap bench surface`; a missing tail keeps the defaults).
+    /// The neural surface's size and schedule, WIDTHxBLOCKS/fFREQUENCIES/ITERATIONS/OPTIMIZER/LR/BATCH/WNORMAL
+    /// (see `semmap bench surface`; a missing tail keeps the defaults).
     #[arg(long, default_value = "64x3/f2/3000")]
     neural: String,
     /// Where libtorch runs the map h and neural surfaces: CUDA when present (auto), or forced.

@@ -188,7 +188,8 @@ fn slim_lowers_distortion_on_spot() {
 
 /// The lying lion of SMAL_r with the cones its fuzzy matches to dog2 pick: a leg far from the cut is
 /// squeezed below f64's resolution by mean-value and uniform Tutte weights alike (every root: 79–123
-/// degenerate triangles before); weights stiffened away from the cut give a bijective start.
+/// degenerate triangles before); weights stiffened away from the cut give a bijective start. And a
+/// SLIM system whose Cholesky meets a non-positive pivot is regularised, not given up on.
 #[test]
 fn squeezed_limb_still_lays_out_bijectively() {
     let Some(root) = shared() else { return };
@@ -209,6 +210,19 @@ fn squeezed_limb_still_lays_out_bijectively() {
             .unwrap_or_else(|e| panic!("lion3 {layout:?}: {e}"));
         check_param("lion3", &m, &p);
     }
+    // dog2 with the cones the automatic orientation's lion3 → dog2 matches pick: SLIM's Cholesky met
+    // a non-positive pivot (nearly collapsed triangles, weights over many orders of magnitude) before
+    // the system was regularised on failure.
+    let (m, _) = load_mesh(&root.join("data/SMAL_r/shapes/dog2.off")).expect("dog2");
+    let topo = Topology::new(&m);
+    let cones = Cones {
+        root: 3263,
+        a: 986,
+        c: 1211,
+    };
+    let p = SquareParam::new(&m, &topo, cones, &LayoutSettings::default())
+        .unwrap_or_else(|e| panic!("dog2: {e}"));
+    check_param("dog2", &m, &p);
 }
 
 #[test]

@@ -64,7 +64,7 @@ pub fn param_pair(
     for (ca, cb) in rerootings(cones_a).into_iter().zip(rerootings(cones_b)) {
         let pa = match SquareParam::new(a.0, a.1, ca, s) {
             Ok(p) => p,
-            Err(e @ ParamError::NotBijective { .. }) => {
+            Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve(_))) => {
                 last = Some(e);
                 continue;
             }
@@ -72,7 +72,7 @@ pub fn param_pair(
         };
         match SquareParam::new(b.0, b.1, cb, s) {
             Ok(pb) => return Ok((pa, pb)),
-            Err(e @ ParamError::NotBijective { .. }) => last = Some(e),
+            Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve(_))) => last = Some(e),
             Err(e) => return Err(e),
         }
         tracing::warn!(
@@ -101,7 +101,7 @@ pub fn param_pair_options(
                 }
                 return Ok((pick.clone(), pa, pb));
             }
-            Err(e @ ParamError::NotBijective { .. }) => last = Some(e),
+            Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve(_))) => last = Some(e),
             Err(e) => return Err(e),
         }
     }
@@ -150,7 +150,7 @@ impl SquareParam {
         for c in rerootings(cones) {
             match SquareParam::new(mesh, topo, c, s) {
                 Ok(p) => return Ok(p),
-                Err(e @ ParamError::NotBijective { .. }) => {
+                Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve(_))) => {
                     tracing::warn!("layout with root {}: {e}; trying another root", c.root);
                     first.get_or_insert(e);
                 }
@@ -167,7 +167,7 @@ impl SquareParam {
         for c in cones::spread_cone_triples(mesh, 5)? {
             match SquareParam::new_any_root(mesh, topo, c, s) {
                 Ok(p) => return Ok(p),
-                Err(e @ ParamError::NotBijective { .. }) => {
+                Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve(_))) => {
                     first.get_or_insert(e);
                 }
                 Err(e) => return Err(e),

@@ -487,6 +487,7 @@ fn slim_step(
         Vec::new()
     };
     let mut rhs = Mat::<f64>::zeros(2 * ni, 1);
+    let mut diag = Vec::with_capacity(cut.faces.len() * 6);
     for (f, (h, b)) in cut.faces.iter().zip(&per_face) {
         for x in 0..6 {
             let vx = f[x / 2] as usize;
@@ -502,6 +503,9 @@ fn slim_step(
                 } else {
                     let gy = 2 * index[vy] + y % 2;
                     if gx >= gy {
+                        if gx == gy {
+                            diag.push(vals.len());
+                        }
                         vals.push(h[x][y]);
                         if system.is_none() {
                             idx.push(Pair::new(gx, gy));
@@ -520,11 +524,34 @@ fn slim_step(
         *system = Some((sym, order, llt));
     }
     let (sym, order, sllt) = system.as_ref().ok_or_else(|| err("no system".into()))?;
-    let m = SparseColMat::new_from_argsort(sym.clone(), order, &vals)
-        .map_err(|e| err(format!("{e:?}")))?;
-    let llt = Llt::try_new_with_symbolic(sllt.clone(), m.as_ref(), Side::Lower)
-        .map_err(|e| err(format!("{e:?}")))?;
-    let x = llt.solve(&rhs);
+    // The weights of nearly collapsed triangles span many orders of magnitude, and the Cholesky can
+    // meet a non-positive pivot by cancellation. The solve only gives a step direction (the line
+    // search below keeps every triangle positive), so a slightly regularised system serves as well:
+    // retry with the diagonal raised by 1e-10, 1e-8, 1e-6 of its mean.
+    let mean_diag = diag.iter().map(|&i| vals[i].abs()).sum::<f64>() / diag.len().max(1) as f64;
+    let mut last = None;
+    let mut solved = None;
+    let mut applied = 0.0;
+    for eps in [0.0, 1e-10, 1e-8, 1e-6] {
+        // Raise the diagonal from the previous try's to this one's (in place: no copy of the system).
+        for &i in &diag {
+            vals[i] += (eps - applied) * mean_diag;
+        }
+        applied = eps;
+        let m = SparseColMat::new_from_argsort(sym.clone(), order, &vals)
+            .map_err(|e| err(format!("{e:?}")))?;
+        match Llt::try_new_with_symbolic(sllt.clone(), m.as_ref(), Side::Lower) {
+            Ok(llt) => {
+                if eps > 0.0 {
+                    tracing::debug!("SLIM system regularised by {eps:e} of its mean diagonal");
+                }
+                solved = Some(llt.solve(&rhs));
+                break;
+            }
+            Err(e) => last = Some(format!("{e:?}")),
+        }
+    }
+    let x = solved.ok_or_else(|| err(last.unwrap_or_default()))?;
     let dir: Vec<Uv> = (0..uv.len())
         .map(|v| {
             if index[v] == usize::MAX {

@@ -12,6 +12,14 @@ pub trait Surface {
     fn points(&self, u: &Tensor, tri: &Tensor) -> Tensor;
     /// Jacobians `[N, 3, 2]` at `u`, given the triangle of each point.
     fn jacobians(&self, u: &Tensor, tri: &Tensor) -> Tensor;
+    /// Unit normals `[N, 3]` at `u`: J_f's columns crossed (outward for a layout that keeps the
+    /// mesh's orientation).
+    fn normals(&self, u: &Tensor, tri: &Tensor) -> Tensor {
+        let j = self.jacobians(u, tri);
+        let n = j.select(2, 0).cross(&j.select(2, 1), 1);
+        let len = n.norm_scalaropt_dim(2.0, [1], true) + 1e-12;
+        n / len
+    }
     /// Whether `points` and `jacobians` use the triangles (the caller may skip locating them).
     fn needs_triangles(&self) -> bool {
         true
@@ -140,6 +148,13 @@ mod tests {
         let p = s.points(&corners, &Tensor::from_slice(&[0i64, 0, 1]));
         let v: Vec<f32> = Vec::<f32>::try_from(p.reshape([-1])).expect("vec");
         assert_eq!(v, vec![0.0, 0.0, 0.0, 2.0, 0.5, 0.0, 2.0, 1.5, 2.0]);
+        // Normal of triangle 0: (2, 0.5, 0) × (0, 1, 1) = (0.5, −2, 2), normalised.
+        let n = s.normals(&corners, &Tensor::from_slice(&[0i64, 0, 0]));
+        let n: Vec<f32> = Vec::<f32>::try_from(n.narrow(0, 0, 1).reshape([-1])).expect("vec");
+        let l = (0.25f32 + 4.0 + 4.0).sqrt();
+        for (a, b) in n.iter().zip([0.5 / l, -2.0 / l, 2.0 / l]) {
+            assert!((a - b).abs() < 1e-6, "normal {n:?}");
+        }
         // d points / du by autograd equals the Jacobian and central differences.
         let u0 = [[0.6f32, 0.7]];
         let tri = Tensor::from_slice(&[1i64]);

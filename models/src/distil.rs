@@ -358,16 +358,7 @@ fn sample_a(
 /// one backward pass, where the autograd Jacobian (`create_graph`) needs a double backward — measured
 /// 1.5× faster per training step (300 steps on a SMAL pair, 2 cores: 5.0 s vs 7.6 s).
 fn jacobian_fd(h: &MapH, u: &Tensor) -> Tensor {
-    let e = 1e-3f32;
-    let dev = h.device();
-    let ex = Tensor::from_slice(&[e, 0.0]).to_device(dev);
-    let ey = Tensor::from_slice(&[0.0, e]).to_device(dev);
-    let n = u.size()[0];
-    let all = Tensor::cat(&[u + &ex, u - &ex, u + &ey, u - &ey], 0);
-    let y = h.raw(&all);
-    let dx = (y.narrow(0, 0, n) - y.narrow(0, n, n)) / (2.0 * e as f64);
-    let dy = (y.narrow(0, 2 * n, n) - y.narrow(0, 3 * n, n)) / (2.0 * e as f64);
-    Tensor::stack(&[dx, dy], 2) // [N, 2 (output), 2 (input)]
+    crate::central_jacobian(|x| h.raw(x), u) // [N, 2 (output), 2 (input)]
 }
 
 /// Ψ's Jacobian J_{f_B}(h(u)) · R · J_h(u) · J_{f_A}(u)⁺ `[N, 3, 3]` (R: the fold's rotation where it

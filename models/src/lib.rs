@@ -136,6 +136,21 @@ impl Module for ResMlp {
     }
 }
 
+/// Jacobian `[N, m, 2]` of a batch map `f: [N, 2] → [N, m]` at `u` by central differences (step
+/// 1e-3, all four shifted batches in one evaluation). Differentiable in `f`'s weights with one backward
+/// pass, where the autograd Jacobian (`create_graph`) needs a double backward.
+pub fn central_jacobian(f: impl Fn(&Tensor) -> Tensor, u: &Tensor) -> Tensor {
+    let e = 1e-3f32;
+    let dev = u.device();
+    let ex = Tensor::from_slice(&[e, 0.0]).to_device(dev);
+    let ey = Tensor::from_slice(&[0.0, e]).to_device(dev);
+    let n = u.size()[0];
+    let y = f(&Tensor::cat(&[u + &ex, u - &ex, u + &ey, u - &ey], 0));
+    let dx = (y.narrow(0, 0, n) - y.narrow(0, n, n)) / (2.0 * e as f64);
+    let dy = (y.narrow(0, 2 * n, n) - y.narrow(0, 3 * n, n)) / (2.0 * e as f64);
+    Tensor::stack(&[dx, dy], 2)
+}
+
 /// Jacobian of `y = f(x)` (batch `[B, m]` from `[B, n]`) as `[B, m, n]`, built with `create_graph`
 /// so that losses on it can be differentiated again. `x` must require grad.
 pub fn batch_jacobian(y: &Tensor, x: &Tensor) -> Result<Tensor, ModelError> {

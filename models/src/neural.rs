@@ -212,15 +212,7 @@ impl NeuralSurface {
 
     /// J_f at `u` `[N, 3, 2]` by central differences (step 1e-3).
     pub fn jacobian_fd(&self, u: &Tensor) -> Tensor {
-        let e = 1e-3f32;
-        let dev = u.device();
-        let ex = Tensor::from_slice(&[e, 0.0]).to_device(dev);
-        let ey = Tensor::from_slice(&[0.0, e]).to_device(dev);
-        let n = u.size()[0];
-        let y = self.forward(&Tensor::cat(&[u + &ex, u - &ex, u + &ey, u - &ey], 0));
-        let dx = (y.narrow(0, 0, n) - y.narrow(0, n, n)) / (2.0 * e as f64);
-        let dy = (y.narrow(0, 2 * n, n) - y.narrow(0, 3 * n, n)) / (2.0 * e as f64);
-        Tensor::stack(&[dx, dy], 2)
+        crate::central_jacobian(|x| self.forward(x), u)
     }
 
     /// Points for plain arrays.

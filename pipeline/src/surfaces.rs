@@ -66,13 +66,7 @@ pub fn distance_to_mesh(
             closest.query(q).map_or(f64::INFINITY, |(_, d)| d)
         })
         .collect();
-    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-    for v in &m.vertices {
-        for i in 0..3 {
-            lo[i] = lo[i].min(v[i]);
-            hi[i] = hi[i].max(v[i]);
-        }
-    }
+    let (lo, hi) = m.bounds();
     let diag = dist(lo, hi).max(1e-30);
     Ok((
         d.iter().sum::<f64>() / d.len().max(1) as f64 / diag,

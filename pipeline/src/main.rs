@@ -275,7 +275,8 @@ enum Bench {
         /// Up axis of the dataset's shapes.
         #[arg(long, allow_hyphen_values = true, default_value = "+y")]
         up: String,
-        /// Settings to compare: SIZE:MASK[:refine], MASK = pca or gbuffer (e.g. 224:pca,224:gbuffer:refine).
+        /// Settings to compare: SIZE:MASK[:refine][:eDEG/DEG…], MASK = pca or gbuffer, e = ring
+        /// elevations (e.g. 224:pca,224:gbuffer:refine,224:gbuffer:refine:e0/25).
         #[arg(long, default_value = "224:pca,224:gbuffer,224:gbuffer:refine")]
         variants: String,
         /// Only the first N pairs.
@@ -1066,34 +1067,44 @@ fn matches_cmd(a_path: &Path, b_path: &Path, out: &Path, o: &MatchOpts) -> Resul
 }
 
 fn bench_align(dir: &Path, up: &str, variants: &str, limit: Option<usize>) -> Result<ExitCode> {
+    let variants_arg = variants;
     let ds = semmap::bench::Dataset::open(dir)?;
-    let variants: Vec<(u32, bool, bool)> = variants
+    // SIZE:pca|gbuffer[:refine][:eE1/E2/…]
+    let variants: Vec<(u32, bool, bool, Vec<f32>)> = variants
         .split(',')
         .map(|v| {
             let t: Vec<&str> = v.split(':').collect();
-            if t.len() < 2
-                || !matches!(t[1], "pca" | "gbuffer")
-                || (t.len() == 3 && t[2] != "refine")
-                || t.len() > 3
-            {
-                bail!("variant {v}: expected SIZE:pca|gbuffer[:refine]");
+            let bad =
+                || anyhow::anyhow!("variant {v}: expected SIZE:pca|gbuffer[:refine][:eDEG/DEG…]");
+            if t.len() < 2 || t.len() > 4 || !matches!(t[1], "pca" | "gbuffer") {
+                return Err(bad());
+            }
+            let (mut refine, mut elev) = (false, vec![0.0f32]);
+            for x in &t[2..] {
+                if *x == "refine" {
+                    refine = true;
+                } else if let Some(e) = x.strip_prefix('e') {
+                    elev = e
+                        .split('/')
+                        .map(|d| d.parse::<f32>().map_err(|_| bad()))
+                        .collect::<Result<_>>()?;
+                } else {
+                    return Err(bad());
+                }
             }
             Ok((
                 t[0].parse().with_context(|| format!("variant {v}"))?,
                 t[1] == "gbuffer",
-                t.len() == 3,
+                refine,
+                elev,
             ))
         })
         .collect::<Result<_>>()?;
+    let names: Vec<&str> = variants_arg.split(',').collect();
     let mut vit = default_vit()?;
     let pairs = ds.first(limit);
     let mut header = format!("{:<44} {:>7}", "pair", "GT°");
-    for (s, g, r) in &variants {
-        let name = format!(
-            "{s}:{}{}",
-            if *g { "gbuffer" } else { "pca" },
-            if *r { ":refine" } else { "" }
-        );
+    for name in &names {
         header += &format!(" {name:>22}");
     }
     println!("{header}");
@@ -1107,8 +1118,10 @@ fn bench_align(dir: &Path, up: &str, variants: &str, limit: Option<usize>) -> Re
         let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
         let gt = semmap::bench::gt_heading(&a, &b, &ga, &gb);
         let mut row = format!("{:<44} {:>7.0}", format!("{na} → {nb}"), gt);
-        for (k, &(size, gbuf, refine)) in variants.iter().enumerate() {
+        for (k, (size, gbuf, refine, elev)) in variants.iter().enumerate() {
+            let (size, gbuf, refine) = (*size, *gbuf, *refine);
             let s = semmap::matching::MatchSettings {
+                align_elevations: elev.clone(),
                 align_size: size,
                 align_gbuffer_mask: gbuf,
                 refine_degrees: if refine { vec![-10.0, 10.0] } else { vec![] },

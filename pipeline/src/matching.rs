@@ -225,6 +225,10 @@ pub struct MatchSettings {
     /// Renders for the alignment about the up axis.
     pub align_size: u32,
     pub align_views: usize,
+    /// Elevations (degrees) of the alignment rings, `align_views` headings each (default: one ring at
+    /// 0°; adding a ring at 25° was measured slightly better on SMAL_r, 13/15 vs 12/15 headings within
+    /// 30°, and the same on TOSCA, 8/19, at twice the ViT time — docs/BENCHMARKS.md).
+    pub align_elevations: Vec<f32>,
     /// Saliency threshold orienting the PCA foreground (reference: 0.05).
     pub saliency_threshold: f32,
     /// Use the G-buffer's coverage as the foreground instead of the PCA mask (matching).
@@ -264,6 +268,7 @@ impl Default for MatchSettings {
             views: (20, 10),
             align_size: 224,
             align_views: 12,
+            align_elevations: vec![0.0],
             saliency_threshold: 0.05,
             gbuffer_mask: false,
             align_gbuffer_mask: true,
@@ -429,7 +434,7 @@ fn finish_alignment(
     views: &[View],
     s: &MatchSettings,
 ) -> Result<Alignment, MatchError> {
-    let n = views.len();
+    let n = s.align_views;
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&x, &y| scores[y].cmp(&scores[x]).then(x.cmp(&y)));
     let shift = order[0];
@@ -440,8 +445,8 @@ fn finish_alignment(
     for &delta in &s.refine_degrees {
         let rb = renderer_rotated(b, &semmap_render::matmul(&rot_y(delta), rot_b), rs)?;
         let d2 = describe(vit, &rb, views, s)?;
-        let sc: usize = (0..n)
-            .map(|i| best_buddies(&da[i], &d2[(i + shift) % n]))
+        let sc: usize = (0..views.len())
+            .map(|i| best_buddies(&da[i], &d2[ring_partner(i, shift, n)]))
             .sum();
         if sc > best {
             best = sc;
@@ -772,26 +777,54 @@ pub const ORIENT_SCORES: [OrientScore; 2] = [OrientScore::Count, OrientScore::Fr
 
 /// Per heading shift k, the scores of pairing A_i with B_{i+k} (B turned by k·360°/n), in the order
 /// of [`ORIENT_SCORES`].
-fn ring_shift_scores(a: &Ring, b: &Ring) -> [Vec<f64>; 2] {
-    let n = a.unit.len();
-    let cross: Vec<Vec<usize>> = (0..n)
+fn ring_shift_scores(a: &Ring, b: &Ring, n: usize) -> [Vec<f64>; 2] {
+    let total = a.unit.len();
+    // cross[i][k]: view i of A against the view of B in the same ring, k headings on.
+    let cross: Vec<Vec<usize>> = (0..total)
         .map(|i| {
             (0..n)
-                .map(|j| mutual_count(&a.unit[i], &b.unit[j]))
+                .map(|k| mutual_count(&a.unit[i], &b.unit[ring_partner(i, k, n)]))
                 .collect()
         })
         .collect();
-    let frac = |i: usize, j: usize| {
-        cross[i][j] as f64 / (a.unit[i].nrows().min(b.unit[j].nrows()).max(1)) as f64
+    let frac = |i: usize, k: usize| {
+        cross[i][k] as f64
+            / (a.unit[i]
+                .nrows()
+                .min(b.unit[ring_partner(i, k, n)].nrows())
+                .max(1)) as f64
     };
     [
         (0..n)
-            .map(|k| (0..n).map(|i| cross[i][(i + k) % n] as f64).sum())
+            .map(|k| (0..total).map(|i| cross[i][k] as f64).sum())
             .collect(),
         (0..n)
-            .map(|k| (0..n).map(|i| frac(i, (i + k) % n)).sum())
+            .map(|k| (0..total).map(|i| frac(i, k)).sum())
             .collect(),
     ]
+}
+
+/// View `i` of a ring set (rings of `n` headings, one per elevation) turned on by `k` headings.
+fn ring_partner(i: usize, k: usize, n: usize) -> usize {
+    (i / n) * n + (i % n + k) % n
+}
+
+/// The alignment views: `n` headings about the up axis at each elevation (degrees; positive looks
+/// from above).
+pub fn ring_views(n: usize, elevations: &[f32]) -> Vec<View> {
+    elevations
+        .iter()
+        .flat_map(|&e| {
+            (0..n).map(move |i| {
+                let phi = 360.0 * i as f32 / n as f32;
+                View {
+                    rotation: semmap_render::matmul(&semmap_render::rot_x(e), &rot_y(phi)),
+                    phi,
+                    theta: e,
+                }
+            })
+        })
+        .collect()
 }
 
 /// Orientation of both shapes: every candidate up axis of A (six, or the one given) against every
@@ -809,7 +842,7 @@ pub fn orient(
     use rayon::prelude::*;
     let t0 = std::time::Instant::now();
     let rs = align_settings(a, b, s)?;
-    let views = semmap_render::alignment_views(s.align_views);
+    let views = ring_views(s.align_views, &s.align_elevations);
     let cands = |fixed: &Option<String>| -> Vec<String> {
         match fixed {
             Some(x) => vec![x.clone()],
@@ -830,13 +863,13 @@ pub fn orient(
         .collect();
     let all: Vec<[Vec<f64>; 2]> = pairs
         .par_iter()
-        .map(|&(i, j)| ring_shift_scores(&rings_a[i], &rings_b[j]))
+        .map(|&(i, j)| ring_shift_scores(&rings_a[i], &rings_b[j], s.align_views))
         .collect();
     let rule = ORIENT_SCORES
         .iter()
         .position(|&r| r == s.orient_score)
         .unwrap_or(0);
-    let n_views = views.len();
+    let n_views = s.align_views;
     // What each rule alone would pick (diagnostics in the report).
     let alternatives: Vec<Alternative> = ORIENT_SCORES
         .iter()

@@ -245,6 +245,12 @@ pub struct ParamRow {
     pub slim_ms: f64,
     pub tutte: crate::param::LayoutReport,
     pub slim: crate::param::LayoutReport,
+    pub orbifold_tutte_ms: f64,
+    pub orbifold_ms: f64,
+    /// Orbifold Tutte alone and orbifold Tutte + seam-bound SLIM (free boundary); the error when
+    /// the layout failed.
+    pub orbifold_tutte: Result<crate::param::LayoutReport, String>,
+    pub orbifold: Result<crate::param::LayoutReport, String>,
 }
 
 /// Parametrization benchmark on a list of genus-0 meshes (cones spread by farthest points).
@@ -254,7 +260,7 @@ pub fn param(
 ) -> Vec<Result<ParamRow, crate::param::ParamError>> {
     use crate::param::{cut_through, square::layout, Layout, LayoutSettings};
     println!(
-        "{:<40} {:>7} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>6} {:>9}",
+        "{:<40} {:>7} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>6} {:>9} | {:>9} {:>9} {:>9} {:>9} {:>6} {:>9} {:>8}",
         "shape",
         "faces",
         "cut ms",
@@ -264,7 +270,14 @@ pub fn param(
         "SLIM ms",
         "SD mean",
         "iters",
-        "SD max"
+        "SD max",
+        "oTutte ms",
+        "SD mean",
+        "oSLIM ms",
+        "SD mean",
+        "iters",
+        "SD max",
+        "seam err"
     );
     meshes
         .iter()
@@ -304,8 +317,34 @@ pub fn param(
                 },
             )?;
             let slim_ms = t.elapsed().as_secs_f64() * 1e3;
+            let run = |layout| {
+                let t = Instant::now();
+                let r = crate::param::square::layout(
+                    m,
+                    &cut,
+                    &LayoutSettings {
+                        layout,
+                        slim_iterations,
+                        ..Default::default()
+                    },
+                )
+                .map(|x| x.2)
+                .map_err(|e| e.to_string());
+                (r, t.elapsed().as_secs_f64() * 1e3)
+            };
+            let (orbifold_tutte, orbifold_tutte_ms) = run(Layout::OrbifoldTutte);
+            let (orbifold, orbifold_ms) = run(Layout::Orbifold);
+            let f = |r: &Result<crate::param::LayoutReport, String>, k: u8| match r {
+                Ok(x) => match k {
+                    0 => format!("{:.2}", x.sd_mean),
+                    1 => format!("{:.1}", x.sd_max),
+                    2 => format!("{}", x.slim_iterations),
+                    _ => format!("{:.0e}", x.seam_error),
+                },
+                Err(_) => "fail".into(),
+            };
             println!(
-                "{:<40} {:>7} {:>8.1} {:>9.1} {:>9.2} {:>9.1} {:>9.1} {:>9.2} {:>6} {:>9.1}",
+                "{:<40} {:>7} {:>8.1} {:>9.1} {:>9.2} {:>9.1} {:>9.1} {:>9.2} {:>6} {:>9.1} | {:>9.1} {:>9} {:>9.1} {:>9} {:>6} {:>9} {:>8}",
                 name,
                 m.faces.len(),
                 cut_ms,
@@ -315,7 +354,14 @@ pub fn param(
                 slim_ms,
                 slim.sd_mean,
                 slim.slim_iterations,
-                slim.sd_max
+                slim.sd_max,
+                orbifold_tutte_ms,
+                f(&orbifold_tutte, 0),
+                orbifold_ms,
+                f(&orbifold, 0),
+                f(&orbifold, 2),
+                f(&orbifold, 1),
+                f(&orbifold, 3),
             );
             Ok(ParamRow {
                 name: name.clone(),
@@ -325,6 +371,10 @@ pub fn param(
                 slim_ms,
                 tutte,
                 slim,
+                orbifold_tutte_ms,
+                orbifold_ms,
+                orbifold_tutte,
+                orbifold,
             })
         })
         .collect()

@@ -20,13 +20,26 @@ pub type Uv = [f64; 2];
 /// The square's corners in boundary order: root, a, the root's second copy, c.
 pub const CORNERS: [Uv; 4] = [[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]];
 
-/// Interior layout method.
+/// Layout method.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
 pub enum Layout {
-    /// Tutte's embedding with mean-value weights only.
+    /// The boundary on the square by arc length; Tutte's embedding with mean-value weights inside.
     Tutte,
-    /// Tutte, then SLIM iterations on the symmetric Dirichlet energy.
+    /// The same Tutte start, then SLIM iterations on the symmetric Dirichlet energy (boundary fixed).
     Slim,
+    /// Orbifold Tutte (Aigerman & Lipman 2015): only the cones fixed at the corners; each seam pair
+    /// is bound by its quarter turn, so the boundary finds its own place (symmetrised mean-value
+    /// weights).
+    OrbifoldTutte,
+    /// Orbifold Tutte, then SLIM with the seam pairs bound the same way (free, seamless boundary).
+    Orbifold,
+}
+
+impl Layout {
+    /// Whether the boundary is free (bound only by the seam pairing) rather than on the square.
+    pub fn is_orbifold(self) -> bool {
+        matches!(self, Layout::OrbifoldTutte | Layout::Orbifold)
+    }
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -209,6 +222,105 @@ fn free_index(fixed: &[Option<Uv>]) -> (Vec<usize>, usize) {
     (index, ni)
 }
 
+/// How one cut-mesh vertex's UV depends on the unknowns of a layout solve.
+#[derive(Clone, Copy, Debug)]
+enum Dof {
+    Fixed(Uv),
+    /// Its own unknowns 2k, 2k + 1.
+    Free(usize),
+    /// The clockwise quarter turn about `centre` of vertex unknowns `of` (a seam pair's second copy).
+    Turned {
+        of: usize,
+        centre: Uv,
+    },
+}
+
+/// The unknowns of a layout: every cut-mesh vertex fixed, free, or bound to a free one.
+struct Dofs {
+    dof: Vec<Dof>,
+    /// Unknown pairs.
+    n: usize,
+}
+
+impl Dofs {
+    /// The boundary fixed (the square's arc-length boundary), the interior free.
+    fn fixed(fixed: &[Option<Uv>]) -> Self {
+        let (index, n) = free_index(fixed);
+        Dofs {
+            dof: fixed
+                .iter()
+                .zip(&index)
+                .map(|(f, &i)| f.map_or(Dof::Free(i), Dof::Fixed))
+                .collect(),
+            n,
+        }
+    }
+
+    /// The orbifold's: cones fixed at their corners, each seam pair's second copy the quarter turn
+    /// of its first, everything else free.
+    fn orbifold(cut: &CutMesh, pairs: &[SeamPair]) -> Self {
+        let nv = cut.n_vertices();
+        let mut fixed = vec![None; nv];
+        for (side, &c) in cut.corners.iter().enumerate() {
+            fixed[cut.boundary[c] as usize] = Some(CORNERS[side]);
+        }
+        let mut bound = vec![None; nv];
+        for p in pairs {
+            if fixed[p.first as usize].is_none() {
+                bound[p.second as usize] = Some((p.first as usize, CORNERS[p.cone as usize]));
+            }
+        }
+        let mut index = vec![usize::MAX; nv];
+        let mut n = 0;
+        for v in 0..nv {
+            if fixed[v].is_none() && bound[v].is_none() {
+                index[v] = n;
+                n += 1;
+            }
+        }
+        let dof = (0..nv)
+            .map(|v| match (fixed[v], bound[v]) {
+                (Some(uv), _) => Dof::Fixed(uv),
+                (None, Some((first, centre))) => Dof::Turned {
+                    of: index[first],
+                    centre,
+                },
+                (None, None) => Dof::Free(index[v]),
+            })
+            .collect();
+        Dofs { dof, n }
+    }
+
+    /// Coordinate `m` of vertex `v`: `Ok((unknown, sign, offset))` with value sign·z + offset, or
+    /// `Err(value)` when fixed.
+    #[inline]
+    fn coord(&self, v: usize, m: usize) -> Result<(usize, f64, f64), f64> {
+        match self.dof[v] {
+            Dof::Fixed(uv) => Err(uv[m]),
+            Dof::Free(k) => Ok((2 * k + m, 1.0, 0.0)),
+            // rotate_cw(z, c) = (c0 + z1 − c1, c1 − z0 + c0).
+            Dof::Turned { of, centre: c } => Ok(if m == 0 {
+                (2 * of + 1, 1.0, c[0] - c[1])
+            } else {
+                (2 * of, -1.0, c[1] + c[0])
+            }),
+        }
+    }
+
+    /// Every vertex's UV from the unknowns.
+    fn expand(&self, z: &Mat<f64>) -> Vec<Uv> {
+        (0..self.dof.len())
+            .map(|v| {
+                let c = |m| match self.coord(v, m) {
+                    Ok((g, sign, off)) => sign * z[(g, 0)] + off,
+                    Err(x) => x,
+                };
+                [c(0), c(1)]
+            })
+            .collect()
+    }
+}
+
 /// Edge weights of a Tutte embedding. Any positive weights give a bijection for a convex boundary
 /// (Floater 2003); they differ in how much they squeeze what lies far from the boundary.
 enum Weights {
@@ -321,6 +433,93 @@ fn tutte(
     Ok(uv)
 }
 
+/// Tutte's embedding on the orbifold: Σ w_ij |u_i − u_j|² minimised with the cones fixed and the
+/// seam pairs bound by their quarter turns (`dofs`), weights symmetrised per face (mean-value:
+/// (tan(α_i/2) + tan(α_j/2)) / 2l; a symmetric system, solved by the layout's Cholesky).
+fn orbifold_tutte(
+    mesh: &Mesh,
+    cut: &CutMesh,
+    dofs: &Dofs,
+    weights: &Weights,
+    system: &mut Option<SlimSystem>,
+) -> Result<Vec<Uv>, ParamError> {
+    let per_face: Vec<([[f64; 6]; 6], [f64; 6])> = cut
+        .faces
+        .iter()
+        .enumerate()
+        .map(|(f, face)| {
+            let p = mesh.faces[f].map(|v| mesh.vertices[v as usize]);
+            let half_tan = |k: usize| {
+                let (e1, e2) = (sub(p[(k + 1) % 3], p[k]), sub(p[(k + 2) % 3], p[k]));
+                (0.5 * norm(cross(e1, e2)).atan2(dot(e1, e2))).tan()
+            };
+            let mut h = [[0.0; 6]; 6];
+            for k in 0..3 {
+                let k2 = (k + 1) % 3;
+                let l = dist(p[k], p[k2]).max(1e-300);
+                let w = match weights {
+                    Weights::MeanValue => (half_tan(k) + half_tan(k2)) / (2.0 * l),
+                    Weights::Uniform => 0.5,
+                    Weights::Stretched { from_cut, k: stiff } => {
+                        let (i, j) = (face[k] as usize, face[k2] as usize);
+                        let c = (from_cut[i] - from_cut[j]).abs() / l;
+                        0.5 * (1.0 + stiff * c.min(1.0).powi(2))
+                    }
+                };
+                for m in 0..2 {
+                    let (x, y) = (2 * k + m, 2 * k2 + m);
+                    h[x][x] += w;
+                    h[y][y] += w;
+                    h[x][y] -= w;
+                    h[y][x] -= w;
+                }
+            }
+            (h, [0.0; 6])
+        })
+        .collect();
+    let z = solve_quadratic(cut, dofs, &per_face, system)?;
+    Ok(dofs.expand(&z))
+}
+
+/// The orbifold Tutte start, through the same weight fallbacks as [`tutte_start`].
+fn orbifold_start(
+    mesh: &Mesh,
+    cut: &CutMesh,
+    dofs: &Dofs,
+    system: &mut Option<SlimSystem>,
+) -> Result<Vec<Uv>, ParamError> {
+    let mut last = None;
+    for weights in [Weights::MeanValue, Weights::Uniform] {
+        let uv = orbifold_tutte(mesh, cut, dofs, &weights, system)?;
+        let flips = uv_flips(cut, &uv);
+        if flips == 0 {
+            return Ok(uv);
+        }
+        tracing::debug!("orbifold Tutte layout: {flips} degenerate triangles in floating point");
+        last = Some(uv);
+    }
+    let from_cut = distance_from_cut(mesh, cut);
+    for k in [1e2, 1e4] {
+        let uv = orbifold_tutte(
+            mesh,
+            cut,
+            dofs,
+            &Weights::Stretched {
+                from_cut: from_cut.clone(),
+                k,
+            },
+            system,
+        )?;
+        let flips = uv_flips(cut, &uv);
+        tracing::debug!("stretched orbifold Tutte (k = {k}): {flips} degenerate triangles");
+        if flips == 0 {
+            return Ok(uv);
+        }
+        last = Some(uv);
+    }
+    last.ok_or_else(|| ParamError::Solve("orbifold Tutte: no start".into()))
+}
+
 /// Symmetric Dirichlet energy of every triangle of a layout (3D scaled to the square's area).
 pub fn triangle_energies(mesh: &Mesh, cut: &CutMesh, uv: &[Uv]) -> Vec<f64> {
     let frames = rest_frames(mesh);
@@ -414,8 +613,7 @@ fn reference_frames(
 fn slim_step(
     cut: &CutMesh,
     frames: &[([[f64; 2]; 2], f64)],
-    index: &[usize],
-    ni: usize,
+    dofs: &Dofs,
     uv: &mut [Uv],
     e0: f64,
     system: &mut Option<SlimSystem>,
@@ -478,91 +676,12 @@ fn slim_step(
             (h, b)
         })
         .collect();
-    // Lower triangle only (the Cholesky reads that side), in a fixed order, so the sparsity pattern
-    // and its symbolic factorization are computed once per layout.
-    let mut vals = Vec::with_capacity(cut.faces.len() * 21);
-    let mut idx = if system.is_none() {
-        Vec::with_capacity(cut.faces.len() * 21)
-    } else {
-        Vec::new()
-    };
-    let mut rhs = Mat::<f64>::zeros(2 * ni, 1);
-    let mut diag = Vec::with_capacity(cut.faces.len() * 6);
-    for (f, (h, b)) in cut.faces.iter().zip(&per_face) {
-        for x in 0..6 {
-            let vx = f[x / 2] as usize;
-            if index[vx] == usize::MAX {
-                continue;
-            }
-            let gx = 2 * index[vx] + x % 2;
-            rhs[(gx, 0)] += b[x];
-            for y in 0..6 {
-                let vy = f[y / 2] as usize;
-                if index[vy] == usize::MAX {
-                    rhs[(gx, 0)] -= h[x][y] * uv[vy][y % 2];
-                } else {
-                    let gy = 2 * index[vy] + y % 2;
-                    if gx >= gy {
-                        if gx == gy {
-                            diag.push(vals.len());
-                        }
-                        vals.push(h[x][y]);
-                        if system.is_none() {
-                            idx.push(Pair::new(gx, gy));
-                        }
-                    }
-                }
-            }
-        }
-    }
-    let err = |e: String| ParamError::Solve(format!("SLIM system: {e}"));
-    if system.is_none() {
-        let (sym, order) = SymbolicSparseColMat::try_new_from_indices(2 * ni, 2 * ni, &idx)
-            .map_err(|e| err(format!("{e:?}")))?;
-        let llt =
-            SymbolicLlt::try_new(sym.as_ref(), Side::Lower).map_err(|e| err(format!("{e:?}")))?;
-        *system = Some((sym, order, llt));
-    }
-    let (sym, order, sllt) = system.as_ref().ok_or_else(|| err("no system".into()))?;
-    // The weights of nearly collapsed triangles span many orders of magnitude, and the Cholesky can
-    // meet a non-positive pivot by cancellation. The solve only gives a step direction (the line
-    // search below keeps every triangle positive), so a slightly regularised system serves as well:
-    // retry with the diagonal raised by 1e-10, 1e-8, 1e-6 of its mean.
-    let mean_diag = diag.iter().map(|&i| vals[i].abs()).sum::<f64>() / diag.len().max(1) as f64;
-    let mut last = None;
-    let mut solved = None;
-    let mut applied = 0.0;
-    for eps in [0.0, 1e-10, 1e-8, 1e-6] {
-        // Raise the diagonal from the previous try's to this one's (in place: no copy of the system).
-        for &i in &diag {
-            vals[i] += (eps - applied) * mean_diag;
-        }
-        applied = eps;
-        let m = SparseColMat::new_from_argsort(sym.clone(), order, &vals)
-            .map_err(|e| err(format!("{e:?}")))?;
-        match Llt::try_new_with_symbolic(sllt.clone(), m.as_ref(), Side::Lower) {
-            Ok(llt) => {
-                if eps > 0.0 {
-                    tracing::debug!("SLIM system regularised by {eps:e} of its mean diagonal");
-                }
-                solved = Some(llt.solve(&rhs));
-                break;
-            }
-            Err(e) => last = Some(format!("{e:?}")),
-        }
-    }
-    let x = solved.ok_or_else(|| err(last.unwrap_or_default()))?;
-    let dir: Vec<Uv> = (0..uv.len())
-        .map(|v| {
-            if index[v] == usize::MAX {
-                [0.0, 0.0]
-            } else {
-                [
-                    x[(2 * index[v], 0)] - uv[v][0],
-                    x[(2 * index[v] + 1, 0)] - uv[v][1],
-                ]
-            }
-        })
+    let x = solve_quadratic(cut, dofs, &per_face, system)?;
+    let target = dofs.expand(&x);
+    let dir: Vec<Uv> = target
+        .iter()
+        .zip(uv.iter())
+        .map(|(t, u)| [t[0] - u[0], t[1] - u[1]])
         .collect();
     // Largest step keeping every triangle's signed area positive (smallest positive root of a quadratic).
     let max_step = cut
@@ -601,6 +720,88 @@ fn slim_step(
     }
     uv.copy_from_slice(&start);
     Ok(None)
+}
+
+/// Minimise Σ_faces ½ xᵀ h x − bᵀ x over the layout's unknowns (x: a face's six UV coordinates,
+/// each fixed, free or bound through `dofs`) by a sparse Cholesky whose
+/// pattern and symbolic factorization are computed once per layout (`system`). Returns the unknowns.
+fn solve_quadratic(
+    cut: &CutMesh,
+    dofs: &Dofs,
+    per_face: &[([[f64; 6]; 6], [f64; 6])],
+    system: &mut Option<SlimSystem>,
+) -> Result<Mat<f64>, ParamError> {
+    let ni = dofs.n;
+    // Lower triangle only (the Cholesky reads that side), in a fixed order, so the sparsity pattern
+    // and its symbolic factorization are computed once per layout.
+    let mut vals = Vec::with_capacity(cut.faces.len() * 21);
+    let mut idx = if system.is_none() {
+        Vec::with_capacity(cut.faces.len() * 21)
+    } else {
+        Vec::new()
+    };
+    let mut rhs = Mat::<f64>::zeros(2 * ni, 1);
+    let mut diag = Vec::with_capacity(cut.faces.len() * 6);
+    for (f, (h, b)) in cut.faces.iter().zip(per_face) {
+        for x in 0..6 {
+            let Ok((gx, sx, _)) = dofs.coord(f[x / 2] as usize, x % 2) else {
+                continue;
+            };
+            rhs[(gx, 0)] += sx * b[x];
+            for y in 0..6 {
+                match dofs.coord(f[y / 2] as usize, y % 2) {
+                    Err(value) => rhs[(gx, 0)] -= sx * h[x][y] * value,
+                    Ok((gy, sy, oy)) => {
+                        rhs[(gx, 0)] -= sx * h[x][y] * oy;
+                        if gx >= gy {
+                            if gx == gy {
+                                diag.push(vals.len());
+                            }
+                            vals.push(sx * sy * h[x][y]);
+                            if system.is_none() {
+                                idx.push(Pair::new(gx, gy));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let err = |e: String| ParamError::Solve(format!("layout system: {e}"));
+    if system.is_none() {
+        let (sym, order) = SymbolicSparseColMat::try_new_from_indices(2 * ni, 2 * ni, &idx)
+            .map_err(|e| err(format!("{e:?}")))?;
+        let llt =
+            SymbolicLlt::try_new(sym.as_ref(), Side::Lower).map_err(|e| err(format!("{e:?}")))?;
+        *system = Some((sym, order, llt));
+    }
+    let (sym, order, sllt) = system.as_ref().ok_or_else(|| err("no system".into()))?;
+    // The weights of nearly collapsed triangles span many orders of magnitude, and the Cholesky can
+    // meet a non-positive pivot by cancellation. The solve only gives a step direction (the line
+    // search keeps every triangle positive), so a slightly regularised system serves as well:
+    // retry with the diagonal raised by 1e-10, 1e-8, 1e-6 of its mean.
+    let mean_diag = diag.iter().map(|&i| vals[i].abs()).sum::<f64>() / diag.len().max(1) as f64;
+    let mut last = None;
+    let mut applied = 0.0;
+    for eps in [0.0, 1e-10, 1e-8, 1e-6] {
+        // Raise the diagonal from the previous try's to this one's (in place: no copy of the system).
+        for &i in &diag {
+            vals[i] += (eps - applied) * mean_diag;
+        }
+        applied = eps;
+        let m = SparseColMat::new_from_argsort(sym.clone(), order, &vals)
+            .map_err(|e| err(format!("{e:?}")))?;
+        match Llt::try_new_with_symbolic(sllt.clone(), m.as_ref(), Side::Lower) {
+            Ok(llt) => {
+                if eps > 0.0 {
+                    tracing::debug!("layout system regularised by {eps:e} of its mean diagonal");
+                }
+                return Ok(llt.solve(&rhs));
+            }
+            Err(e) => last = Some(format!("{e:?}")),
+        }
+    }
+    Err(err(last.unwrap_or_default()))
 }
 
 fn smallest_positive_root(a: f64, b: f64, c: f64) -> f64 {
@@ -687,21 +888,26 @@ pub fn layout(
     for &(v, uv) in &bnd {
         fixed[v as usize] = Some(uv);
     }
-    let mut uv = tutte_start(mesh, cut, &fixed)?;
+    let mut system = None;
+    let (dofs, mut uv) = if s.layout.is_orbifold() {
+        let dofs = Dofs::orbifold(cut, &pairs);
+        let uv = orbifold_start(mesh, cut, &dofs, &mut system)?;
+        (dofs, uv)
+    } else {
+        (Dofs::fixed(&fixed), tutte_start(mesh, cut, &fixed)?)
+    };
     let frames = rest_frames(mesh);
     let (mut e, _) = energy(cut, &frames, &uv);
     let mut report = LayoutReport {
         sd_tutte_mean: e,
         ..Default::default()
     };
-    if s.layout == Layout::Slim && e.is_finite() {
-        let (index, ni) = free_index(&fixed);
+    if matches!(s.layout, Layout::Slim | Layout::Orbifold) && e.is_finite() {
         let mut scales = vec![f64::NAN; cut.faces.len()];
-        let mut system = None;
         for _ in 0..s.slim_iterations {
             let (refs, progressive) = reference_frames(cut, &frames, &uv, &mut scales);
             let (e_ref, _) = energy(cut, &refs, &uv);
-            if slim_step(cut, &refs, &index, ni, &mut uv, e_ref, &mut system)?.is_none() {
+            if slim_step(cut, &refs, &dofs, &mut uv, e_ref, &mut system)?.is_none() {
                 break;
             }
             report.slim_iterations += 1;

@@ -87,7 +87,8 @@ pub struct MapProblem<'a> {
     pub surface_b: &'a dyn Surface,
     pub locate_b: &'a (dyn Fn(&[[f32; 2]]) -> Vec<i64> + Sync),
     /// A's surface Jacobians per A triangle `[F_A, 3, 2]` (for Ψ's Jacobian), and A's UV triangles
-    /// (corner UVs) with their 3D areas for sampling.
+    /// (corner UVs) with their 3D areas inside the square, for sampling (triangles may reach past the
+    /// square: points are drawn inside only).
     pub jac_a: Tensor,
     pub tri_uv_a: Vec<[[f32; 2]; 3]>,
     pub tri_area_a: Vec<f64>,
@@ -325,10 +326,6 @@ fn sample_a(
     for _ in 0..n {
         let r = next() * cdf[cdf.len() - 1];
         let t = cdf.partition_point(|&c| c < r).min(cdf.len() - 1);
-        let (mut x, mut y) = (next(), next());
-        if x + y > 1.0 {
-            (x, y) = (1.0 - x, 1.0 - y);
-        }
         let c = p.tri_uv_a[t];
         let at = |x: f64, y: f64| {
             let b = [1.0 - x - y, x, y];
@@ -336,7 +333,20 @@ fn sample_a(
                 (b[0] * c[0][i] as f64 + b[1] * c[1][i] as f64 + b[2] * c[2][i] as f64) as f32
             })
         };
-        uv.push(at(x, y));
+        // A's triangles may reach past the square (an orbifold layout's cover: their weights are
+        // the part inside); draw again until the point is inside, so the density is uniform there.
+        let outside = |u: [f32; 2]| u[0].abs() > 1.0 + 1e-6 || u[1].abs() > 1.0 + 1e-6;
+        let (mut x, mut y) = (0.0, 0.0);
+        for _ in 0..64 {
+            (x, y) = (next(), next());
+            if x + y > 1.0 {
+                (x, y) = (1.0 - x, 1.0 - y);
+            }
+            if !outside(at(x, y)) {
+                break;
+            }
+        }
+        uv.push(at(x, y).map(|v| v.clamp(-1.0, 1.0)));
         // Gaussian-ish perturbation (sum of uniforms), clamped to the triangle.
         let mut g = |v: f64| v + eps * ((next() + next() + next()) - 1.5) * 2.0;
         let (mut x2, mut y2) = (g(x).clamp(0.0, 1.0), g(y).clamp(0.0, 1.0));

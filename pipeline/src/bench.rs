@@ -312,6 +312,7 @@ pub fn param(
                 m,
                 &cut,
                 &LayoutSettings {
+                    layout: Layout::Slim,
                     slim_iterations,
                     ..Default::default()
                 },

@@ -391,8 +391,10 @@ struct CutOpts {
     /// Regions per shape for counting matches (0 = single faces, as the thesis; 64 measured best).
     #[arg(long, default_value_t = 64)]
     patches: usize,
-    /// Interior layout: Tutte (mean-value) only, or Tutte then SLIM (symmetric Dirichlet).
-    #[arg(long, value_enum, default_value_t = semmap::param::Layout::Slim)]
+    /// Layout: orbifold (the boundary free, bound only by the seam pairing; SLIM after an orbifold
+    /// Tutte start) distorts least; slim keeps the boundary on the square; tutte and orbifold-tutte
+    /// stop after the start.
+    #[arg(long, value_enum, default_value_t = semmap::param::Layout::Orbifold)]
     layout: semmap::param::Layout,
     #[arg(long, default_value_t = 300)]
     slim_iterations: usize,

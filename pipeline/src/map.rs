@@ -68,6 +68,14 @@ fn locate_clamped(p: &SquareParam, uv: Uv) -> Image {
     }
 }
 
+/// The cover triangle at `uv`, pulled into the square like [`locate_clamped`] (0 on a bad locator).
+fn locate_cover_clamped(p: &SquareParam, uv: Uv) -> u32 {
+    let q = [uv[0].clamp(-1.0, 1.0), uv[1].clamp(-1.0, 1.0)];
+    p.locate_cover(q)
+        .or_else(|| p.locate_cover([q[0] * (1.0 - 1e-9), q[1] * (1.0 - 1e-9)]))
+        .map_or(0, |(t, _)| t)
+}
+
 /// UV of every input vertex (its first copy; an unreferenced vertex takes its closest surface point).
 fn vertex_uvs(m: &Mesh, p: &SquareParam) -> Vec<Uv> {
     let closest = ClosestPoint::new(m);
@@ -75,7 +83,7 @@ fn vertex_uvs(m: &Mesh, p: &SquareParam) -> Vec<Uv> {
         .map(|v| {
             let c = p.cut.from_input[v];
             if c != crate::mesh::topology::NONE {
-                p.uv[c as usize]
+                p.vertex_uv(c)
             } else {
                 match closest.query(m.vertices[v]) {
                     Some((SurfacePoint::Face { f, bary }, _)) => p.uv_in_face(f, bary),
@@ -112,29 +120,40 @@ pub fn map_pair(
     let dev = semmap_models::device();
     let mut bn = b.clone();
     bn.normalize_unit_box();
-    let pos_b: Vec<[f64; 3]> = pb
-        .cut
-        .to_input
-        .iter()
-        .map(|&v| bn.vertices[v as usize])
-        .collect();
-    let surface_b = PlSurface::new(&pb.uv, &pos_b, &pb.cut.faces, dev)?;
-    let pos_a: Vec<[f64; 3]> = pa
-        .cut
-        .to_input
-        .iter()
-        .map(|&v| a.vertices[v as usize])
-        .collect();
-    let surface_a = PlSurface::new(&pa.uv, &pos_a, &pa.cut.faces, dev)?;
+    // Both surfaces over their square covers (the layouts themselves unless orbifold).
+    let cover_positions = |p: &SquareParam, m: &Mesh| -> Vec<[f64; 3]> {
+        p.cover
+            .vertex
+            .iter()
+            .map(|&c| m.vertices[p.cut.to_input[c as usize] as usize])
+            .collect()
+    };
+    let surface_b = PlSurface::new(
+        &pb.cover.uv,
+        &cover_positions(pb, &bn),
+        &pb.cover.faces,
+        dev,
+    )?;
+    let surface_a = PlSurface::new(&pa.cover.uv, &cover_positions(pa, a), &pa.cover.faces, dev)?;
     let jac_a = surface_a.all_jacobians();
     let locate_b = |uv: &[[f32; 2]]| -> Vec<i64> {
-        uv.par_iter().map(|u| locate32(pb, u).face as i64).collect()
+        uv.par_iter()
+            .map(|u| locate_cover_clamped(pb, [u[0] as f64, u[1] as f64]) as i64)
+            .collect()
     };
     let tri_uv_a: Vec<[[f32; 2]; 3]> = pa
-        .cut
+        .cover
         .faces
         .iter()
-        .map(|f| f.map(|v| f32uv(pa.uv[v as usize])))
+        .map(|f| f.map(|v| f32uv(pa.cover.uv[v as usize])))
+        .collect();
+    let areas_a = a.face_areas();
+    let tri_area_a: Vec<f64> = pa
+        .cover
+        .face
+        .iter()
+        .zip(&pa.cover.inside)
+        .map(|(&f, &inside)| areas_a[f as usize] * inside)
         .collect();
     let match_uv_a: Vec<[f32; 2]> = matches
         .iter()
@@ -153,10 +172,18 @@ pub fn map_pair(
         .collect();
     let b_ = &pa.cut.boundary;
     let [_, ia, ir, ic] = pa.cut.corners;
-    let seam_a: Vec<([f32; 2], u8)> = (0..ia)
-        .map(|i| (f32uv(pa.uv[b_[i] as usize]), 1u8))
-        .chain((ir..ic).map(|i| (f32uv(pa.uv[b_[i] as usize]), 3u8)))
-        .collect();
+    let seam_a: Vec<([f32; 2], u8)> = if pa.orbifold {
+        // The square's sides are not cut edges: points spread along the top and bottom sides.
+        let along = |n: usize, y: f64, cone: u8| {
+            (0..n).map(move |i| (f32uv([1.0 - 2.0 * (i as f64 + 0.5) / n as f64, y]), cone))
+        };
+        along(ia, 1.0, 1).chain(along(ic - ir, -1.0, 3)).collect()
+    } else {
+        (0..ia)
+            .map(|i| (f32uv(pa.uv[b_[i] as usize]), 1u8))
+            .chain((ir..ic).map(|i| (f32uv(pa.uv[b_[i] as usize]), 3u8)))
+            .collect()
+    };
     let surface: &dyn Surface = match neural_b {
         Some(n) => n,
         None => &surface_b,
@@ -166,7 +193,7 @@ pub fn map_pair(
         locate_b: &locate_b,
         jac_a,
         tri_uv_a,
-        tri_area_a: a.face_areas(),
+        tri_area_a,
         match_uv_a,
         match_q_b,
         seam_a,
@@ -207,7 +234,9 @@ pub fn map_pair(
 
     // Inv: the image of each A triangle (its own corner UVs, so seam triangles stay whole) against
     // B's normal where its centroid lands.
-    let corners: Vec<[f32; 2]> = problem.tri_uv_a.iter().flatten().copied().collect();
+    let corners: Vec<[f32; 2]> = (0..a.faces.len() as u32)
+        .flat_map(|f| pa.face_uvs(f).map(f32uv))
+        .collect();
     let corner_img = h.map(&corners)?;
     let centroids: Vec<[f32; 2]> = (0..a.faces.len())
         .map(|f| f32uv(pa.uv_in_face(f as u32, [1.0 / 3.0; 3])))

@@ -5,27 +5,48 @@ use rayon::prelude::*;
 use semmap_models::neural::{FitData, FitOptimizer, FitReport, NeuralSettings, NeuralSurface};
 
 use crate::mesh::{dist, ClosestPoint, Mesh};
-use crate::param::SquareParam;
+use crate::param::square::rotate_cw;
+use crate::param::{SquareParam, Uv, CORNERS};
 
 /// The layout's triangles (UV and 3D corners, `m` as given: pass the mesh in the units the surface
 /// should have) and its seam pairs, as the fit wants them.
 pub fn fit_data(m: &Mesh, p: &SquareParam) -> FitData {
-    let uv32 = |v: u32| {
-        let u = p.uv[v as usize];
-        [u[0] as f32, u[1] as f32]
+    let f32uv = |u: Uv| [u[0] as f32, u[1] as f32];
+    let seams = if p.orbifold {
+        // The square's sides are not cut edges here: pairs of points spread along them.
+        let n = p.seams.len().max(2) / 2;
+        (0..n)
+            .flat_map(|i| {
+                let t = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+                [(1.0, CORNERS[1]), (-1.0, CORNERS[3])]
+                    .map(|(y, c)| (f32uv([t, y]), f32uv(rotate_cw([t, y], c))))
+            })
+            .collect()
+    } else {
+        p.seams
+            .iter()
+            .map(|s| {
+                (
+                    f32uv(p.uv[s.first as usize]),
+                    f32uv(p.uv[s.second as usize]),
+                )
+            })
+            .collect()
     };
     FitData {
-        tri_uv: p.cut.faces.iter().map(|f| f.map(uv32)).collect(),
-        tri_pos: m
+        tri_uv: p
+            .cover
             .faces
             .iter()
-            .map(|f| f.map(|v| m.vertices[v as usize].map(|x| x as f32)))
+            .map(|f| f.map(|v| f32uv(p.cover.uv[v as usize])))
             .collect(),
-        seams: p
-            .seams
+        tri_pos: p
+            .cover
+            .face
             .iter()
-            .map(|s| (uv32(s.first), uv32(s.second)))
+            .map(|&f| m.faces[f as usize].map(|v| m.vertices[v as usize].map(|x| x as f32)))
             .collect(),
+        seams,
     }
 }
 

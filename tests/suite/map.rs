@@ -84,7 +84,10 @@ fn run(
 
 /// Largest 3D distance on B between the images of the two copies of A's seam vertices.
 fn seam_gap(b: &Mesh, pa: &SquareParam, pb: &SquareParam, h: &MapH) -> f64 {
-    let uv = |v: u32| [pa.uv[v as usize][0] as f32, pa.uv[v as usize][1] as f32];
+    let uv = |v: u32| {
+        let u = pa.vertex_uv(v);
+        [u[0] as f32, u[1] as f32]
+    };
     let pts: Vec<[f32; 2]> = pa
         .seams
         .iter()

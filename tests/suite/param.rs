@@ -86,7 +86,60 @@ fn check_param(name: &str, m: &Mesh, p: &SquareParam) -> f64 {
             "{name}: UV round trip"
         );
     }
+    if p.orbifold {
+        check_cover(name, m, p);
+    }
     p.report.sd_mean
+}
+
+/// An orbifold layout's cover of the square: it covers the square once (area 4, every point
+/// located), and the surface it defines is seamless: a point on the top (bottom) side and its
+/// quarter turn about a (c) on the left (right) side are the same 3D point.
+fn check_cover(name: &str, m: &Mesh, p: &SquareParam) {
+    use semmap::param::square::rotate_cw;
+    use semmap::param::CORNERS;
+    let c = &p.cover;
+    let area: f64 = c
+        .faces
+        .iter()
+        .zip(&c.inside)
+        .map(|(f, &inside)| {
+            let t = f.map(|v| c.uv[v as usize]);
+            let a = 0.5
+                * ((t[1][0] - t[0][0]) * (t[2][1] - t[0][1])
+                    - (t[2][0] - t[0][0]) * (t[1][1] - t[0][1]));
+            a * inside
+        })
+        .sum();
+    assert!(
+        (area - 4.0).abs() < 1e-9,
+        "{name}: the cover's area in the square is {area}"
+    );
+    let n = 60;
+    for i in 0..=n {
+        for j in 0..=n {
+            let uv = [
+                -1.0 + 2.0 * i as f64 / n as f64,
+                -1.0 + 2.0 * j as f64 / n as f64,
+            ];
+            assert!(p.locate(uv).is_some(), "{name}: {uv:?} not covered");
+        }
+    }
+    let tol = 1e-7 * m.mean_edge_length();
+    for k in 1..n {
+        let t = -1.0 + 2.0 * k as f64 / n as f64;
+        for (side, cone) in [([t, 1.0], CORNERS[1]), ([t, -1.0], CORNERS[3])] {
+            let (q1, q2) = (
+                p.position(m, side).expect("side"),
+                p.position(m, rotate_cw(side, cone)).expect("partner"),
+            );
+            assert!(
+                dist(q1, q2) < tol,
+                "{name}: the surface tears at {side:?}: {}",
+                dist(q1, q2)
+            );
+        }
+    }
 }
 
 fn genus0_shapes(root: &std::path::Path) -> Vec<(String, Mesh)> {
@@ -128,11 +181,17 @@ fn every_shared_genus0_shape_cuts_into_a_bijective_square() {
     let shapes = genus0_shapes(&root);
     assert_eq!(shapes.len(), 20 + 25 + 24 + 5, "genus-0 shapes found");
     // A few SLIM steps (the guarantees hold after each); convergence is measured by `semmap bench param`.
-    let s = LayoutSettings {
-        slim_iterations: 4,
-        ..Default::default()
-    };
-    shapes.par_iter().for_each(|(name, m)| {
+    let runs: Vec<(&(String, Mesh), Layout)> = shapes
+        .iter()
+        .flat_map(|x| [(x, Layout::Slim), (x, Layout::Orbifold)])
+        .collect();
+    runs.par_iter().for_each(|((name, m), layout)| {
+        let s = LayoutSettings {
+            layout: *layout,
+            slim_iterations: 4,
+            ..Default::default()
+        };
+        let name = &format!("{name} ({layout:?})");
         let topo = Topology::new(m);
         let p = SquareParam::for_shape(m, &topo, &s).unwrap_or_else(|e| panic!("{name}: {e}"));
         let c = p.cut.cones.as_array();
@@ -153,6 +212,48 @@ fn every_shared_genus0_shape_cuts_into_a_bijective_square() {
     });
 }
 
+/// The orbifold layout (free boundary bound by the seam pairing) distorts less than SLIM with the
+/// boundary on the square: the bundled example, and the SMAL dog whose limbs the square squeezes.
+#[test]
+fn orbifold_layout_distorts_less_than_the_fixed_square() {
+    let mut shapes = vec![(
+        "spot".to_string(),
+        load_mesh(&repo_root().join("examples/spot.obj"))
+            .expect("spot")
+            .0,
+    )];
+    if let Some(root) = shared() {
+        let (m, _) = load_mesh(&root.join("data/SMAL_r/shapes/dog2.off")).expect("dog2");
+        shapes.push(("dog2".into(), m));
+    }
+    for (name, m) in &shapes {
+        let topo = Topology::new(m);
+        let cones = farthest_cones(m).expect("cones");
+        let layout = |layout| {
+            SquareParam::new(
+                m,
+                &topo,
+                cones,
+                &LayoutSettings {
+                    layout,
+                    ..Default::default()
+                },
+            )
+            .unwrap_or_else(|e| panic!("{name} {layout:?}: {e}"))
+        };
+        let (fixed, orbifold) = (layout(Layout::Slim), layout(Layout::Orbifold));
+        let (e0, e1) = (
+            check_param(&format!("{name} slim"), m, &fixed),
+            check_param(&format!("{name} orbifold"), m, &orbifold),
+        );
+        assert!(
+            e1 < 0.95 * e0 && e1 >= 4.0,
+            "{name}: symmetric Dirichlet, square {e0}, orbifold {e1}"
+        );
+        assert!(orbifold.report.seam_error < 1e-12, "{name}: seams");
+    }
+}
+
 /// SLIM lowers the distortion of the Tutte start and keeps it bijective; the bundled example.
 #[test]
 fn slim_lowers_distortion_on_spot() {
@@ -169,7 +270,16 @@ fn slim_lowers_distortion_on_spot() {
         },
     )
     .expect("tutte");
-    let slim = SquareParam::new(&m, &topo, cones, &LayoutSettings::default()).expect("slim");
+    let slim = SquareParam::new(
+        &m,
+        &topo,
+        cones,
+        &LayoutSettings {
+            layout: Layout::Slim,
+            ..Default::default()
+        },
+    )
+    .expect("slim");
     let (e0, e1) = (
         check_param("spot tutte", &m, &tutte),
         check_param("spot slim", &m, &slim),
@@ -200,7 +310,7 @@ fn squeezed_limb_still_lays_out_bijectively() {
         a: 3662,
         c: 38,
     };
-    for layout in [Layout::Tutte, Layout::Slim] {
+    for layout in [Layout::Tutte, Layout::Slim, Layout::Orbifold] {
         let s = LayoutSettings {
             layout,
             slim_iterations: 4,

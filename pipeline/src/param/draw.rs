@@ -3,7 +3,7 @@
 
 use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, Stroke, Transform};
 
-use super::square::{triangle_energies, Uv};
+use super::square::{triangle_energies, Uv, CORNERS};
 use super::SquareParam;
 use crate::mesh::Mesh;
 
@@ -17,21 +17,24 @@ fn to_px(p: Uv, size: f32, x0: f32) -> (f32, f32) {
 }
 
 /// Draw one layout into `pix` at horizontal offset `x0`, in a `size`² square.
+/// An orbifold layout is drawn through its cover of the square (turned copies of its triangles) and
+/// its boundary under each of the cover's turns, with the square outlined.
 fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f32) {
     let energies = triangle_energies(mesh, &p.cut, &p.uv);
     let mut paint = Paint {
         anti_alias: true,
         ..Default::default()
     };
-    for (f, face) in p.cut.faces.iter().enumerate() {
+    for (t, face) in p.cover.faces.iter().enumerate() {
         // Symmetric Dirichlet 4 (isometric) → white; ≥ 40 → full red.
+        let f = p.cover.face[t] as usize;
         let t = ((energies[f] / 4.0).ln() / 10f64.ln()).clamp(0.0, 1.0) as f32;
         paint.set_color(
             Color::from_rgba(1.0, 1.0 - 0.8 * t, 1.0 - 0.8 * t, 1.0).unwrap_or(Color::WHITE),
         );
         let mut pb = PathBuilder::new();
         for (k, &v) in face.iter().enumerate() {
-            let (x, y) = to_px(p.uv[v as usize], size, x0);
+            let (x, y) = to_px(p.cover.uv[v as usize], size, x0);
             if k == 0 {
                 pb.move_to(x, y)
             } else {
@@ -62,7 +65,37 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
     }
     let b = &p.cut.boundary;
     let side_colour = [(200, 30, 30), (200, 30, 30), (30, 60, 200), (30, 60, 200)];
-    for side in 0..4 {
+    if p.orbifold {
+        let mut pb = PathBuilder::new();
+        for (k, c) in CORNERS.iter().enumerate() {
+            let (x, y) = to_px(*c, size, x0);
+            if k == 0 {
+                pb.move_to(x, y)
+            } else {
+                pb.line_to(x, y)
+            }
+        }
+        pb.close();
+        paint.set_color_rgba8(60, 60, 60, 255);
+        if let Some(path) = pb.finish() {
+            pix.stroke_path(
+                &path,
+                &paint,
+                &Stroke {
+                    width: 1.0,
+                    ..Default::default()
+                },
+                Transform::identity(),
+                None,
+            );
+        }
+    }
+    for (turn, side) in p
+        .cover
+        .turns
+        .iter()
+        .flat_map(|g| (0..4).map(move |side| (g, side)))
+    {
         let (s, e) = (
             p.cut.corners[side],
             if side == 3 {
@@ -73,7 +106,7 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
         );
         let mut pb = PathBuilder::new();
         for i in s..=e {
-            let (x, y) = to_px(p.uv[b[i % b.len()] as usize], size, x0);
+            let (x, y) = to_px(turn.apply(p.uv[b[i % b.len()] as usize]), size, x0);
             if i == s {
                 pb.move_to(x, y)
             } else {
@@ -109,12 +142,22 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
     }
 }
 
-/// A PNG with the layouts side by side (`size` pixels each).
+/// A PNG with the layouts side by side (`size` pixels each; each drawn into its own panel, which
+/// clips what an orbifold cover has past the square's margin).
 pub fn layouts_png(items: &[(&Mesh, &SquareParam)], size: u32) -> Result<Vec<u8>, String> {
     let mut pix = Pixmap::new(size * items.len() as u32, size).ok_or("bad picture size")?;
-    pix.fill(Color::from_rgba8(245, 245, 245, 255));
     for (i, (m, p)) in items.iter().enumerate() {
-        draw_layout(&mut pix, m, p, size as f32, (i as u32 * size) as f32);
+        let mut panel = Pixmap::new(size, size).ok_or("bad picture size")?;
+        panel.fill(Color::from_rgba8(245, 245, 245, 255));
+        draw_layout(&mut panel, m, p, size as f32, 0.0);
+        pix.draw_pixmap(
+            (i as u32 * size) as i32,
+            0,
+            panel.as_ref(),
+            &tiny_skia::PixmapPaint::default(),
+            Transform::identity(),
+            None,
+        );
     }
     pix.encode_png().map_err(|e| e.to_string())
 }

@@ -11,6 +11,7 @@ pub mod cut;
 pub mod draw;
 pub mod locate;
 pub mod square;
+pub mod tiles;
 
 pub use cones::{pick_cone_options, pick_cones, ConePick, ConeSettings};
 pub use cut::{cut_through, Cones, CutMesh};
@@ -108,13 +109,20 @@ pub fn param_pair_options(
     Err(last.unwrap_or(ParamError::Cones("no cone choice".into())))
 }
 
-/// A closed genus-0 mesh cut through three cones and laid out on the square.
+/// A closed genus-0 mesh cut through three cones and laid out on the square (or, for an orbifold
+/// layout, on another fundamental domain of the square's symmetry group, seen through its cover of
+/// the square: [`tiles::Cover`]).
 pub struct SquareParam {
     pub cut: CutMesh,
-    /// UV per cut-mesh vertex.
+    /// UV per cut-mesh vertex (the layout; in the square unless `orbifold`).
     pub uv: Vec<Uv>,
     pub seams: Vec<SeamPair>,
     pub report: LayoutReport,
+    /// Whether the boundary is free (bound by the seam pairing only).
+    pub orbifold: bool,
+    /// The square as triangles: the layout itself, or turned copies of an orbifold layout's.
+    pub cover: tiles::Cover,
+    /// Point location on `cover`.
     pub locator: UvLocator,
 }
 
@@ -127,12 +135,20 @@ impl SquareParam {
     ) -> Result<Self, ParamError> {
         let cut = cut_through(mesh, topo, cones)?;
         let (uv, seams, report) = square::layout(mesh, &cut, s)?;
-        let locator = UvLocator::new(&uv, &cut.faces);
+        let orbifold = s.layout.is_orbifold();
+        let cover = if orbifold {
+            tiles::Cover::of_layout(&uv, &cut.faces)
+        } else {
+            tiles::Cover::identity(&uv, &cut.faces)
+        };
+        let locator = UvLocator::new(&cover.uv, &cover.faces);
         Ok(SquareParam {
             cut,
             uv,
             seams,
             report,
+            orbifold,
+            cover,
             locator,
         })
     }
@@ -179,7 +195,34 @@ impl SquareParam {
     /// UV of the point at `bary` in input face `f`.
     pub fn uv_in_face(&self, f: u32, bary: [f64; 3]) -> Uv {
         let t = self.cut.faces[f as usize].map(|v| self.uv[v as usize]);
-        [0, 1].map(|i| bary[0] * t[0][i] + bary[1] * t[1][i] + bary[2] * t[2][i])
+        let p = [0, 1].map(|i| bary[0] * t[0][i] + bary[1] * t[1][i] + bary[2] * t[2][i]);
+        self.into_square(p)
+    }
+
+    /// A layout UV brought into the square (the identity for a layout on the square).
+    pub fn into_square(&self, p: Uv) -> Uv {
+        if self.orbifold {
+            tiles::fold(p).0
+        } else {
+            p
+        }
+    }
+
+    /// UV in the square of cut-mesh vertex `c`.
+    pub fn vertex_uv(&self, c: u32) -> Uv {
+        self.into_square(self.uv[c as usize])
+    }
+
+    /// The corner UVs of input face `f`, kept together: the triangle turned by the element that
+    /// brings its centroid into the square (so it may reach a little past the square's sides).
+    pub fn face_uvs(&self, f: u32) -> [Uv; 3] {
+        let t = self.cut.faces[f as usize].map(|v| self.uv[v as usize]);
+        if !self.orbifold {
+            return t;
+        }
+        let c = [0, 1].map(|i| (t[0][i] + t[1][i] + t[2][i]) / 3.0);
+        let (_, g) = tiles::fold(c);
+        t.map(|p| g.apply(p))
     }
 
     /// UV of a surface point of the input mesh (a point on the cut has several; this gives the one
@@ -191,6 +234,12 @@ impl SquareParam {
 
     /// The input face and barycentrics at `uv` (`None` outside the square).
     pub fn locate(&self, uv: Uv) -> Option<(u32, [f64; 3])> {
+        let (t, b) = self.locator.locate(uv)?;
+        Some((self.cover.face[t as usize], b))
+    }
+
+    /// The cover triangle and barycentrics at `uv` (`None` outside the cover).
+    pub fn locate_cover(&self, uv: Uv) -> Option<(u32, [f64; 3])> {
         self.locator.locate(uv)
     }
 
@@ -200,9 +249,12 @@ impl SquareParam {
         use std::fmt::Write;
         let mut s =
             String::with_capacity(64 * (mesh.vertices.len() + self.uv.len() + mesh.faces.len()));
-        s.push_str(
-            "# semmap cut: square parametrization ([-1,1]^2); seam vertices have one vt per side\n",
-        );
+        s.push_str(if self.orbifold {
+            "# semmap cut: orbifold parametrization (cones at (-1,1), (1,-1) and the root at (1,1) ~ (-1,-1); \
+             the layout tiles the plane under the quarter turns about (-1,1) and (1,-1)); seam vertices have one vt per side\n"
+        } else {
+            "# semmap cut: square parametrization ([-1,1]^2); seam vertices have one vt per side\n"
+        });
         for v in &mesh.vertices {
             let _ = writeln!(s, "v {} {} {}", v[0], v[1], v[2]);
         }

@@ -1,7 +1,14 @@
-//! The cut disk onto the square [−1, 1]²: boundary by arc length (so that paired boundary points
-//! correspond under the ±90° rotations about the cones), interior by Tutte's embedding with
-//! mean-value weights (Floater 2003: a bijection for a convex boundary), then SLIM (Rabinovich et al.
-//! 2017) on the symmetric Dirichlet energy with the boundary fixed and a flip-free line search.
+//! The cut disk onto the square's orbifold. Two ways:
+//! - fixed square: boundary by arc length (so that paired boundary points correspond under the ±90°
+//!   rotations about the cones), interior by Tutte's embedding with mean-value weights (Floater 2003:
+//!   a bijection for a convex boundary), then SLIM (Rabinovich et al. 2017) on the symmetric
+//!   Dirichlet energy with the boundary fixed and a flip-free line search;
+//! - orbifold (default): only the cones fixed at the corners, each seam pair's second copy bound to
+//!   the quarter turn of its first (Aigerman & Lipman 2015, orbifold Tutte embeddings), the same
+//!   SLIM with the boundary free under that binding. The layout is then another fundamental domain of
+//!   the square's symmetry group; `tiles` turns it into a cover of the square. Flip-free steps from a
+//!   bijective start keep it bijective on the sphere: the angle sum around every vertex, seam
+//!   vertices' two halves together, is continuous and a multiple of 2π.
 //!
 //! Hand-written: no Rust crate does Tutte/SLIM; the sparse solves are faer's.
 
@@ -54,7 +61,10 @@ pub struct LayoutSettings {
 impl Default for LayoutSettings {
     fn default() -> Self {
         LayoutSettings {
-            layout: Layout::Slim,
+            // Measured (`semmap bench param`, all 74 genus-0 shapes of ../shared/data): the orbifold
+            // layout's symmetric Dirichlet mean is lower than the fixed square's on every shape
+            // (medians FAUST 9.9 vs 11.5, SMAL 8.1 vs 9.8, TOSCA 11.1 vs 12.5), at about the same time.
+            layout: Layout::Orbifold,
             slim_iterations: 300,
             slim_tolerance: 1e-3,
         }

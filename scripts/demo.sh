@@ -18,7 +18,7 @@ mkdir -p "$out"
 "$bin" render examples/spot.obj --views alignment --size 448 --gbuffer --out "$out/renders"
 # Fuzzy matches of spot against itself (a small view set: seconds, not minutes; the alignment finds 0°).
 "$bin" matches examples/spot.obj examples/spot.obj --views 4x2 --size 224 --out "$out/matches"
-# Cones from those matches, both copies cut and laid out on the square (layouts.png, *_cut.obj with UVs).
+# Cones from those matches, both copies cut and laid out seamlessly over the square (layouts.png, *_cut.obj with UVs).
 "$bin" cut examples/spot.obj examples/spot.obj --matches "$out/matches/matches.bin" --out "$out/cut"
 # The whole map in one command (a small view set and a short schedule: about a minute):
 # a_to_b.txt, b_to_a.txt, report.json, a.ply / b.ply with A's colours carried to B, layouts.png.

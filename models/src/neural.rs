@@ -59,10 +59,13 @@ impl Default for NeuralSettings {
 }
 
 /// What a neural surface is fitted to, as plain arrays: the layout's triangles (UV corners, 3D
-/// corners) and the seam pairs (UVs of two boundary copies of one input vertex).
+/// corners), the fraction of each inside the square [−1, 1]² (empty: all of each; triangles of an
+/// orbifold layout's cover reach past the square, and points are then drawn inside it only) and the
+/// seam pairs (two UVs of one surface point).
 pub struct FitData {
     pub tri_uv: Vec<[[f32; 2]; 3]>,
     pub tri_pos: Vec<[[f32; 3]; 3]>,
+    pub inside: Vec<f32>,
     pub seams: Vec<([f32; 2], [f32; 2])>,
 }
 
@@ -109,7 +112,7 @@ impl<'a> Sampler<'a> {
         let mut cdf = Vec::with_capacity(data.tri_pos.len());
         let mut normals = Vec::with_capacity(data.tri_pos.len());
         let mut acc = 0.0;
-        for p in &data.tri_pos {
+        for (t, p) in data.tri_pos.iter().enumerate() {
             let e1 = [0, 1, 2].map(|i| (p[1][i] - p[0][i]) as f64);
             let e2 = [0, 1, 2].map(|i| (p[2][i] - p[0][i]) as f64);
             let n = [
@@ -118,7 +121,7 @@ impl<'a> Sampler<'a> {
                 e1[0] * e2[1] - e1[1] * e2[0],
             ];
             let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-            acc += 0.5 * l;
+            acc += 0.5 * l * data.inside.get(t).map_or(1.0, |&x| x as f64);
             cdf.push(acc);
             normals.push(n.map(|x| (x / l.max(1e-30)) as f32));
         }
@@ -133,13 +136,25 @@ impl<'a> Sampler<'a> {
         for _ in 0..n {
             let r = lcg(rng) * total;
             let t = self.cdf.partition_point(|&c| c < r).min(self.cdf.len() - 1);
-            let (mut x, mut y) = (lcg(rng), lcg(rng));
-            if x + y > 1.0 {
-                (x, y) = (1.0 - x, 1.0 - y);
-            }
-            let b = [1.0 - x - y, x, y];
             let (u, p) = (self.data.tri_uv[t], self.data.tri_pos[t]);
-            uv.push([0, 1].map(|i| (0..3).map(|k| b[k] * u[k][i] as f64).sum::<f64>() as f32));
+            let at = |b: [f64; 3]| {
+                [0, 1].map(|i| (0..3).map(|k| b[k] * u[k][i] as f64).sum::<f64>() as f32)
+            };
+            let outside = |q: [f32; 2]| {
+                !self.data.inside.is_empty() && (q[0].abs() > 1.0 + 1e-6 || q[1].abs() > 1.0 + 1e-6)
+            };
+            let mut b = [1.0 / 3.0; 3];
+            for _ in 0..64 {
+                let (mut x, mut y) = (lcg(rng), lcg(rng));
+                if x + y > 1.0 {
+                    (x, y) = (1.0 - x, 1.0 - y);
+                }
+                b = [1.0 - x - y, x, y];
+                if !outside(at(b)) {
+                    break;
+                }
+            }
+            uv.push(at(b));
             for i in 0..3 {
                 pos.push((0..3).map(|k| b[k] * p[k][i] as f64).sum::<f64>() as f32);
             }
@@ -453,6 +468,7 @@ mod tests {
         FitData {
             tri_uv,
             tri_pos,
+            inside: Vec::new(),
             seams: Vec::new(),
         }
     }

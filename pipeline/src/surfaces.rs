@@ -46,6 +46,7 @@ pub fn fit_data(m: &Mesh, p: &SquareParam) -> FitData {
             .iter()
             .map(|&f| m.faces[f as usize].map(|v| m.vertices[v as usize].map(|x| x as f32)))
             .collect(),
+        inside: p.cover.inside.iter().map(|&x| x as f32).collect(),
         seams,
     }
 }

@@ -51,14 +51,21 @@ pub struct MapResult {
     pub training: DistilReport,
 }
 
-/// Locate `uv` on a layout, pulling points a hair outside the square (rounding) back in.
-fn locate_clamped(p: &SquareParam, uv: Uv) -> Image {
+/// The cover triangle and barycentrics at `uv`, pulling points a hair outside the square
+/// (rounding) back in.
+fn locate_in_square(p: &SquareParam, uv: Uv) -> Option<(u32, [f64; 3])> {
     let q = [uv[0].clamp(-1.0, 1.0), uv[1].clamp(-1.0, 1.0)];
-    let hit = p
-        .locate(q)
-        .or_else(|| p.locate([q[0] * (1.0 - 1e-9), q[1] * (1.0 - 1e-9)]));
-    match hit {
-        Some((face, bary)) => Image { face, bary },
+    p.locate_cover(q)
+        .or_else(|| p.locate_cover([q[0] * (1.0 - 1e-9), q[1] * (1.0 - 1e-9)]))
+}
+
+/// Locate `uv` on a layout (input face and barycentrics), as [`locate_in_square`].
+fn locate_clamped(p: &SquareParam, uv: Uv) -> Image {
+    match locate_in_square(p, uv) {
+        Some((t, bary)) => Image {
+            face: p.cover.face[t as usize],
+            bary,
+        },
         // The square is covered by the layout, so this only happens on a bad locator; keep the
         // nearest corner's face rather than fail the whole map.
         None => Image {
@@ -66,14 +73,6 @@ fn locate_clamped(p: &SquareParam, uv: Uv) -> Image {
             bary: [1.0 / 3.0; 3],
         },
     }
-}
-
-/// The cover triangle at `uv`, pulled into the square like [`locate_clamped`] (0 on a bad locator).
-fn locate_cover_clamped(p: &SquareParam, uv: Uv) -> u32 {
-    let q = [uv[0].clamp(-1.0, 1.0), uv[1].clamp(-1.0, 1.0)];
-    p.locate_cover(q)
-        .or_else(|| p.locate_cover([q[0] * (1.0 - 1e-9), q[1] * (1.0 - 1e-9)]))
-        .map_or(0, |(t, _)| t)
 }
 
 /// UV of every input vertex (its first copy; an unreferenced vertex takes its closest surface point).
@@ -138,7 +137,7 @@ pub fn map_pair(
     let jac_a = surface_a.all_jacobians();
     let locate_b = |uv: &[[f32; 2]]| -> Vec<i64> {
         uv.par_iter()
-            .map(|u| locate_cover_clamped(pb, [u[0] as f64, u[1] as f64]) as i64)
+            .map(|u| locate_in_square(pb, [u[0] as f64, u[1] as f64]).map_or(0, |x| x.0) as i64)
             .collect()
     };
     let tri_uv_a: Vec<[[f32; 2]; 3]> = pa
@@ -173,11 +172,10 @@ pub fn map_pair(
     let b_ = &pa.cut.boundary;
     let [_, ia, ir, ic] = pa.cut.corners;
     let seam_a: Vec<([f32; 2], u8)> = if pa.orbifold {
-        // The square's sides are not cut edges: points spread along the top and bottom sides.
-        let along = |n: usize, y: f64, cone: u8| {
-            (0..n).map(move |i| (f32uv([1.0 - 2.0 * (i as f64 + 0.5) / n as f64, y]), cone))
-        };
-        along(ia, 1.0, 1).chain(along(ic - ir, -1.0, 3)).collect()
+        crate::param::tiles::side_points(ia, ic - ir)
+            .into_iter()
+            .map(|(u, cone)| (f32uv(u), cone))
+            .collect()
     } else {
         (0..ia)
             .map(|i| (f32uv(pa.uv[b_[i] as usize]), 1u8))

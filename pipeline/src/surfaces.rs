@@ -13,14 +13,15 @@ use crate::param::{SquareParam, Uv, CORNERS};
 pub fn fit_data(m: &Mesh, p: &SquareParam) -> FitData {
     let f32uv = |u: Uv| [u[0] as f32, u[1] as f32];
     let seams = if p.orbifold {
-        // The square's sides are not cut edges here: pairs of points spread along them.
+        // The square's sides are not cut edges here: pairs of points spread along them, a top and a
+        // bottom one in turn.
         let n = p.seams.len().max(2) / 2;
-        (0..n)
-            .flat_map(|i| {
-                let t = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
-                [(1.0, CORNERS[1]), (-1.0, CORNERS[3])]
-                    .map(|(y, c)| (f32uv([t, y]), f32uv(rotate_cw([t, y], c))))
-            })
+        let sides = crate::param::tiles::side_points(n, n);
+        let (top, bottom) = sides.split_at(n);
+        top.iter()
+            .zip(bottom)
+            .flat_map(|(t, b)| [t, b])
+            .map(|&(u, cone)| (f32uv(u), f32uv(rotate_cw(u, CORNERS[cone as usize]))))
             .collect()
     } else {
         p.seams

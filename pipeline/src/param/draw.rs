@@ -16,6 +16,28 @@ fn to_px(p: Uv, size: f32, x0: f32) -> (f32, f32) {
     )
 }
 
+/// The polyline through `points` (UVs) in pixels, closed when asked.
+fn polyline(
+    points: impl IntoIterator<Item = Uv>,
+    close: bool,
+    size: f32,
+    x0: f32,
+) -> Option<tiny_skia::Path> {
+    let mut pb = PathBuilder::new();
+    for (k, p) in points.into_iter().enumerate() {
+        let (x, y) = to_px(p, size, x0);
+        if k == 0 {
+            pb.move_to(x, y)
+        } else {
+            pb.line_to(x, y)
+        }
+    }
+    if close {
+        pb.close();
+    }
+    pb.finish()
+}
+
 /// Draw one layout into `pix` at horizontal offset `x0`, in a `size`² square.
 /// An orbifold layout is drawn through its cover of the square (turned copies of its triangles) and
 /// its boundary under each of the cover's turns, with the square outlined.
@@ -32,17 +54,7 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
         paint.set_color(
             Color::from_rgba(1.0, 1.0 - 0.8 * t, 1.0 - 0.8 * t, 1.0).unwrap_or(Color::WHITE),
         );
-        let mut pb = PathBuilder::new();
-        for (k, &v) in face.iter().enumerate() {
-            let (x, y) = to_px(p.cover.uv[v as usize], size, x0);
-            if k == 0 {
-                pb.move_to(x, y)
-            } else {
-                pb.line_to(x, y)
-            }
-        }
-        pb.close();
-        if let Some(path) = pb.finish() {
+        if let Some(path) = polyline(face.map(|v| p.cover.uv[v as usize]), true, size, x0) {
             pix.fill_path(
                 &path,
                 &paint,
@@ -66,18 +78,8 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
     let b = &p.cut.boundary;
     let side_colour = [(200, 30, 30), (200, 30, 30), (30, 60, 200), (30, 60, 200)];
     if p.orbifold {
-        let mut pb = PathBuilder::new();
-        for (k, c) in CORNERS.iter().enumerate() {
-            let (x, y) = to_px(*c, size, x0);
-            if k == 0 {
-                pb.move_to(x, y)
-            } else {
-                pb.line_to(x, y)
-            }
-        }
-        pb.close();
         paint.set_color_rgba8(60, 60, 60, 255);
-        if let Some(path) = pb.finish() {
+        if let Some(path) = polyline(CORNERS, true, size, x0) {
             pix.stroke_path(
                 &path,
                 &paint,
@@ -104,18 +106,10 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
                 p.cut.corners[side + 1]
             },
         );
-        let mut pb = PathBuilder::new();
-        for i in s..=e {
-            let (x, y) = to_px(turn.apply(p.uv[b[i % b.len()] as usize]), size, x0);
-            if i == s {
-                pb.move_to(x, y)
-            } else {
-                pb.line_to(x, y)
-            }
-        }
         let (r, g, bl) = side_colour[side];
         paint.set_color_rgba8(r, g, bl, 255);
-        if let Some(path) = pb.finish() {
+        let points = (s..=e).map(|i| turn.apply(p.uv[b[i % b.len()] as usize]));
+        if let Some(path) = polyline(points, false, size, x0) {
             pix.stroke_path(
                 &path,
                 &paint,

@@ -346,6 +346,31 @@ enum Weights {
     Stretched { from_cut: Vec<f64>, k: f64 },
 }
 
+impl Weights {
+    /// One face's share of the weight of edge (i, j) of length `l` (an interior edge gets a share
+    /// from each of its two faces); `mean_value` gives the share for mean-value weights, which the
+    /// fixed and the orbifold solve take differently (directed, symmetrised).
+    fn share(&self, i: usize, j: usize, l: f64, mean_value: impl FnOnce() -> f64) -> f64 {
+        match self {
+            Weights::MeanValue => mean_value(),
+            // Uniform: 1 in all.
+            Weights::Uniform => 0.5,
+            Weights::Stretched { from_cut, k } => {
+                let c = (from_cut[i] - from_cut[j]).abs() / l.max(1e-300);
+                0.5 * (1.0 + k * c.min(1.0).powi(2))
+            }
+        }
+    }
+
+    fn name(&self) -> String {
+        match self {
+            Weights::MeanValue => "mean-value".into(),
+            Weights::Uniform => "uniform".into(),
+            Weights::Stretched { k, .. } => format!("stretched, k = {k}"),
+        }
+    }
+}
+
 /// Edge-path distance of every cut-mesh vertex from the boundary (the cut).
 fn distance_from_cut(mesh: &Mesh, cut: &CutMesh) -> Vec<f64> {
     use std::cmp::Reverse;
@@ -386,7 +411,7 @@ fn tutte(
     mesh: &Mesh,
     cut: &CutMesh,
     fixed: &[Option<Uv>],
-    weights: Weights,
+    weights: &Weights,
 ) -> Result<Vec<Uv>, ParamError> {
     let n = cut.n_vertices();
     let (index, ni) = free_index(fixed);
@@ -405,15 +430,7 @@ fn tutte(
             let angle = norm(cross(e1, e2)).atan2(dot(e1, e2));
             let t = (0.5 * angle).tan();
             for (j, l) in [(face[j1] as usize, l1), (face[j2] as usize, l2)] {
-                // Uniform: each interior edge counted from its two faces, weight 1 in all.
-                let w = match &weights {
-                    Weights::MeanValue => t / l,
-                    Weights::Uniform => 0.5,
-                    Weights::Stretched { from_cut, k } => {
-                        let c = (from_cut[i] - from_cut[j]).abs() / l.max(1e-300);
-                        0.5 * (1.0 + k * c.min(1.0).powi(2))
-                    }
-                };
+                let w = weights.share(i, j, l, || t / l);
                 trip.push(Triplet::new(index[i], index[i], w));
                 match fixed[j] {
                     Some(uv) => {
@@ -467,15 +484,9 @@ fn orbifold_tutte(
             for k in 0..3 {
                 let k2 = (k + 1) % 3;
                 let l = dist(p[k], p[k2]).max(1e-300);
-                let w = match weights {
-                    Weights::MeanValue => (half_tan(k) + half_tan(k2)) / (2.0 * l),
-                    Weights::Uniform => 0.5,
-                    Weights::Stretched { from_cut, k: stiff } => {
-                        let (i, j) = (face[k] as usize, face[k2] as usize);
-                        let c = (from_cut[i] - from_cut[j]).abs() / l;
-                        0.5 * (1.0 + stiff * c.min(1.0).powi(2))
-                    }
-                };
+                let w = weights.share(face[k] as usize, face[k2] as usize, l, || {
+                    (half_tan(k) + half_tan(k2)) / (2.0 * l)
+                });
                 for m in 0..2 {
                     let (x, y) = (2 * k + m, 2 * k2 + m);
                     h[x][x] += w;
@@ -489,45 +500,6 @@ fn orbifold_tutte(
         .collect();
     let z = solve_quadratic(cut, dofs, &per_face, system)?;
     Ok(dofs.expand(&z))
-}
-
-/// The orbifold Tutte start, through the same weight fallbacks as [`tutte_start`].
-fn orbifold_start(
-    mesh: &Mesh,
-    cut: &CutMesh,
-    dofs: &Dofs,
-    system: &mut Option<SlimSystem>,
-) -> Result<Vec<Uv>, ParamError> {
-    let mut last = None;
-    for weights in [Weights::MeanValue, Weights::Uniform] {
-        let uv = orbifold_tutte(mesh, cut, dofs, &weights, system)?;
-        let flips = uv_flips(cut, &uv);
-        if flips == 0 {
-            return Ok(uv);
-        }
-        tracing::debug!("orbifold Tutte layout: {flips} degenerate triangles in floating point");
-        last = Some(uv);
-    }
-    let from_cut = distance_from_cut(mesh, cut);
-    for k in [1e2, 1e4] {
-        let uv = orbifold_tutte(
-            mesh,
-            cut,
-            dofs,
-            &Weights::Stretched {
-                from_cut: from_cut.clone(),
-                k,
-            },
-            system,
-        )?;
-        let flips = uv_flips(cut, &uv);
-        tracing::debug!("stretched orbifold Tutte (k = {k}): {flips} degenerate triangles");
-        if flips == 0 {
-            return Ok(uv);
-        }
-        last = Some(uv);
-    }
-    last.ok_or_else(|| ParamError::Solve("orbifold Tutte: no start".into()))
 }
 
 /// Symmetric Dirichlet energy of every triangle of a layout (3D scaled to the square's area).
@@ -787,9 +759,10 @@ fn solve_quadratic(
     }
     let (sym, order, sllt) = system.as_ref().ok_or_else(|| err("no system".into()))?;
     // The weights of nearly collapsed triangles span many orders of magnitude, and the Cholesky can
-    // meet a non-positive pivot by cancellation. The solve only gives a step direction (the line
-    // search keeps every triangle positive), so a slightly regularised system serves as well:
-    // retry with the diagonal raised by 1e-10, 1e-8, 1e-6 of its mean.
+    // meet a non-positive pivot by cancellation. For SLIM the solve only gives a step direction (the
+    // line search keeps every triangle positive), and an orbifold Tutte start is checked for
+    // degenerate triangles after it, so a slightly regularised system serves as well: retry with the
+    // diagonal raised by 1e-10, 1e-8, 1e-6 of its mean.
     let mean_diag = diag.iter().map(|&i| vals[i].abs()).sum::<f64>() / diag.len().max(1) as f64;
     let mut last = None;
     let mut applied = 0.0;
@@ -846,43 +819,43 @@ fn uv_flips(cut: &CutMesh, uv: &[Uv]) -> usize {
         .count()
 }
 
-/// The Tutte start: mean-value weights; when those are degenerate in floating point, uniform ones;
-/// then uniform ones stretched away from the cut ([`Weights::Stretched`], k = 10², 10⁴).
-fn tutte_start(mesh: &Mesh, cut: &CutMesh, fixed: &[Option<Uv>]) -> Result<Vec<Uv>, ParamError> {
-    let uv = tutte(mesh, cut, fixed, Weights::MeanValue)?;
-    // Mean-value weights can squeeze long protrusions below f64's resolution (flipped or zero-area
-    // triangles); uniform (Tutte's own) weights squeeze them less on the FAUST shape where that happens.
-    let flips = uv_flips(cut, &uv);
-    if flips == 0 {
-        return Ok(uv);
-    }
-    tracing::debug!("mean-value Tutte layout: {flips} degenerate triangles in floating point");
-    let uv = tutte(mesh, cut, fixed, Weights::Uniform)?;
-    let flips = uv_flips(cut, &uv);
-    if flips == 0 {
-        return Ok(uv);
-    }
-    tracing::debug!("uniform Tutte layout: {flips} degenerate triangles in floating point");
-    let from_cut = distance_from_cut(mesh, cut);
-    let mut last = uv;
-    for k in [1e2, 1e4] {
-        let uv = tutte(
-            mesh,
-            cut,
-            fixed,
-            Weights::Stretched {
-                from_cut: from_cut.clone(),
-                k,
+/// A Tutte-type start through the weight fallbacks: mean-value weights; when those are degenerate
+/// in floating point, uniform ones (mean-value weights can squeeze long protrusions below f64's
+/// resolution; Tutte's own squeeze them less on the FAUST shape where that happens); then uniform
+/// ones stretched away from the cut ([`Weights::Stretched`], k = 10², 10⁴). Returns the first layout
+/// without degenerate triangles, else the last one tried. `solve` lays out with the given weights:
+/// the fixed square's or the orbifold's Tutte.
+fn start_with_fallbacks(
+    mesh: &Mesh,
+    cut: &CutMesh,
+    what: &str,
+    mut solve: impl FnMut(&Weights) -> Result<Vec<Uv>, ParamError>,
+) -> Result<Vec<Uv>, ParamError> {
+    let mut from_cut: Option<Vec<f64>> = None;
+    let mut last = None;
+    for step in 0..4 {
+        let weights = match step {
+            0 => Weights::MeanValue,
+            1 => Weights::Uniform,
+            _ => Weights::Stretched {
+                from_cut: from_cut
+                    .get_or_insert_with(|| distance_from_cut(mesh, cut))
+                    .clone(),
+                k: if step == 2 { 1e2 } else { 1e4 },
             },
-        )?;
+        };
+        let uv = solve(&weights)?;
         let flips = uv_flips(cut, &uv);
-        tracing::debug!("stretched Tutte layout (k = {k}): {flips} degenerate triangles");
-        last = uv;
         if flips == 0 {
-            break;
+            return Ok(uv);
         }
+        tracing::debug!(
+            "{what} ({}): {flips} degenerate triangles in floating point",
+            weights.name()
+        );
+        last = Some(uv);
     }
-    Ok(last)
+    last.ok_or_else(|| ParamError::Solve(format!("{what}: no start")))
 }
 
 /// Lay the cut mesh out on the square. Returns the UVs (per cut-mesh vertex), the seam pairs and the
@@ -901,10 +874,13 @@ pub fn layout(
     let mut system = None;
     let (dofs, mut uv) = if s.layout.is_orbifold() {
         let dofs = Dofs::orbifold(cut, &pairs);
-        let uv = orbifold_start(mesh, cut, &dofs, &mut system)?;
+        let uv = start_with_fallbacks(mesh, cut, "orbifold Tutte layout", |w| {
+            orbifold_tutte(mesh, cut, &dofs, w, &mut system)
+        })?;
         (dofs, uv)
     } else {
-        (Dofs::fixed(&fixed), tutte_start(mesh, cut, &fixed)?)
+        let uv = start_with_fallbacks(mesh, cut, "Tutte layout", |w| tutte(mesh, cut, &fixed, w))?;
+        (Dofs::fixed(&fixed), uv)
     };
     let frames = rest_frames(mesh);
     let (mut e, _) = energy(cut, &frames, &uv);

@@ -142,6 +142,19 @@ pub fn fold(p: Uv) -> (Uv, Turn) {
     (q, g)
 }
 
+/// Points spread evenly along the square's top side (`n_top`, paired with the left side by the
+/// quarter turn about a: corner index 1) and its bottom side (`n_bottom`, paired with the right side
+/// about c: 3), from the root's corner on: where an orbifold layout's seam conditions are asked on
+/// the square (its sides are not cut edges there).
+pub fn side_points(n_top: usize, n_bottom: usize) -> Vec<(Uv, u8)> {
+    let along = |n: usize, y: f64, cone: u8| {
+        (0..n).map(move |i| ([1.0 - 2.0 * (i as f64 + 0.5) / n as f64, y], cone))
+    };
+    along(n_top, 1.0, 1)
+        .chain(along(n_bottom, -1.0, 3))
+        .collect()
+}
+
 /// The square covered by turned copies of a layout's triangles.
 #[derive(Clone, Debug, Default)]
 pub struct Cover {

@@ -17,6 +17,7 @@ pub mod peers;
 pub mod picture;
 pub mod renders;
 pub mod surfaces;
+pub mod upright;
 
 pub use mesh::{Mesh, MeshError, SurfacePoint};
 

@@ -300,9 +300,25 @@ enum Bench {
         views: String,
         #[arg(long, default_value_t = 2000)]
         sample: usize,
-        /// Which up axes are searched: both, or only B's (A taken as given, +y).
+        /// Which up axes are searched: both, only B's (A taken as given, +y), auto (A's estimated
+        /// from its ground supports, B's searched) or auto-both (both estimated, only the heading
+        /// searched).
         #[arg(long, default_value = "both")]
         search: String,
+    },
+    /// Single-shape up axis (`--up auto`): every shape of the datasets, the estimated up axis against
+    /// the dataset's.
+    Up {
+        /// Dataset folders (shapes/).
+        #[arg(required = true)]
+        datasets: Vec<PathBuf>,
+        /// Each dataset's up axis (the truth), comma-separated in the order of the datasets.
+        #[arg(long, allow_hyphen_values = true)]
+        up: String,
+        /// Also search each shape's up with the ViT against this upright (+y) reference mesh
+        /// (e.g. examples/spot.obj): the alternative that was measured and not kept.
+        #[arg(long)]
+        reference: Option<PathBuf>,
     },
     /// Neural surface fits (unit box, cones spread by farthest points): fidelity against time for
     /// several sizes and schedules. Errors in ‰ of the bounding-box diagonal: |f(u) − f_PL(u)| over
@@ -440,9 +456,10 @@ struct MatchOpts {
     align_size: u32,
     #[arg(long, value_enum, default_value_t = Lights::Colored)]
     lights: Lights,
-    /// Up axis of both shapes (+y, -y, +z, -z, +x, -x); --up-a / --up-b set one shape's. Without
-    /// them A is taken as given (+y up) and B's up axis and heading are searched against A (the 24
-    /// axis-aligned rotations × 12 headings, refined ±10°).
+    /// Up axis of both shapes (+y, -y, +z, -z, +x, -x, or auto: estimated from each shape's ground
+    /// supports, see docs/BENCHMARKS.md for how often that is right); --up-a / --up-b set one
+    /// shape's. Without them A is taken as given (+y up) and B's up axis and heading are searched
+    /// against A (the 24 axis-aligned rotations × 12 headings, refined ±10°).
     #[arg(long, allow_hyphen_values = true)]
     up: Option<String>,
     #[arg(long, allow_hyphen_values = true)]
@@ -713,6 +730,14 @@ fn run(cmd: Command) -> Result<ExitCode> {
                     search,
                 },
         } => bench_orient(&dataset, &up, pairs, &views, sample, &search),
+        Command::Bench {
+            what:
+                Bench::Up {
+                    datasets,
+                    up,
+                    reference,
+                },
+        } => bench_up(&datasets, &up, reference.as_deref()),
         Command::Bench {
             what:
                 Bench::Surface {
@@ -1232,7 +1257,15 @@ fn bench_orient(
             a: Some("+y".into()),
             b: None,
         },
-        x => bail!("--search {x}: expected both or b"),
+        "auto" => UpChoice {
+            a: Some("auto".into()),
+            b: None,
+        },
+        "auto-both" => UpChoice {
+            a: Some("auto".into()),
+            b: Some("auto".into()),
+        },
+        x => bail!("--search {x}: expected both, b, auto or auto-both"),
     };
     use semmap::matching::{fuzzy_matches, MatchSettings, UpChoice};
     use semmap_render::{matmul, rot_y, transpose};
@@ -1348,6 +1381,98 @@ fn bench_orient(
          matches within 10% of hand-fixed: {ok_match}/{n}; search median {:.1} s",
         shapes_ok.len(),
         semmap::eval::median(&mut secs)
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn bench_up(datasets: &[PathBuf], ups: &str, reference: Option<&Path>) -> Result<ExitCode> {
+    use semmap::matching::{orient, MatchSettings, UpChoice};
+    let ups: Vec<&str> = ups.split(',').collect();
+    if ups.len() != datasets.len() {
+        bail!(
+            "--up: one axis per dataset ({} given for {})",
+            ups.len(),
+            datasets.len()
+        );
+    }
+    // The ViT alternative: the shape's up searched against an upright reference's ring.
+    let mut vit_ref = match reference {
+        Some(p) => Some((default_vit()?, load_genus0(p, None)?)),
+        None => None,
+    };
+    println!(
+        "{:<36} {:>5} {:>5} {:>9}  {:>4}  supports/top pieces/extent per candidate (+y -y +z -z +x -x)",
+        "shape", "truth", "found", "decided", "ref"
+    );
+    let (mut ok, mut ok_ref, mut n) = (0, 0, 0);
+    for (dir, truth) in datasets.iter().zip(&ups) {
+        let mut names: Vec<PathBuf> = std::fs::read_dir(dir.join("shapes"))
+            .with_context(|| format!("{}: shapes/", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.extension()
+                    .is_some_and(|x| x == "off" || x == "obj" || x == "ply")
+            })
+            .collect();
+        names.sort();
+        let (mut dok, mut dref, mut dn, mut weak) = (0, 0, 0, 0);
+        for p in &names {
+            let x = load_genus0(p, None)?;
+            let e = semmap::upright::estimate_up(&x);
+            let by_ref = match &mut vit_ref {
+                Some((vit, r)) => {
+                    let choice = UpChoice {
+                        a: Some("+y".into()),
+                        b: None,
+                    };
+                    let s = MatchSettings {
+                        views: (1, 1),
+                        ..Default::default()
+                    };
+                    Some(orient(vit, r, &x, &s, &choice)?.up_b)
+                }
+                None => None,
+            };
+            dok += (e.axis == *truth) as usize;
+            dref += by_ref.as_ref().is_some_and(|a| a == truth) as usize;
+            weak += e.is_weak() as usize;
+            dn += 1;
+            let cells: Vec<String> = e
+                .candidates
+                .iter()
+                .map(|c| format!("{}/{}/{:.2}", c.supports, c.top_pieces, c.extent))
+                .collect();
+            println!(
+                "{:<36} {:>5} {:>5} {:>9}  {:>4}  {}",
+                p.file_stem()
+                    .map_or(String::new(), |s| s.to_string_lossy().into_owned()),
+                truth,
+                e.axis,
+                e.decided_by,
+                by_ref.unwrap_or_else(|| "-".into()),
+                cells.join(" ")
+            );
+        }
+        println!(
+            "{}: up right on {dok}/{dn} ({weak} decided by the extent alone or tied){}",
+            dir.display(),
+            if vit_ref.is_some() {
+                format!("; against the reference: {dref}/{dn}")
+            } else {
+                String::new()
+            }
+        );
+        ok += dok;
+        ok_ref += dref;
+        n += dn;
+    }
+    println!(
+        "all: up right on {ok}/{n}{}",
+        if vit_ref.is_some() {
+            format!("; against the reference: {ok_ref}/{n}")
+        } else {
+            String::new()
+        }
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -2125,9 +2250,10 @@ fn warn_orientation(set: &semmap::matching::MatchSet) {
         tracing::info!(up_a = %or.up_a, up_b = %or.up_b, margin = ?or.margin, relative_margin = or.relative_margin, "orientation");
         let low = semmap::matching::Orientation::LOW_MARGIN;
         if let Some(m) = or.margin.filter(|&m| m < low) {
+            let est = |k: usize| or.estimates.get(k).map_or("?", |e| e.axis.as_str());
             eprintln!(
-                "warning: near tie between up axes (A {}, B {}; score margin {m:.3} < {low}): if the map looks wrong, give --up-a/--up-b",
-                or.up_a, or.up_b
+                "warning: near tie between up axes (A {}, B {}; score margin {m:.3} < {low}): if the map looks wrong, give --up-a/--up-b (the ground-support estimate says A {}, B {})",
+                or.up_a, or.up_b, est(0), est(1)
             );
         }
     }
@@ -2146,8 +2272,8 @@ fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
 /// Every given up axis names one of the six (checked before any heavy work).
 fn check_up(o: &MatchOpts) -> Result<()> {
     for x in [&o.up, &o.up_a, &o.up_b].into_iter().flatten() {
-        if semmap::up_rotation(x).is_none() {
-            bail!("--up {x}: expected +y, -y, +z, -z, +x or -x");
+        if x != "auto" && semmap::up_rotation(x).is_none() {
+            bail!("--up {x}: expected +y, -y, +z, -z, +x, -x or auto");
         }
     }
     Ok(())

@@ -10,6 +10,7 @@ use semmap_render::{rot_y, Fov, GBuffer, Mat3, RenderSettings, RenderedView, Ren
 
 use crate::mesh::io::write_atomic;
 use crate::mesh::{Mesh, MeshError};
+use crate::upright::UpEstimate;
 
 /// One fuzzy match: a point on A and a point on B (input faces + barycentrics), the view pair it came
 /// from, and the cosine similarity of the two patch descriptors.
@@ -498,7 +499,8 @@ pub fn fuzzy_matches(
     vit.check_size(s.render.size as usize)?;
     vit.check_size(s.align_size as usize)?;
     let (alignment, orientation, rot_a, rot_b) = if s.skip_alignment {
-        (None, None, fixed_up(&s.up.a)?, fixed_up(&s.up.b)?)
+        let (up, _) = s.up.resolve(a, b);
+        (None, None, fixed_up(&up.a)?, fixed_up(&up.b)?)
     } else {
         let o = orient(vit, a, b, s, &s.up)?;
         (
@@ -643,10 +645,31 @@ pub fn load_matches(path: &Path) -> Result<Vec<FuzzyMatch>, MatchError> {
 /// Which up axes the orientation search may choose for each shape.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct UpChoice {
-    /// A's up axis, fixed (one of [`UP_AXES`]); `None`: searched.
+    /// A's up axis, fixed (one of [`UP_AXES`], or "auto": estimated from the shape alone by
+    /// [`crate::upright::estimate_up`]); `None`: searched.
     pub a: Option<String>,
-    /// B's up axis, fixed; `None`: searched.
+    /// B's up axis, fixed or "auto"; `None`: searched.
     pub b: Option<String>,
+}
+
+impl UpChoice {
+    /// "auto" replaced by each shape's estimated up axis; the estimates of both shapes (A, B),
+    /// computed whether or not they are used (they take milliseconds and go into the report).
+    pub fn resolve(&self, a: &Mesh, b: &Mesh) -> (UpChoice, Vec<UpEstimate>) {
+        let est = [
+            crate::upright::estimate_up(a),
+            crate::upright::estimate_up(b),
+        ];
+        let pick = |x: &Option<String>, e: &UpEstimate| match x.as_deref() {
+            Some("auto") => Some(e.axis.clone()),
+            _ => x.clone(),
+        };
+        let choice = UpChoice {
+            a: pick(&self.a, &est[0]),
+            b: pick(&self.b, &est[1]),
+        };
+        (choice, est.to_vec())
+    }
 }
 
 /// The orientation of both shapes found by [`orient`]: each shape's up axis and B's heading about it.
@@ -683,6 +706,9 @@ pub struct Orientation {
     pub relative_margin: f64,
     /// Seconds the search took.
     pub seconds: f64,
+    /// The single-shape up estimates of A and B (used where an up axis was "auto").
+    #[serde(default)]
+    pub estimates: Vec<UpEstimate>,
 }
 
 impl Orientation {
@@ -841,6 +867,8 @@ pub fn orient(
 ) -> Result<Orientation, MatchError> {
     use rayon::prelude::*;
     let t0 = std::time::Instant::now();
+    let (up, estimates) = up.resolve(a, b);
+    let up = &up;
     let rs = align_settings(a, b, s)?;
     let views = ring_views(s.align_views, &s.align_elevations);
     let cands = |fixed: &Option<String>| -> Vec<String> {
@@ -1023,5 +1051,6 @@ pub fn orient(
             top / other_heading.max(other_b).max(1e-9)
         },
         seconds: t0.elapsed().as_secs_f64(),
+        estimates,
     })
 }

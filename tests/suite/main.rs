@@ -6,3 +6,4 @@ mod map;
 mod matching;
 mod param;
 mod shared_data;
+mod upright;

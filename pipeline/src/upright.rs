@@ -1,0 +1,146 @@
+//! A single shape's up axis among ±x, ±y, ±z from where it stands on the ground.
+//!
+//! The ViT does not tell upright renders from others (docs/BENCHMARKS.md: its patch descriptors
+//! match by position in the image, so an upside-down shape agrees with an upright one about as well
+//! as another upright one does), so the estimate is geometric: a creature standing on the ground
+//! touches it with several separate supports (feet), while its top and its sides show one piece.
+//! For each candidate up direction `d`, with heights `h = d · p` over the shape's extent `E` along
+//! `d`:
+//! - `supports`: the connected pieces of the bottom slab (`h < min + SLAB · E`) that reach the
+//!   ground (some vertex with `h < min + TOUCH · E`);
+//! - `top_pieces`: the pieces of the top slab (`h > max − SLAB · E`);
+//! - `extent`: `E` over the largest extent (a tall shape stands on its long axis).
+//!
+//! The candidate with the most supports wins, ties go to fewer top pieces, then the larger extent. The
+//! slab and touch fractions were chosen among four settings on ../shared/data (docs/BENCHMARKS.md,
+//! where the accuracy and the failures are listed); there is no held-out set.
+
+use crate::mesh::topology::UnionFind;
+use crate::Mesh;
+
+/// Bottom (and top) slab, as a fraction of the extent along the candidate up direction.
+pub const SLAB: f64 = 0.2;
+/// A slab piece touches the ground when it reaches this fraction of the extent above the minimum.
+pub const TOUCH: f64 = 0.05;
+
+/// One candidate up axis and its ground-support measures.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct UpCandidate {
+    pub axis: String,
+    pub supports: usize,
+    pub top_pieces: usize,
+    pub extent: f64,
+}
+
+/// The estimated up axis with every candidate's measures.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct UpEstimate {
+    /// The chosen axis ("+y", "-y", "+z", "-z", "+x", "-x").
+    pub axis: String,
+    /// What separated the winner from the runner-up: "supports", "top", "extent" or "tie"; the
+    /// last two are weak (a warning is shown).
+    pub decided_by: String,
+    pub candidates: Vec<UpCandidate>,
+}
+
+impl UpEstimate {
+    /// Whether the estimate rests on the ground-contact measures (not on the extent alone).
+    pub fn is_weak(&self) -> bool {
+        self.decided_by == "extent" || self.decided_by == "tie"
+    }
+}
+
+/// The unit direction of an axis name.
+fn direction(axis: &str) -> [f64; 3] {
+    let s = if axis.starts_with('-') { -1.0 } else { 1.0 };
+    match axis.trim_start_matches(['+', '-']) {
+        "x" => [s, 0.0, 0.0],
+        "z" => [0.0, 0.0, s],
+        _ => [0.0, s, 0.0],
+    }
+}
+
+/// The number of pieces (connected through mesh edges) of the vertices with `inside[v]`; `uf`
+/// holds them afterwards.
+fn pieces(mesh: &Mesh, inside: &[bool], uf: &mut UnionFind) -> usize {
+    for f in &mesh.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if inside[a as usize] && inside[b as usize] {
+                uf.union(a, b);
+            }
+        }
+    }
+    let mut roots: Vec<u32> = (0..mesh.vertices.len() as u32)
+        .filter(|&v| inside[v as usize])
+        .map(|v| uf.find(v))
+        .collect();
+    roots.sort_unstable();
+    roots.dedup();
+    roots.len()
+}
+
+fn measure(mesh: &Mesh, axis: &str, largest: f64) -> UpCandidate {
+    let d = direction(axis);
+    let h: Vec<f64> = mesh
+        .vertices
+        .iter()
+        .map(|p| p[0] * d[0] + p[1] * d[1] + p[2] * d[2])
+        .collect();
+    let (lo, hi) = h
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, u), &x| (l.min(x), u.max(x)));
+    let e = (hi - lo).max(f64::MIN_POSITIVE);
+    let n = mesh.vertices.len();
+    let bottom: Vec<bool> = h.iter().map(|&x| x < lo + SLAB * e).collect();
+    let top: Vec<bool> = h.iter().map(|&x| x > hi - SLAB * e).collect();
+    let mut uf = UnionFind::new(n);
+    pieces(mesh, &bottom, &mut uf);
+    let mut touching: Vec<u32> = (0..n as u32)
+        .filter(|&v| h[v as usize] < lo + TOUCH * e)
+        .map(|v| uf.find(v))
+        .collect();
+    touching.sort_unstable();
+    touching.dedup();
+    let n_top = pieces(mesh, &top, &mut UnionFind::new(n));
+    UpCandidate {
+        axis: axis.to_string(),
+        supports: touching.len(),
+        top_pieces: n_top,
+        extent: e / largest.max(f64::MIN_POSITIVE),
+    }
+}
+
+/// The up axis of `mesh` among the six axis directions (see the module notes).
+pub fn estimate_up(mesh: &Mesh) -> UpEstimate {
+    let (lo, hi) = mesh.bounds();
+    let largest = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max);
+    let candidates: Vec<UpCandidate> = crate::matching::UP_AXES
+        .iter()
+        .map(|a| measure(mesh, a, largest))
+        .collect();
+    let mut order: Vec<usize> = (0..candidates.len()).collect();
+    // Stable: among exact ties the earlier axis of UP_AXES (+y first) wins.
+    order.sort_by(|&i, &j| {
+        let (a, b) = (&candidates[i], &candidates[j]);
+        b.supports
+            .cmp(&a.supports)
+            .then(a.top_pieces.cmp(&b.top_pieces))
+            .then(b.extent.total_cmp(&a.extent))
+    });
+    let (w, r) = (&candidates[order[0]], &candidates[order[1]]);
+    let decided_by = if w.supports != r.supports {
+        "supports"
+    } else if w.top_pieces != r.top_pieces {
+        "top"
+    } else if (w.extent - r.extent).abs() > 1e-9 {
+        "extent"
+    } else {
+        "tie"
+    };
+    UpEstimate {
+        axis: w.axis.clone(),
+        decided_by: decided_by.to_string(),
+        candidates,
+    }
+}

@@ -1,0 +1,125 @@
+//! The single-shape up estimate (`--up auto`): equivariant under the 24 axis-aligned rotations, and
+//! as often right on the benchmark data as measured (docs/BENCHMARKS.md).
+
+use semmap::matching::UpChoice;
+use semmap::mesh::load_mesh;
+use semmap::upright::estimate_up;
+use semmap_tests::shared;
+
+fn axis_vector(axis: &str) -> [i32; 3] {
+    let s = if axis.starts_with('-') { -1 } else { 1 };
+    match &axis[1..] {
+        "x" => [s, 0, 0],
+        "y" => [0, s, 0],
+        _ => [0, 0, s],
+    }
+}
+
+fn axis_name(v: [i32; 3]) -> String {
+    let k = (0..3).find(|&k| v[k] != 0).expect("a unit axis");
+    format!("{}{}", if v[k] > 0 { '+' } else { '-' }, ["x", "y", "z"][k])
+}
+
+/// The 24 rotations of the cube as signed permutation matrices (exact in floating point).
+fn cube_rotations() -> Vec<[[i32; 3]; 3]> {
+    let perms = [
+        [0, 1, 2],
+        [0, 2, 1],
+        [1, 0, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [2, 1, 0],
+    ];
+    let mut out = Vec::new();
+    for p in perms {
+        for signs in 0..8 {
+            let mut m = [[0i32; 3]; 3];
+            for r in 0..3 {
+                m[r][p[r]] = if signs >> r & 1 == 1 { -1 } else { 1 };
+            }
+            let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+            if det == 1 {
+                out.push(m);
+            }
+        }
+    }
+    out
+}
+
+fn apply(m: &[[i32; 3]; 3], v: [i32; 3]) -> [i32; 3] {
+    [0, 1, 2].map(|r| (0..3).map(|c| m[r][c] * v[c]).sum())
+}
+
+/// Turning the shape turns the estimate with it, for all 24 rotations, on a quadruped and a human
+/// whose estimate is the dataset's up axis; `UpChoice::resolve` puts the estimate in place of
+/// "auto" only.
+#[test]
+fn up_estimate_turns_with_the_shape() {
+    let Some(root) = shared() else { return };
+    let rotations = cube_rotations();
+    assert_eq!(rotations.len(), 24);
+    for (file, truth) in [
+        ("data/SMAL_r/shapes/cow2.off", "-y"),
+        ("data/FAUST_5k/shapes/tr_reg_000.off", "+y"),
+    ] {
+        let (m, _) = load_mesh(&root.join(file)).expect("shape");
+        let e = estimate_up(&m);
+        assert_eq!(e.axis, truth, "{file}: {e:?}");
+        assert!(!e.is_weak(), "{file}: decided by {}", e.decided_by);
+        for r in &rotations {
+            let mut t = m.clone();
+            for p in &mut t.vertices {
+                let q = *p;
+                *p = [0, 1, 2].map(|i| (0..3).map(|j| r[i][j] as f64 * q[j]).sum());
+            }
+            let want = axis_name(apply(r, axis_vector(truth)));
+            let got = estimate_up(&t);
+            assert_eq!(got.axis, want, "{file} turned by {r:?}: {got:?}");
+            let (choice, est) = UpChoice {
+                a: Some("auto".into()),
+                b: Some("+x".into()),
+            }
+            .resolve(&t, &m);
+            assert_eq!(choice.a.as_deref(), Some(want.as_str()));
+            assert_eq!(choice.b.as_deref(), Some("+x"));
+            assert_eq!(est[1].axis, truth);
+        }
+    }
+}
+
+/// On every shape of SMAL_r (−y up), FAUST_5k (+y) and TOSCA (+z) the estimate is right at least as
+/// often as measured when it was made (21/25, 14/20, 15/24; docs/BENCHMARKS.md lists the failures),
+/// and right on at least 3 in 4 of the shapes where the ground-contact measures decide it.
+#[test]
+fn up_estimate_accuracy_on_the_benchmark_data() {
+    let Some(root) = shared() else { return };
+    let (mut strong, mut strong_ok) = (0, 0);
+    for (dir, truth, floor) in [
+        ("SMAL_r", "-y", 21),
+        ("FAUST_5k", "+y", 14),
+        ("TOSCA_nonIsometric_5k", "+z", 15),
+    ] {
+        let mut files: Vec<_> = std::fs::read_dir(root.join("data").join(dir).join("shapes"))
+            .expect("shapes/")
+            .map(|e| e.expect("entry").path())
+            .collect();
+        files.sort();
+        let mut ok = 0;
+        for f in &files {
+            let (m, _) = load_mesh(f).expect("shape");
+            let e = estimate_up(&m);
+            ok += (e.axis == truth) as usize;
+            if !e.is_weak() {
+                strong += 1;
+                strong_ok += (e.axis == truth) as usize;
+            }
+        }
+        assert!(ok >= floor, "{dir}: up right on {ok}/{}", files.len());
+    }
+    assert!(
+        4 * strong_ok >= 3 * strong,
+        "strong estimates right on {strong_ok}/{strong}"
+    );
+}

@@ -60,9 +60,8 @@ fn direction(axis: &str) -> [f64; 3] {
     }
 }
 
-/// The number of pieces (connected through mesh edges) of the vertices with `inside[v]`; `uf`
-/// holds them afterwards.
-fn pieces(mesh: &Mesh, inside: &[bool], uf: &mut UnionFind) -> usize {
+/// Join the vertices with `inside[v]` along the mesh edges between them, in `uf`.
+fn join(mesh: &Mesh, inside: &[bool], uf: &mut UnionFind) {
     for f in &mesh.faces {
         for k in 0..3 {
             let (a, b) = (f[k], f[(k + 1) % 3]);
@@ -71,42 +70,41 @@ fn pieces(mesh: &Mesh, inside: &[bool], uf: &mut UnionFind) -> usize {
             }
         }
     }
-    let mut roots: Vec<u32> = (0..mesh.vertices.len() as u32)
-        .filter(|&v| inside[v as usize])
-        .map(|v| uf.find(v))
-        .collect();
+}
+
+/// How many pieces of `uf` the vertices `vs` fall in.
+fn distinct(uf: &mut UnionFind, vs: impl Iterator<Item = u32>) -> usize {
+    let mut roots: Vec<u32> = vs.map(|v| uf.find(v)).collect();
     roots.sort_unstable();
     roots.dedup();
     roots.len()
 }
 
-fn measure(mesh: &Mesh, axis: &str, largest: f64) -> UpCandidate {
+fn measure(mesh: &Mesh, used: &[bool], axis: &str, largest: f64) -> UpCandidate {
     let d = direction(axis);
     let h: Vec<f64> = mesh
         .vertices
         .iter()
         .map(|p| p[0] * d[0] + p[1] * d[1] + p[2] * d[2])
         .collect();
-    let (lo, hi) = h
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(l, u), &x| (l.min(x), u.max(x)));
+    let (lo, hi) = (0..h.len())
+        .filter(|&v| used[v])
+        .fold((f64::MAX, f64::MIN), |(l, u), v| (l.min(h[v]), u.max(h[v])));
     let e = (hi - lo).max(f64::MIN_POSITIVE);
     let n = mesh.vertices.len();
-    let bottom: Vec<bool> = h.iter().map(|&x| x < lo + SLAB * e).collect();
-    let top: Vec<bool> = h.iter().map(|&x| x > hi - SLAB * e).collect();
+    let below = |t: f64| -> Vec<bool> { (0..n).map(|v| used[v] && h[v] < lo + t * e).collect() };
+    let (bottom, ground) = (below(SLAB), below(TOUCH));
+    let top: Vec<bool> = (0..n).map(|v| used[v] && h[v] > hi - SLAB * e).collect();
     let mut uf = UnionFind::new(n);
-    pieces(mesh, &bottom, &mut uf);
-    let mut touching: Vec<u32> = (0..n as u32)
-        .filter(|&v| h[v as usize] < lo + TOUCH * e)
-        .map(|v| uf.find(v))
-        .collect();
-    touching.sort_unstable();
-    touching.dedup();
-    let n_top = pieces(mesh, &top, &mut UnionFind::new(n));
+    join(mesh, &bottom, &mut uf);
+    let supports = distinct(&mut uf, (0..n as u32).filter(|&v| ground[v as usize]));
+    let mut uf = UnionFind::new(n);
+    join(mesh, &top, &mut uf);
+    let top_pieces = distinct(&mut uf, (0..n as u32).filter(|&v| top[v as usize]));
     UpCandidate {
         axis: axis.to_string(),
-        supports: touching.len(),
-        top_pieces: n_top,
+        supports,
+        top_pieces,
         extent: e / largest.max(f64::MIN_POSITIVE),
     }
 }
@@ -115,9 +113,16 @@ fn measure(mesh: &Mesh, axis: &str, largest: f64) -> UpCandidate {
 pub fn estimate_up(mesh: &Mesh) -> UpEstimate {
     let (lo, hi) = mesh.bounds();
     let largest = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max);
+    // Vertices no face uses would count as pieces of their own.
+    let mut used = vec![false; mesh.vertices.len()];
+    for f in &mesh.faces {
+        for &v in f {
+            used[v as usize] = true;
+        }
+    }
     let candidates: Vec<UpCandidate> = crate::matching::UP_AXES
         .iter()
-        .map(|a| measure(mesh, a, largest))
+        .map(|a| measure(mesh, &used, a, largest))
         .collect();
     let mut order: Vec<usize> = (0..candidates.len()).collect();
     // Stable: among exact ties the earlier axis of UP_AXES (+y first) wins.

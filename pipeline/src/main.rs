@@ -1406,15 +1406,7 @@ fn bench_up(datasets: &[PathBuf], ups: &str, reference: Option<&Path>) -> Result
     );
     let (mut ok, mut ok_ref, mut n) = (0, 0, 0);
     for (dir, truth) in datasets.iter().zip(&ups) {
-        let mut names: Vec<PathBuf> = std::fs::read_dir(dir.join("shapes"))
-            .with_context(|| format!("{}: shapes/", dir.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| {
-                p.extension()
-                    .is_some_and(|x| x == "off" || x == "obj" || x == "ply")
-            })
-            .collect();
-        names.sort();
+        let names = mesh_files(std::slice::from_ref(dir))?;
         let (mut dok, mut dref, mut dn, mut weak) = (0, 0, 0, 0);
         for p in &names {
             let x = load_genus0(p, None)?;
@@ -1448,7 +1440,7 @@ fn bench_up(datasets: &[PathBuf], ups: &str, reference: Option<&Path>) -> Result
                     .map_or(String::new(), |s| s.to_string_lossy().into_owned()),
                 truth,
                 e.axis,
-                e.decided_by,
+                e.decided_by.as_str(),
                 by_ref.unwrap_or_else(|| "-".into()),
                 cells.join(" ")
             );
@@ -2247,12 +2239,13 @@ fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSettings> {
 /// Warn about an uncertain orientation (the user sees it; report.json has the numbers), and say so
 /// when A was taken as given (+y) by default while its ground supports clearly point elsewhere.
 fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) {
+    use semmap::upright::Decided;
     if let Some(or) = &set.orientation {
         let a_by_default = o.up.is_none() && o.up_a.is_none() && !o.orient_both;
         if let Some(e) = or
             .estimates
             .first()
-            .filter(|e| a_by_default && e.decided_by == "supports" && e.axis != or.up_a)
+            .filter(|e| a_by_default && e.decided_by == Decided::Supports && e.axis != or.up_a)
         {
             eprintln!(
                 "note: A is taken as given (+y up), but its ground supports say it stands on {} (such estimates are right on 8 in 10 benchmark shapes): if the map looks wrong, try --up-a auto",

@@ -12,7 +12,7 @@
 //! - `extent`: `E` over the largest extent (a tall shape stands on its long axis).
 //!
 //! The candidate with the most supports wins, ties go to fewer top pieces, then the larger extent. The
-//! slab and touch fractions were chosen among four settings on ../shared/data (docs/BENCHMARKS.md,
+//! slab and touch fractions were chosen among 18 settings on ../shared/data (docs/BENCHMARKS.md,
 //! where the accuracy and the failures are listed); there is no held-out set.
 
 use crate::mesh::topology::UnionFind;
@@ -37,16 +37,40 @@ pub struct UpCandidate {
 pub struct UpEstimate {
     /// The chosen axis ("+y", "-y", "+z", "-z", "+x", "-x").
     pub axis: String,
-    /// What separated the winner from the runner-up: "supports", "top", "extent" or "tie"; the
-    /// last two are weak (a warning is shown).
-    pub decided_by: String,
+    /// What separated the winner from the runner-up.
+    pub decided_by: Decided,
     pub candidates: Vec<UpCandidate>,
 }
 
+/// Which measure separated the winning candidate from the runner-up (report.json: lowercase).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Decided {
+    /// More ground supports.
+    Supports,
+    /// As many supports, fewer top pieces.
+    Top,
+    /// Only the extent along the axis (weak).
+    Extent,
+    /// Nothing: the earlier axis of the candidate order won (weak).
+    Tie,
+}
+
+impl Decided {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Decided::Supports => "supports",
+            Decided::Top => "top",
+            Decided::Extent => "extent",
+            Decided::Tie => "tie",
+        }
+    }
+}
+
 impl UpEstimate {
-    /// Whether the estimate rests on the ground-contact measures (not on the extent alone).
+    /// Whether the estimate does not rest on the ground-contact measures (extent or tie order only).
     pub fn is_weak(&self) -> bool {
-        self.decided_by == "extent" || self.decided_by == "tie"
+        matches!(self.decided_by, Decided::Extent | Decided::Tie)
     }
 }
 
@@ -135,17 +159,17 @@ pub fn estimate_up(mesh: &Mesh) -> UpEstimate {
     });
     let (w, r) = (&candidates[order[0]], &candidates[order[1]]);
     let decided_by = if w.supports != r.supports {
-        "supports"
+        Decided::Supports
     } else if w.top_pieces != r.top_pieces {
-        "top"
+        Decided::Top
     } else if (w.extent - r.extent).abs() > 1e-9 {
-        "extent"
+        Decided::Extent
     } else {
-        "tie"
+        Decided::Tie
     };
     UpEstimate {
         axis: w.axis.clone(),
-        decided_by: decided_by.to_string(),
+        decided_by,
         candidates,
     }
 }

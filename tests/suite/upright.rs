@@ -67,7 +67,7 @@ fn up_estimate_turns_with_the_shape() {
         let (m, _) = load_mesh(&root.join(file)).expect("shape");
         let e = estimate_up(&m);
         assert_eq!(e.axis, truth, "{file}: {e:?}");
-        assert!(!e.is_weak(), "{file}: decided by {}", e.decided_by);
+        assert!(!e.is_weak(), "{file}: decided by {}", e.decided_by.as_str());
         for r in &rotations {
             let mut t = m.clone();
             for p in &mut t.vertices {

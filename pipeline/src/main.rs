@@ -301,13 +301,16 @@ enum Bench {
         #[arg(long, default_value_t = 2000)]
         sample: usize,
         /// Which up axes are searched: both, only B's (A taken as given, +y), auto (A's estimated
-        /// from its ground supports, B's searched) or auto-both (both estimated, only the heading
-        /// searched).
+        /// from its ground supports, B's searched), auto-both (each estimated alone, only the
+        /// heading searched), shared (`--up auto`: one up for both, estimated from both shapes
+        /// pooled, only the heading searched) or default (what `semmap A B` does without --up: A's
+        /// from both shapes pooled where the ground contacts decide, else +y; B's searched).
         #[arg(long, default_value = "both")]
         search: String,
     },
-    /// Single-shape up axis (`--up auto`): every shape of the datasets, the estimated up axis against
-    /// the dataset's.
+    /// Up-axis estimates (`--up-a auto`, `--up auto`): every shape of the datasets, the estimated
+    /// up axis against the dataset's; then, over each dataset's pairs, the estimate both shapes
+    /// share (pooled).
     Up {
         /// Dataset folders (shapes/).
         #[arg(required = true)]
@@ -456,10 +459,12 @@ struct MatchOpts {
     align_size: u32,
     #[arg(long, value_enum, default_value_t = Lights::Colored)]
     lights: Lights,
-    /// Up axis of both shapes (+y, -y, +z, -z, +x, -x, or auto: estimated from each shape's ground
-    /// supports, see docs/BENCHMARKS.md for how often that is right); --up-a / --up-b set one
-    /// shape's. Without them A is taken as given (+y up) and B's up axis and heading are searched
-    /// against A (the 24 axis-aligned rotations × 12 headings, refined ±10°).
+    /// Up axis of both shapes (+y, -y, +z, -z, +x, -x, or auto: one axis for both, estimated from
+    /// both shapes' ground supports pooled); --up-a / --up-b set one shape's (auto: from that shape
+    /// alone). Without them A's up is the pooled estimate where the ground contacts decide it, else
+    /// A is taken as given (+y up), and B's up axis and heading are searched against A (the 24
+    /// axis-aligned rotations × 12 headings, refined ±10°). docs/BENCHMARKS.md: how often each is
+    /// right.
     #[arg(long, allow_hyphen_values = true)]
     up: Option<String>,
     #[arg(long, allow_hyphen_values = true)]
@@ -1256,16 +1261,26 @@ fn bench_orient(
         "b" => UpChoice {
             a: Some("+y".into()),
             b: None,
+            ..Default::default()
         },
         "auto" => UpChoice {
             a: Some("auto".into()),
             b: None,
+            ..Default::default()
         },
         "auto-both" => UpChoice {
             a: Some("auto".into()),
             b: Some("auto".into()),
+            ..Default::default()
         },
-        x => bail!("--search {x}: expected both, b, auto or auto-both"),
+        "shared" => UpChoice {
+            a: Some("auto".into()),
+            b: Some("auto".into()),
+            pooled: true,
+            weak: None,
+        },
+        "default" => UpChoice::default_pair(),
+        x => bail!("--search {x}: expected both, b, auto, auto-both, shared or default"),
     };
     use semmap::matching::{fuzzy_matches, MatchSettings, UpChoice};
     use semmap_render::{matmul, rot_y, transpose};
@@ -1313,6 +1328,7 @@ fn bench_orient(
             up: UpChoice {
                 a: Some(up.to_string()),
                 b: Some(up.to_string()),
+                ..Default::default()
             },
             ..base
         };
@@ -1416,6 +1432,7 @@ fn bench_up(datasets: &[PathBuf], ups: &str, reference: Option<&Path>) -> Result
                     let choice = UpChoice {
                         a: Some("+y".into()),
                         b: None,
+                        ..Default::default()
                     };
                     let s = MatchSettings {
                         views: (1, 1),
@@ -1457,6 +1474,33 @@ fn bench_up(datasets: &[PathBuf], ups: &str, reference: Option<&Path>) -> Result
         ok += dok;
         ok_ref += dref;
         n += dn;
+        // Pairs: the estimate both shapes share (`--up auto`) against A's alone (`--up-a auto`).
+        if dir.join("pairs.txt").is_file() {
+            let ds = semmap::bench::Dataset::open(dir)?;
+            let (mut pooled, mut alone, mut dflt, mut pn) = (0, 0, 0, 0);
+            for (na, nb) in ds.first(None) {
+                let a = load_genus0(&ds.shape(&na), None)?;
+                let b = load_genus0(&ds.shape(&nb), None)?;
+                let (choice, est) = UpChoice::default_pair().resolve(&a, &b);
+                let e = &est[2];
+                pooled += (e.axis == *truth) as usize;
+                alone += (est[0].axis == *truth) as usize;
+                dflt += (choice.a.as_deref() == Some(*truth)) as usize;
+                pn += 1;
+                if e.axis != *truth {
+                    println!(
+                        "    pair {na} → {nb}: pooled {} ({})",
+                        e.axis,
+                        e.decided_by.as_str()
+                    );
+                }
+            }
+            println!(
+                "{}: pairs: pooled up right on {pooled}/{pn} (`--up auto`); A's own estimate {alone}/{pn} (`--up-a auto`); \
+                 A's up by default (pooled where the contacts decide, else +y) {dflt}/{pn}",
+                dir.display()
+            );
+        }
     }
     println!(
         "all: up right on {ok}/{n}{}",
@@ -1508,11 +1552,13 @@ fn bench_matches(
                         semmap::matching::UpChoice {
                             a: Some(up.to_string()),
                             b: None,
+                            ..Default::default()
                         }
                     } else {
                         semmap::matching::UpChoice {
                             a: Some(up.to_string()),
                             b: Some(up_b.unwrap_or(up).to_string()),
+                            ..Default::default()
                         }
                     },
                     ..Default::default()
@@ -2236,21 +2282,33 @@ fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSettings> {
     Ok(settings)
 }
 
-/// Warn about an uncertain orientation (the user sees it; report.json has the numbers), and say so
-/// when A was taken as given (+y) by default while its ground supports clearly point elsewhere.
+/// Warn about an uncertain orientation (the user sees it; report.json has the numbers); by default,
+/// say when A was turned by the pooled up estimate, or taken as given (+y) while its own ground
+/// supports clearly point elsewhere.
 fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) {
     use semmap::upright::Decided;
     if let Some(or) = &set.orientation {
-        let a_by_default = o.up.is_none() && o.up_a.is_none() && !o.orient_both;
-        if let Some(e) = or
-            .estimates
-            .first()
-            .filter(|e| a_by_default && e.decided_by == Decided::Supports && e.axis != or.up_a)
+        let by_default = o.up.is_none()
+            && o.up_a.is_none()
+            && o.up_b.is_none()
+            && !o.orient_both
+            && !o.no_orient
+            && !o.no_align;
+        if let (true, Some(own), Some(pooled)) =
+            (by_default, or.estimates.first(), or.estimates.get(2))
         {
-            eprintln!(
-                "note: A is taken as given (+y up), but its ground supports say it stands on {} (such estimates are right on 8 in 10 benchmark shapes): if the map looks wrong, try --up-a auto",
-                e.axis
-            );
+            if or.up_a != "+y" {
+                eprintln!(
+                    "note: A's up axis taken as {} from both shapes' ground supports (decided by {}); --up-a +y keeps A as given",
+                    or.up_a,
+                    pooled.decided_by.as_str()
+                );
+            } else if pooled.is_weak() && own.decided_by == Decided::Supports && own.axis != "+y" {
+                eprintln!(
+                    "note: A is taken as given (+y up): the two shapes' ground supports do not decide, but A's alone say it stands on {}: if the map looks wrong, try --up-a auto",
+                    own.axis
+                );
+            }
         }
         tracing::info!(up_a = %or.up_a, up_b = %or.up_b, margin = ?or.margin, relative_margin = or.relative_margin, "orientation");
         let low = semmap::matching::Orientation::LOW_MARGIN;
@@ -2264,13 +2322,23 @@ fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) {
     }
 }
 
-/// The up axes the user fixed (`--up`, `--up-a`, `--up-b`). A is +y (as given) unless
-/// `--orient-both`; B is searched unless `--no-orient`.
+/// The up axes from `--up`, `--up-a`, `--up-b`. Without any: A's estimated from both shapes'
+/// ground supports where they decide, else taken as given (+y), unless `--orient-both` (searched)
+/// or `--no-orient` / `--no-align` (as given); B's searched unless `--no-orient` (+y). `--up` alone says both
+/// shapes share one up axis (`--up auto`: estimated from both shapes pooled, weak or not).
 fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
+    use semmap::matching::UpChoice;
+    let nothing_said = o.up.is_none() && o.up_a.is_none() && o.up_b.is_none();
+    // With --no-align both shapes are taken as aligned already: A stays as given then.
+    if nothing_said && !o.orient_both && !o.no_orient && !o.no_align {
+        return UpChoice::default_pair();
+    }
     let given = |x: &Option<String>| x.clone().or_else(|| o.up.clone());
-    semmap::matching::UpChoice {
+    UpChoice {
         a: given(&o.up_a).or_else(|| (!o.orient_both).then(|| "+y".to_string())),
         b: given(&o.up_b).or_else(|| o.no_orient.then(|| "+y".to_string())),
+        pooled: o.up.is_some() && o.up_a.is_none() && o.up_b.is_none(),
+        weak: None,
     }
 }
 

@@ -239,9 +239,10 @@ pub struct MatchSettings {
     pub align_gbuffer_mask: bool,
     /// Offsets (degrees) tried around the winning heading; kept when they raise the best-buddy count.
     pub refine_degrees: Vec<f32>,
-    /// Up axes: fixed ones are used as given, the others are searched by [`orient`] (default: A as
-    /// given, +y; B searched — measured more reliable than searching both; both fixed reduces the
-    /// search to the heading alignment).
+    /// Up axes: fixed ones are used as given, "auto" ones estimated ([`crate::upright`]), the
+    /// others searched by [`orient`] (default [`UpChoice::default_pair`]: A's from both shapes'
+    /// ground supports where they decide, else as given; B searched against A — measured more
+    /// reliable than searching both; both fixed reduces the search to the heading alignment).
     pub up: UpChoice,
     /// How ring pairings are scored in the orientation search.
     pub orient_score: OrientScore,
@@ -274,10 +275,7 @@ impl Default for MatchSettings {
             gbuffer_mask: false,
             align_gbuffer_mask: true,
             refine_degrees: vec![-10.0, 10.0],
-            up: UpChoice {
-                a: Some("+y".into()),
-                b: None,
-            },
+            up: UpChoice::default_pair(),
             orient_score: OrientScore::Count,
             orient_verify: 1,
             orient_verify_views: (4, 3),
@@ -475,6 +473,7 @@ pub fn align(
     let up = UpChoice {
         a: Some("+y".into()),
         b: Some("+y".into()),
+        ..Default::default()
     };
     Ok(orient(vit, a, b, s, &up)?.alignment)
 }
@@ -645,30 +644,59 @@ pub fn load_matches(path: &Path) -> Result<Vec<FuzzyMatch>, MatchError> {
 /// Which up axes the orientation search may choose for each shape.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct UpChoice {
-    /// A's up axis, fixed (one of [`UP_AXES`], or "auto": estimated from the shape alone by
-    /// [`crate::upright::estimate_up`]); `None`: searched.
+    /// A's up axis, fixed (one of [`UP_AXES`], or "auto": estimated from the shapes' ground
+    /// supports, [`crate::upright`]); `None`: searched.
     pub a: Option<String>,
     /// B's up axis, fixed or "auto"; `None`: searched.
     pub b: Option<String>,
+    /// The shapes are taken to share an up axis, as files from one source do: "auto" pools both
+    /// shapes' evidence ([`crate::upright::estimate_shared_up`]) instead of each shape's own, and
+    /// where B's up is searched, B's axis equal to A's wins unless another scores
+    /// [`SAME_UP_MARGIN`] more.
+    pub pooled: bool,
+    /// Where an "auto" estimate rests on the extent or the tie order alone (weak), take this axis
+    /// instead (the default: "+y", the file as given); `None`: the estimate even so.
+    pub weak: Option<String>,
 }
 
 impl UpChoice {
-    /// "auto" replaced by each shape's estimated up axis; the estimates of both shapes (A, B),
-    /// computed whether or not they are used (they take milliseconds and go into the report).
+    /// What `semmap A B` does without `--up`: A's up estimated from both shapes pooled where
+    /// their ground contacts decide, else A as given (+y); B's searched against A.
+    pub fn default_pair() -> UpChoice {
+        UpChoice {
+            a: Some("auto".into()),
+            b: None,
+            pooled: true,
+            weak: Some("+y".into()),
+        }
+    }
+
+    /// "auto" replaced by the estimated up axis (see the fields). The estimates of A and B, and
+    /// third the pooled one, are computed whether or not they are used (they take milliseconds
+    /// and go into the report).
     pub fn resolve(&self, a: &Mesh, b: &Mesh) -> (UpChoice, Vec<UpEstimate>) {
-        let est = [
+        let est = vec![
             crate::upright::estimate_up(a),
             crate::upright::estimate_up(b),
+            crate::upright::estimate_shared_up(a, b),
         ];
-        let pick = |x: &Option<String>, e: &UpEstimate| match x.as_deref() {
-            Some("auto") => Some(e.axis.clone()),
+        let pick = |x: &Option<String>, own: &UpEstimate| match x.as_deref() {
+            Some("auto") => {
+                let e = if self.pooled { &est[2] } else { own };
+                match &self.weak {
+                    Some(w) if e.is_weak() => Some(w.clone()),
+                    _ => Some(e.axis.clone()),
+                }
+            }
             _ => x.clone(),
         };
         let choice = UpChoice {
             a: pick(&self.a, &est[0]),
             b: pick(&self.b, &est[1]),
+            pooled: self.pooled,
+            weak: self.weak.clone(),
         };
-        (choice, est.to_vec())
+        (choice, est)
     }
 }
 
@@ -697,8 +725,9 @@ pub struct Orientation {
     /// The shortlisted candidates (A up, B up) and their verification scores (best buddies over
     /// views from all around), when more than one was verified.
     pub verify: Vec<(String, String, usize)>,
-    /// Best score over the best score of any other up pair (≥ 1; near 1 is uncertain); `None` when
-    /// both up axes were given.
+    /// The chosen up pair's score over the best score of any other up pair (near 1 is uncertain;
+    /// under 1 where the shared-up preference of [`UpChoice::pooled`] kept a lower score); `None`
+    /// when both up axes were given.
     pub margin: Option<f64>,
     /// How sure the relative rotation of B against A is: the best verification score over the
     /// second (when candidates were verified), else the best ring score over the best with another
@@ -706,7 +735,8 @@ pub struct Orientation {
     pub relative_margin: f64,
     /// Seconds the search took.
     pub seconds: f64,
-    /// The single-shape up estimates of A and B (used where an up axis was "auto").
+    /// The up estimates of A and B and third the pooled one (both shapes' evidence: what the
+    /// default and `--up auto` use), whichever an "auto" up axis used.
     #[serde(default)]
     pub estimates: Vec<UpEstimate>,
 }
@@ -730,6 +760,13 @@ pub struct Alternative {
 
 /// The six candidate up axes.
 pub const UP_AXES: [&str; 6] = ["+y", "-y", "+z", "-z", "+x", "-x"];
+
+/// With [`UpChoice::pooled`], B's up axis equal to A's is kept unless another pairing's best-buddy
+/// score is this much higher. Measured (docs/BENCHMARKS.md): where the search's own pick of B's up
+/// matched worse than the equal pairing, that pairing scored 0.91–0.99 of the best (SMAL_r lion3 →
+/// dog2, TOSCA gorilla_05 → woman_03); a B truly turned otherwise (the 24 rotations of spot and of a
+/// FAUST human) leaves the equal pairing at most 0.69 of the true one.
+pub const SAME_UP_MARGIN: f64 = 0.25;
 
 /// A shape's alignment ring (views about the up axis) for one up candidate.
 struct Ring {
@@ -936,6 +973,20 @@ pub fn orient(
     };
     let mut ranked: Vec<usize> = (0..pairs.len()).collect();
     ranked.sort_by(|&x, &y| best(y).total_cmp(&best(x)).then(x.cmp(&y)));
+    // Shapes taken to share an up axis (`pooled`): the best pairing of equal axes wins unless
+    // another scores SAME_UP_MARGIN more (the ViT hardly tells a B turned upside down from an
+    // upright one: docs/BENCHMARKS.md).
+    if up.pooled {
+        if let Some(x) = ranked
+            .iter()
+            .position(|&x| ca[pairs[x].0] == cb[pairs[x].1])
+        {
+            if best(ranked[x]) * (1.0 + SAME_UP_MARGIN) >= best(ranked[0]) {
+                let same = ranked.remove(x);
+                ranked.insert(0, same);
+            }
+        }
+    }
     // The rotation of B into A's frame that candidate x stands for (A's up, B's up and best heading).
     let relative = |x: usize| {
         let (i, j) = pairs[x];

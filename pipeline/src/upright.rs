@@ -1,4 +1,5 @@
-//! A single shape's up axis among ±x, ±y, ±z from where it stands on the ground.
+//! A shape's up axis among ±x, ±y, ±z from where it stands on the ground (alone, or pooled with
+//! the shape it is mapped to).
 //!
 //! The ViT does not tell upright renders from others (docs/BENCHMARKS.md: its patch descriptors
 //! match by position in the image, so an upside-down shape agrees with an upright one about as well
@@ -7,13 +8,16 @@
 //! For each candidate up direction `d`, with heights `h = d · p` over the shape's extent `E` along
 //! `d`:
 //! - `supports`: the connected pieces of the bottom slab (`h < min + SLAB · E`) that reach the
-//!   ground (some vertex with `h < min + TOUCH · E`);
+//!   ground (some vertex with `h < min + TOUCH · E`), at most one where `E` is under `FLAT` of the
+//!   largest extent (a shape that flat along `d` would be lying on its side, with no room for legs);
 //! - `top_pieces`: the pieces of the top slab (`h > max − SLAB · E`);
 //! - `extent`: `E` over the largest extent (a tall shape stands on its long axis).
 //!
-//! The candidate with the most supports wins, ties go to fewer top pieces, then the larger extent. The
-//! slab and touch fractions were chosen among 18 settings on ../shared/data (docs/BENCHMARKS.md,
-//! where the accuracy and the failures are listed); there is no held-out set.
+//! The candidate with the most supports wins, ties go to fewer top pieces, then the larger extent.
+//! Two shapes known to share an up axis (files from one source) pool their measures
+//! ([`estimate_shared_up`]: what `--up auto` and, where the contacts decide, the default use). The
+//! slab and touch fractions were chosen among 18 settings on ../shared/data, `FLAT` among 0.2–0.5
+//! (docs/BENCHMARKS.md, where the accuracy and the failures are listed); there is no held-out set.
 
 use crate::mesh::topology::UnionFind;
 use crate::Mesh;
@@ -22,6 +26,11 @@ use crate::Mesh;
 pub const SLAB: f64 = 0.2;
 /// A slab piece touches the ground when it reaches this fraction of the extent above the minimum.
 pub const TOUCH: f64 = 0.05;
+/// Along a candidate up direction where the shape is flatter than this fraction of its largest
+/// extent there is no room for legs: the shape would be lying on its flattest side (a standing
+/// human taken as lying on its back touches the ground with head, shoulders, seat and heels), so
+/// it counts as one support at most.
+pub const FLAT: f64 = 0.3;
 
 /// One candidate up axis and its ground-support measures.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -121,7 +130,11 @@ fn measure(mesh: &Mesh, used: &[bool], axis: &str, largest: f64) -> UpCandidate 
     let top: Vec<bool> = (0..n).map(|v| used[v] && h[v] > hi - SLAB * e).collect();
     let mut uf = UnionFind::new(n);
     join(mesh, &bottom, &mut uf);
-    let supports = distinct(&mut uf, (0..n as u32).filter(|&v| ground[v as usize]));
+    let mut supports = distinct(&mut uf, (0..n as u32).filter(|&v| ground[v as usize]));
+    let extent = e / largest.max(f64::MIN_POSITIVE);
+    if extent < FLAT {
+        supports = supports.min(1);
+    }
     let mut uf = UnionFind::new(n);
     join(mesh, &top, &mut uf);
     let top_pieces = distinct(&mut uf, (0..n as u32).filter(|&v| top[v as usize]));
@@ -129,12 +142,12 @@ fn measure(mesh: &Mesh, used: &[bool], axis: &str, largest: f64) -> UpCandidate 
         axis: axis.to_string(),
         supports,
         top_pieces,
-        extent: e / largest.max(f64::MIN_POSITIVE),
+        extent,
     }
 }
 
-/// The up axis of `mesh` among the six axis directions (see the module notes).
-pub fn estimate_up(mesh: &Mesh) -> UpEstimate {
+/// Every candidate up axis's measures for `mesh`, in the order of `UP_AXES`.
+fn candidates(mesh: &Mesh) -> Vec<UpCandidate> {
     let (lo, hi) = mesh.bounds();
     let largest = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max);
     // Vertices no face uses would count as pieces of their own.
@@ -144,12 +157,17 @@ pub fn estimate_up(mesh: &Mesh) -> UpEstimate {
             used[v as usize] = true;
         }
     }
-    let candidates: Vec<UpCandidate> = crate::matching::UP_AXES
+    crate::matching::UP_AXES
         .iter()
         .map(|a| measure(mesh, &used, a, largest))
-        .collect();
+        .collect()
+}
+
+/// The winner among `candidates` (most supports, then fewer top pieces, then larger extent; among
+/// exact ties the earlier axis of `UP_AXES`, +y first).
+fn choose(candidates: Vec<UpCandidate>) -> UpEstimate {
     let mut order: Vec<usize> = (0..candidates.len()).collect();
-    // Stable: among exact ties the earlier axis of UP_AXES (+y first) wins.
+    // Stable sort: exact ties keep the candidate order.
     order.sort_by(|&i, &j| {
         let (a, b) = (&candidates[i], &candidates[j]);
         b.supports
@@ -172,4 +190,28 @@ pub fn estimate_up(mesh: &Mesh) -> UpEstimate {
         decided_by,
         candidates,
     }
+}
+
+/// The up axis of `mesh` among the six axis directions (see the module notes).
+pub fn estimate_up(mesh: &Mesh) -> UpEstimate {
+    choose(candidates(mesh))
+}
+
+/// One up axis for two shapes known to share it (files from the same source: `--up auto`): the
+/// same rule on both shapes' evidence pooled — supports and top pieces added, extents averaged.
+/// Right more often than either shape alone (docs/BENCHMARKS.md: on all 15 SMAL_r pairs, where
+/// each shape alone is right on 21 of 25 shapes), since a pose that hides the feet of one shape
+/// rarely hides the other's.
+pub fn estimate_shared_up(a: &Mesh, b: &Mesh) -> UpEstimate {
+    let pooled = candidates(a)
+        .into_iter()
+        .zip(candidates(b))
+        .map(|(x, y)| UpCandidate {
+            axis: x.axis,
+            supports: x.supports + y.supports,
+            top_pieces: x.top_pieces + y.top_pieces,
+            extent: 0.5 * (x.extent + y.extent),
+        })
+        .collect();
+    choose(pooled)
 }

@@ -46,6 +46,7 @@ fn settings() -> MatchSettings {
     let up = semmap::matching::UpChoice {
         a: Some("+y".into()),
         b: Some("+y".into()),
+        ..Default::default()
     };
     MatchSettings {
         render: RenderSettings {
@@ -183,7 +184,8 @@ fn upright_animals_get_a_sensible_front() {
 }
 
 /// The 24 axis-aligned rotations of B (each up axis × four quarter turns about it), each with a 7°
-/// heading offset, on shuffled copies: the search recovers B's rotation against A (upright, fixed).
+/// heading offset, on shuffled copies: the search recovers B's rotation against A (upright, fixed),
+/// with the default's preference for B's up equal to A's.
 /// All 24 on spot; on a FAUST human one rotation per up axis (the suite's time).
 /// Judged by the mean distance between corresponding vertices after the found rotation (unit box):
 /// a wrong up axis or a heading off by ≥ 30° moves them by ≥ 0.2; the true rotation leaves ~0.04.
@@ -211,9 +213,13 @@ fn orientation_search_recovers_all_24_rotations() {
             1,
         ));
     }
+    // As the default has it (shapes taken to share an up axis: B's equal to A's preferred unless
+    // another scores 25 % more), so the preference is checked never to hide a B turned otherwise.
     let up = UpChoice {
         a: Some("+y".into()),
         b: None,
+        pooled: true,
+        weak: None,
     };
     for (name, a, turns) in &shapes {
         let mut a = a.clone();

@@ -1,10 +1,11 @@
-//! The single-shape up estimate (`--up auto`): equivariant under the 24 axis-aligned rotations, and
-//! as often right on the benchmark data as measured (docs/BENCHMARKS.md).
+//! The up estimates (a shape's own for `--up-a auto`, both shapes pooled for `--up auto` and the
+//! default): equivariant under the 24 axis-aligned rotations, and as often right on the benchmark
+//! data as measured (docs/BENCHMARKS.md).
 
 use semmap::matching::UpChoice;
 use semmap::mesh::load_mesh;
-use semmap::upright::estimate_up;
-use semmap_tests::shared;
+use semmap::upright::{estimate_shared_up, estimate_up};
+use semmap_tests::{repo_root, shared};
 
 fn axis_vector(axis: &str) -> [i32; 3] {
     let s = if axis.starts_with('-') { -1 } else { 1 };
@@ -80,33 +81,70 @@ fn up_estimate_turns_with_the_shape() {
             let (choice, est) = UpChoice {
                 a: Some("auto".into()),
                 b: Some("+x".into()),
+                ..Default::default()
             }
             .resolve(&t, &m);
             assert_eq!(choice.a.as_deref(), Some(want.as_str()));
             assert_eq!(choice.b.as_deref(), Some("+x"));
             assert_eq!(est[1].axis, truth);
+            // Pooled with a copy turned the same way: the shared estimate turns too.
+            assert_eq!(estimate_shared_up(&t, &t).axis, want, "{file} pooled");
         }
     }
 }
 
+/// The default (`UpChoice::default_pair`): A's up from both shapes pooled where the ground
+/// contacts decide; where they do not (spot's short legs: a tie), A is kept as given (+y) rather
+/// than laid on its side. `--up auto` takes the pooled estimate even so.
+#[test]
+fn default_up_keeps_a_as_given_where_the_contacts_do_not_decide() {
+    let (spot, _) = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot");
+    let pooled = estimate_shared_up(&spot, &spot);
+    assert!(pooled.is_weak(), "spot pooled: {pooled:?}");
+    let (choice, est) = UpChoice::default_pair().resolve(&spot, &spot);
+    assert_eq!(choice.a.as_deref(), Some("+y"));
+    assert_eq!(choice.b, None, "B stays searched");
+    assert_eq!(est.len(), 3);
+    assert_eq!(est[2], pooled);
+    let forced = UpChoice {
+        a: Some("auto".into()),
+        b: Some("auto".into()),
+        pooled: true,
+        weak: None,
+    };
+    let (choice, _) = forced.resolve(&spot, &spot);
+    assert_eq!(choice.a.as_deref(), Some(pooled.axis.as_str()));
+    assert_eq!(choice.b, choice.a);
+    let Some(root) = shared() else { return };
+    // A quadruped standing on four legs decides, even pooled with a B of another convention
+    // (spot, +y up): SMAL_r's cow is −y up as given.
+    let (cow, _) = load_mesh(&root.join("data/SMAL_r/shapes/cow2.off")).expect("cow2");
+    let (choice, _) = UpChoice::default_pair().resolve(&cow, &spot);
+    assert_eq!(choice.a.as_deref(), Some("-y"));
+}
+
 /// On every shape of SMAL_r (−y up), FAUST_5k (+y) and TOSCA (+z) the estimate is right at least as
-/// often as measured when it was made (21/25, 14/20, 15/24; docs/BENCHMARKS.md lists the failures),
-/// and right on at least 3 in 4 of the shapes where the ground-contact measures decide it.
+/// often as measured when it was made (21/25, 16/20, 17/24; docs/BENCHMARKS.md lists the failures),
+/// and right on at least 3 in 4 of the shapes where the ground-contact measures decide it. Over
+/// each dataset's pairs, the pooled estimate is right at least as often as measured (15/15, 20/20,
+/// 11/19) and never less often than A's own.
 #[test]
 fn up_estimate_accuracy_on_the_benchmark_data() {
     let Some(root) = shared() else { return };
     let (mut strong, mut strong_ok) = (0, 0);
-    for (dir, truth, floor) in [
-        ("SMAL_r", "-y", 21),
-        ("FAUST_5k", "+y", 14),
-        ("TOSCA_nonIsometric_5k", "+z", 15),
+    for (dir, truth, floor, pair_floor) in [
+        ("SMAL_r", "-y", 21, 15),
+        ("FAUST_5k", "+y", 16, 20),
+        ("TOSCA_nonIsometric_5k", "+z", 17, 11),
     ] {
-        let mut files: Vec<_> = std::fs::read_dir(root.join("data").join(dir).join("shapes"))
+        let dir = root.join("data").join(dir);
+        let mut files: Vec<_> = std::fs::read_dir(dir.join("shapes"))
             .expect("shapes/")
             .map(|e| e.expect("entry").path())
             .collect();
         files.sort();
         let mut ok = 0;
+        let mut shapes = std::collections::HashMap::new();
         for f in &files {
             let (m, _) = load_mesh(f).expect("shape");
             let e = estimate_up(&m);
@@ -115,8 +153,31 @@ fn up_estimate_accuracy_on_the_benchmark_data() {
                 strong += 1;
                 strong_ok += (e.axis == truth) as usize;
             }
+            let stem = f.file_stem().expect("stem").to_string_lossy().into_owned();
+            shapes.insert(stem, (m, e.axis == truth));
         }
-        assert!(ok >= floor, "{dir}: up right on {ok}/{}", files.len());
+        assert!(
+            ok >= floor,
+            "{}: up right on {ok}/{}",
+            dir.display(),
+            files.len()
+        );
+        let pairs = std::fs::read_to_string(dir.join("pairs.txt")).expect("pairs.txt");
+        let (mut pooled, mut alone, mut n) = (0, 0, 0);
+        for line in pairs.lines().filter(|l| !l.trim().is_empty()) {
+            let mut it = line.split_whitespace();
+            let (a, b) = (it.next().expect("A"), it.next().expect("B"));
+            let (ma, a_ok) = &shapes[a];
+            let (mb, _) = &shapes[b];
+            pooled += (estimate_shared_up(ma, mb).axis == truth) as usize;
+            alone += *a_ok as usize;
+            n += 1;
+        }
+        assert!(
+            pooled >= pair_floor && pooled >= alone,
+            "{}: pooled up right on {pooled}/{n} pairs (A's own {alone})",
+            dir.display()
+        );
     }
     assert!(
         4 * strong_ok >= 3 * strong,

@@ -1424,6 +1424,8 @@ fn bench_up(datasets: &[PathBuf], ups: &str, reference: Option<&Path>) -> Result
     for (dir, truth) in datasets.iter().zip(&ups) {
         let names = mesh_files(std::slice::from_ref(dir))?;
         let (mut dok, mut dref, mut dn, mut weak) = (0, 0, 0, 0);
+        // The shapes by file stem, for the pairs below (each loaded once).
+        let mut loaded = std::collections::HashMap::new();
         for p in &names {
             let x = load_genus0(p, None)?;
             let e = semmap::upright::estimate_up(&x);
@@ -1461,6 +1463,9 @@ fn bench_up(datasets: &[PathBuf], ups: &str, reference: Option<&Path>) -> Result
                 by_ref.unwrap_or_else(|| "-".into()),
                 cells.join(" ")
             );
+            if let Some(stem) = p.file_stem() {
+                loaded.insert(stem.to_string_lossy().into_owned(), x);
+            }
         }
         println!(
             "{}: up right on {dok}/{dn} ({weak} decided by the extent alone or tied){}",
@@ -1479,9 +1484,13 @@ fn bench_up(datasets: &[PathBuf], ups: &str, reference: Option<&Path>) -> Result
             let ds = semmap::bench::Dataset::open(dir)?;
             let (mut pooled, mut alone, mut dflt, mut pn) = (0, 0, 0, 0);
             for (na, nb) in ds.first(None) {
-                let a = load_genus0(&ds.shape(&na), None)?;
-                let b = load_genus0(&ds.shape(&nb), None)?;
-                let (choice, est) = UpChoice::default_pair().resolve(&a, &b);
+                let (Some(a), Some(b)) = (loaded.get(&na), loaded.get(&nb)) else {
+                    bail!(
+                        "{}: pairs.txt names {na} or {nb}, not in shapes/",
+                        dir.display()
+                    );
+                };
+                let (choice, est) = UpChoice::default_pair().resolve(a, b);
                 let e = &est[2];
                 pooled += (e.axis == *truth) as usize;
                 alone += (est[0].axis == *truth) as usize;
@@ -2288,14 +2297,8 @@ fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSettings> {
 fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) {
     use semmap::upright::Decided;
     if let Some(or) = &set.orientation {
-        let by_default = o.up.is_none()
-            && o.up_a.is_none()
-            && o.up_b.is_none()
-            && !o.orient_both
-            && !o.no_orient
-            && !o.no_align;
         if let (true, Some(own), Some(pooled)) =
-            (by_default, or.estimates.first(), or.estimates.get(2))
+            (up_by_default(o), or.estimates.first(), or.estimates.get(2))
         {
             if or.up_a != "+y" {
                 eprintln!(
@@ -2328,9 +2331,7 @@ fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) {
 /// shapes share one up axis (`--up auto`: estimated from both shapes pooled, weak or not).
 fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
     use semmap::matching::UpChoice;
-    let nothing_said = o.up.is_none() && o.up_a.is_none() && o.up_b.is_none();
-    // With --no-align both shapes are taken as aligned already: A stays as given then.
-    if nothing_said && !o.orient_both && !o.no_orient && !o.no_align {
+    if up_by_default(o) {
         return UpChoice::default_pair();
     }
     let given = |x: &Option<String>| x.clone().or_else(|| o.up.clone());
@@ -2340,6 +2341,17 @@ fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
         pooled: o.up.is_some() && o.up_a.is_none() && o.up_b.is_none(),
         weak: None,
     }
+}
+
+/// No option about up axes or the search: `UpChoice::default_pair` applies. (With --no-align both
+/// shapes are taken as aligned already, so A stays as given then.)
+fn up_by_default(o: &MatchOpts) -> bool {
+    o.up.is_none()
+        && o.up_a.is_none()
+        && o.up_b.is_none()
+        && !o.orient_both
+        && !o.no_orient
+        && !o.no_align
 }
 
 /// Every given up axis names one of the six (checked before any heavy work).

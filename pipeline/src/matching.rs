@@ -675,11 +675,12 @@ impl UpChoice {
     /// third the pooled one, are computed whether or not they are used (they take milliseconds
     /// and go into the report).
     pub fn resolve(&self, a: &Mesh, b: &Mesh) -> (UpChoice, Vec<UpEstimate>) {
-        let est = vec![
+        let (ea, eb) = (
             crate::upright::estimate_up(a),
             crate::upright::estimate_up(b),
-            crate::upright::estimate_shared_up(a, b),
-        ];
+        );
+        let shared = crate::upright::pool(&ea, &eb);
+        let est = vec![ea, eb, shared];
         let pick = |x: &Option<String>, own: &UpEstimate| match x.as_deref() {
             Some("auto") => {
                 let e = if self.pooled { &est[2] } else { own };

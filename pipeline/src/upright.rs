@@ -203,11 +203,17 @@ pub fn estimate_up(mesh: &Mesh) -> UpEstimate {
 /// each shape alone is right on 21 of 25 shapes), since a pose that hides the feet of one shape
 /// rarely hides the other's.
 pub fn estimate_shared_up(a: &Mesh, b: &Mesh) -> UpEstimate {
-    let pooled = candidates(a)
-        .into_iter()
-        .zip(candidates(b))
+    pool(&estimate_up(a), &estimate_up(b))
+}
+
+/// [`estimate_shared_up`] from the two shapes' own estimates (their candidates' measures pooled).
+pub fn pool(a: &UpEstimate, b: &UpEstimate) -> UpEstimate {
+    let pooled = a
+        .candidates
+        .iter()
+        .zip(&b.candidates)
         .map(|(x, y)| UpCandidate {
-            axis: x.axis,
+            axis: x.axis.clone(),
             supports: x.supports + y.supports,
             top_pieces: x.top_pieces + y.top_pieces,
             extent: 0.5 * (x.extent + y.extent),

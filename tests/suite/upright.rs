@@ -162,13 +162,13 @@ fn up_estimate_accuracy_on_the_benchmark_data() {
             dir.display(),
             files.len()
         );
-        let pairs = std::fs::read_to_string(dir.join("pairs.txt")).expect("pairs.txt");
         let (mut pooled, mut alone, mut n) = (0, 0, 0);
-        for line in pairs.lines().filter(|l| !l.trim().is_empty()) {
-            let mut it = line.split_whitespace();
-            let (a, b) = (it.next().expect("A"), it.next().expect("B"));
-            let (ma, a_ok) = &shapes[a];
-            let (mb, _) = &shapes[b];
+        for (a, b) in semmap::bench::Dataset::open(&dir)
+            .expect("pairs.txt")
+            .first(None)
+        {
+            let (ma, a_ok) = &shapes[&a];
+            let (mb, _) = &shapes[&b];
             pooled += (estimate_shared_up(ma, mb).axis == truth) as usize;
             alone += *a_ok as usize;
             n += 1;

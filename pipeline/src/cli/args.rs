@@ -1,0 +1,511 @@
+//! The command-line arguments (clap): the pair command, the subcommands and their option groups.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand, ValueEnum};
+
+#[derive(Parser)]
+#[command(
+    name = "semmap",
+    version,
+    about = "Automatic semantic surface maps between 3D shapes",
+    long_about = "Automatic semantic surface maps between 3D shapes.\n\n`semmap A B --out DIR` maps A onto B and back: fuzzy ViT matches, cones, cut, square layouts, the distilled map; it writes DIR/a_to_b.txt, DIR/b_to_a.txt, DIR/report.json and DIR/a.ply, DIR/b.ply (A's colours carried to B). The subcommands run single stages.",
+    args_conflicts_with_subcommands = true
+)]
+pub(crate) struct Cli {
+    /// More log output (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub(crate) verbose: u8,
+    #[command(subcommand)]
+    pub(crate) command: Option<Command>,
+    #[command(flatten)]
+    pub(crate) pair: PairArgs,
+}
+
+/// `semmap A B`: the whole map.
+#[derive(clap::Args, Clone)]
+pub(crate) struct PairArgs {
+    /// Source mesh (.obj, .ply, .off; closed genus 0).
+    pub(crate) a: Option<PathBuf>,
+    /// Target mesh.
+    pub(crate) b: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long, default_value = "out/semmap")]
+    pub(crate) out: PathBuf,
+    /// Training iterations of the map h.
+    #[arg(long, default_value_t = 2000)]
+    pub(crate) iterations: usize,
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Only errors, warnings and the final summary line.
+    #[arg(long)]
+    pub(crate) quiet: bool,
+    /// Recompute every stage instead of reusing DIR/cache (the fuzzy matches and the cone choice are
+    /// cached under a hash of the input files, the model and the settings they depend on).
+    #[arg(long)]
+    pub(crate) no_cache: bool,
+    #[command(flatten)]
+    pub(crate) matching: MatchOpts,
+    #[command(flatten)]
+    pub(crate) cut: CutOpts,
+    #[command(flatten)]
+    pub(crate) surface: SurfaceOpts,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Command {
+    /// Validate meshes: counts, boundary, manifoldness, components, Euler characteristic, genus.
+    /// Exits with status 1 when a mesh is not a closed genus-0 surface (what the map needs).
+    Check {
+        /// Mesh files (.obj, .ply, .off).
+        #[arg(required = true)]
+        meshes: Vec<PathBuf>,
+        /// Print one JSON object per mesh instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a shape the project generates (redistributable test and demo meshes).
+    Shape {
+        #[arg(value_enum)]
+        kind: ShapeKind,
+        /// Output file (.obj or .ply).
+        #[arg(long)]
+        out: PathBuf,
+        /// Subdivision level of sphere-based shapes.
+        #[arg(long, default_value_t = 3)]
+        subdivisions: u32,
+    },
+    /// Render a mesh from a set of views (coloured point lights, hard shadows) and write PNGs.
+    Render {
+        /// Mesh file (.obj, .ply, .off); must be a valid triangle mesh.
+        mesh: PathBuf,
+        /// View set: "alignment" (12 headings), "matching" (20 headings × 10 tilts), or "PxT".
+        #[arg(long, default_value = "matching")]
+        views: String,
+        /// Image size in pixels (square).
+        #[arg(long, default_value_t = 448)]
+        size: u32,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Light colours.
+        #[arg(long, value_enum, default_value_t = Lights::Colored)]
+        lights: Lights,
+        /// Samples per pixel (antialiasing).
+        #[arg(long, default_value_t = 4)]
+        spp: u32,
+        /// Field of view in degrees, or "auto" to fit the shape's bounding sphere.
+        #[arg(long, default_value = "auto")]
+        fov: String,
+        /// Camera distance from the origin (the shape fits a unit bounding box).
+        #[arg(long, default_value_t = 15.0)]
+        distance: f32,
+        /// Ray-tracing backend: embree or obvhs.
+        #[arg(long, default_value = "embree")]
+        backend: String,
+        /// No shadow rays.
+        #[arg(long)]
+        no_shadows: bool,
+        /// Also write each view's G-buffer face ids as a false-colour PNG.
+        #[arg(long)]
+        gbuffer: bool,
+    },
+    /// Fuzzy matches between two shapes: align about the up axis, render both, match ViT patch
+    /// descriptors, lift to the surfaces. Writes DIR/matches.bin and DIR/matches.json.
+    Matches {
+        a: PathBuf,
+        b: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        opts: MatchOpts,
+    },
+    /// Cones, cut and square parametrization: with B and --matches, three corresponding cones from
+    /// the fuzzy matches and both shapes cut through them; with A alone, cones spread by farthest
+    /// points. Writes DIR/a_cut.obj (and b_cut.obj) with UVs, DIR/cones.json, DIR/layouts.png.
+    Cut {
+        a: PathBuf,
+        b: Option<PathBuf>,
+        /// Fuzzy matches from `semmap matches` (matches.bin), needed with B.
+        #[arg(long)]
+        matches: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        opts: CutOpts,
+    },
+    /// The map from fuzzy matches: cones, cut, square layouts, then h distilled (libtorch) and the
+    /// vertex tables both ways. Writes DIR/a_to_b.txt, DIR/b_to_a.txt and DIR/map.json (Inv, Bij,
+    /// times; Acc with --gt-a/--gt-b).
+    Map {
+        a: PathBuf,
+        b: PathBuf,
+        #[arg(long)]
+        matches: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        cut: CutOpts,
+        #[command(flatten)]
+        surface: SurfaceOpts,
+        /// Training iterations of h.
+        #[arg(long, default_value_t = 2000)]
+        iterations: usize,
+        /// No match filtering (for comparison).
+        #[arg(long)]
+        no_filter: bool,
+        /// J_h by autograd (double backward) instead of central differences.
+        #[arg(long)]
+        autograd_jacobian: bool,
+        /// Loss weights (defaults: the measured ones, see DistilSettings).
+        #[arg(long)]
+        w_smooth: Option<f64>,
+        #[arg(long)]
+        w_seam: Option<f64>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        gt_a: Option<PathBuf>,
+        #[arg(long)]
+        gt_b: Option<PathBuf>,
+        /// Threads for libtorch and the rest (0 = all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
+    /// Check that the engines are installed and load: Embree, ONNX Runtime + the default ViT, libtorch.
+    Doctor,
+    /// Metrics of a map given as tables (ours or another tool's, FORMATS.md format): Acc against
+    /// ground truth, Inv, and Bij when both directions are given. Prints one JSON object.
+    Eval {
+        a: PathBuf,
+        b: PathBuf,
+        /// A → B table (`f b0 b1 b2` per vertex of A).
+        #[arg(long)]
+        a_to_b: PathBuf,
+        /// B → A table, for Bij.
+        #[arg(long)]
+        b_to_a: Option<PathBuf>,
+        #[arg(long, requires = "gt_b")]
+        gt_a: Option<PathBuf>,
+        #[arg(long, requires = "gt_a")]
+        gt_b: Option<PathBuf>,
+        /// Landmarks sampled for Acc (seeded, as `semmap A B` does).
+        #[arg(long, default_value_t = 1000)]
+        sample: usize,
+    },
+    /// The nearest-point / ICP baseline after our orientation stage: both shapes turned by the
+    /// rotations in a `semmap A B` report.json, rigid-with-scale ICP of A onto B, then closest points
+    /// both ways. Writes DIR/a_to_b.txt and DIR/b_to_a.txt.
+    Icp {
+        a: PathBuf,
+        b: PathBuf,
+        /// report.json of `semmap A B` on the same pair (its orientation is used).
+        #[arg(long)]
+        report: PathBuf,
+        #[arg(long, default_value_t = 30)]
+        iterations: usize,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Benchmarks (release build; medians of repeated runs).
+    Bench {
+        #[command(subcommand)]
+        what: Bench,
+    },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Bench {
+    /// Cone picking against ground truth: for each pair of a dataset with saved fuzzy matches
+    /// (DIR/<line number>/matches.bin from `semmap matches`), the geodesic error (×100 / √area) of
+    /// each of the three cone pairs under the GT map, for several region counts (0 = faces).
+    Cones {
+        dataset: PathBuf,
+        #[arg(long)]
+        matches: PathBuf,
+        #[arg(long, default_value = "0,64,256,1024")]
+        patches: String,
+    },
+    /// Cut and square parametrization of genus-0 meshes (files, or dataset folders with shapes/):
+    /// time, symmetric Dirichlet energy of the Tutte and SLIM layouts, flips, seam error.
+    Param {
+        #[arg(required = true)]
+        meshes: Vec<PathBuf>,
+        #[arg(long, default_value_t = 300)]
+        slim_iterations: usize,
+        /// Write the rows as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// ViT inference time through ort (median ms per image at each size, batch 1 and 4); compare with
+    /// scripts/bench_onnxruntime.py, which times Python onnxruntime on the same model and inputs.
+    Vit {
+        #[arg(long, default_value = "224,448")]
+        sizes: String,
+        #[arg(long, default_value_t = 10)]
+        repeat: usize,
+    },
+    /// Fuzzy-match quality against ground truth on a dataset's pairs, for several settings:
+    /// median / mean geodesic error (×100 / √area) of the lifted matches, counts and times.
+    Matches {
+        dataset: PathBuf,
+        #[arg(long, allow_hyphen_values = true, default_value = "+y")]
+        up: String,
+        /// Settings, comma-separated, each SIZE/PxT/OUTPUT/LIGHTS[/orient] (e.g. 224/8x4/keys9/colored;
+        /// "/orient" searches B's up axis instead of taking --up-b).
+        #[arg(long, default_value = "224/8x4/keys9/colored")]
+        variants: String,
+        /// Up axis of the B shapes, when it differs from --up (e.g. to test the orientation search).
+        #[arg(long, allow_hyphen_values = true)]
+        up_b: Option<String>,
+        #[arg(long)]
+        pairs: Option<usize>,
+        /// Matches sampled per pair for the error statistics.
+        #[arg(long, default_value_t = 2000)]
+        sample: usize,
+    },
+    /// Alignment about the up axis against the ground-truth heading (2D Procrustes on the GT
+    /// landmarks) on every pair of a dataset, for several settings.
+    Align {
+        /// Dataset folder (pairs.txt, shapes/, corres/).
+        dataset: PathBuf,
+        /// Up axis of the dataset's shapes.
+        #[arg(long, allow_hyphen_values = true, default_value = "+y")]
+        up: String,
+        /// Settings to compare: SIZE:MASK[:refine][:eDEG/DEG…], MASK = pca or gbuffer, e = ring
+        /// elevations (e.g. 224:pca,224:gbuffer:refine,224:gbuffer:refine:e0/25).
+        #[arg(long, default_value = "224:pca,224:gbuffer,224:gbuffer:refine")]
+        variants: String,
+        /// Only the first N pairs.
+        #[arg(long)]
+        pairs: Option<usize>,
+    },
+    /// The orientation search against a dataset's known up axis and the ground-truth heading: both
+    /// shapes' up axes found, the error of B's rotation relative to A (degrees), the search time, and
+    /// the fuzzy-match error (×100/√area) with the found orientation vs the hand-fixed one.
+    Orient {
+        /// Dataset folder (pairs.txt, shapes/, corres/).
+        dataset: PathBuf,
+        /// The dataset's up axis (the hand-fixed truth).
+        #[arg(long, allow_hyphen_values = true)]
+        up: String,
+        /// Only the first N pairs.
+        #[arg(long)]
+        pairs: Option<usize>,
+        /// Matching views (headings x tilts) for the match comparison; "0" skips it.
+        #[arg(long, default_value = "8x4")]
+        views: String,
+        #[arg(long, default_value_t = 2000)]
+        sample: usize,
+        /// Which up axes are searched: both, only B's (A taken as given, +y), auto (A's estimated
+        /// from its ground supports, B's searched), auto-both (each estimated alone, only the
+        /// heading searched), shared (`--up auto`: one up for both, estimated from both shapes
+        /// pooled, only the heading searched) or default (what `semmap A B` does without --up: A's
+        /// from both shapes pooled where the ground contacts decide, else +y; B's searched).
+        #[arg(long, default_value = "both")]
+        search: String,
+    },
+    /// Up-axis estimates (`--up-a auto`, `--up auto`): every shape of the datasets, the estimated
+    /// up axis against the dataset's; then, over each dataset's pairs, the estimate both shapes
+    /// share (pooled).
+    Up {
+        /// Dataset folders (shapes/).
+        #[arg(required = true)]
+        datasets: Vec<PathBuf>,
+        /// Each dataset's up axis (the truth), comma-separated in the order of the datasets.
+        #[arg(long, allow_hyphen_values = true)]
+        up: String,
+        /// Also search each shape's up with the ViT against this upright (+y) reference mesh
+        /// (e.g. examples/spot.obj): the alternative that was measured and not kept.
+        #[arg(long)]
+        reference: Option<PathBuf>,
+    },
+    /// Neural surface fits (unit box, cones spread by farthest points): fidelity against time for
+    /// several sizes and schedules. Errors in ‰ of the bounding-box diagonal: |f(u) − f_PL(u)| over
+    /// area-weighted samples, and the distance from f to the mesh over a 200² grid of the square.
+    Surface {
+        #[arg(required = true)]
+        meshes: Vec<PathBuf>,
+        /// Comma-separated WIDTHxBLOCKS/fFREQUENCIES/ITERATIONS/OPTIMIZER/LR/BATCH/WNORMAL (adam or rmsprop; a
+        /// missing tail keeps the defaults).
+        #[arg(long, default_value = "64x3/f2/3000")]
+        variants: String,
+        /// Write the rows as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// Renderer: ms per view and rays per second on both backends, against the raw Embree ray rate.
+    Render {
+        /// Mesh to render (default: a generated 81,920-face sphere-like blob).
+        mesh: Option<PathBuf>,
+        #[arg(long, default_value_t = 448)]
+        size: u32,
+        /// Views rendered per repetition (taken from the 200-view matching set).
+        #[arg(long, default_value_t = 20)]
+        views: usize,
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
+        #[arg(long, default_value_t = 4)]
+        spp: u32,
+    },
+}
+
+/// B's surface in the map's match term.
+#[derive(clap::Args, Clone, Debug)]
+pub(crate) struct SurfaceOpts {
+    /// The exact piecewise-linear map of B's layout, or a neural surface fitted to it first (cached).
+    #[arg(long, value_enum, default_value_t = SurfaceKind::Pl)]
+    pub(crate) surface: SurfaceKind,
+    /// The neural surface's size and schedule, WIDTHxBLOCKS/fFREQUENCIES/ITERATIONS/OPTIMIZER/LR/BATCH/WNORMAL
+    /// (see `semmap bench surface`; a missing tail keeps the defaults).
+    #[arg(long, default_value = "64x3/f2/3000")]
+    pub(crate) neural: String,
+    /// Where libtorch runs the map h and neural surfaces: CUDA when present (auto), or forced.
+    #[arg(long, value_enum, default_value_t = TorchDevice::Auto)]
+    pub(crate) device: TorchDevice,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum TorchDevice {
+    Auto,
+    Cpu,
+    Cuda,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum SurfaceKind {
+    Pl,
+    Neural,
+}
+
+impl SurfaceOpts {
+    /// Apply `--device` (before any libtorch work).
+    pub(crate) fn apply_device(&self) -> Result<()> {
+        semmap_models::set_device(match self.device {
+            TorchDevice::Auto => None,
+            TorchDevice::Cpu => Some(semmap_models::Device::Cpu),
+            TorchDevice::Cuda => Some(semmap_models::Device::Cuda(0)),
+        })?;
+        Ok(())
+    }
+
+    pub(crate) fn settings(&self) -> Result<Option<semmap_models::neural::NeuralSettings>> {
+        match self.surface {
+            SurfaceKind::Pl => Ok(None),
+            SurfaceKind::Neural => Ok(Some(
+                semmap::surfaces::parse_variant(&self.neural).map_err(|e| anyhow::anyhow!(e))?,
+            )),
+        }
+    }
+}
+
+#[derive(clap::Args, Clone, Debug)]
+pub(crate) struct CutOpts {
+    /// Least mean geodesic distance between cones, ÷ √area (thesis: 0.3).
+    #[arg(long, default_value_t = 0.3)]
+    pub(crate) tau: f64,
+    /// Regions per shape for counting matches (0 = single faces, as the thesis; 64 measured best).
+    #[arg(long, default_value_t = 64)]
+    pub(crate) patches: usize,
+    /// Layout: orbifold (the boundary free, bound only by the seam pairing; SLIM after an orbifold
+    /// Tutte start) distorts least; slim keeps the boundary on the square; tutte and orbifold-tutte
+    /// stop after the start.
+    #[arg(long, value_enum, default_value_t = semmap::param::Layout::Orbifold)]
+    pub(crate) layout: semmap::param::Layout,
+    #[arg(long, default_value_t = 300)]
+    pub(crate) slim_iterations: usize,
+}
+
+impl CutOpts {
+    pub(crate) fn settings(&self) -> (semmap::param::ConeSettings, semmap::param::LayoutSettings) {
+        (
+            semmap::param::ConeSettings {
+                tau: self.tau,
+                patches: self.patches,
+                ..Default::default()
+            },
+            semmap::param::LayoutSettings {
+                layout: self.layout,
+                slim_iterations: self.slim_iterations,
+                ..Default::default()
+            },
+        )
+    }
+}
+
+#[derive(clap::Args, Clone)]
+pub(crate) struct MatchOpts {
+    /// ViT ONNX model (default: the DinoV2-S/14 prepared by scripts/setup.sh).
+    #[arg(long)]
+    pub(crate) model: Option<PathBuf>,
+    /// Model spec JSON (default: <model>.json beside the model, or the built-in DinoV2 spec).
+    #[arg(long)]
+    pub(crate) model_spec: Option<PathBuf>,
+    /// Descriptor output used for matching (overrides the spec), e.g. keys9 or keys11.
+    #[arg(long)]
+    pub(crate) match_output: Option<String>,
+    /// Matching views: headings x tilts.
+    #[arg(long, default_value = "20x10")]
+    pub(crate) views: String,
+    /// Matching render size (a multiple of the patch size). 224 is the measured default: the same
+    /// per-match error as 448 at a quarter of the ViT time (docs/BENCHMARKS.md).
+    #[arg(long, default_value_t = 224)]
+    pub(crate) size: u32,
+    /// Alignment render size.
+    #[arg(long, default_value_t = 224)]
+    pub(crate) align_size: u32,
+    #[arg(long, value_enum, default_value_t = Lights::Colored)]
+    pub(crate) lights: Lights,
+    /// Up axis of both shapes (+y, -y, +z, -z, +x, -x, or auto: one axis for both, estimated from
+    /// both shapes' ground supports pooled); --up-a / --up-b set one shape's (auto: from that shape
+    /// alone). Without them A's up is the pooled estimate where the ground contacts decide it, else
+    /// A is taken as given (+y up), and B's up axis and heading are searched against A (the 24
+    /// axis-aligned rotations × 12 headings, refined ±10°). docs/BENCHMARKS.md: how often each is
+    /// right.
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) up: Option<String>,
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) up_a: Option<String>,
+    #[arg(long, allow_hyphen_values = true)]
+    pub(crate) up_b: Option<String>,
+    /// The shapes are already aligned about the up axis: skip the alignment search.
+    #[arg(long)]
+    pub(crate) no_align: bool,
+    /// No up-axis search: B is taken as +y up too, unless --up-b (the heading about the up axis is
+    /// still searched, unless --no-align).
+    #[arg(long, conflicts_with = "orient_both")]
+    pub(crate) no_orient: bool,
+    /// Search A's up axis too (6 × 6 up pairs). Measured less reliable than taking A as given
+    /// (docs/BENCHMARKS.md: on SMAL_r and TOSCA it picks sideways pairs), so off by default.
+    #[arg(long)]
+    pub(crate) orient_both: bool,
+    /// Foreground from the renderer's coverage instead of the PCA mask, for matching.
+    #[arg(long)]
+    pub(crate) gbuffer_mask: bool,
+    /// Use the PCA mask (instead of the renderer's coverage) in the alignment search too.
+    #[arg(long)]
+    pub(crate) align_pca_mask: bool,
+    /// Ground-truth correspondences (.vts, 1-based) to measure the matches against.
+    #[arg(long, requires = "gt_b")]
+    pub(crate) gt_a: Option<PathBuf>,
+    #[arg(long, requires = "gt_a")]
+    pub(crate) gt_b: Option<PathBuf>,
+    /// Threads for ONNX Runtime and rendering (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    pub(crate) threads: usize,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum Lights {
+    Colored,
+    White,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum ShapeKind {
+    Sphere,
+    Blob,
+    Box,
+    Torus,
+}

@@ -95,8 +95,8 @@ impl CutMesh {
 /// Dijkstra on edge lengths from `seed` (distance 0), lowering `d` where the seed is nearer and
 /// calling `reached(w, v)` each time vertex `w` gets a shorter distance through `v`. A vertex for
 /// which `enter` is false is never reached; the search stops once `stop` is settled.
-/// Hand-written: ~25 lines over our CSR adjacency, serving both the cut's blocked paths and the
-/// Voronoi patches of the cone picker (which grow seed by seed in one shared `d`).
+/// Serves both the cut's blocked paths and the Voronoi patches of the cone picker (which grow seed
+/// by seed in one shared `d`).
 pub fn edge_dijkstra(
     mesh: &Mesh,
     topo: &Topology,
@@ -104,12 +104,38 @@ pub fn edge_dijkstra(
     d: &mut [f64],
     enter: impl Fn(u32) -> bool,
     stop: Option<u32>,
+    reached: impl FnMut(u32, u32),
+) {
+    dijkstra(
+        [seed],
+        d,
+        |v| topo.vertex_neighbors(v as usize).filter(|&w| enter(w)),
+        |v, w| dist(mesh.vertices[v as usize], mesh.vertices[w as usize]),
+        stop,
+        reached,
+    );
+}
+
+/// Multi-source Dijkstra over any graph: the `sources` at distance 0, `neighbors(v)` the vertices
+/// next to `v`, `length(v, w)` the (non-negative) edge length; lowers `d` (which may already hold
+/// distances from earlier searches) and calls `reached(w, v)` each time `w` gets a shorter distance
+/// through `v`; stops once `stop` is settled. Hand-written (~20 lines): the crates (petgraph,
+/// pathfinding) want their own graph types or return maps, and the cone picker needs the shared
+/// `d` across seeds and the predecessor callback.
+pub fn dijkstra<N: Iterator<Item = u32>>(
+    sources: impl IntoIterator<Item = u32>,
+    d: &mut [f64],
+    neighbors: impl Fn(u32) -> N,
+    length: impl Fn(u32, u32) -> f64,
+    stop: Option<u32>,
     mut reached: impl FnMut(u32, u32),
 ) {
     let mut heap = BinaryHeap::new();
-    d[seed as usize] = 0.0;
-    // Non-negative f64 bit patterns order like the values.
-    heap.push(Reverse((0u64, seed)));
+    for s in sources {
+        d[s as usize] = 0.0;
+        // Non-negative f64 bit patterns order like the values.
+        heap.push(Reverse((0u64, s)));
+    }
     while let Some(Reverse((bits, v))) = heap.pop() {
         if f64::from_bits(bits) > d[v as usize] {
             continue;
@@ -117,11 +143,8 @@ pub fn edge_dijkstra(
         if Some(v) == stop {
             break;
         }
-        for w in topo.vertex_neighbors(v as usize) {
-            if !enter(w) {
-                continue;
-            }
-            let nd = d[v as usize] + dist(mesh.vertices[v as usize], mesh.vertices[w as usize]);
+        for w in neighbors(v) {
+            let nd = d[v as usize] + length(v, w);
             if nd < d[w as usize] {
                 d[w as usize] = nd;
                 reached(w, v);

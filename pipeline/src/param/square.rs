@@ -373,7 +373,6 @@ impl Weights {
 
 /// Edge-path distance of every cut-mesh vertex from the boundary (the cut).
 fn distance_from_cut(mesh: &Mesh, cut: &CutMesh) -> Vec<f64> {
-    use std::cmp::Reverse;
     let n = cut.n_vertices();
     let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
     for f in &cut.faces {
@@ -385,24 +384,14 @@ fn distance_from_cut(mesh: &Mesh, cut: &CutMesh) -> Vec<f64> {
     }
     let pos = |v: u32| mesh.vertices[cut.to_input[v as usize] as usize];
     let mut d = vec![f64::INFINITY; n];
-    let mut heap = std::collections::BinaryHeap::new();
-    for &v in &cut.boundary {
-        d[v as usize] = 0.0;
-        heap.push(Reverse((0u64, v)));
-    }
-    // Non-negative f64 bit patterns order like the values.
-    while let Some(Reverse((bits, v))) = heap.pop() {
-        if f64::from_bits(bits) > d[v as usize] {
-            continue;
-        }
-        for &w in &adj[v as usize] {
-            let nd = d[v as usize] + dist(pos(v), pos(w));
-            if nd < d[w as usize] {
-                d[w as usize] = nd;
-                heap.push(Reverse((nd.to_bits(), w)));
-            }
-        }
-    }
+    super::cut::dijkstra(
+        cut.boundary.iter().copied(),
+        &mut d,
+        |v| adj[v as usize].iter().copied(),
+        |v, w| dist(pos(v), pos(w)),
+        None,
+        |_, _| {},
+    );
     d
 }
 

@@ -40,6 +40,8 @@ pub fn shared() -> Option<PathBuf> {
 pub struct Lcg(pub u64);
 
 impl Lcg {
+    // Not an Iterator: an endless stream the tests draw from by hand.
+    #[allow(clippy::should_implement_trait)]
     pub fn next(&mut self) -> f64 {
         self.0 = self
             .0

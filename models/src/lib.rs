@@ -3,6 +3,10 @@
 //! Plain arrays in and out at the crate boundary; tensors inside. CPU by default,
 //! CUDA when present (`Device::cuda_if_available`), never required.
 
+// Tensor sums stay out of place (`loss = loss + term`): `+=` on a tch Tensor is an in-place op,
+// which autograd can refuse where a term needs its input again (the fold term differentiates twice).
+#![allow(clippy::assign_op_pattern)]
+
 pub mod distil;
 pub mod neural;
 pub mod surface;

@@ -49,8 +49,7 @@ fn unknown_output_is_a_clear_error() {
     let mut model = OnnxModel::load(&path, 1).expect("load");
     let err = model
         .run("input_image", disk_image(224).view(), &["nope"])
-        .err()
-        .expect("error");
+        .expect_err("error");
     let msg = err.to_string();
     assert!(
         msg.contains("no output named 'nope'") && msg.contains("keys9"),

@@ -40,12 +40,11 @@ fn default_spec_fits_the_default_model() {
     assert_eq!(f.len(), 2);
     assert_eq!((f[0].grid, f[0].dim, f[0].desc.len()), (16, 384, 256 * 384));
     let s = f[0].saliency.as_ref().expect("saliency");
-    assert!(s.iter().all(|v| (0.0..=1.0).contains(v)) && s.iter().any(|&v| v == 1.0));
+    assert!(s.iter().all(|v| (0.0..=1.0).contains(v)) && s.contains(&1.0));
     assert_eq!(f[0], f[1], "same image, same features");
     assert!(vit
         .check_size(230)
-        .err()
-        .expect("not a multiple")
+        .expect_err("not a multiple")
         .to_string()
         .contains("multiple of the patch size 14"));
 }
@@ -101,8 +100,7 @@ fn a_second_model_with_its_own_spec_file() {
     // Without a spec the model is refused with a clear message.
     std::fs::remove_file(dir.path().join("toy.json")).expect("rm");
     let e = ModelSpec::for_model(&model, None)
-        .err()
-        .expect("no spec")
+        .expect_err("no spec")
         .to_string();
     assert!(e.contains("no model spec") && e.contains("toy.onnx"), "{e}");
 }
@@ -160,8 +158,7 @@ fn models_that_do_not_fit_are_rejected_before_any_work() {
     let bad = tempfile::NamedTempFile::new().expect("tmp");
     std::fs::write(bad.path(), "{\"input\": 3}").expect("write");
     let e = ModelSpec::load(bad.path())
-        .err()
-        .expect("bad json")
+        .expect_err("bad json")
         .to_string();
     assert!(e.contains("model spec"), "{e}");
 }

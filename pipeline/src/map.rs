@@ -106,6 +106,7 @@ fn locate32(p: &SquareParam, u: &[f32; 2]) -> Image {
 /// scale: B is normalized to the unit box inside, as the reference does). B's surface in the match
 /// term is the exact piecewise-linear map, or `neural_b` (fitted to B in the unit box:
 /// [`crate::surfaces::fit_for_map`]); the tables are located on B's layout either way.
+#[allow(clippy::too_many_arguments)]
 pub fn map_pair(
     a: &Mesh,
     b: &Mesh,

@@ -423,6 +423,7 @@ fn align_settings(a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<RenderSetting
 }
 
 /// Pick the best shift of `scores`, refine it with B turned by the offsets in `s`, return the alignment.
+#[allow(clippy::too_many_arguments)]
 fn finish_alignment(
     vit: &mut Vit,
     da: &Described,

@@ -243,7 +243,7 @@ mod embree_backend {
                             );
                         }
                         for (o, rh) in os.iter_mut().zip(buf.iter()) {
-                            *o = (rh.hit.geomID != INVALID).then(|| Hit {
+                            *o = (rh.hit.geomID != INVALID).then_some(Hit {
                                 face: rh.hit.primID,
                                 bary: [1.0 - rh.hit.u - rh.hit.v, rh.hit.u, rh.hit.v],
                                 t: rh.ray.tfar,

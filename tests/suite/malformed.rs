@@ -89,9 +89,9 @@ fn parse_level_errors() {
         MeshError::NoFaces { .. }
     ));
     let missing = data("malformed/does_not_exist.obj");
-    let e = load_mesh(&missing).err().expect("missing file");
+    let e = load_mesh(&missing).expect_err("missing file");
     assert!(matches!(e, MeshError::Io { .. }) && e.to_string().contains("does_not_exist.obj"));
-    let e = load_mesh(&data("blob.stl")).err().expect("unsupported");
+    let e = load_mesh(&data("blob.stl")).expect_err("unsupported");
     assert!(matches!(e, MeshError::UnsupportedFormat { .. }));
 }
 

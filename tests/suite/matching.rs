@@ -142,8 +142,7 @@ fn self_matches_land_near_the_truth() {
     assert_eq!(load_matches(&p).expect("load"), set.matches);
     std::fs::write(&p, b"SEMMAPM1\x05\0\0\0\0\0\0\0").expect("write");
     assert!(load_matches(&p)
-        .err()
-        .expect("truncated")
+        .expect_err("truncated")
         .to_string()
         .contains("truncated"));
 }

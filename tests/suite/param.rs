@@ -285,7 +285,7 @@ fn slim_lowers_distortion_on_spot() {
         check_param("spot slim", &m, &slim),
     );
     assert!(
-        e0 > 10.0 && e1 < 6.0 && e1 >= 4.0,
+        e0 > 10.0 && (4.0..6.0).contains(&e1),
         "symmetric Dirichlet: Tutte {e0}, SLIM {e1}"
     );
     assert!(

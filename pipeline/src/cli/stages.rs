@@ -288,6 +288,7 @@ pub(crate) struct MapRun {
     pub(crate) seconds: [f64; 4],
 }
 
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn map_from_matches(
     a: &mesh::Mesh,
     b: &mesh::Mesh,

@@ -316,8 +316,7 @@ mod tests {
         assert_eq!(t.genus, Some(1));
         let err = t
             .require_genus0(Path::new("t.off"))
-            .err()
-            .expect("genus error")
+            .expect_err("genus error")
             .to_string();
         assert!(err.contains("t.off") && err.contains("genus 1"), "{err}");
     }

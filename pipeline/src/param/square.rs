@@ -109,8 +109,11 @@ pub struct LayoutReport {
     pub slim_iterations: usize,
 }
 
+/// A triangle's 2D rest frame: the inverse of its edge matrix, and its area.
+type Frame = ([[f64; 2]; 2], f64);
+
 /// The 2D rest frame of every triangle (3D scaled to total area 4) as the inverse edge matrix and area.
-fn rest_frames(mesh: &Mesh) -> Vec<([[f64; 2]; 2], f64)> {
+fn rest_frames(mesh: &Mesh) -> Vec<Frame> {
     let s = (4.0 / mesh.area()).sqrt();
     mesh.faces
         .iter()
@@ -502,7 +505,7 @@ pub fn triangle_energies(mesh: &Mesh, cut: &CutMesh, uv: &[Uv]) -> Vec<f64> {
 }
 
 /// Area-weighted mean and max symmetric Dirichlet energy.
-fn energy(cut: &CutMesh, frames: &[([[f64; 2]; 2], f64)], uv: &[Uv]) -> (f64, f64) {
+fn energy(cut: &CutMesh, frames: &[Frame], uv: &[Uv]) -> (f64, f64) {
     let (sum, area, max) = cut
         .faces
         .par_iter()
@@ -533,14 +536,14 @@ type SlimSystem = (
 /// Returns the frames and whether any triangle needed rescaling.
 fn reference_frames(
     cut: &CutMesh,
-    rest: &[([[f64; 2]; 2], f64)],
+    rest: &[Frame],
     uv: &[Uv],
     scales: &mut [f64],
-) -> (Vec<([[f64; 2]; 2], f64)>, bool) {
+) -> (Vec<Frame>, bool) {
     // Measured (bench param, 400 iterations at most): K = 16 needs 301 iterations on SMAL's dog2 and
     // 266 on TOSCA's 8_man_01, K = 64 187 and 239 at the same energy; K = 1000 breaks the Cholesky.
     const K: f64 = 64.0;
-    let out: Vec<(([[f64; 2]; 2], f64), bool)> = cut
+    let out: Vec<(Frame, bool)> = cut
         .faces
         .par_iter()
         .zip(rest)
@@ -583,7 +586,7 @@ fn reference_frames(
 /// a flip-free backtracking line search. Returns the new energy, or `None` when no step lowers it.
 fn slim_step(
     cut: &CutMesh,
-    frames: &[([[f64; 2]; 2], f64)],
+    frames: &[Frame],
     dofs: &Dofs,
     uv: &mut [Uv],
     e0: f64,

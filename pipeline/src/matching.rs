@@ -658,6 +658,9 @@ pub struct UpChoice {
     /// Where an "auto" estimate rests on the extent or the tie order alone (weak), take this axis
     /// instead (the default: "+y", the file as given); `None`: the estimate even so.
     pub weak: Option<String>,
+    /// Where B's "auto" estimate is weak, search B's up instead of taking `weak`.
+    #[serde(default)]
+    pub search_weak_b: bool,
 }
 
 impl UpChoice {
@@ -669,6 +672,21 @@ impl UpChoice {
             b: None,
             pooled: true,
             weak: Some("+y".into()),
+            search_weak_b: false,
+        }
+    }
+
+    /// The default for two files that do not look like one source (`semmap A B` with files of
+    /// different formats, e.g. spot.obj onto a SMAL_r .off): nothing pooled, since one shape's
+    /// convention says nothing of the other's. Each shape's up from its own ground supports where
+    /// they decide; else A as given (+y) and B searched against A, with no preference for A's axis.
+    pub fn default_separate() -> UpChoice {
+        UpChoice {
+            a: Some("auto".into()),
+            b: Some("auto".into()),
+            pooled: false,
+            weak: Some("+y".into()),
+            search_weak_b: true,
         }
     }
 
@@ -682,10 +700,11 @@ impl UpChoice {
         );
         let shared = crate::upright::pool(&ea, &eb);
         let est = vec![ea, eb, shared];
-        let pick = |x: &Option<String>, own: &UpEstimate| match x.as_deref() {
+        let pick = |x: &Option<String>, own: &UpEstimate, search_if_weak: bool| match x.as_deref() {
             Some("auto") => {
                 let e = if self.pooled { &est[2] } else { own };
                 match &self.weak {
+                    _ if search_if_weak && e.is_weak() => None,
                     Some(w) if e.is_weak() => Some(w.clone()),
                     _ => Some(e.axis.clone()),
                 }
@@ -693,10 +712,11 @@ impl UpChoice {
             _ => x.clone(),
         };
         let choice = UpChoice {
-            a: pick(&self.a, &est[0]),
-            b: pick(&self.b, &est[1]),
+            a: pick(&self.a, &est[0], false),
+            b: pick(&self.b, &est[1], self.search_weak_b),
             pooled: self.pooled,
             weak: self.weak.clone(),
+            search_weak_b: self.search_weak_b,
         };
         (choice, est)
     }

@@ -219,6 +219,7 @@ fn orientation_search_recovers_all_24_rotations() {
         b: None,
         pooled: true,
         weak: None,
+        search_weak_b: false,
     };
     for (name, a, turns) in &shapes {
         let mut a = a.clone();

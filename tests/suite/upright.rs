@@ -111,6 +111,7 @@ fn default_up_keeps_a_as_given_where_the_contacts_do_not_decide() {
         b: Some("auto".into()),
         pooled: true,
         weak: None,
+        search_weak_b: false,
     };
     let (choice, _) = forced.resolve(&spot, &spot);
     assert_eq!(choice.a.as_deref(), Some(pooled.axis.as_str()));
@@ -121,6 +122,32 @@ fn default_up_keeps_a_as_given_where_the_contacts_do_not_decide() {
     let (cow, _) = load_mesh(&root.join("data/SMAL_r/shapes/cow2.off")).expect("cow2");
     let (choice, _) = UpChoice::default_pair().resolve(&cow, &spot);
     assert_eq!(choice.a.as_deref(), Some("-y"));
+}
+
+/// Files of different formats (`semmap A B` then uses `UpChoice::default_separate`): spot.obj (+y
+/// up, legs too short to decide) onto SMAL_r's cow2.off (−y up, four feet). Pooled, the cow's feet
+/// would turn spot upside down; alone, each keeps its own: spot as given, the cow by its feet — and
+/// the other way round the cow by its feet while spot, undecided, is searched (no preference for
+/// A's axis).
+#[test]
+fn files_of_other_formats_keep_their_own_up() {
+    let Some(root) = shared() else { return };
+    let (spot, _) = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot");
+    let (cow, _) = load_mesh(&root.join("data/SMAL_r/shapes/cow2.off")).expect("cow2");
+    let (pooled, _) = UpChoice::default_pair().resolve(&spot, &cow);
+    assert_eq!(
+        pooled.a.as_deref(),
+        Some("-y"),
+        "the hazard pooling has here"
+    );
+    let (choice, est) = UpChoice::default_separate().resolve(&spot, &cow);
+    assert!(est[0].is_weak(), "spot alone: {:?}", est[0]);
+    assert_eq!(choice.a.as_deref(), Some("+y"));
+    assert_eq!(choice.b.as_deref(), Some("-y"));
+    assert!(!choice.pooled, "no preference for A's axis in B's search");
+    let (choice, _) = UpChoice::default_separate().resolve(&cow, &spot);
+    assert_eq!(choice.a.as_deref(), Some("-y"));
+    assert_eq!(choice.b, None, "spot undecided: searched");
 }
 
 /// On every shape of SMAL_r (−y up), FAUST_5k (+y) and TOSCA (+z) the estimate is right at least as

@@ -472,6 +472,10 @@ pub(crate) struct MatchOpts {
     /// The shapes are already aligned about the up axis: skip the alignment search.
     #[arg(long)]
     pub(crate) no_align: bool,
+    /// Set from the two file names, not an option: the files do not look like one source (see
+    /// `same_source`), so the default orientation pools nothing.
+    #[arg(skip)]
+    pub(crate) separate_sources: bool,
     /// No up-axis search: B is taken as +y up too, unless --up-b (the heading about the up axis is
     /// still searched, unless --no-align).
     #[arg(long, conflicts_with = "orient_both")]

@@ -210,6 +210,7 @@ pub(crate) fn bench_orient(
             b: Some("auto".into()),
             pooled: true,
             weak: None,
+            search_weak_b: false,
         },
         "default" => UpChoice::default_pair(),
         x => bail!("--search {x}: expected both, b, auto, auto-both, shared or default"),

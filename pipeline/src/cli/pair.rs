@@ -14,7 +14,7 @@ pub(crate) fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
         (Some(a), Some(b)) => (a.as_path(), b.as_path()),
         _ => bail!("semmap A B: two mesh files are needed"),
     };
-    let o = &p.matching;
+    let o = &for_pair(&p.matching, a_path, b_path);
     let t0 = std::time::Instant::now();
     let mut times = serde_json::Map::new();
     let lap = |times: &mut serde_json::Map<String, serde_json::Value>,

@@ -170,6 +170,7 @@ pub(crate) fn matches_cmd(
     o: &MatchOpts,
 ) -> Result<ExitCode> {
     let t0 = std::time::Instant::now();
+    let o = &for_pair(o, a_path, b_path);
     // Every input is checked before any heavy work.
     check_up(o)?;
     let a = load_genus0(a_path, None)?;
@@ -724,7 +725,12 @@ pub(crate) fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSet
 pub(crate) fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) {
     use semmap::upright::Decided;
     if let Some(or) = &set.orientation {
-        if let (true, Some(own), Some(pooled)) =
+        if up_by_default(o) && o.separate_sources {
+            eprintln!(
+                "note: A and B are files of different formats, so each shape's up axis comes from its own ground supports where they decide (A {}, B {}); give --up AXIS if both share one",
+                or.up_a, or.up_b
+            );
+        } else if let (true, Some(own), Some(pooled)) =
             (up_by_default(o), or.estimates.first(), or.estimates.get(2))
         {
             if or.up_a != "+y" {
@@ -759,7 +765,11 @@ pub(crate) fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) 
 pub(crate) fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
     use semmap::matching::UpChoice;
     if up_by_default(o) {
-        return UpChoice::default_pair();
+        return if o.separate_sources {
+            UpChoice::default_separate()
+        } else {
+            UpChoice::default_pair()
+        };
     }
     let given = |x: &Option<String>| x.clone().or_else(|| o.up.clone());
     UpChoice {
@@ -767,7 +777,27 @@ pub(crate) fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
         b: given(&o.up_b).or_else(|| o.no_orient.then(|| "+y".to_string())),
         pooled: o.up.is_some() && o.up_a.is_none() && o.up_b.is_none(),
         weak: None,
+        search_weak_b: false,
     }
+}
+
+/// Whether two mesh files look like one source, whose files share an up axis (what the default
+/// orientation's pooling assumes): the same format (file extension, case aside). A file of another
+/// format was made by another tool (spot.obj onto a SMAL_r .off: +y up against −y up).
+pub(crate) fn same_source(a: &Path, b: &Path) -> bool {
+    let ext = |p: &Path| {
+        p.extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+    };
+    ext(a) == ext(b)
+}
+
+/// `o` for the pair of files `a`, `b` (the default orientation pools nothing when they do not look
+/// like one source).
+pub(crate) fn for_pair(o: &MatchOpts, a: &Path, b: &Path) -> MatchOpts {
+    let mut o = o.clone();
+    o.separate_sources = !same_source(a, b);
+    o
 }
 
 /// No option about up axes or the search: `UpChoice::default_pair` applies. (With --no-align both

@@ -700,16 +700,19 @@ impl UpChoice {
         );
         let shared = crate::upright::pool(&ea, &eb);
         let est = vec![ea, eb, shared];
-        let pick = |x: &Option<String>, own: &UpEstimate, search_if_weak: bool| match x.as_deref() {
-            Some("auto") => {
-                let e = if self.pooled { &est[2] } else { own };
-                match &self.weak {
-                    _ if search_if_weak && e.is_weak() => None,
-                    Some(w) if e.is_weak() => Some(w.clone()),
-                    _ => Some(e.axis.clone()),
-                }
+        // A weak "auto" estimate gives way: to a search (`search_if_weak`), else to `weak`.
+        let pick = |x: &Option<String>, own: &UpEstimate, search_if_weak: bool| {
+            if x.as_deref() != Some("auto") {
+                return x.clone();
             }
-            _ => x.clone(),
+            let e = if self.pooled { &est[2] } else { own };
+            if !e.is_weak() {
+                Some(e.axis.clone())
+            } else if search_if_weak {
+                None
+            } else {
+                Some(self.weak.clone().unwrap_or_else(|| e.axis.clone()))
+            }
         };
         let choice = UpChoice {
             a: pick(&self.a, &est[0], false),

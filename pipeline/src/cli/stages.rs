@@ -720,8 +720,9 @@ pub(crate) fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSet
 }
 
 /// Warn about an uncertain orientation (the user sees it; report.json has the numbers); by default,
-/// say when A was turned by the pooled up estimate, or taken as given (+y) while its own ground
-/// supports clearly point elsewhere.
+/// say when each shape kept its own estimate (files of different formats), when A was turned by
+/// the pooled up estimate, or when it was taken as given (+y) while its own ground supports clearly
+/// point elsewhere.
 pub(crate) fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) {
     use semmap::upright::Decided;
     if let Some(or) = &set.orientation {
@@ -759,7 +760,8 @@ pub(crate) fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) 
 }
 
 /// The up axes from `--up`, `--up-a`, `--up-b`. Without any: A's estimated from both shapes'
-/// ground supports where they decide, else taken as given (+y), unless `--orient-both` (searched)
+/// ground supports where they decide, else taken as given (+y) — each shape's own instead for
+/// files of different formats (`UpChoice::default_separate`) — unless `--orient-both` (searched)
 /// or `--no-orient` / `--no-align` (as given); B's searched unless `--no-orient` (+y). `--up` alone says both
 /// shapes share one up axis (`--up auto`: estimated from both shapes pooled, weak or not).
 pub(crate) fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
@@ -800,7 +802,8 @@ pub(crate) fn for_pair(o: &MatchOpts, a: &Path, b: &Path) -> MatchOpts {
     o
 }
 
-/// No option about up axes or the search: `UpChoice::default_pair` applies. (With --no-align both
+/// No option about up axes or the search: `UpChoice::default_pair` applies, or
+/// `UpChoice::default_separate` for files of different formats. (With --no-align both
 /// shapes are taken as aligned already, so A stays as given then.)
 pub(crate) fn up_by_default(o: &MatchOpts) -> bool {
     o.up.is_none()

@@ -29,17 +29,19 @@ if [ ! -x "$py" ]; then
 fi
 site="$("$py" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
 if [ ! -f "$site/torch/lib/libtorch_cpu.so" ]; then
-  log "installing lean CPU libtorch 2.13.0 (no deps; ~540 MB download)"
+  log "installing lean CPU libtorch 2.13.0 (~540 MB download; without torch's Python dependencies on purpose: only its C++ libraries are used)"
   "$py" -m pip install -q --no-deps torch==2.13.0 nvidia-cuda-runtime==13.0.96 nvidia-cuda-cupti==13.0.85
 fi
 if ! "$py" -c 'import onnx, onnxruntime, numpy' >/dev/null 2>&1; then
   log "installing onnxruntime, onnx, numpy"
-  "$py" -m pip install -q onnxruntime==1.32.0 onnx==1.23.2 numpy==2.4.6
+  "$py" -m pip install -q --no-warn-conflicts onnxruntime==1.32.0 onnx==1.23.2 numpy==2.4.6
 fi
 if ! "$py" -c 'import mitsuba, PIL' >/dev/null 2>&1; then
   log "installing mitsuba 3.9.1 and pillow (reference renderer for the renderer's test)"
-  "$py" -m pip install -q mitsuba==3.9.1 pillow==13.0.0
+  "$py" -m pip install -q --no-warn-conflicts mitsuba==3.9.1 pillow==13.0.0
 fi
+# (--no-warn-conflicts: pip would otherwise print an ERROR block listing torch's Python
+# dependencies, which the lean install leaves out by design; nothing is wrong.)
 ort_lib="$(ls "$site"/onnxruntime/capi/libonnxruntime.so.* 2>/dev/null | head -n1)"
 [ -n "$ort_lib" ] || { log "libonnxruntime.so.* not found in $site/onnxruntime/capi"; exit 1; }
 

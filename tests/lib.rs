@@ -15,8 +15,9 @@ pub fn data(rel: &str) -> PathBuf {
     repo_root().join("tests").join("data").join(rel)
 }
 
-/// The shared benchmark data (`SEMMAP_SHARED`, else `../shared` beside the repository).
-/// In CI (`CI` set) its absence is a failure; elsewhere the caller skips with a message.
+/// The shared benchmark data (`SEMMAP_SHARED`, else `../shared` beside the repository). Its
+/// absence fails the test, unless `SEMMAP_SKIP_DATA=1` says to skip: then the caller skips, and
+/// this prints that it did.
 pub fn shared() -> Option<PathBuf> {
     let p = std::env::var_os("SEMMAP_SHARED")
         .map(PathBuf::from)
@@ -25,12 +26,12 @@ pub fn shared() -> Option<PathBuf> {
         return Some(p);
     }
     assert!(
-        std::env::var_os("CI").is_none(),
-        "CI must have the shared data at {}",
+        std::env::var("SEMMAP_SKIP_DATA").as_deref() == Ok("1"),
+        "no shared data at {}: set SEMMAP_SHARED to where it is, or SEMMAP_SKIP_DATA=1 to skip the tests that need it",
         p.display()
     );
     eprintln!(
-        "skipping: no shared data at {} (set SEMMAP_SHARED)",
+        "SKIPPED: no shared data at {} and SEMMAP_SKIP_DATA=1",
         p.display()
     );
     None

@@ -20,7 +20,7 @@ use crate::{batch_jacobian, ModelError, ResMlp, ResMlpConfig};
 /// Corners of the square: root, a, root's second copy, c.
 pub const CORNERS: [[f32; 2]; 4] = [[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]];
 
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct DistilSettings {
     pub iterations: usize,
     pub lr: f64,

@@ -88,6 +88,11 @@ impl StageCache {
         self.dir.is_some()
     }
 
+    /// The cache folder, when enabled.
+    pub fn dir(&self) -> Option<&Path> {
+        self.dir.as_deref()
+    }
+
     fn paths(&self, stage: &str, key: &Key) -> Option<(PathBuf, PathBuf)> {
         let d = self.dir.as_ref()?;
         let h = key.hex();
@@ -163,7 +168,7 @@ impl StageCache {
     /// A match set stored under `key`.
     pub fn get_matches(&self, key: &Key) -> Option<MatchSet> {
         let (payload, meta): (Vec<u8>, MatchMeta) = self.get("matches", key)?;
-        let matches = crate::matching::decode_matches(&payload).ok()?;
+        let matches = crate::mesh::correspondence::decode(&payload).ok()?;
         Some(MatchSet {
             matches,
             alignment: meta.alignment,
@@ -183,7 +188,7 @@ impl StageCache {
         self.put(
             "matches",
             key,
-            &crate::matching::encode_matches(&set.matches),
+            &crate::mesh::correspondence::encode(&set.matches),
             &meta,
         )
     }

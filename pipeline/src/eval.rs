@@ -6,7 +6,7 @@ use rand::seq::SliceRandom;
 use rand::SeedableRng;
 
 use crate::geodesic::HeatSolver;
-use crate::matching::FuzzyMatch;
+use crate::matching::{Correspondence, FacePoint};
 use crate::mesh::{dist, Mesh, MeshError, SurfacePoint};
 
 /// Read a `.vts` file: one 1-based vertex index per line → 0-based indices, checked against `n_vertices`.
@@ -74,15 +74,16 @@ pub fn stats(mut e: Vec<f64>) -> ErrorStats {
 
 /// The thesis' Table 4.2 form of the matches: unique (face on A, face on B) pairs, each at its two face
 /// centroids.
-pub fn face_pairs(matches: &[FuzzyMatch]) -> Vec<FuzzyMatch> {
+pub fn face_pairs(matches: &[Correspondence]) -> Vec<Correspondence> {
     let mut seen = std::collections::HashSet::with_capacity(matches.len());
-    let c = [1.0f32 / 3.0; 3];
+    // The centroid in single precision, as the match files store barycentrics.
+    let c = [f64::from(1.0f32 / 3.0); 3];
     matches
         .iter()
-        .filter(|m| seen.insert((m.face_a, m.face_b)))
-        .map(|m| FuzzyMatch {
-            bary_a: c,
-            bary_b: c,
+        .filter(|m| seen.insert((m.a.face, m.b.face)))
+        .map(|m| Correspondence {
+            a: FacePoint::new(m.a.face, c),
+            b: FacePoint::new(m.b.face, c),
             ..*m
         })
         .collect()
@@ -93,7 +94,7 @@ pub fn face_pairs(matches: &[FuzzyMatch]) -> Vec<FuzzyMatch> {
 /// (Euclidean, normally a vertex of its face); the error is the heat-method geodesic distance on B
 /// from that landmark's partner to the match's point on B, ×100 / √area(B).
 pub fn match_errors(
-    matches: &[FuzzyMatch],
+    matches: &[Correspondence],
     a: &Mesh,
     b: &Mesh,
     gt_a: &[u32],
@@ -119,19 +120,8 @@ pub fn match_errors(
         .iter()
         .filter_map(|&i| {
             let m = &matches[i];
-            let p = SurfacePoint::Face {
-                f: m.face_a,
-                bary: m.bary_a.map(|x| x as f64),
-            }
-            .position(a);
-            let k = tree.nearest_neighbor(p)?.data;
-            Some((
-                gt_b[k],
-                SurfacePoint::Face {
-                    f: m.face_b,
-                    bary: m.bary_b.map(|x| x as f64),
-                },
-            ))
+            let k = tree.nearest_neighbor(m.a.position(a))?.data;
+            Some((gt_b[k], m.b.surface_point()))
         })
         .collect();
     jobs.sort_by_key(|j| j.0);

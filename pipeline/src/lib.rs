@@ -8,10 +8,10 @@
 pub mod bench;
 pub mod cache;
 pub mod eval;
-pub mod geodesic;
 pub mod map;
 pub mod matching;
-pub mod mesh;
+pub mod metrics;
+pub mod pair;
 pub mod param;
 pub mod peers;
 pub mod picture;
@@ -19,7 +19,9 @@ pub mod renders;
 pub mod surfaces;
 pub mod upright;
 
-pub use mesh::{Mesh, MeshError, SurfacePoint};
+pub use semmap_mesh as mesh;
+pub use semmap_mesh::geodesic;
+pub use semmap_mesh::{Mesh, MeshError, SurfacePoint};
 
 /// The rotation that turns `axis` ("+y", "-y", "+z", "-z", "+x", "-x") into +y, the up axis the
 /// renderer and the ViT expect.

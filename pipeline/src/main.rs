@@ -153,6 +153,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             )
         }
         Command::Doctor => doctor(),
+        Command::Apply { dir, points, out } => apply_cmd(&dir, &points, out.as_deref()),
         Command::Eval {
             a,
             b,

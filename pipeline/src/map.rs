@@ -1,6 +1,6 @@
 //! The map stage: from two square parametrizations and fuzzy matches to the distilled map h
-//! (`semmap_models::distil`, libtorch), then the vertex-to-surface tables both ways and the metrics the
-//! tool computes without ground truth (Inv, Bij) — and Acc when ground truth is given.
+//! (`semmap_models::distil`, libtorch), then the vertex-to-surface tables both ways, scored by
+//! [`crate::metrics`] (Inv, Bij), and the map evaluated at any surface point of A ([`apply`]).
 
 use rayon::prelude::*;
 use rstar::primitives::GeomWithData;
@@ -9,41 +9,33 @@ use semmap_models::distil::{distil, DistilReport, DistilSettings, MapH, MapProbl
 use semmap_models::neural::NeuralSurface;
 use semmap_models::surface::{PlSurface, Surface};
 
-use crate::matching::FuzzyMatch;
-use crate::mesh::{cross, dot, sub, ClosestPoint, Mesh, SurfacePoint};
+use crate::matching::Correspondence;
+use crate::mesh::{ClosestPoint, FacePoint, Mesh, SurfacePoint};
 use crate::param::{SquareParam, Uv};
 
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {
     #[error(transparent)]
     Model(#[from] semmap_models::ModelError),
-    #[error(transparent)]
-    Geodesic(#[from] crate::geodesic::GeodesicError),
-    #[error("{0}")]
-    Other(String),
 }
 
-/// A point of one mesh as the image of a vertex of the other: input face and barycentrics.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct Image {
-    pub face: u32,
-    pub bary: [f64; 3],
-}
 
 /// The map both ways and its self-checks.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct MapResult {
-    pub a_to_b: Vec<Image>,
-    pub b_to_a: Vec<Image>,
-    /// Percent of A's triangles whose image on B is inverted (FORMATS.md: the triangle through the
-    /// images of its corners against B's normal where its centroid lands).
+    pub a_to_b: Vec<FacePoint>,
+    pub b_to_a: Vec<FacePoint>,
+    /// Percent of A's triangles whose image on B is inverted, from the tables
+    /// ([`crate::metrics::inv`], as `semmap eval` computes it).
     pub inv_percent: f64,
+    /// Percent of A's triangles whose corner images collapse to a point or a line (counted apart).
+    pub collapsed_percent: f64,
     /// Percent of A's triangles where the continuous map reverses orientation (det J_h ≤ 0 at the
     /// centroid). The discrete measure above also counts triangles whose corner images are far apart
     /// on a curved part of B, where the chord triangle's normal says little.
     pub inv_jacobian_percent: f64,
-    /// Mean distance, ÷ √area(A), from each vertex of A to its round trip A → B → A (Euclidean; the
-    /// geodesic is the same at these distances).
+    /// Mean distance, ÷ √area(A), from each vertex of A to its round trip A → B → A through the
+    /// tables ([`crate::metrics::bij`], as `semmap eval` computes it).
     pub bij: f64,
     /// Largest residual of the inverse map on B's vertices (UV units), and how many exceed 1e-4.
     pub inverse_residual_max: f64,
@@ -60,15 +52,15 @@ fn locate_in_square(p: &SquareParam, uv: Uv) -> Option<(u32, [f64; 3])> {
 }
 
 /// Locate `uv` on a layout (input face and barycentrics), as [`locate_in_square`].
-fn locate_clamped(p: &SquareParam, uv: Uv) -> Image {
+fn locate_clamped(p: &SquareParam, uv: Uv) -> FacePoint {
     match locate_in_square(p, uv) {
-        Some((t, bary)) => Image {
+        Some((t, bary)) => FacePoint {
             face: p.cover.face[t as usize],
             bary,
         },
         // The square is covered by the layout, so this only happens on a bad locator; keep the
         // nearest corner's face rather than fail the whole map.
-        None => Image {
+        None => FacePoint {
             face: 0,
             bary: [1.0 / 3.0; 3],
         },
@@ -98,7 +90,7 @@ fn f32uv(u: Uv) -> [f32; 2] {
 }
 
 /// [`locate_clamped`] for an `f32` UV (the map's output).
-fn locate32(p: &SquareParam, u: &[f32; 2]) -> Image {
+fn locate32(p: &SquareParam, u: &[f32; 2]) -> FacePoint {
     locate_clamped(p, [u[0] as f64, u[1] as f64])
 }
 
@@ -112,7 +104,7 @@ pub fn map_pair(
     b: &Mesh,
     pa: &SquareParam,
     pb: &SquareParam,
-    matches: &[FuzzyMatch],
+    matches: &[Correspondence],
     s: &DistilSettings,
     neural_b: Option<&NeuralSurface>,
     progress: &mut dyn FnMut(usize, f64),
@@ -157,18 +149,11 @@ pub fn map_pair(
         .collect();
     let match_uv_a: Vec<[f32; 2]> = matches
         .iter()
-        .map(|m| f32uv(pa.uv_in_face(m.face_a, m.bary_a.map(|x| x as f64))))
+        .map(|m| f32uv(pa.uv_in_face(m.a.face, m.a.bary)))
         .collect();
     let match_q_b: Vec<[f32; 3]> = matches
         .iter()
-        .map(|m| {
-            SurfacePoint::Face {
-                f: m.face_b,
-                bary: m.bary_b.map(|x| x as f64),
-            }
-            .position(&bn)
-            .map(|x| x as f32)
-        })
+        .map(|m| m.b.position(&bn).map(|x| x as f32))
         .collect();
     let b_ = &pa.cut.boundary;
     let [_, ia, ir, ic] = pa.cut.corners;
@@ -202,7 +187,10 @@ pub fn map_pair(
     // A → B: every vertex of A.
     let uv_a: Vec<[f32; 2]> = vertex_uvs(a, pa).into_iter().map(f32uv).collect();
     let img_uv = h.map(&uv_a)?;
-    let a_to_b: Vec<Image> = img_uv.par_iter().map(|u| locate32(pb, u)).collect();
+    let a_to_b: Vec<FacePoint> = img_uv
+        .par_iter()
+        .map(|u| crate::metrics::as_written(&locate32(pb, u)))
+        .collect();
 
     // B → A: invert h at B's vertex UVs, starting from the A vertex whose image is nearest.
     let tree = RTree::bulk_load(
@@ -224,40 +212,16 @@ pub fn map_pair(
     let (pre, res) = h.invert(&targets, &start, 12)?;
     // Where Newton does not reach the target (h need not cover every point of B's square), take the
     // A point whose image is nearest.
-    let b_to_a: Vec<Image> = pre
+    let b_to_a: Vec<FacePoint> = pre
         .par_iter()
         .zip(&res)
         .zip(&start)
-        .map(|((u, &r), s)| locate32(pa, if r > 1e-4 { s } else { u }))
+        .map(|((u, &r), s)| crate::metrics::as_written(&locate32(pa, if r > 1e-4 { s } else { u })))
         .collect();
 
-    // Inv: the image of each A triangle (its own corner UVs, so seam triangles stay whole) against
-    // B's normal where its centroid lands.
-    let corners: Vec<[f32; 2]> = (0..a.faces.len() as u32)
-        .flat_map(|f| pa.face_uvs(f).map(f32uv))
-        .collect();
-    let corner_img = h.map(&corners)?;
     let centroids: Vec<[f32; 2]> = (0..a.faces.len())
         .map(|f| f32uv(pa.uv_in_face(f as u32, [1.0 / 3.0; 3])))
         .collect();
-    let centroid_img = h.map(&centroids)?;
-    let pos_on_b = |u: &[f32; 2]| {
-        let im = locate32(pb, u);
-        SurfacePoint::Face {
-            f: im.face,
-            bary: im.bary,
-        }
-        .position(b)
-    };
-    let inverted = (0..a.faces.len())
-        .into_par_iter()
-        .filter(|&f| {
-            let q = [0, 1, 2].map(|k| pos_on_b(&corner_img[3 * f + k]));
-            let n = cross(sub(q[1], q[0]), sub(q[2], q[0]));
-            let face_b = locate32(pb, &centroid_img[f]).face;
-            dot(n, b.face_normal_scaled(face_b as usize)) < 0.0
-        })
-        .count();
     // The same question asked of the continuous map: det J_h < 0 at the triangle's centroid (both
     // layouts preserve orientation, so this is the sign of Ψ's Jacobian).
     let inverted_jacobian = h
@@ -265,35 +229,15 @@ pub fn map_pair(
         .iter()
         .filter(|&&d| d <= 0.0)
         .count();
-    // Bij: A → B → A round trip of every vertex.
-    let back_targets: Vec<[f32; 2]> = a_to_b
-        .iter()
-        .map(|im| f32uv(pb.uv_in_face(im.face, im.bary)))
-        .collect();
-    let (back, _) = h.invert(&back_targets, &uv_a, 12)?;
-    let sa = a.area().sqrt();
-    let bij = back
-        .par_iter()
-        .enumerate()
-        .map(|(v, u)| {
-            let im = locate32(pa, u);
-            crate::mesh::dist(
-                SurfacePoint::Face {
-                    f: im.face,
-                    bary: im.bary,
-                }
-                .position(a),
-                a.vertices[v],
-            ) / sa
-        })
-        .sum::<f64>()
-        / a.vertices.len().max(1) as f64;
+    let (inv_percent, collapsed_percent) = crate::metrics::inv(a, b, &a_to_b);
+    let bij = crate::metrics::bij(a, b, &a_to_b, &b_to_a);
     Ok((
         h,
         MapResult {
             a_to_b,
             b_to_a,
-            inv_percent: 100.0 * inverted as f64 / a.faces.len().max(1) as f64,
+            inv_percent,
+            collapsed_percent,
             inv_jacobian_percent: 100.0 * inverted_jacobian as f64 / a.faces.len().max(1) as f64,
             bij,
             inverse_residual_max: res.iter().copied().fold(0.0f32, f32::max) as f64,
@@ -303,50 +247,18 @@ pub fn map_pair(
     ))
 }
 
-/// `f b0 b1 b2` per line (FORMATS.md), written atomically.
-pub fn write_table(path: &std::path::Path, images: &[Image]) -> Result<(), crate::mesh::MeshError> {
-    use std::fmt::Write;
-    let mut s = String::with_capacity(images.len() * 40);
-    for im in images {
-        let _ = writeln!(
-            s,
-            "{} {:.9} {:.9} {:.9}",
-            im.face, im.bary[0], im.bary[1], im.bary[2]
-        );
-    }
-    crate::mesh::write_atomic(path, s.as_bytes())
-}
-
-/// Acc: geodesic error on B (Steiner geodesics, ×100 / √area(B)) of the images of A's ground-truth
-/// landmarks, on a seeded sample of up to `sample` landmarks.
-pub fn accuracy(
-    b: &Mesh,
-    a_to_b: &[Image],
-    gt_a: &[u32],
-    gt_b: &[u32],
-    sample: usize,
-    seed: u64,
-) -> Result<crate::eval::ErrorStats, MapError> {
-    use rand::seq::SliceRandom;
-    use rand::SeedableRng;
-    let mut idx: Vec<usize> = (0..gt_a.len().min(gt_b.len())).collect();
-    idx.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
-    idx.truncate(sample);
-    let geo = crate::geodesic::SteinerGeodesics::new(b, 2)?;
-    let scale = 100.0 / b.area().sqrt();
-    let errs = idx
-        .par_iter()
-        .map(|&k| {
-            let im = a_to_b[gt_a[k] as usize];
-            let d = geo.distance_to(
-                &SurfacePoint::Vertex(gt_b[k]),
-                &[SurfacePoint::Face {
-                    f: im.face,
-                    bary: im.bary,
-                }],
-            )?;
-            Ok(scale * d[0])
-        })
-        .collect::<Result<Vec<f64>, crate::geodesic::GeodesicError>>()?;
-    Ok(crate::eval::stats(errs))
+/// The map h evaluated at points of A given as input face + barycentrics (any surface point, not
+/// only vertices): their images on B, as input face + barycentrics. `pa`, `pb` are the layouts the
+/// map was distilled on (rebuilt from the saved cones: [`crate::pair::SavedMap`]).
+pub fn apply(
+    h: &MapH,
+    pa: &SquareParam,
+    pb: &SquareParam,
+    points: &[FacePoint],
+) -> Result<Vec<FacePoint>, MapError> {
+    let uv: Vec<[f32; 2]> = points
+        .iter()
+        .map(|p| f32uv(pa.uv_in_face(p.face, p.bary)))
+        .collect();
+    Ok(h.map(&uv)?.par_iter().map(|u| locate32(pb, u)).collect())
 }

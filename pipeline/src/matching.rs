@@ -8,21 +8,10 @@ use faer::Mat;
 use semmap_onnx::{OnnxError, PatchFeatures, Purpose, Vit};
 use semmap_render::{rot_y, Fov, GBuffer, Mat3, RenderSettings, RenderedView, Renderer, View};
 
-use crate::mesh::io::write_atomic;
 use crate::mesh::{Mesh, MeshError};
 use crate::upright::UpEstimate;
 
-/// One fuzzy match: a point on A and a point on B (input faces + barycentrics), the view pair it came
-/// from, and the cosine similarity of the two patch descriptors.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FuzzyMatch {
-    pub face_a: u32,
-    pub bary_a: [f32; 3],
-    pub face_b: u32,
-    pub bary_b: [f32; 3],
-    pub view: u16,
-    pub similarity: f32,
-}
+pub use crate::mesh::correspondence::{Correspondence, FacePoint};
 
 /// PCA foreground masks of two images' patches, fitted jointly (thesis §4.3.1).
 ///
@@ -303,7 +292,7 @@ pub struct Alignment {
 /// The matching stage's output.
 #[derive(Clone, Debug)]
 pub struct MatchSet {
-    pub matches: Vec<FuzzyMatch>,
+    pub matches: Vec<Correspondence>,
     pub alignment: Option<Alignment>,
     /// Both shapes' orientation (up axes, B's heading), unless the alignment was skipped.
     pub orientation: Option<Orientation>,
@@ -372,11 +361,15 @@ pub enum MatchError {
     Render(#[from] semmap_render::RenderError),
     #[error(transparent)]
     Mesh(#[from] MeshError),
+    #[error(transparent)]
+    Codec(#[from] crate::mesh::correspondence::CodecError),
     #[error("{path}: {msg}")]
     File {
         path: std::path::PathBuf,
         msg: String,
     },
+    #[error("up axis {0:?}: expected +y, -y, +z, -z, +x, -x or auto")]
+    UpAxis(String),
 }
 
 /// Features and foreground masks of one shape's alignment views.
@@ -553,11 +546,9 @@ pub fn fuzzy_matches(
                     lift_patch(&va.gbuffer, i, fa.grid, p),
                     lift_patch(&vb.gbuffer, j, fb.grid, p),
                 ) {
-                    matches.push(FuzzyMatch {
-                        face_a: fa_,
-                        bary_a: ba,
-                        face_b: fb_,
-                        bary_b: bb,
+                    matches.push(Correspondence {
+                        a: FacePoint::from_f32(fa_, ba),
+                        b: FacePoint::from_f32(fb_, bb),
                         view: k as u16,
                         similarity: sim,
                     });
@@ -572,73 +563,6 @@ pub fn fuzzy_matches(
         orientation,
         foreground_iou: iou_sum / n as f64,
         views: n,
-    })
-}
-
-/// Magic bytes of the match file format (see docs/FILES.md).
-pub const MATCH_MAGIC: &[u8; 8] = b"SEMMAPM1";
-
-/// Encode matches: magic, u64 count, then per match `u32 face_a, 3×f32 bary_a, u32 face_b, 3×f32
-/// bary_b, u16 view, f32 similarity`, all little-endian.
-pub fn encode_matches(m: &[FuzzyMatch]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(16 + m.len() * 38);
-    out.extend_from_slice(MATCH_MAGIC);
-    out.extend_from_slice(&(m.len() as u64).to_le_bytes());
-    for x in m {
-        out.extend_from_slice(&x.face_a.to_le_bytes());
-        x.bary_a
-            .iter()
-            .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
-        out.extend_from_slice(&x.face_b.to_le_bytes());
-        x.bary_b
-            .iter()
-            .for_each(|v| out.extend_from_slice(&v.to_le_bytes()));
-        out.extend_from_slice(&x.view.to_le_bytes());
-        out.extend_from_slice(&x.similarity.to_le_bytes());
-    }
-    out
-}
-
-/// Write matches ([`encode_matches`]'s format), atomically.
-pub fn save_matches(path: &Path, m: &[FuzzyMatch]) -> Result<(), MeshError> {
-    write_atomic(path, &encode_matches(m))
-}
-
-/// Decode [`encode_matches`]'s bytes; the error says what is wrong.
-pub fn decode_matches(bytes: &[u8]) -> Result<Vec<FuzzyMatch>, String> {
-    if bytes.len() < 16 || &bytes[..8] != MATCH_MAGIC {
-        return Err("not a semmap match file (bad magic)".into());
-    }
-    let n = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
-    if bytes.len() as u128 != 16 + n as u128 * 38 {
-        return Err(format!("truncated: {} bytes for {n} matches", bytes.len()));
-    }
-    let f32at = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
-    let u32at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
-    Ok((0..n)
-        .map(|k| {
-            let o = 16 + k * 38;
-            FuzzyMatch {
-                face_a: u32at(o),
-                bary_a: [f32at(o + 4), f32at(o + 8), f32at(o + 12)],
-                face_b: u32at(o + 16),
-                bary_b: [f32at(o + 20), f32at(o + 24), f32at(o + 28)],
-                view: u16::from_le_bytes([bytes[o + 32], bytes[o + 33]]),
-                similarity: f32at(o + 34),
-            }
-        })
-        .collect())
-}
-
-/// Read a match file written by [`save_matches`].
-pub fn load_matches(path: &Path) -> Result<Vec<FuzzyMatch>, MatchError> {
-    let bytes = std::fs::read(path).map_err(|e| MatchError::File {
-        path: path.to_path_buf(),
-        msg: format!("cannot read: {e}"),
-    })?;
-    decode_matches(&bytes).map_err(|msg| MatchError::File {
-        path: path.to_path_buf(),
-        msg,
     })
 }
 
@@ -688,6 +612,32 @@ impl UpChoice {
             weak: Some("+y".into()),
             search_weak_b: true,
         }
+    }
+
+    /// The default for a pair of files: [`UpChoice::default_pair`] when they look like one source
+    /// (the same format, case aside: files from one source share an up axis, which the pooled
+    /// estimate assumes), else [`UpChoice::default_separate`] (spot.obj onto a SMAL_r .off: +y up
+    /// against −y up).
+    pub fn for_files(a: &Path, b: &Path) -> UpChoice {
+        let ext = |p: &Path| {
+            p.extension()
+                .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        };
+        if ext(a) == ext(b) {
+            UpChoice::default_pair()
+        } else {
+            UpChoice::default_separate()
+        }
+    }
+
+    /// Every fixed axis names one of [`UP_AXES`] or "auto".
+    pub fn check(&self) -> Result<(), MatchError> {
+        for x in [&self.a, &self.b, &self.weak].into_iter().flatten() {
+            if x != "auto" && crate::up_rotation(x).is_none() {
+                return Err(MatchError::UpAxis(x.clone()));
+            }
+        }
+        Ok(())
     }
 
     /// "auto" replaced by the estimated up axis (see the fields). The estimates of A and B, and

@@ -240,9 +240,52 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
         "layouts.png",
         "summary.png",
         "matches.bin",
+        "map_h.json",
+        "map_h.pt",
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
+    // `semmap eval` on the tables written gives report.json's Inv and Bij (one implementation).
+    let table = |n: &str| out.join(n).to_str().expect("path").to_string();
+    let (ab, ba) = (table("a_to_b.txt"), table("b_to_a.txt"));
+    let r = run(&["eval", s, s, "--a-to-b", &ab, "--b-to-a", &ba]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let ev: serde_json::Value = serde_json::from_slice(&r.stdout).expect("eval json");
+    for k in ["inv_percent", "collapsed_percent", "bij"] {
+        assert_eq!(ev[k], rep["metrics"][k], "{k}: eval {ev} vs report {}", rep["metrics"]);
+    }
+    // The saved map evaluated at points of A (`semmap apply`): at vertices (corner 0 of faces) it
+    // gives the table's images; a point off the mesh is refused with the line named.
+    let a = semmap::mesh::load_mesh(&spot).expect("spot").0;
+    let pts = dir.path().join("points.txt");
+    let faces: Vec<usize> = (0..a.faces.len()).step_by(97).collect();
+    let text: String = faces.iter().map(|f| format!("{f} 1 0 0\n")).collect();
+    std::fs::write(&pts, text).expect("points");
+    let images = dir.path().join("images.txt");
+    let (p, im) = (pts.to_str().expect("path"), images.to_str().expect("path"));
+    let r = run(&["apply", o, "--points", p, "--out", im]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let got = semmap::metrics::read_points(&images, &a).expect("images");
+    let table_ab = semmap::metrics::read_table(&out.join("a_to_b.txt"), nv, &a).expect("table");
+    assert_eq!(got.len(), faces.len());
+    let mut d: Vec<f64> = got
+        .iter()
+        .zip(&faces)
+        .map(|(g, &f)| {
+            let v = a.faces[f][0] as usize;
+            semmap::mesh::dist(g.position(&a), table_ab[v].position(&a))
+        })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    // Off the cut both evaluate h at the same UV; on it, at another copy of the vertex.
+    assert!(d[d.len() * 9 / 10] < 1e-6, "apply vs table distances {d:?}");
+    std::fs::write(&pts, "0 1 0 0\n99999999 1 0 0\n").expect("points");
+    let r = run(&["apply", o, "--points", p]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("points.txt:2") && err.contains("out of range"),
+        "{err}"
+    );
     // Stage cache: the first run computed and stored; a run with another distillation setting reuses
     // matches and cones (same matches, same cones); a damaged entry is not trusted.
     let report = || -> serde_json::Value {

@@ -1,7 +1,7 @@
 //! The distilled map h (libtorch) on shapes with a known answer.
 
-use semmap::map::{map_pair, Image, MapResult};
-use semmap::matching::FuzzyMatch;
+use semmap::map::{map_pair, MapResult};
+use semmap::matching::{Correspondence, FacePoint};
 use semmap::mesh::{dist, load_mesh, Mesh, SurfacePoint, Topology};
 use semmap::param::{param_pair, pick_cones, ConeSettings, LayoutSettings, SquareParam};
 use semmap_models::distil::{DistilSettings, MapH};
@@ -9,7 +9,7 @@ use semmap_tests::{data, repo_root, Lcg};
 
 /// Matches at the same (face, barycentrics) on two meshes of one connectivity; a fraction of them
 /// replaced by random points of B (outliers).
-fn same_point_matches(m: &Mesh, n: usize, outliers: f64, seed: u64) -> Vec<FuzzyMatch> {
+fn same_point_matches(m: &Mesh, n: usize, outliers: f64, seed: u64) -> Vec<Correspondence> {
     let mut rng = Lcg(seed);
     (0..n)
         .map(|k| {
@@ -19,12 +19,11 @@ fn same_point_matches(m: &Mesh, n: usize, outliers: f64, seed: u64) -> Vec<Fuzzy
             } else {
                 (fa, ba)
             };
+            // Single-precision barycentrics, as the matching stage gives them.
             let (ba, bb) = (ba.map(|x| x as f32), bb.map(|x| x as f32));
-            FuzzyMatch {
-                face_a: fa,
-                bary_a: ba,
-                face_b: fb,
-                bary_b: bb,
+            Correspondence {
+                a: FacePoint::from_f32(fa, ba),
+                b: FacePoint::from_f32(fb, bb),
                 view: (k % 100) as u16,
                 similarity: 0.5,
             }
@@ -32,7 +31,7 @@ fn same_point_matches(m: &Mesh, n: usize, outliers: f64, seed: u64) -> Vec<Fuzzy
         .collect()
 }
 
-fn layouts(a: &Mesh, b: &Mesh, ms: &[FuzzyMatch]) -> (SquareParam, SquareParam) {
+fn layouts(a: &Mesh, b: &Mesh, ms: &[Correspondence]) -> (SquareParam, SquareParam) {
     let pick = pick_cones(a, b, ms, &ConeSettings::default()).expect("cones");
     let (ta, tb) = (Topology::new(a), Topology::new(b));
     param_pair(
@@ -46,7 +45,7 @@ fn layouts(a: &Mesh, b: &Mesh, ms: &[FuzzyMatch]) -> (SquareParam, SquareParam) 
 }
 
 /// Mean and max distance (÷ √area(B)) of each vertex's image from the same vertex on B.
-fn identity_error(b: &Mesh, images: &[Image]) -> (f64, f64) {
+fn identity_error(b: &Mesh, images: &[FacePoint]) -> (f64, f64) {
     let s = b.area().sqrt();
     let e: Vec<f64> = images
         .iter()
@@ -71,7 +70,7 @@ fn identity_error(b: &Mesh, images: &[Image]) -> (f64, f64) {
 fn run(
     a: &Mesh,
     b: &Mesh,
-    ms: &[FuzzyMatch],
+    ms: &[Correspondence],
     s: &DistilSettings,
 ) -> (SquareParam, SquareParam, MapH, MapResult) {
     // One libtorch thread: the suite runs tests side by side, and libtorch's spinning worker threads

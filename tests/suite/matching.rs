@@ -1,6 +1,7 @@
 //! The matching stage with the real default model: alignment about the up axis and self-matches.
 
-use semmap::matching::{align, fuzzy_matches, load_matches, save_matches, MatchSettings};
+use semmap::matching::{align, fuzzy_matches, MatchSettings};
+use semmap::mesh::correspondence::{load as load_matches, save as save_matches};
 use semmap::mesh::{load_mesh, Mesh, SurfacePoint};
 use semmap_onnx::{default_model_path, ModelSpec, Vit};
 use semmap_render::{rot_y, RenderSettings};
@@ -115,16 +116,10 @@ fn self_matches_land_near_the_truth() {
         .iter()
         .step_by((set.matches.len() / 150).max(1))
         .map(|m| {
-            let fa = spot.faces[m.face_a as usize];
+            let fa = spot.faces[m.a.face as usize];
             // The image of A's point on B: the same barycentrics in the permuted face.
-            let k = (0..3)
-                .max_by(|&i, &j| m.bary_a[i].total_cmp(&m.bary_a[j]))
-                .expect("corner");
-            let truth = SurfacePoint::Vertex(perm[fa[k] as usize]);
-            let q = SurfacePoint::Face {
-                f: m.face_b,
-                bary: m.bary_b.map(|x| x as f64),
-            };
+            let truth = SurfacePoint::Vertex(perm[fa[m.a.nearest_corner()] as usize]);
+            let q = m.b.surface_point();
             scale * g.distance_to(&truth, &[q]).expect("distance")[0]
         })
         .collect();

@@ -2,10 +2,11 @@
 
 use rayon::prelude::*;
 use semmap::geodesic::SteinerGeodesics;
-use semmap::matching::FuzzyMatch;
+use semmap::matching::Correspondence;
 use semmap::mesh::{dist, load_mesh, shapes, validate, Mesh, SurfacePoint, Topology};
 use semmap::param::cones::farthest_cones;
 use semmap::param::{
+    CutFault,
     cut_through, pick_cones, ConeSettings, Cones, Layout, LayoutSettings, ParamError, SquareParam,
 };
 use semmap_tests::{data, repo_root, shared, Lcg};
@@ -382,8 +383,8 @@ fn bad_cones_and_genus_one_fail_clearly() {
     let tt = Topology::new(&t);
     let cones = farthest_cones(&t).expect("cones on a torus");
     match cut_through(&t, &tt, cones) {
-        Err(ParamError::Cut(msg)) => {
-            assert!(msg.contains("not a disk") && msg.contains("genus"), "{msg}")
+        Err(ParamError::Cut(CutFault::NotDisk { chi, loops })) => {
+            assert!(chi != 1 || loops != 1, "chi {chi}, {loops} loops")
         }
         other => panic!(
             "a torus must not cut into a disk: {:?}",
@@ -392,12 +393,6 @@ fn bad_cones_and_genus_one_fail_clearly() {
     }
 }
 
-fn vertex_match(m: &Mesh, topo: &Topology, v: u32) -> (u32, [f32; 3]) {
-    let (f, b) = SurfacePoint::Vertex(v)
-        .in_face(m, topo)
-        .expect("vertex in a face");
-    (f, b.map(|x| x as f32))
-}
 
 /// Cones from ground-truth matches plus 30% outliers on a FAUST pair: the three pairs are far apart
 /// and correspond under the ground truth.
@@ -426,14 +421,10 @@ fn cones_from_noisy_ground_truth_correspond() {
         } else {
             vb
         };
-        let ((fa, ba), (fb, bb)) = (vertex_match(&a, &ta, va), vertex_match(&b, &tb, vb));
-        matches.push(FuzzyMatch {
-            face_a: fa,
-            bary_a: ba,
-            face_b: fb,
-            bary_b: bb,
+        matches.push(Correspondence {
             view: (k % 200) as u16,
             similarity: 0.5,
+            ..Correspondence::of_vertices((&a, &ta, va), (&b, &tb, vb)).expect("vertices in faces")
         });
     }
     let pick = pick_cones(&a, &b, &matches, &ConeSettings::default()).expect("cones");
@@ -447,22 +438,14 @@ fn cones_from_noisy_ground_truth_correspond() {
         "distances {:?}",
         pick.distances
     );
-    let cone_matches: Vec<FuzzyMatch> = [
+    let cone_matches: Vec<Correspondence> = [
         (pick.a.root, pick.b.root),
         (pick.a.a, pick.b.a),
         (pick.a.c, pick.b.c),
     ]
     .iter()
     .map(|&(va, vb)| {
-        let ((fa, ba), (fb, bb)) = (vertex_match(&a, &ta, va), vertex_match(&b, &tb, vb));
-        FuzzyMatch {
-            face_a: fa,
-            bary_a: ba,
-            face_b: fb,
-            bary_b: bb,
-            view: 0,
-            similarity: 1.0,
-        }
+        Correspondence::of_vertices((&a, &ta, va), (&b, &tb, vb)).expect("vertices in faces")
     })
     .collect();
     let err = semmap::eval::match_errors(&cone_matches, &a, &b, &ga, &gb, 3, 0).expect("errors");

@@ -175,6 +175,19 @@ pub(crate) enum Command {
     },
     /// Check that the engines are installed and load: Embree, ONNX Runtime + the default ViT, libtorch.
     Doctor,
+    /// Evaluate a saved map (the output folder of `semmap A B`: map_h.json, map_h.pt) at any points
+    /// of A, given as `face b0 b1 b2` lines (input face, barycentrics): their images on B, in the
+    /// same format, one line per point.
+    Apply {
+        /// Output folder of `semmap A B`.
+        dir: PathBuf,
+        /// Points of A, `face b0 b1 b2` per line.
+        #[arg(long)]
+        points: PathBuf,
+        /// Write the images here instead of standard output.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Metrics of a map given as tables (ours or another tool's, FORMATS.md format): Acc against
     /// ground truth, Inv, and Bij when both directions are given. Prints one JSON object.
     Eval {
@@ -410,8 +423,8 @@ pub(crate) struct CutOpts {
     pub(crate) patches: usize,
     /// Layout: orbifold (the boundary free, bound only by the seam pairing; SLIM after an orbifold
     /// Tutte start) distorts least; slim keeps the boundary on the square; tutte and orbifold-tutte
-    /// stop after the start.
-    #[arg(long, value_enum, default_value_t = semmap::param::Layout::Orbifold)]
+    /// stop after the start (tutte, slim, orbifold-tutte, orbifold).
+    #[arg(long, default_value = "orbifold")]
     pub(crate) layout: semmap::param::Layout,
     #[arg(long, default_value_t = 300)]
     pub(crate) slim_iterations: usize,
@@ -472,10 +485,6 @@ pub(crate) struct MatchOpts {
     /// The shapes are already aligned about the up axis: skip the alignment search.
     #[arg(long)]
     pub(crate) no_align: bool,
-    /// Set from the two file names, not an option: the files do not look like one source (see
-    /// `same_source`), so the default orientation pools nothing.
-    #[arg(skip)]
-    pub(crate) separate_sources: bool,
     /// No up-axis search: B is taken as +y up too, unless --up-b (the heading about the up axis is
     /// still searched, unless --no-align).
     #[arg(long, conflicts_with = "orient_both")]

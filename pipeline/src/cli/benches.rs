@@ -269,7 +269,7 @@ pub(crate) fn bench_orient(
             let sa = fuzzy_matches(&mut vit, &a, &b, &auto, |_, _, _| {})?;
             let sh = fuzzy_matches(&mut vit, &a, &b, &hand, |_, _, _| {})?;
             let e =
-                |m: &[semmap::matching::FuzzyMatch]| -> Result<f64> {
+                |m: &[semmap::matching::Correspondence]| -> Result<f64> {
                     Ok(semmap::eval::stats(semmap::eval::match_errors(
                         m, &a, &b, &ga, &gb, sample, 0,
                     )?)
@@ -657,7 +657,7 @@ pub(crate) fn bench_param(
 }
 
 pub(crate) fn bench_cones(dir: &Path, matches_dir: &Path, patches: &str) -> Result<ExitCode> {
-    use semmap::matching::FuzzyMatch;
+    use semmap::matching::Correspondence;
     use semmap::param::{pick_cones, ConeSettings};
     let ds = semmap::bench::Dataset::open(dir)?;
     let variants: Vec<usize> = patches
@@ -680,18 +680,12 @@ pub(crate) fn bench_cones(dir: &Path, matches_dir: &Path, patches: &str) -> Resu
         if !mf.exists() {
             continue;
         }
-        let ms = semmap::matching::load_matches(&mf)?;
+        let ms = semmap::mesh::correspondence::load(&mf)?;
         let (a, _) = mesh::load_mesh(&ds.shape(na))?;
         let (b, _) = mesh::load_mesh(&ds.shape(nb))?;
         let ga = semmap::eval::load_vts(&ds.corres(na), a.vertices.len())?;
         let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
         let (ta, tb) = (mesh::Topology::new(&a), mesh::Topology::new(&b));
-        let at = |m: &mesh::Mesh, t: &mesh::Topology, v: u32| {
-            mesh::SurfacePoint::Vertex(v)
-                .in_face(m, t)
-                .map(|(f, b)| (f, b.map(|x| x as f32)))
-                .context("vertex without faces")
-        };
         let mut row = format!("{:<50}", format!("{na} → {nb} ({} matches)", ms.len()));
         for (k, &p) in variants.iter().enumerate() {
             let pick = pick_cones(
@@ -709,15 +703,10 @@ pub(crate) fn bench_cones(dir: &Path, matches_dir: &Path, patches: &str) -> Resu
                 (pick.a.a, pick.b.a),
                 (pick.a.c, pick.b.c),
             ] {
-                let ((fa, ba), (fb, bb)) = (at(&a, &ta, va)?, at(&b, &tb, vb)?);
-                cm.push(FuzzyMatch {
-                    face_a: fa,
-                    bary_a: ba,
-                    face_b: fb,
-                    bary_b: bb,
-                    view: 0,
-                    similarity: 1.0,
-                });
+                cm.push(
+                    Correspondence::of_vertices((&a, &ta, va), (&b, &tb, vb))
+                        .context("cone vertex without faces")?,
+                );
             }
             let e = semmap::eval::match_errors(&cm, &a, &b, &ga, &gb, 3, 0)?;
             if e.iter().all(|&x| x < 10.0) {

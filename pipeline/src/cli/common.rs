@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use semmap::mesh::{self, validate};
+use semmap::mesh;
 
 pub(crate) fn parse_views(s: &str) -> Result<Vec<semmap_render::View>> {
     Ok(match s {
@@ -48,9 +48,7 @@ pub(crate) fn save_mesh(path: &Path, m: &mesh::Mesh) -> Result<()> {
 
 /// Load a mesh that the method can use (closed, manifold, genus 0), rotated so `up` is +y.
 pub(crate) fn load_genus0(path: &Path, up: Option<&str>) -> Result<mesh::Mesh> {
-    let (m, _) = mesh::load_mesh(path)?;
-    validate(&m).require_genus0(path)?;
-    upright(m, up)
+    upright(semmap::pair::load_genus0(path)?, up)
 }
 
 /// The mesh rotated so that its `up` axis becomes +y (unchanged without one).
@@ -63,43 +61,22 @@ pub(crate) fn upright(mut m: mesh::Mesh, up: Option<&str>) -> Result<mesh::Mesh>
     Ok(m)
 }
 
-/// Ground-truth correspondences of a pair (`.vts`, 1-based), checked against the meshes and each other.
-pub(crate) fn load_gt(
-    ga: &Path,
-    gb: &Path,
-    a: &mesh::Mesh,
-    b: &mesh::Mesh,
-) -> Result<(Vec<u32>, Vec<u32>)> {
-    let va = semmap::eval::load_vts(ga, a.vertices.len())?;
-    let vb = semmap::eval::load_vts(gb, b.vertices.len())?;
-    if va.len() != vb.len() {
-        bail!(
-            "{} and {} list {} and {} vertices: they must pair up",
-            ga.display(),
-            gb.display(),
-            va.len(),
-            vb.len()
-        );
-    }
-    Ok((va, vb))
-}
-
 /// Fuzzy matches from `semmap matches`, checked to name faces of these two meshes.
 pub(crate) fn load_pair_matches(
     path: &Path,
     a: &mesh::Mesh,
     b: &mesh::Mesh,
-) -> Result<Vec<semmap::matching::FuzzyMatch>> {
-    let ms = semmap::matching::load_matches(path)?;
+) -> Result<Vec<semmap::matching::Correspondence>> {
+    let ms = semmap::mesh::correspondence::load(path)?;
     if let Some(x) = ms
         .iter()
-        .find(|x| x.face_a as usize >= a.faces.len() || x.face_b as usize >= b.faces.len())
+        .find(|x| x.a.face as usize >= a.faces.len() || x.b.face as usize >= b.faces.len())
     {
         bail!(
             "{}: a match names face {} of A / {} of B, but the meshes have {} / {} faces: matches of other shapes?",
             path.display(),
-            x.face_a,
-            x.face_b,
+            x.a.face,
+            x.b.face,
             a.faces.len(),
             b.faces.len()
         );
@@ -157,6 +134,11 @@ pub(crate) fn mesh_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
+/// The progress-bar template of a training stage.
+pub(crate) fn step_template(what: &str) -> String {
+    format!("{what} {{bar:40}} {{pos}}/{{len}} steps, loss {{msg}} (eta {{eta}})")
+}
+
 /// A progress bar over training steps (hidden when quiet).
 pub(crate) fn step_bar(quiet: bool, steps: usize, what: &str) -> indicatif::ProgressBar {
     let bar = if quiet {
@@ -164,11 +146,6 @@ pub(crate) fn step_bar(quiet: bool, steps: usize, what: &str) -> indicatif::Prog
     } else {
         indicatif::ProgressBar::new(steps as u64)
     };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(&format!(
-            "{what} {{bar:40}} {{pos}}/{{len}} steps, loss {{msg}} (eta {{eta}})"
-        ))
-        .expect("template"),
-    );
+    bar.set_style(indicatif::ProgressStyle::with_template(&step_template(what)).expect("template"));
     bar
 }

@@ -170,16 +170,26 @@ pub(crate) fn matches_cmd(
     o: &MatchOpts,
 ) -> Result<ExitCode> {
     let t0 = std::time::Instant::now();
-    let o = &for_pair(o, a_path, b_path);
     // Every input is checked before any heavy work.
     check_up(o)?;
-    let a = load_genus0(a_path, None)?;
-    let b = load_genus0(b_path, None)?;
+    let a = semmap::pair::load_genus0(a_path)?;
+    let b = semmap::pair::load_genus0(b_path)?;
     let gt = match (&o.gt_a, &o.gt_b) {
-        (Some(ga), Some(gb)) => Some(load_gt(ga, gb, &a, &b)?),
+        (Some(ga), Some(gb)) => Some(semmap::pair::load_gt(ga, gb, &a, &b)?),
         _ => None,
     };
-    let set = compute_matches(&a, &b, o)?;
+    set_threads(o.threads);
+    let mut settings = semmap::pair::PairSettings::for_files(a_path, b_path);
+    settings.model = o.model.clone();
+    settings.model_spec = o.model_spec.clone();
+    settings.match_output = o.match_output.clone();
+    settings.matching = match_settings(o, a_path, b_path)?;
+    let plan = semmap::pair::MatchPlan::new(&settings)?;
+    let mut bars = Bars::new(false);
+    let set = plan.run(&a, &b, o.threads, &mut |e| bars.event(e))?;
+    for (level, text) in semmap::pair::report::orientation_messages(&set, &settings.matching.up) {
+        bars.event(semmap::pair::Event::Message { level, text: &text });
+    }
     let secs = t0.elapsed().as_secs_f64();
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     let errors = match &gt {
@@ -205,7 +215,7 @@ pub(crate) fn matches_cmd(
         "seconds": secs,
         "gt_error_x100_sqrt_area": errors,
     });
-    semmap::matching::save_matches(&out.join("matches.bin"), &set.matches)?;
+    semmap::mesh::correspondence::save(&out.join("matches.bin"), &set.matches)?;
     semmap::mesh::io::write_atomic(
         &out.join("matches.json"),
         serde_json::to_string_pretty(&summary)?.as_bytes(),
@@ -225,26 +235,46 @@ pub(crate) fn eval_cmd(
     let a = load_checked(a_path)?;
     let b = load_checked(b_path)?;
     let gt = match gt {
-        Some((ga, gb)) => Some(load_gt(ga, gb, &a, &b)?),
+        Some((ga, gb)) => Some(semmap::pair::load_gt(ga, gb, &a, &b)?),
         None => None,
     };
-    let a_to_b = semmap::peers::read_table(ab, a.vertices.len(), &b)?;
+    let a_to_b = semmap::metrics::read_table(ab, a.vertices.len(), &b)?;
     let b_to_a = match ba {
-        Some(p) => Some(semmap::peers::read_table(p, b.vertices.len(), &a)?),
+        Some(p) => Some(semmap::metrics::read_table(p, b.vertices.len(), &a)?),
         None => None,
     };
     let acc = match &gt {
-        Some((ga, gb)) => Some(semmap::map::accuracy(&b, &a_to_b, ga, gb, sample, 0)?),
+        Some((ga, gb)) => Some(semmap::metrics::accuracy(&b, &a_to_b, ga, gb, sample, 0)?),
         None => None,
     };
-    let (inv, collapsed) = semmap::peers::table_inv(&a, &b, &a_to_b);
+    let (inv, collapsed) = semmap::metrics::inv(&a, &b, &a_to_b);
     let bij = b_to_a
         .as_ref()
-        .map(|t| semmap::peers::table_bij(&a, &b, &a_to_b, t));
+        .map(|t| semmap::metrics::bij(&a, &b, &a_to_b, t));
     println!(
         "{}",
         serde_json::json!({ "acc_x100": acc, "inv_percent": inv, "collapsed_percent": collapsed, "bij": bij })
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+pub(crate) fn apply_cmd(dir: &Path, points: &Path, out: Option<&Path>) -> Result<ExitCode> {
+    let map = semmap::pair::SavedMap::load(dir)?;
+    let pts = semmap::metrics::read_points(points, &map.a)?;
+    let images = map.apply(&pts)?;
+    match out {
+        Some(path) => {
+            semmap::metrics::write_table(path, &images)?;
+            eprintln!("{} points mapped; wrote {}", images.len(), path.display());
+        }
+        None => {
+            use std::io::Write;
+            let mut s = std::io::stdout().lock();
+            for im in &images {
+                writeln!(s, "{}", semmap::metrics::table_line(im))?;
+            }
+        }
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -255,8 +285,8 @@ pub(crate) fn icp_cmd(
     iterations: usize,
     out: &Path,
 ) -> Result<ExitCode> {
-    let a = load_genus0(a_path, None)?;
-    let b = load_genus0(b_path, None)?;
+    let a = semmap::pair::load_genus0(a_path)?;
+    let b = semmap::pair::load_genus0(b_path)?;
     let rep: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(report)
             .with_context(|| format!("{}: cannot read", report.display()))?,
@@ -272,134 +302,10 @@ pub(crate) fn icp_cmd(
     let (ra, rb) = (rot("rotation_a")?, rot("rotation_b")?);
     let (ab, ba) = semmap::peers::icp_baseline(&a, &b, &ra, &rb, iterations);
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
-    semmap::map::write_table(&out.join("a_to_b.txt"), &ab)?;
-    semmap::map::write_table(&out.join("b_to_a.txt"), &ba)?;
+    semmap::metrics::write_table(&out.join("a_to_b.txt"), &ab)?;
+    semmap::metrics::write_table(&out.join("b_to_a.txt"), &ba)?;
     Ok(ExitCode::SUCCESS)
 }
-
-/// The stages after the matches: cones, cut and layouts, the distilled map.
-pub(crate) struct MapRun {
-    pub(crate) pick: semmap::param::ConePick,
-    pub(crate) pa: semmap::param::SquareParam,
-    pub(crate) pb: semmap::param::SquareParam,
-    pub(crate) r: semmap::map::MapResult,
-    /// B's neural surface fit, when one was used, and whether it came from the cache.
-    pub(crate) surface: Option<(semmap_models::neural::FitReport, bool)>,
-    /// Seconds for cones, cut + layouts, surface fit, map.
-    pub(crate) seconds: [f64; 4],
-}
-
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn map_from_matches(
-    a: &mesh::Mesh,
-    b: &mesh::Mesh,
-    ms: &[semmap::matching::FuzzyMatch],
-    cut: &CutOpts,
-    ds: &semmap_models::distil::DistilSettings,
-    quiet: bool,
-    cached_cones: Option<semmap::param::ConePick>,
-    neural: Option<(
-        &semmap_models::neural::NeuralSettings,
-        &semmap::cache::StageCache,
-        &semmap::cache::Key,
-    )>,
-) -> Result<MapRun> {
-    let (cs, ls) = cut.settings();
-    let t = std::time::Instant::now();
-    let options = match cached_cones {
-        Some(pick) => vec![pick],
-        None => semmap::param::pick_cone_options(a, b, ms, &cs, CONE_OPTIONS)
-            .context("picking cones")?,
-    };
-    let t_cones = t.elapsed().as_secs_f64();
-    let t = std::time::Instant::now();
-    let (ta, tb) = (mesh::Topology::new(a), mesh::Topology::new(b));
-    let (pick, pa, pb) = semmap::param::param_pair_options((a, &ta), (b, &tb), &options, &ls)
-        .context("cut and layout")?;
-    let t_param = t.elapsed().as_secs_f64();
-    let t = std::time::Instant::now();
-    let surface = match neural {
-        None => None,
-        Some((ns, cache, key)) => {
-            let mut k = semmap::cache::Key::new("surface_b");
-            k.add(key.hex().as_bytes())
-                .add(serde_json::to_string(&pick.b)?.as_bytes())
-                .add(format!("{cut:?}").as_bytes())
-                .add(serde_json::to_string(ns)?.as_bytes());
-            let cached = cache
-                .get::<semmap_models::neural::FitReport>("surface_b", &k)
-                .and_then(|(bytes, rep)| {
-                    semmap_models::neural::NeuralSurface::from_bytes(
-                        &bytes,
-                        ns,
-                        semmap_models::device(),
-                    )
-                    .ok()
-                    .map(|f| (f, rep))
-                });
-            match cached {
-                Some((f, rep)) => Some((f, rep, true)),
-                None => {
-                    let bar = step_bar(quiet, ns.iterations, "B's neural surface");
-                    let (f, rep) = semmap::surfaces::fit_for_map(b, &pb, ns, &mut |it, loss| {
-                        bar.set_position(it as u64);
-                        bar.set_message(format!("{loss:.3e}"));
-                    })?;
-                    bar.finish_and_clear();
-                    cache.put("surface_b", &k, &f.to_bytes()?, &rep)?;
-                    Some((f, rep, false))
-                }
-            }
-        }
-    };
-    if let Some((_, rep, hit)) = &surface {
-        tracing::info!(
-            "B's neural surface ({}): mean error {:.2}‰ of the diagonal, max {:.1}‰, seam {:.2}‰",
-            if *hit { "cached" } else { "fitted" },
-            1e3 * rep.mean_error,
-            1e3 * rep.max_error,
-            1e3 * rep.seam_error
-        );
-    }
-    let t_surface = t.elapsed().as_secs_f64();
-    let t = std::time::Instant::now();
-    let bar = if quiet {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(ds.iterations as u64)
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "map {bar:40} {pos}/{len} steps, loss {msg} (eta {eta})",
-        )
-        .expect("template"),
-    );
-    let (_, r) = semmap::map::map_pair(
-        a,
-        b,
-        &pa,
-        &pb,
-        ms,
-        ds,
-        surface.as_ref().map(|s| &s.0),
-        &mut |it, loss| {
-            bar.set_position(it as u64);
-            bar.set_message(format!("{loss:.3e}"));
-        },
-    )?;
-    bar.finish_and_clear();
-    Ok(MapRun {
-        pick,
-        pa,
-        pb,
-        r,
-        surface: surface.map(|(_, rep, hit)| (rep, hit)),
-        seconds: [t_cones, t_param, t_surface, t.elapsed().as_secs_f64()],
-    })
-}
-
-/// Cone choices tried, in rank order, until both layouts are bijective (each failure costs ~50 ms).
-pub(crate) const CONE_OPTIONS: usize = 10;
 
 pub(crate) fn cut_cmd(
     a_path: &Path,
@@ -410,9 +316,9 @@ pub(crate) fn cut_cmd(
 ) -> Result<ExitCode> {
     use semmap::param::SquareParam;
     let t0 = std::time::Instant::now();
-    let a = load_genus0(a_path, None)?;
+    let a = semmap::pair::load_genus0(a_path)?;
     let b = match b_path {
-        Some(p) => Some(load_genus0(p, None)?),
+        Some(p) => Some(semmap::pair::load_genus0(p)?),
         None => None,
     };
     let fuzzy = match (&b, matches) {
@@ -425,7 +331,7 @@ pub(crate) fn cut_cmd(
     // With matches: cone choices for the pair; alone: SquareParam::for_shape spreads its own.
     let options = match (&b, &fuzzy) {
         (Some(b), Some(ms)) => Some(
-            semmap::param::pick_cone_options(&a, b, ms, &cs, CONE_OPTIONS)
+            semmap::param::pick_cone_options(&a, b, ms, &cs, semmap::pair::CONE_OPTIONS)
                 .context("picking cones")?,
         ),
         _ => None,
@@ -525,73 +431,62 @@ pub(crate) fn map_cmd(
     threads: usize,
 ) -> Result<ExitCode> {
     let t0 = std::time::Instant::now();
-    if threads > 0 {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build_global()
-            .ok();
-    }
-    semmap_models::set_threads(threads);
+    set_threads(threads);
     so.apply_device()?;
-    let a = load_genus0(a_path, None)?;
-    let b = load_genus0(b_path, None)?;
+    let a = semmap::pair::load_genus0(a_path)?;
+    let b = semmap::pair::load_genus0(b_path)?;
     let ms = load_pair_matches(matches, &a, &b)?;
     let gt = match gt {
-        Some((ga, gb)) => Some(load_gt(ga, gb, &a, &b)?),
+        Some((ga, gb)) => Some(semmap::pair::load_gt(ga, gb, &a, &b)?),
         None => None,
     };
-    let mut ds = semmap_models::distil::DistilSettings {
+    let mut s = semmap::pair::PairSettings::for_files(a_path, b_path);
+    (s.cones, s.layout) = o.settings();
+    s.neural_b = so.settings()?;
+    s.distil = semmap_models::distil::DistilSettings {
         iterations,
         seed,
         jacobian_by_differences: !autograd_jacobian,
         ..Default::default()
     };
     if no_filter {
-        ds.filter_at.clear();
+        s.distil.filter_at.clear();
     }
     if let Some(w) = w_smooth {
-        ds.w_smooth = w;
+        s.distil.w_smooth = w;
     }
     if let Some(w) = w_seam {
-        ds.w_seam = w;
+        s.distil.w_seam = w;
     }
-    let MapRun {
+    let cache = semmap::cache::StageCache::new(out, true);
+    let mut key = semmap::cache::Key::new("mesh");
+    key.add_file(b_path)?;
+    let mut bars = Bars::new(false);
+    let semmap::pair::MapStage {
         pick,
         pa,
         pb,
-        r,
+        map: r,
         surface,
         seconds: [t_cones, t_param, t_surface, t_map],
-    } = {
-        let ns = so.settings()?;
-        let cache = semmap::cache::StageCache::new(out, true);
-        let mut key = semmap::cache::Key::new("mesh");
-        key.add_file(b_path)?;
-        map_from_matches(
-            &a,
-            &b,
-            &ms,
-            o,
-            &ds,
-            false,
-            None,
-            ns.as_ref().map(|ns| (ns, &cache, &key)),
-        )?
-    };
+        ..
+    } = semmap::pair::map_stage(&a, &b, &ms, &s, None, (&cache, &key), &mut |e| {
+        bars.event(e)
+    })?;
     let acc = match &gt {
-        Some((ga, gb)) => Some(semmap::map::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
+        Some((ga, gb)) => Some(semmap::metrics::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
         None => None,
     };
     std::fs::create_dir_all(out)
         .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
-    semmap::map::write_table(&out.join("a_to_b.txt"), &r.a_to_b)?;
-    semmap::map::write_table(&out.join("b_to_a.txt"), &r.b_to_a)?;
+    semmap::metrics::write_table(&out.join("a_to_b.txt"), &r.a_to_b)?;
+    semmap::metrics::write_table(&out.join("b_to_a.txt"), &r.b_to_a)?;
     let j = serde_json::json!({
         "a": a_path.display().to_string(), "b": b_path.display().to_string(),
         "cones": pick, "layout_a": pa.report, "layout_b": pb.report,
-        "inv_percent": r.inv_percent, "inv_jacobian_percent": r.inv_jacobian_percent, "bij": r.bij, "inverse_residual_max": r.inverse_residual_max,
+        "inv_percent": r.inv_percent, "collapsed_percent": r.collapsed_percent, "inv_jacobian_percent": r.inv_jacobian_percent, "bij": r.bij, "inverse_residual_max": r.inverse_residual_max,
         "inverse_failures": r.inverse_failures,
-        "acc_x100": acc, "training": r.training, "settings": ds,
+        "acc_x100": acc, "training": r.training, "settings": s.distil,
         "surface_b": surface.as_ref().map(|(rep, hit)| serde_json::json!({ "fit": rep, "cached": hit })),
         "seconds": { "cones": t_cones, "cut_and_layout": t_param, "surface": t_surface, "map": t_map, "total": t0.elapsed().as_secs_f64() },
     });
@@ -613,91 +508,11 @@ pub(crate) fn map_cmd(
     Ok(ExitCode::SUCCESS)
 }
 
-/// Fuzzy matches of two loaded (and oriented) meshes with the given options: the ViT is loaded and
-/// checked first, then renders, features and matches run with a progress bar.
-pub(crate) fn compute_matches(
-    a: &mesh::Mesh,
-    b: &mesh::Mesh,
+pub(crate) fn match_settings(
     o: &MatchOpts,
-) -> Result<semmap::matching::MatchSet> {
-    let plan = MatchPlan::new(o)?;
-    run_matches(a, b, o, plan, false)
-}
-
-/// What the matching stage will run with: the model, its spec and the stage settings.
-pub(crate) struct MatchPlan {
-    pub(crate) model_path: PathBuf,
-    pub(crate) spec: semmap_onnx::ModelSpec,
-    pub(crate) settings: semmap::matching::MatchSettings,
-}
-
-impl MatchPlan {
-    pub(crate) fn new(o: &MatchOpts) -> Result<Self> {
-        let model_path = match &o.model {
-            Some(p) => p.clone(),
-            None => semmap_onnx::default_model_path()?,
-        };
-        let mut spec = semmap_onnx::ModelSpec::for_model(&model_path, o.model_spec.as_deref())?;
-        if let Some(m) = &o.match_output {
-            spec.matching_output = m.clone();
-        }
-        Ok(MatchPlan {
-            model_path,
-            spec,
-            settings: match_settings(o)?,
-        })
-    }
-
-    /// The cache key of the matching stage: both meshes' files, the model file and spec, the settings.
-    pub(crate) fn key(&self, a: &Path, b: &Path) -> Result<semmap::cache::Key> {
-        let mut k = semmap::cache::Key::new("matches");
-        k.add_file(a)?.add_file(b)?.add_file(&self.model_path)?;
-        k.add(format!("{:?}", self.spec).as_bytes())
-            .add(format!("{:?}", self.settings).as_bytes());
-        Ok(k)
-    }
-}
-
-pub(crate) fn run_matches(
-    a: &mesh::Mesh,
-    b: &mesh::Mesh,
-    o: &MatchOpts,
-    plan: MatchPlan,
-    quiet: bool,
-) -> Result<semmap::matching::MatchSet> {
-    if o.threads > 0 {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(o.threads)
-            .build_global()
-            .ok();
-    }
-    let MatchPlan {
-        model_path,
-        spec,
-        settings,
-    } = plan;
-    let views = settings.views;
-    let mut vit = semmap_onnx::Vit::load(&model_path, spec, o.threads)?;
-    let bar = indicatif::ProgressBar::new((views.0 * views.1) as u64).with_style(
-        indicatif::ProgressStyle::with_template(
-            "{msg} {bar:40} {pos}/{len} view pairs  {elapsed} (eta {eta})",
-        )
-        .expect("template"),
-    );
-    if quiet {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
-    bar.set_message("orienting, then matching");
-    let set = semmap::matching::fuzzy_matches(&mut vit, a, b, &settings, |_, k, _| {
-        bar.set_message("matching");
-        bar.set_position(k as u64)
-    })?;
-    bar.finish_and_clear();
-    warn_orientation(&set, o);
-    Ok(set)
-}
-
-pub(crate) fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSettings> {
+    a: &Path,
+    b: &Path,
+) -> Result<semmap::matching::MatchSettings> {
     let views = parse_grid(&o.views)?;
     let settings = semmap::matching::MatchSettings {
         render: semmap_render::RenderSettings {
@@ -713,50 +528,10 @@ pub(crate) fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSet
         gbuffer_mask: o.gbuffer_mask,
         align_gbuffer_mask: !o.align_pca_mask,
         skip_alignment: o.no_align,
-        up: up_choice(o),
+        up: up_choice(o, a, b),
         ..Default::default()
     };
     Ok(settings)
-}
-
-/// Warn about an uncertain orientation (the user sees it; report.json has the numbers); by default,
-/// say when each shape kept its own estimate (files of different formats), when A was turned by
-/// the pooled up estimate, or when it was taken as given (+y) while its own ground supports clearly
-/// point elsewhere.
-pub(crate) fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) {
-    use semmap::upright::Decided;
-    if let Some(or) = &set.orientation {
-        if up_by_default(o) && o.separate_sources {
-            eprintln!(
-                "note: A and B are files of different formats, so each shape's up axis comes from its own ground supports where they decide (A {}, B {}); give --up AXIS if both share one",
-                or.up_a, or.up_b
-            );
-        } else if let (true, Some(own), Some(pooled)) =
-            (up_by_default(o), or.estimates.first(), or.estimates.get(2))
-        {
-            if or.up_a != "+y" {
-                eprintln!(
-                    "note: A's up axis taken as {} from both shapes' ground supports (decided by {}); --up-a +y keeps A as given",
-                    or.up_a,
-                    pooled.decided_by.as_str()
-                );
-            } else if pooled.is_weak() && own.decided_by == Decided::Supports && own.axis != "+y" {
-                eprintln!(
-                    "note: A is taken as given (+y up): the two shapes' ground supports do not decide, but A's alone say it stands on {}: if the map looks wrong, try --up-a auto",
-                    own.axis
-                );
-            }
-        }
-        tracing::info!(up_a = %or.up_a, up_b = %or.up_b, margin = ?or.margin, relative_margin = or.relative_margin, "orientation");
-        let low = semmap::matching::Orientation::LOW_MARGIN;
-        if let Some(m) = or.margin.filter(|&m| m < low) {
-            let est = |k: usize| or.estimates.get(k).map_or("?", |e| e.axis.as_str());
-            eprintln!(
-                "warning: near tie between up axes (A {}, B {}; score margin {m:.3} < {low}): if the map looks wrong, give --up-a/--up-b (the ground-support estimate says A {}, B {})",
-                or.up_a, or.up_b, est(0), est(1)
-            );
-        }
-    }
 }
 
 /// The up axes from `--up`, `--up-a`, `--up-b`. Without any: A's estimated from both shapes'
@@ -764,14 +539,10 @@ pub(crate) fn warn_orientation(set: &semmap::matching::MatchSet, o: &MatchOpts) 
 /// files of different formats (`UpChoice::default_separate`) — unless `--orient-both` (searched)
 /// or `--no-orient` / `--no-align` (as given); B's searched unless `--no-orient` (+y). `--up` alone says both
 /// shapes share one up axis (`--up auto`: estimated from both shapes pooled, weak or not).
-pub(crate) fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
+pub(crate) fn up_choice(o: &MatchOpts, a: &Path, b: &Path) -> semmap::matching::UpChoice {
     use semmap::matching::UpChoice;
     if up_by_default(o) {
-        return if o.separate_sources {
-            UpChoice::default_separate()
-        } else {
-            UpChoice::default_pair()
-        };
+        return UpChoice::for_files(a, b);
     }
     let given = |x: &Option<String>| x.clone().or_else(|| o.up.clone());
     UpChoice {
@@ -781,25 +552,6 @@ pub(crate) fn up_choice(o: &MatchOpts) -> semmap::matching::UpChoice {
         weak: None,
         search_weak_b: false,
     }
-}
-
-/// Whether two mesh files look like one source, whose files share an up axis (what the default
-/// orientation's pooling assumes): the same format (file extension, case aside). A file of another
-/// format was made by another tool (spot.obj onto a SMAL_r .off: +y up against −y up).
-pub(crate) fn same_source(a: &Path, b: &Path) -> bool {
-    let ext = |p: &Path| {
-        p.extension()
-            .map(|e| e.to_string_lossy().to_ascii_lowercase())
-    };
-    ext(a) == ext(b)
-}
-
-/// `o` for the pair of files `a`, `b` (the default orientation pools nothing when they do not look
-/// like one source).
-pub(crate) fn for_pair(o: &MatchOpts, a: &Path, b: &Path) -> MatchOpts {
-    let mut o = o.clone();
-    o.separate_sources = !same_source(a, b);
-    o
 }
 
 /// No option about up axes or the search: `UpChoice::default_pair` applies, or

@@ -13,7 +13,7 @@ use pathfinding::prelude::{kuhn_munkres, Matrix};
 use super::cut::{edge_dijkstra, Cones};
 use super::ParamError;
 use crate::geodesic::SteinerGeodesics;
-use crate::matching::FuzzyMatch;
+use crate::matching::{Correspondence, FacePoint};
 use crate::mesh::topology::{Topology, NONE};
 use crate::mesh::{dist, Mesh, SurfacePoint, Vec3};
 
@@ -84,17 +84,9 @@ pub fn face_regions(mesh: &Mesh, topo: &Topology, n: usize) -> Vec<u32> {
     mesh.faces.iter().map(|f| label[f[0] as usize]).collect()
 }
 
-fn point(mesh: &Mesh, f: u32, b: [f32; 3]) -> Vec3 {
-    SurfacePoint::Face {
-        f,
-        bary: b.map(|x| x as f64),
-    }
-    .position(mesh)
-}
-
 /// The vertex nearest the medoid of some surface points.
-fn medoid_vertex(mesh: &Mesh, pts: &[(u32, [f32; 3])]) -> u32 {
-    let pos: Vec<Vec3> = pts.iter().map(|&(f, b)| point(mesh, f, b)).collect();
+fn medoid_vertex(mesh: &Mesh, pts: &[FacePoint]) -> u32 {
+    let pos: Vec<Vec3> = pts.iter().map(|p| p.position(mesh)).collect();
     let best = (0..pos.len())
         .min_by(|&i, &j| {
             let si: f64 = pos.iter().map(|q| dist(pos[i], *q)).sum();
@@ -102,9 +94,8 @@ fn medoid_vertex(mesh: &Mesh, pts: &[(u32, [f32; 3])]) -> u32 {
             si.total_cmp(&sj)
         })
         .unwrap_or(0);
-    let (f, b) = pts[best];
-    let k = (0..3).max_by(|&x, &y| b[x].total_cmp(&b[y])).unwrap_or(0);
-    mesh.faces[f as usize][k]
+    let p = pts[best];
+    mesh.faces[p.face as usize][p.nearest_corner()]
 }
 
 /// Index of the most central of three points given pairwise distances [01, 02, 12].
@@ -128,7 +119,7 @@ fn order(tri: [u32; 3], root: usize) -> Cones {
 pub fn pick_cones(
     a: &Mesh,
     b: &Mesh,
-    matches: &[FuzzyMatch],
+    matches: &[Correspondence],
     s: &ConeSettings,
 ) -> Result<ConePick, ParamError> {
     let mut options = pick_cone_options(a, b, matches, s, 1)?;
@@ -140,7 +131,7 @@ pub fn pick_cones(
 pub fn pick_cone_options(
     a: &Mesh,
     b: &Mesh,
-    matches: &[FuzzyMatch],
+    matches: &[Correspondence],
     s: &ConeSettings,
     n: usize,
 ) -> Result<Vec<ConePick>, ParamError> {
@@ -151,11 +142,11 @@ pub fn pick_cone_options(
     );
     let mut counts: HashMap<(u32, u32), (u32, f64)> = HashMap::new();
     for m in matches {
-        let (Some(&x), Some(&y)) = (ra.get(m.face_a as usize), rb.get(m.face_b as usize)) else {
-            return Err(ParamError::Cones(format!(
-                "match face {} / {} is not on the meshes",
-                m.face_a, m.face_b
-            )));
+        let (Some(&x), Some(&y)) = (ra.get(m.a.face as usize), rb.get(m.b.face as usize)) else {
+            return Err(ParamError::MatchOffMesh {
+                a: m.a.face,
+                b: m.b.face,
+            });
         };
         let e = counts.entry((x, y)).or_default();
         e.0 += 1;
@@ -176,9 +167,7 @@ pub fn pick_cone_options(
     cols.sort_unstable();
     cols.dedup();
     if rows.is_empty() {
-        return Err(ParamError::Cones(
-            "no fuzzy matches to pick cones from".into(),
-        ));
+        return Err(ParamError::NoMatches);
     }
     // Maximum-weight assignment (kuhn_munkres wants rows ≤ columns).
     let transpose = rows.len() > cols.len();
@@ -221,7 +210,7 @@ pub fn pick_cone_options(
     let mut members: HashMap<(u32, u32), Vec<usize>> =
         pairs.iter().map(|p| (p.0, Vec::new())).collect();
     for (i, m) in matches.iter().enumerate() {
-        if let Some(list) = members.get_mut(&(ra[m.face_a as usize], rb[m.face_b as usize])) {
+        if let Some(list) = members.get_mut(&(ra[m.a.face as usize], rb[m.b.face as usize])) {
             list.push(i);
         }
     }
@@ -230,16 +219,8 @@ pub fn pick_cone_options(
         .map(|(k, (n, _))| {
             let ms = &members[k];
             let step = ms.len().div_ceil(200).max(1);
-            let pa: Vec<(u32, [f32; 3])> = ms
-                .iter()
-                .step_by(step)
-                .map(|&i| (matches[i].face_a, matches[i].bary_a))
-                .collect();
-            let pb: Vec<(u32, [f32; 3])> = ms
-                .iter()
-                .step_by(step)
-                .map(|&i| (matches[i].face_b, matches[i].bary_b))
-                .collect();
+            let pa: Vec<FacePoint> = ms.iter().step_by(step).map(|&i| matches[i].a).collect();
+            let pb: Vec<FacePoint> = ms.iter().step_by(step).map(|&i| matches[i].b).collect();
             (medoid_vertex(a, &pa), medoid_vertex(b, &pb), *n)
         })
         .collect();
@@ -299,10 +280,11 @@ pub fn pick_cone_options(
             Ok(p) => break p,
             Err(found) => {
                 if tau < 0.1 {
-                    return Err(ParamError::Cones(format!(
-                        "only {found} of {} matched region pairs are at least {tau:.2} apart: too few or too concentrated fuzzy matches",
-                        cands.len()
-                    )));
+                    return Err(ParamError::ConesTooClose {
+                        found,
+                        candidates: cands.len(),
+                        tau,
+                    });
                 }
                 tau *= 0.7;
                 tracing::warn!(

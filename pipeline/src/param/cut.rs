@@ -8,7 +8,7 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-use super::ParamError;
+use super::{CutFault, ParamError};
 use crate::mesh::topology::{Topology, UnionFind, NONE};
 use crate::mesh::{dist, Mesh};
 
@@ -199,45 +199,43 @@ pub fn cut_through(mesh: &Mesh, topo: &Topology, cones: Cones) -> Result<CutMesh
     let n = mesh.vertices.len();
     for v in [r, a, c] {
         if v as usize >= n || topo.vertex_faces(v as usize).is_empty() {
-            return Err(ParamError::Cones(format!(
-                "cone vertex {v} is not a vertex of the surface"
-            )));
+            return Err(ParamError::ConeOffSurface(v));
         }
     }
     if r == a || r == c || a == c {
-        return Err(ParamError::Cones(format!(
-            "the cones are not distinct (root {r}, a {a}, c {c})"
-        )));
+        return Err(ParamError::ConesNotDistinct { root: r, a, c });
     }
     for (x, y) in [(r, a), (r, c), (a, c)] {
         if edge_between(topo, x, y).is_some() {
-            return Err(ParamError::Cones(format!(
-                "cones {x} and {y} are adjacent; cones must be apart"
-            )));
+            return Err(ParamError::ConesAdjacent(x, y));
         }
     }
     let mut blocked = vec![false; n];
     blocked[c as usize] = true;
-    let path_a = shortest_path(mesh, topo, r, a, &blocked).ok_or_else(|| {
-        ParamError::Cut(format!(
-            "no edge path from the root {r} to cone {a} avoiding cone {c}"
-        ))
-    })?;
+    let path_a = shortest_path(mesh, topo, r, a, &blocked).ok_or(ParamError::Cut(
+        CutFault::NoPath {
+            root: r,
+            to: a,
+            avoiding: "cone c",
+        },
+    ))?;
     blocked[c as usize] = false;
     for &v in &path_a[1..] {
         blocked[v as usize] = true;
     }
-    let path_c = shortest_path(mesh, topo, r, c, &blocked).ok_or_else(|| {
-        ParamError::Cut(format!(
-            "no edge path from the root {r} to cone {c} avoiding the path to {a}"
-        ))
-    })?;
+    let path_c = shortest_path(mesh, topo, r, c, &blocked).ok_or(ParamError::Cut(
+        CutFault::NoPath {
+            root: r,
+            to: c,
+            avoiding: "the path to cone a",
+        },
+    ))?;
 
     let mut is_cut = vec![false; topo.edges.len()];
     for p in [&path_a, &path_c] {
         for w in p.windows(2) {
             let e = edge_between(topo, w[0], w[1])
-                .ok_or_else(|| ParamError::Cut("cut path left the edges".into()))?;
+                .ok_or(ParamError::Cut(CutFault::PathLeftEdges))?;
             is_cut[e as usize] = true;
         }
     }
@@ -253,10 +251,7 @@ pub fn cut_through(mesh: &Mesh, topo: &Topology, cones: Cones) -> Result<CutMesh
     for (e, &[u, v]) in topo.edges.iter().enumerate() {
         let fs = topo.edge_faces(e);
         if fs.len() != 2 {
-            return Err(ParamError::Cut(format!(
-                "edge ({u}, {v}) has {} faces: the surface must be closed and manifold",
-                fs.len()
-            )));
+            return Err(ParamError::Cut(CutFault::NotManifold(u, v, fs.len())));
         }
         if !is_cut[e] {
             uf.union(corner(fs[0], u), corner(fs[1], u));
@@ -291,10 +286,7 @@ pub fn cut_through(mesh: &Mesh, topo: &Topology, cones: Cones) -> Result<CutMesh
             if is_cut[topo.face_edges[f][k] as usize] {
                 let (x, y) = (face[k], face[(k + 1) % 3]);
                 if next[x as usize] != NONE {
-                    return Err(ParamError::Cut(format!(
-                        "the cut boundary is not a simple loop at vertex {}",
-                        to_input[x as usize]
-                    )));
+                    return Err(ParamError::Cut(CutFault::NotSimple(to_input[x as usize])));
                 }
                 next[x as usize] = y;
             }
@@ -307,35 +299,29 @@ pub fn cut_through(mesh: &Mesh, topo: &Topology, cones: Cones) -> Result<CutMesh
                 && next[x as usize] != NONE
                 && to_input[next[x as usize] as usize] == first_a
         })
-        .ok_or_else(|| {
-            ParamError::Cut("the root has no boundary copy facing the path to a".into())
-        })?;
+        .ok_or(ParamError::Cut(CutFault::RootCopy))?;
     let mut boundary = vec![start];
     let mut x = next[start as usize];
     while x != start {
         if x == NONE || boundary.len() > nc {
-            return Err(ParamError::Cut(
-                "the cut boundary is not one closed loop".into(),
-            ));
+            return Err(ParamError::Cut(CutFault::NotOneLoop));
         }
         boundary.push(x);
         x = next[x as usize];
     }
     let expected = 2 * (path_a.len() - 1) + 2 * (path_c.len() - 1);
     if boundary.len() != expected {
-        return Err(ParamError::Cut(format!(
-            "the boundary loop has {} vertices, expected {expected}",
-            boundary.len()
-        )));
+        return Err(ParamError::Cut(CutFault::LoopLength {
+            found: boundary.len(),
+            expected,
+        }));
     }
     let ia = path_a.len() - 1;
     let ir = 2 * ia;
     let ic = ir + path_c.len() - 1;
     let inp = |i: usize| to_input[boundary[i] as usize];
     if inp(ia) != a || inp(ir) != r || inp(ic) != c {
-        return Err(ParamError::Cut(
-            "the boundary loop does not pass root → a → root → c in order".into(),
-        ));
+        return Err(ParamError::Cut(CutFault::Order));
     }
     let cut = CutMesh {
         cones,
@@ -349,10 +335,10 @@ pub fn cut_through(mesh: &Mesh, topo: &Topology, cones: Cones) -> Result<CutMesh
     };
     let chi = cut.euler_characteristic();
     if chi != 1 || cut.boundary_loops() != 1 {
-        return Err(ParamError::Cut(format!(
-            "the cut surface is not a disk (Euler characteristic {chi}, {} boundary loops): is the mesh genus 0?",
-            cut.boundary_loops()
-        )));
+        return Err(ParamError::Cut(CutFault::NotDisk {
+            chi: chi as i64,
+            loops: cut.boundary_loops(),
+        }));
     }
     Ok(cut)
 }

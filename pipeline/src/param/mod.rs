@@ -22,16 +22,63 @@ use crate::mesh::{Mesh, SurfacePoint, Topology, Vec3};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ParamError {
-    #[error("cones: {0}")]
-    Cones(String),
+    #[error("cones: cone vertex {0} is not a vertex of the surface")]
+    ConeOffSurface(u32),
+    #[error("cones: the cones are not distinct (root {root}, a {a}, c {c})")]
+    ConesNotDistinct { root: u32, a: u32, c: u32 },
+    #[error("cones: cones {0} and {1} are adjacent; cones must be apart")]
+    ConesAdjacent(u32, u32),
+    #[error("cones: match face {a} / {b} is not on the meshes")]
+    MatchOffMesh { a: u32, b: u32 },
+    #[error("cones: no fuzzy matches to pick cones from")]
+    NoMatches,
+    #[error("cones: only {found} of {candidates} matched region pairs are at least {tau:.2} apart: too few or too concentrated fuzzy matches")]
+    ConesTooClose {
+        found: usize,
+        candidates: usize,
+        tau: f64,
+    },
+    #[error("cones: no cone choice to try")]
+    NoConeChoice,
     #[error("cut: {0}")]
-    Cut(String),
-    #[error("sparse solve failed: {0}")]
-    Solve(String),
+    Cut(CutFault),
+    #[error("sparse solve failed: {what}: {detail}")]
+    Solve {
+        what: &'static str,
+        /// The solver's own message.
+        detail: String,
+    },
     #[error("the layout is not bijective: {flipped} flipped or degenerate UV triangles")]
     NotBijective { flipped: usize },
     #[error(transparent)]
     Geodesic(#[from] crate::geodesic::GeodesicError),
+}
+
+/// Why a cut through three cones failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CutFault {
+    #[error("no edge path from the root {root} to cone {to} avoiding {avoiding}")]
+    NoPath {
+        root: u32,
+        to: u32,
+        avoiding: &'static str,
+    },
+    #[error("cut path left the edges")]
+    PathLeftEdges,
+    #[error("edge ({0}, {1}) has {2} faces: the surface must be closed and manifold")]
+    NotManifold(u32, u32, usize),
+    #[error("the cut boundary is not a simple loop at vertex {0}")]
+    NotSimple(u32),
+    #[error("the root has no boundary copy facing the path to a")]
+    RootCopy,
+    #[error("the cut boundary is not one closed loop")]
+    NotOneLoop,
+    #[error("the boundary loop has {found} vertices, expected {expected}")]
+    LoopLength { found: usize, expected: usize },
+    #[error("the boundary loop does not pass root → a → root → c in order")]
+    Order,
+    #[error("the cut surface is not a disk (Euler characteristic {chi}, {loops} boundary loops): is the mesh genus 0?")]
+    NotDisk { chi: i64, loops: usize },
 }
 
 /// The cones with each of the three as the root (the given one first); the same index in two lists
@@ -65,7 +112,7 @@ pub fn param_pair(
     for (ca, cb) in rerootings(cones_a).into_iter().zip(rerootings(cones_b)) {
         let pa = match SquareParam::new(a.0, a.1, ca, s) {
             Ok(p) => p,
-            Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve(_))) => {
+            Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve { .. })) => {
                 last = Some(e);
                 continue;
             }
@@ -73,7 +120,7 @@ pub fn param_pair(
         };
         match SquareParam::new(b.0, b.1, cb, s) {
             Ok(pb) => return Ok((pa, pb)),
-            Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve(_))) => last = Some(e),
+            Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve { .. })) => last = Some(e),
             Err(e) => return Err(e),
         }
         tracing::warn!(
@@ -102,11 +149,11 @@ pub fn param_pair_options(
                 }
                 return Ok((pick.clone(), pa, pb));
             }
-            Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve(_))) => last = Some(e),
+            Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve { .. })) => last = Some(e),
             Err(e) => return Err(e),
         }
     }
-    Err(last.unwrap_or(ParamError::Cones("no cone choice".into())))
+    Err(last.unwrap_or(ParamError::NoConeChoice))
 }
 
 /// A closed genus-0 mesh cut through three cones and laid out on the square (or, for an orbifold
@@ -166,7 +213,7 @@ impl SquareParam {
         for c in rerootings(cones) {
             match SquareParam::new(mesh, topo, c, s) {
                 Ok(p) => return Ok(p),
-                Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve(_))) => {
+                Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve { .. })) => {
                     tracing::warn!("layout with root {}: {e}; trying another root", c.root);
                     first.get_or_insert(e);
                 }
@@ -183,7 +230,7 @@ impl SquareParam {
         for c in cones::spread_cone_triples(mesh, 5)? {
             match SquareParam::new_any_root(mesh, topo, c, s) {
                 Ok(p) => return Ok(p),
-                Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve(_))) => {
+                Err(e @ (ParamError::NotBijective { .. } | ParamError::Solve { .. })) => {
                     first.get_or_insert(e);
                 }
                 Err(e) => return Err(e),

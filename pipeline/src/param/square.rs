@@ -28,7 +28,7 @@ pub type Uv = [f64; 2];
 pub const CORNERS: [Uv; 4] = [[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]];
 
 /// Layout method.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Layout {
     /// The boundary on the square by arc length; Tutte's embedding with mean-value weights inside.
     Tutte,
@@ -43,13 +43,34 @@ pub enum Layout {
 }
 
 impl Layout {
+    /// The names the command line takes (kebab case), in declaration order.
+    pub const NAMES: [&'static str; 4] = ["tutte", "slim", "orbifold-tutte", "orbifold"];
+}
+
+impl std::str::FromStr for Layout {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "tutte" => Ok(Layout::Tutte),
+            "slim" => Ok(Layout::Slim),
+            "orbifold-tutte" => Ok(Layout::OrbifoldTutte),
+            "orbifold" => Ok(Layout::Orbifold),
+            _ => Err(format!(
+                "unknown layout {s:?}: expected one of {}",
+                Layout::NAMES.join(", ")
+            )),
+        }
+    }
+}
+
+impl Layout {
     /// Whether the boundary is free (bound only by the seam pairing) rather than on the square.
     pub fn is_orbifold(self) -> bool {
         matches!(self, Layout::OrbifoldTutte | Layout::Orbifold)
     }
 }
 
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct LayoutSettings {
     pub layout: Layout,
     /// SLIM iterations at most.
@@ -439,10 +460,14 @@ fn tutte(
         return Ok(uv);
     }
     let m = SparseColMat::try_new_from_triplets(ni, ni, &trip)
-        .map_err(|e| ParamError::Solve(format!("{e:?}")))?;
-    let lu = m
-        .sp_lu()
-        .map_err(|e| ParamError::Solve(format!("Tutte system: {e:?}")))?;
+        .map_err(|e| ParamError::Solve {
+            what: "Tutte system",
+            detail: format!("{e:?}"),
+        })?;
+    let lu = m.sp_lu().map_err(|e| ParamError::Solve {
+        what: "Tutte system",
+        detail: format!("{e:?}"),
+    })?;
     let x = lu.solve(&rhs);
     for v in 0..n {
         if index[v] != usize::MAX {
@@ -741,7 +766,10 @@ fn solve_quadratic(
             }
         }
     }
-    let err = |e: String| ParamError::Solve(format!("layout system: {e}"));
+    let err = |detail: String| ParamError::Solve {
+        what: "layout system",
+        detail,
+    };
     if system.is_none() {
         let (sym, order) = SymbolicSparseColMat::try_new_from_indices(2 * ni, 2 * ni, &idx)
             .map_err(|e| err(format!("{e:?}")))?;
@@ -820,7 +848,7 @@ fn uv_flips(cut: &CutMesh, uv: &[Uv]) -> usize {
 fn start_with_fallbacks(
     mesh: &Mesh,
     cut: &CutMesh,
-    what: &str,
+    what: &'static str,
     mut solve: impl FnMut(&Weights) -> Result<Vec<Uv>, ParamError>,
 ) -> Result<Vec<Uv>, ParamError> {
     let mut from_cut: Option<Vec<f64>> = None;
@@ -847,7 +875,10 @@ fn start_with_fallbacks(
         );
         last = Some(uv);
     }
-    last.ok_or_else(|| ParamError::Solve(format!("{what}: no start")))
+    last.ok_or(ParamError::Solve {
+        what,
+        detail: "no start".to_string(),
+    })
 }
 
 /// Lay the cut mesh out on the square. Returns the UVs (per cut-mesh vertex), the seam pairs and the

@@ -296,7 +296,7 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::shapes;
+    use crate::shapes;
 
     #[test]
     fn sphere_box_torus() {

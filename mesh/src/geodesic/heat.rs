@@ -7,7 +7,7 @@ use faer::{Mat, Side};
 
 use super::laplacian::{cot_at, cotan_laplacian_triplets, lumped_mass};
 use super::GeodesicError;
-use crate::mesh::{cross, dot, norm, scale3, sub, Mesh, SurfacePoint};
+use crate::{cross, dot, norm, scale3, sub, Mesh, SurfacePoint};
 
 /// Heat-method distances with both linear systems factored once.
 pub struct HeatSolver {

@@ -5,7 +5,7 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use super::GeodesicError;
-use crate::mesh::{add, dist, scale3, Mesh, SurfacePoint, Topology, Vec3};
+use crate::{add, dist, scale3, Mesh, SurfacePoint, Topology, Vec3};
 
 /// Geodesic distances by the Steiner-point graph, `k` points per edge.
 pub struct SteinerGeodesics {

@@ -106,7 +106,7 @@ impl ClosestPoint {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::shapes;
+    use crate::shapes;
 
     #[test]
     fn closest_point_on_sphere_is_radial_and_lies_on_mesh() {

@@ -1,7 +1,11 @@
-//! Triangle meshes: plain vertex / face arrays in the input file's order, and what every stage asks
-//! of them (areas, normals, normalization, topology, validation, surface points, closest points).
+//! semmap's mesh core: triangle meshes as plain vertex / face arrays in the input file's order, and
+//! what every stage asks of them (I/O, areas, normals, normalization, topology, validation, surface
+//! points, closest points, geodesics, graph shortest paths, correspondences, up axes). It links none
+//! of the engines (Embree, ONNX Runtime, libtorch).
 
 pub mod closest;
+pub mod correspondence;
+pub mod geodesic;
 pub mod io;
 pub mod surface_point;
 pub mod topology;
@@ -10,6 +14,7 @@ pub mod validate;
 use std::path::PathBuf;
 
 pub use closest::ClosestPoint;
+pub use correspondence::{Correspondence, FacePoint};
 pub use io::{load_mesh, save_obj, save_ply, write_atomic, LoadInfo};
 pub use surface_point::SurfacePoint;
 pub use topology::Topology;

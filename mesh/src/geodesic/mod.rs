@@ -24,5 +24,5 @@ pub enum GeodesicError {
     )]
     Factorization(String),
     #[error("source {0:?} is not on the mesh")]
-    BadSource(crate::mesh::SurfacePoint),
+    BadSource(crate::SurfacePoint),
 }

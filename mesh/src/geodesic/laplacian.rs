@@ -2,7 +2,7 @@
 
 use faer::sparse::{SparseColMat, Triplet};
 
-use crate::mesh::{cross, dot, norm, sub, Mesh};
+use crate::{cross, dot, norm, sub, Mesh};
 
 /// Cotangent of the angle at `o` in the triangle (o, p, q).
 pub(crate) fn cot_at(o: [f64; 3], p: [f64; 3], q: [f64; 3]) -> f64 {
@@ -56,7 +56,7 @@ pub fn lumped_mass(mesh: &Mesh) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::shapes;
+    use crate::shapes;
 
     #[test]
     fn laplacian_kills_constants_and_is_symmetric() {

@@ -684,7 +684,7 @@ pub fn save_obj(path: &Path, mesh: &Mesh, uvs: Option<&[[f64; 2]]>) -> Result<()
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::shapes;
+    use crate::shapes;
 
     fn write(dir: &Path, name: &str, content: &[u8]) -> PathBuf {
         let p = dir.join(name);

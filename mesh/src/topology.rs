@@ -169,7 +169,7 @@ impl UnionFind {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::shapes;
+    use crate::shapes;
 
     #[test]
     fn closed_sphere_incidence() {

@@ -1,0 +1,255 @@
+//! The map metrics of FORMATS.md, in one place: Inv and Bij of vertex tables (ours or another
+//! tool's), and Acc against ground-truth landmarks. `semmap A B`'s report.json, `semmap map`,
+//! `semmap eval` and the benchmarks all score a map through these functions, so they agree on the
+//! same tables. Also the table codec (`f b0 b1 b2` per source vertex).
+
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use crate::mesh::{cross, dot, sub, Mesh, MeshError, SurfacePoint};
+
+pub use crate::mesh::FacePoint;
+
+/// One table line, `f b0 b1 b2` (FORMATS.md), without the newline.
+pub fn table_line(im: &FacePoint) -> String {
+    format!(
+        "{} {:.9} {:.9} {:.9}",
+        im.face, im.bary[0], im.bary[1], im.bary[2]
+    )
+}
+
+/// The point as a table holds it (barycentrics at the written precision), so that metrics computed in
+/// memory are those of the file: `semmap eval` on the tables gives the numbers of report.json.
+pub fn as_written(p: &FacePoint) -> FacePoint {
+    FacePoint {
+        face: p.face,
+        bary: p.bary.map(|x| format!("{x:.9}").parse().unwrap_or(x)),
+    }
+}
+
+/// `f b0 b1 b2` per line (FORMATS.md), written atomically.
+pub fn write_table(path: &Path, images: &[FacePoint]) -> Result<(), MeshError> {
+    let mut s = String::with_capacity(images.len() * 40);
+    for im in images {
+        s.push_str(&table_line(im));
+        s.push('\n');
+    }
+    crate::mesh::write_atomic(path, s.as_bytes())
+}
+
+/// Read a map table (`f b0 b1 b2` per line, one line per vertex of the source) onto `target`.
+pub fn read_table(
+    path: &Path,
+    source_vertices: usize,
+    target: &Mesh,
+) -> Result<Vec<FacePoint>, MeshError> {
+    let out = read_points(path, target)?;
+    if out.len() != source_vertices {
+        return Err(MeshError::Parse {
+            path: path.to_path_buf(),
+            line: out.len(),
+            msg: format!("{} lines for {source_vertices} source vertices", out.len()),
+        });
+    }
+    Ok(out)
+}
+
+/// Read surface points of `target` in the table format (`f b0 b1 b2` per line, any number of lines):
+/// faces checked against the mesh, barycentrics ≥ 0 summing to 1.
+pub fn read_points(path: &Path, target: &Mesh) -> Result<Vec<FacePoint>, MeshError> {
+    let bad = |line: usize, msg: String| MeshError::Parse {
+        path: path.to_path_buf(),
+        line,
+        msg,
+    };
+    let text = std::fs::read_to_string(path).map_err(|source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut out = Vec::new();
+    for (i, l) in text.lines().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        let t: Vec<&str> = l.split_whitespace().collect();
+        if t.len() != 4 {
+            return Err(bad(
+                i + 1,
+                format!("expected `face b0 b1 b2`, found {} fields", t.len()),
+            ));
+        }
+        let face: u32 = t[0].parse().map_err(|_| {
+            bad(
+                i + 1,
+                format!("face index {:?} is not a non-negative integer", t[0]),
+            )
+        })?;
+        if face as usize >= target.faces.len() {
+            return Err(bad(
+                i + 1,
+                format!(
+                    "face {face} out of range (the target has {} faces)",
+                    target.faces.len()
+                ),
+            ));
+        }
+        let mut bary = [0.0f64; 3];
+        for k in 0..3 {
+            bary[k] = t[k + 1]
+                .parse()
+                .map_err(|_| bad(i + 1, format!("barycentric {:?} is not a number", t[k + 1])))?;
+        }
+        if bary.iter().any(|b| !b.is_finite() || *b < -1e-6)
+            || (bary.iter().sum::<f64>() - 1.0).abs() > 1e-4
+        {
+            return Err(bad(
+                i + 1,
+                format!("barycentrics {bary:?} must be ≥ 0 and sum to 1"),
+            ));
+        }
+        out.push(FacePoint { face, bary });
+    }
+    Ok(out)
+}
+
+/// FORMATS.md Inv of a table: percent of A's triangles whose mapped triangle (the images of its three
+/// corners) faces against B's normals where its corners land. Triangles collapsed to a point or a
+/// line (a vertex map sends neighbours to one vertex) are counted apart, in `collapsed`.
+pub fn inv(a: &Mesh, b: &Mesh, a_to_b: &[FacePoint]) -> (f64, f64) {
+    let normals = b.face_normals();
+    let (inv, collapsed) = a
+        .faces
+        .par_iter()
+        .map(|f| {
+            let q = f.map(|v| a_to_b[v as usize].position(b));
+            let n = cross(sub(q[1], q[0]), sub(q[2], q[0]));
+            let reference = f.iter().fold([0.0; 3], |acc, &v| {
+                crate::mesh::add(acc, normals[a_to_b[v as usize].face as usize])
+            });
+            let d = dot(n, reference);
+            if dot(n, n) < 1e-30 {
+                (0, 1)
+            } else {
+                ((d < 0.0) as usize, 0)
+            }
+        })
+        .reduce(|| (0, 0), |x, y| (x.0 + y.0, x.1 + y.1));
+    let n = a.faces.len().max(1) as f64;
+    (100.0 * inv as f64 / n, 100.0 * collapsed as f64 / n)
+}
+
+/// Bij of a pair of tables (faces checked by [`read_table`]): each vertex of A to B, back through the
+/// barycentric blend of its B face's corner images, the distance to where it started ÷ √area(A),
+/// mean (Euclidean, like the map's own Bij).
+pub fn bij(a: &Mesh, b: &Mesh, a_to_b: &[FacePoint], b_to_a: &[FacePoint]) -> f64 {
+    let sa = a.area().sqrt();
+    let total: f64 = (0..a.vertices.len())
+        .into_par_iter()
+        .map(|v| {
+            let im = a_to_b[v];
+            // Back through the barycentric blend of the three corner vertices' images.
+            let f = b.faces[im.face as usize];
+            let back = (0..3).fold([0.0; 3], |acc, k| {
+                crate::mesh::add(
+                    acc,
+                    crate::mesh::scale3(b_to_a[f[k] as usize].position(a), im.bary[k]),
+                )
+            });
+            crate::mesh::dist(back, a.vertices[v]) / sa
+        })
+        .sum();
+    total / a.vertices.len().max(1) as f64
+}
+
+/// Acc: geodesic error on B (Steiner geodesics, ×100 / √area(B)) of the images of A's ground-truth
+/// landmarks, on a seeded sample of up to `sample` landmarks.
+pub fn accuracy(
+    b: &Mesh,
+    a_to_b: &[FacePoint],
+    gt_a: &[u32],
+    gt_b: &[u32],
+    sample: usize,
+    seed: u64,
+) -> Result<crate::eval::ErrorStats, crate::geodesic::GeodesicError> {
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    let mut idx: Vec<usize> = (0..gt_a.len().min(gt_b.len())).collect();
+    idx.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
+    idx.truncate(sample);
+    let geo = crate::geodesic::SteinerGeodesics::new(b, 2)?;
+    let scale = 100.0 / b.area().sqrt();
+    let errs = idx
+        .par_iter()
+        .map(|&k| {
+            let im = a_to_b[gt_a[k] as usize];
+            let d = geo.distance_to(
+                &SurfacePoint::Vertex(gt_b[k]),
+                &[SurfacePoint::Face {
+                    f: im.face,
+                    bary: im.bary,
+                }],
+            )?;
+            Ok(scale * d[0])
+        })
+        .collect::<Result<Vec<f64>, crate::geodesic::GeodesicError>>()?;
+    Ok(crate::eval::stats(errs))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::shapes;
+
+    fn vertex_image(m: &Mesh, v: usize) -> FacePoint {
+        let (f, k) = m
+            .faces
+            .iter()
+            .enumerate()
+            .find_map(|(f, t)| t.iter().position(|&x| x as usize == v).map(|k| (f, k)))
+            .expect("used vertex");
+        let mut bary = [0.0; 3];
+        bary[k] = 1.0;
+        FacePoint {
+            face: f as u32,
+            bary,
+        }
+    }
+
+    #[test]
+    fn identity_tables_have_no_inversions_and_no_round_trip_error() {
+        let m = shapes::blob(3);
+        let id: Vec<FacePoint> = (0..m.vertices.len()).map(|v| vertex_image(&m, v)).collect();
+        assert_eq!(inv(&m, &m, &id), (0.0, 0.0));
+        assert!(bij(&m, &m, &id, &id) < 1e-12);
+        // Onto the same surface with every face turned over, every mapped triangle faces against it.
+        let mut flipped = m.clone();
+        flipped.faces.iter_mut().for_each(|f| f.swap(1, 2));
+        let id_flipped: Vec<FacePoint> = (0..m.vertices.len())
+            .map(|v| vertex_image(&flipped, v))
+            .collect();
+        assert!(inv(&m, &flipped, &id_flipped).0 > 99.0);
+    }
+
+    #[test]
+    fn bad_tables_name_file_and_line() {
+        let m = shapes::blob(2);
+        let dir = tempfile::tempdir().expect("tmp");
+        let p = dir.path().join("t.txt");
+        for (text, needle) in [
+            ("0 1 0 0\n9999999 1 0 0\n", "out of range"),
+            ("0 0.5 0.2 0.2\n", "sum to 1"),
+            ("0 1 0\n", "found 3 fields"),
+            ("x 1 0 0\n", "non-negative"),
+        ] {
+            std::fs::write(&p, text).expect("write");
+            let e = read_table(&p, 2, &m).expect_err(text).to_string();
+            assert!(e.contains("t.txt") && e.contains(needle), "{e}");
+        }
+        std::fs::write(&p, "0 1 0 0\n").expect("write");
+        assert!(read_table(&p, 2, &m)
+            .expect_err("short")
+            .to_string()
+            .contains("1 lines for 2"));
+    }
+}

@@ -1,0 +1,551 @@
+//! The pair pipeline as a library: two mesh files in, the map both ways out, every stage run in
+//! order with a stage cache and a progress callback. `semmap A B` is a thin shell over [`run`] and
+//! [`PairMap::write`]; registration, NCS and the chapter-3 toolkit call the same functions.
+//!
+//! ```no_run
+//! use semmap::pair::{self, PairInputs, PairSettings};
+//! let inputs = PairInputs::new("a.obj", "b.obj");
+//! let settings = PairSettings::for_files(&inputs.a, &inputs.b);
+//! let cache = semmap::cache::StageCache::new("out".as_ref(), true);
+//! let mut map = pair::run(&inputs, &settings, &cache, &mut |_| {})?;
+//! map.write("out".as_ref())?;
+//! # Ok::<(), semmap::pair::PairError>(())
+//! ```
+
+mod outputs;
+pub mod report;
+mod saved;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use semmap_models::distil::{DistilSettings, MapH};
+use semmap_models::neural::{FitReport, NeuralSettings, NeuralSurface};
+
+use crate::cache::{Key, Outcome, StageCache};
+use crate::matching::{Correspondence, MatchError, MatchSet, MatchSettings, UpChoice};
+use crate::mesh::{self, Mesh, MeshError, Topology};
+use crate::param::{ConePick, ConeSettings, LayoutSettings, ParamError, SquareParam};
+
+pub use report::PairReport;
+pub use saved::SavedMap;
+
+/// Errors of the pair pipeline, each naming the stage or file.
+#[derive(Debug, thiserror::Error)]
+pub enum PairError {
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error(transparent)]
+    Onnx(#[from] semmap_onnx::OnnxError),
+    #[error(transparent)]
+    Matches(#[from] MatchError),
+    #[error("picking cones: {0}")]
+    Cones(ParamError),
+    #[error("cut and layout: {0}")]
+    Layout(ParamError),
+    #[error(transparent)]
+    Map(#[from] crate::map::MapError),
+    #[error(transparent)]
+    Model(#[from] semmap_models::ModelError),
+    #[error("scoring against ground truth: {0}")]
+    Geodesic(#[from] crate::geodesic::GeodesicError),
+    #[error("{path}: {msg}")]
+    File { path: PathBuf, msg: String },
+    #[error("{what}: {msg}")]
+    Picture { what: &'static str, msg: String },
+    #[error("JSON: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+/// The two meshes (closed genus-0 surfaces; .obj, .ply, .off) and, optionally, ground-truth
+/// correspondences (`.vts`, 1-based, one list per shape) to score the map with.
+#[derive(Clone, Debug)]
+pub struct PairInputs {
+    pub a: PathBuf,
+    pub b: PathBuf,
+    pub gt: Option<(PathBuf, PathBuf)>,
+}
+
+impl PairInputs {
+    pub fn new(a: impl Into<PathBuf>, b: impl Into<PathBuf>) -> Self {
+        PairInputs {
+            a: a.into(),
+            b: b.into(),
+            gt: None,
+        }
+    }
+}
+
+/// Everything the stages run with. [`PairSettings::for_files`] gives what `semmap A B` does with
+/// no options.
+#[derive(Clone, Debug)]
+pub struct PairSettings {
+    /// ViT ONNX model; `None`: the default DinoV2 ViT-S/14 prepared by scripts/setup.sh.
+    pub model: Option<PathBuf>,
+    /// Model spec JSON; `None`: `<model>.json` beside the model, or the built-in DinoV2 spec.
+    pub model_spec: Option<PathBuf>,
+    /// Descriptor output used for matching, overriding the spec's.
+    pub match_output: Option<String>,
+    /// Renders, views, orientation (`matching.up`) and matching.
+    pub matching: MatchSettings,
+    pub cones: ConeSettings,
+    pub layout: LayoutSettings,
+    /// The distillation of h (iterations, seed, loss weights).
+    pub distil: DistilSettings,
+    /// B's surface in the map's match term: `None` for the exact piecewise-linear map, or a neural
+    /// surface fitted to B's layout first (cached).
+    pub neural_b: Option<NeuralSettings>,
+    /// Threads for ONNX Runtime (0: all cores). Rayon's and libtorch's pools are the caller's.
+    pub threads: usize,
+}
+
+impl PairSettings {
+    /// The defaults for a pair of files: the orientation policy follows their formats
+    /// ([`UpChoice::for_files`]), everything else the measured defaults.
+    pub fn for_files(a: &Path, b: &Path) -> Self {
+        PairSettings {
+            model: None,
+            model_spec: None,
+            match_output: None,
+            matching: MatchSettings {
+                up: UpChoice::for_files(a, b),
+                ..Default::default()
+            },
+            cones: ConeSettings::default(),
+            layout: LayoutSettings::default(),
+            distil: DistilSettings::default(),
+            neural_b: None,
+            threads: 0,
+        }
+    }
+}
+
+/// A stage of the pipeline, as progress events name it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// Orientation, renders, ViT features, patch matches lifted to the surfaces (steps: view pairs).
+    Matches,
+    Cones,
+    /// Cut both shapes through the cones and lay them out on the square.
+    Layouts,
+    /// B's neural surface fit (steps: training iterations), when one is asked for.
+    SurfaceB,
+    /// The distillation of h (steps: training iterations), then the tables both ways.
+    Map,
+}
+
+/// How loud a message is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Level {
+    /// What happened (e.g. a stage reused from the cache).
+    Info,
+    /// A decision taken for the user that they may want to override.
+    Note,
+    /// The result may be wrong.
+    Warning,
+}
+
+/// What the pipeline tells its caller while it runs. A library caller may ignore every event;
+/// the binary draws progress bars and prints the messages.
+#[derive(Clone, Debug)]
+pub enum Event<'a> {
+    /// A stage starts; it will report `steps` steps (0: none).
+    Start { stage: Stage, steps: usize },
+    /// `done` of the stage's steps are done; `loss` for training stages.
+    Step {
+        stage: Stage,
+        done: usize,
+        loss: Option<f64>,
+    },
+    /// The stage finished.
+    Finish { stage: Stage },
+    Message { level: Level, text: &'a str },
+}
+
+/// A progress callback.
+pub type Progress<'a> = &'a mut dyn FnMut(Event);
+
+/// The matching stage's model and settings, and its cache key.
+pub struct MatchPlan {
+    pub model_path: PathBuf,
+    pub spec: semmap_onnx::ModelSpec,
+    pub settings: MatchSettings,
+}
+
+impl MatchPlan {
+    pub fn new(s: &PairSettings) -> Result<Self, PairError> {
+        let model_path = match &s.model {
+            Some(p) => p.clone(),
+            None => semmap_onnx::default_model_path()?,
+        };
+        let mut spec = semmap_onnx::ModelSpec::for_model(&model_path, s.model_spec.as_deref())?;
+        if let Some(m) = &s.match_output {
+            spec.matching_output = m.clone();
+        }
+        Ok(MatchPlan {
+            model_path,
+            spec,
+            settings: s.matching.clone(),
+        })
+    }
+
+    /// The cache key of the matching stage: both meshes' files, the model file and spec, the settings.
+    pub fn key(&self, a: &Path, b: &Path) -> Result<Key, PairError> {
+        let mut k = Key::new("matches");
+        k.add_file(a)?.add_file(b)?.add_file(&self.model_path)?;
+        k.add(format!("{:?}", self.spec).as_bytes())
+            .add(format!("{:?}", self.settings).as_bytes());
+        Ok(k)
+    }
+
+    /// Load the ViT and compute the fuzzy matches of two loaded meshes, reporting view pairs.
+    pub fn run(
+        self,
+        a: &Mesh,
+        b: &Mesh,
+        threads: usize,
+        progress: Progress,
+    ) -> Result<MatchSet, PairError> {
+        let (p, t) = self.settings.views;
+        let mut vit = semmap_onnx::Vit::load(&self.model_path, self.spec, threads)?;
+        progress(Event::Start {
+            stage: Stage::Matches,
+            steps: p * t,
+        });
+        let set = crate::matching::fuzzy_matches(&mut vit, a, b, &self.settings, |_, k, _| {
+            progress(Event::Step {
+                stage: Stage::Matches,
+                done: k,
+                loss: None,
+            })
+        })?;
+        progress(Event::Finish {
+            stage: Stage::Matches,
+        });
+        Ok(set)
+    }
+}
+
+/// Load a mesh the method can use: a closed, manifold, genus-0 surface (file order kept).
+pub fn load_genus0(path: &Path) -> Result<Mesh, MeshError> {
+    let (m, _) = mesh::load_mesh(path)?;
+    mesh::validate(&m).require_genus0(path)?;
+    Ok(m)
+}
+
+/// Ground-truth correspondences of a pair (`.vts`, 1-based), checked against the meshes and each other.
+pub fn load_gt(
+    ga: &Path,
+    gb: &Path,
+    a: &Mesh,
+    b: &Mesh,
+) -> Result<(Vec<u32>, Vec<u32>), PairError> {
+    let va = crate::eval::load_vts(ga, a.vertices.len())?;
+    let vb = crate::eval::load_vts(gb, b.vertices.len())?;
+    if va.len() != vb.len() {
+        return Err(PairError::File {
+            path: gb.to_path_buf(),
+            msg: format!(
+                "lists {} vertices and {} lists {}: they must pair up",
+                vb.len(),
+                ga.display(),
+                va.len()
+            ),
+        });
+    }
+    Ok((va, vb))
+}
+
+/// The map of two shapes and everything that made it.
+pub struct PairMap {
+    pub inputs: PairInputs,
+    /// The meshes as loaded (file order, not rotated: the orientation turns only the renders).
+    pub a: Mesh,
+    pub b: Mesh,
+    pub matches: MatchSet,
+    pub cones: ConePick,
+    pub layout_a: SquareParam,
+    pub layout_b: SquareParam,
+    /// The distilled map between the squares; [`crate::map::apply`] evaluates it anywhere on A.
+    pub h: MapH,
+    /// The vertex tables both ways and their metrics.
+    pub map: crate::map::MapResult,
+    pub report: PairReport,
+    started: Instant,
+}
+
+/// Cone choices tried, in rank order, until both layouts are bijective (each failure costs ~50 ms).
+pub const CONE_OPTIONS: usize = 10;
+
+/// The stages after the matches: cones, cut and layouts, B's neural surface (when asked for), h.
+pub struct MapStage {
+    pub pick: ConePick,
+    pub pa: SquareParam,
+    pub pb: SquareParam,
+    pub h: MapH,
+    pub map: crate::map::MapResult,
+    /// B's neural surface fit, when one was used, and whether it came from the cache.
+    pub surface: Option<(FitReport, bool)>,
+    /// Seconds for cones, cut + layouts, surface fit, map.
+    pub seconds: [f64; 4],
+}
+
+/// Where B's neural surface is cached: the stage cache and the key of what it depends on upstream.
+pub type NeuralCache<'a> = (&'a StageCache, &'a Key);
+
+/// Cones (unless `cached_cones`), cut, layouts, B's neural surface (with `neural`), then h and the
+/// tables both ways.
+#[allow(clippy::too_many_arguments)]
+pub fn map_stage(
+    a: &Mesh,
+    b: &Mesh,
+    ms: &[Correspondence],
+    s: &PairSettings,
+    cached_cones: Option<ConePick>,
+    neural_cache: NeuralCache,
+    progress: Progress,
+) -> Result<MapStage, PairError> {
+    let t = Instant::now();
+    progress(Event::Start {
+        stage: Stage::Cones,
+        steps: 0,
+    });
+    let options = match cached_cones {
+        Some(pick) => vec![pick],
+        None => crate::param::pick_cone_options(a, b, ms, &s.cones, CONE_OPTIONS)
+            .map_err(PairError::Cones)?,
+    };
+    progress(Event::Finish {
+        stage: Stage::Cones,
+    });
+    let t_cones = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    progress(Event::Start {
+        stage: Stage::Layouts,
+        steps: 0,
+    });
+    let (ta, tb) = (Topology::new(a), Topology::new(b));
+    let (pick, pa, pb) =
+        crate::param::param_pair_options((a, &ta), (b, &tb), &options, &s.layout)
+            .map_err(PairError::Layout)?;
+    progress(Event::Finish {
+        stage: Stage::Layouts,
+    });
+    let t_param = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let surface = match &s.neural_b {
+        None => None,
+        Some(ns) => Some(neural_surface(b, &pb, &pick, s, ns, neural_cache, progress)?),
+    };
+    let t_surface = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    progress(Event::Start {
+        stage: Stage::Map,
+        steps: s.distil.iterations,
+    });
+    let (h, map) = crate::map::map_pair(
+        a,
+        b,
+        &pa,
+        &pb,
+        ms,
+        &s.distil,
+        surface.as_ref().map(|x| &x.0),
+        &mut |it, loss| {
+            progress(Event::Step {
+                stage: Stage::Map,
+                done: it,
+                loss: Some(loss),
+            })
+        },
+    )?;
+    progress(Event::Finish { stage: Stage::Map });
+    Ok(MapStage {
+        pick,
+        pa,
+        pb,
+        h,
+        map,
+        surface: surface.map(|(_, rep, hit)| (rep, hit)),
+        seconds: [t_cones, t_param, t_surface, t.elapsed().as_secs_f64()],
+    })
+}
+
+/// B's neural surface, from the cache or fitted (and stored).
+fn neural_surface(
+    b: &Mesh,
+    pb: &SquareParam,
+    pick: &ConePick,
+    s: &PairSettings,
+    ns: &NeuralSettings,
+    (cache, key): NeuralCache,
+    progress: Progress,
+) -> Result<(NeuralSurface, FitReport, bool), PairError> {
+    let mut k = Key::new("surface_b");
+    k.add(key.hex().as_bytes())
+        .add(serde_json::to_string(&pick.b)?.as_bytes())
+        .add(format!("{:?}{:?}", s.cones, s.layout).as_bytes())
+        .add(serde_json::to_string(ns)?.as_bytes());
+    let cached = cache.get::<FitReport>("surface_b", &k).and_then(|(bytes, rep)| {
+        NeuralSurface::from_bytes(&bytes, ns, semmap_models::device())
+            .ok()
+            .map(|f| (f, rep))
+    });
+    let (f, rep, hit) = match cached {
+        Some((f, rep)) => (f, rep, true),
+        None => {
+            progress(Event::Start {
+                stage: Stage::SurfaceB,
+                steps: ns.iterations,
+            });
+            let (f, rep) = crate::surfaces::fit_for_map(b, pb, ns, &mut |it, loss| {
+                progress(Event::Step {
+                    stage: Stage::SurfaceB,
+                    done: it,
+                    loss: Some(loss),
+                })
+            })?;
+            progress(Event::Finish {
+                stage: Stage::SurfaceB,
+            });
+            cache.put("surface_b", &k, &f.to_bytes()?, &rep)?;
+            (f, rep, false)
+        }
+    };
+    tracing::info!(
+        "B's neural surface ({}): mean error {:.2}‰ of the diagonal, max {:.1}‰, seam {:.2}‰",
+        if hit { "cached" } else { "fitted" },
+        1e3 * rep.mean_error,
+        1e3 * rep.max_error,
+        1e3 * rep.seam_error
+    );
+    Ok((f, rep, hit))
+}
+
+/// Map A onto B and back: every stage, inputs checked first, the expensive stages through `cache`.
+/// Nothing is written; [`PairMap::write`] writes the outputs.
+pub fn run(
+    inputs: &PairInputs,
+    s: &PairSettings,
+    cache: &StageCache,
+    progress: Progress,
+) -> Result<PairMap, PairError> {
+    let started = Instant::now();
+    let mut times = report::Seconds::new();
+    let mut t = Instant::now();
+    // Inputs first: both meshes, ground truth, the settings, the model.
+    s.matching.up.check()?;
+    let a = load_genus0(&inputs.a)?;
+    let b = load_genus0(&inputs.b)?;
+    let gt = match &inputs.gt {
+        Some((ga, gb)) => Some(load_gt(ga, gb, &a, &b)?),
+        None => None,
+    };
+    let plan = MatchPlan::new(s)?;
+    let mkey = plan.key(&inputs.a, &inputs.b)?;
+    let mut ckey = Key::new("cones");
+    ckey.add(mkey.hex().as_bytes())
+        .add(format!("{:?}{:?}", s.cones, s.layout).as_bytes());
+    report::lap(&mut times, "load", &mut t);
+    let outcome = |hit: bool| match (cache.enabled(), hit) {
+        (false, _) => Outcome::Off,
+        (true, true) => Outcome::Hit,
+        (true, false) => Outcome::Miss,
+    };
+    let (set, matches_cache) = match cache.get_matches(&mkey) {
+        Some(set) => {
+            let text = format!(
+                "fuzzy matches: reused from {} ({} matches)",
+                cache.dir().map_or(String::new(), |d| d.display().to_string()),
+                set.matches.len()
+            );
+            progress(Event::Message {
+                level: Level::Info,
+                text: &text,
+            });
+            (set, Outcome::Hit)
+        }
+        None => {
+            let set = plan.run(&a, &b, s.threads, progress)?;
+            cache.put_matches(&mkey, &set)?;
+            (set, outcome(false))
+        }
+    };
+    let messages = report::orientation_messages(&set, &s.matching.up);
+    for (level, text) in &messages {
+        progress(Event::Message {
+            level: *level,
+            text,
+        });
+    }
+    report::lap(&mut times, "matches", &mut t);
+    let cached_cones: Option<ConePick> = cache.get_json("cones", &ckey);
+    let cones_cache = outcome(cached_cones.is_some());
+    let stage = map_stage(
+        &a,
+        &b,
+        &set.matches,
+        s,
+        cached_cones,
+        (cache, &mkey),
+        progress,
+    )?;
+    if cones_cache == Outcome::Miss {
+        cache.put_json("cones", &ckey, &stage.pick)?;
+    }
+    for (name, secs) in ["cones", "cut_and_layout", "surface", "map"]
+        .into_iter()
+        .zip(stage.seconds)
+    {
+        times.insert(name.to_string(), secs);
+    }
+    t = Instant::now();
+    let acc = match &gt {
+        Some((ga, gb)) => Some(crate::metrics::accuracy(
+            &b,
+            &stage.map.a_to_b,
+            ga,
+            gb,
+            1000,
+            0,
+        )?),
+        None => None,
+    };
+    if acc.is_some() {
+        // Scoring against ground truth (Steiner geodesics on B) is not part of making the map.
+        report::lap(&mut times, "evaluate", &mut t);
+    }
+    let report = PairReport::new(report::Parts {
+        inputs,
+        a: &a,
+        b: &b,
+        s,
+        set: &set,
+        stage: &stage,
+        times,
+        cache: report::CacheReport {
+            matches: matches_cache,
+            cones: cones_cache,
+            key: mkey.hex(),
+        },
+        acc,
+        messages,
+    });
+    let MapStage {
+        pick, pa, pb, h, map, ..
+    } = stage;
+    Ok(PairMap {
+        inputs: inputs.clone(),
+        a,
+        b,
+        matches: set,
+        cones: pick,
+        layout_a: pa,
+        layout_b: pb,
+        h,
+        map,
+        report,
+        started,
+    })
+}

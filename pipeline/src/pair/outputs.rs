@@ -1,0 +1,160 @@
+//! Writing a pair's outputs (FORMATS.md): the tables both ways, the matches, the coloured meshes,
+//! the pictures, the saved map h, and report.json last.
+
+use std::path::Path;
+
+use super::{PairError, PairMap};
+use crate::mesh::{self, Mesh};
+
+/// Colours of A by position (its bounding box as RGB), and B's carried through `b_to_a`.
+pub fn transfer_colors(a: &Mesh, b_to_a: &[crate::mesh::FacePoint]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+    let (lo, hi) = a.bounds();
+    let col_a: Vec<[f64; 3]> = a
+        .vertices
+        .iter()
+        .map(|v| [0, 1, 2].map(|k| (v[k] - lo[k]) / (hi[k] - lo[k]).max(1e-12)))
+        .collect();
+    let col_b = b_to_a
+        .iter()
+        .map(|im| {
+            let f = a.faces[im.face as usize];
+            [0, 1, 2].map(|k| {
+                (0..3)
+                    .map(|c| im.bary[c] * col_a[f[c] as usize][k])
+                    .sum::<f64>()
+            })
+        })
+        .collect();
+    (col_a, col_b)
+}
+
+fn to_u8(c: &[[f64; 3]]) -> Vec<[u8; 3]> {
+    c.iter()
+        .map(|x| x.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
+        .collect()
+}
+
+fn file_name(x: &Path) -> String {
+    x.file_name()
+        .map_or(x.display().to_string(), |n| n.to_string_lossy().to_string())
+}
+
+impl PairMap {
+    /// Write every output into `dir` (created if need be), each file atomically, report.json last.
+    pub fn write(&mut self, dir: &Path) -> Result<(), PairError> {
+        let t = std::time::Instant::now();
+        std::fs::create_dir_all(dir).map_err(|e| PairError::File {
+            path: dir.to_path_buf(),
+            msg: format!("cannot create the output folder: {e}"),
+        })?;
+        let (a, b, r) = (&self.a, &self.b, &self.map);
+        let (col_a, col_b) = transfer_colors(a, &r.b_to_a);
+        crate::mesh::correspondence::save(&dir.join("matches.bin"), &self.matches.matches)?;
+        crate::metrics::write_table(&dir.join("a_to_b.txt"), &r.a_to_b)?;
+        crate::metrics::write_table(&dir.join("b_to_a.txt"), &r.b_to_a)?;
+        mesh::save_ply(&dir.join("a.ply"), a, Some(&to_u8(&col_a)))?;
+        mesh::save_ply(&dir.join("b.ply"), b, Some(&to_u8(&col_b)))?;
+        super::SavedMap::of(self)?.save(dir, &self.h)?;
+        let png = crate::param::draw::layouts_png(&[(a, &self.layout_a), (b, &self.layout_b)], 768)
+            .map_err(|msg| PairError::Picture {
+                what: "layout picture",
+                msg,
+            })?;
+        mesh::write_atomic(&dir.join("layouts.png"), &png)?;
+        let png = self.summary_png(&col_a, &col_b)?;
+        mesh::write_atomic(&dir.join("summary.png"), &png)?;
+        self.report
+            .seconds
+            .insert("write".to_string(), t.elapsed().as_secs_f64());
+        self.report.seconds_total = self.started.elapsed().as_secs_f64();
+        mesh::write_atomic(
+            &dir.join("report.json"),
+            serde_json::to_string_pretty(&self.report)?.as_bytes(),
+        )?;
+        Ok(())
+    }
+
+    /// Both shapes upright from four headings, A's colours on B, cones and cut, numbers below.
+    fn summary_png(&self, col_a: &[[f64; 3]], col_b: &[[f64; 3]]) -> Result<Vec<u8>, PairError> {
+        let (rot_a, rot_b) = self
+            .matches
+            .orientation
+            .as_ref()
+            .map_or((semmap_render::IDENTITY, semmap_render::IDENTITY), |o| {
+                (o.rotation_a, o.rotation_b)
+            });
+        let up = |k: usize| {
+            self.matches
+                .orientation
+                .as_ref()
+                .map_or("+y".to_string(), |o| {
+                    if k == 0 {
+                        o.up_a.clone()
+                    } else {
+                        o.up_b.clone()
+                    }
+                })
+        };
+        let (pa, pb) = (&self.layout_a, &self.layout_b);
+        let panels = [
+            crate::picture::Panel {
+                mesh: &self.a,
+                rotation: rot_a,
+                colors: col_a,
+                cones: self.cones.a.as_array(),
+                cuts: vec![&pa.cut.path_a, &pa.cut.path_c],
+                label: format!(
+                    "A {} (up {}): colours by position",
+                    file_name(&self.inputs.a),
+                    up(0)
+                ),
+            },
+            crate::picture::Panel {
+                mesh: &self.b,
+                rotation: rot_b,
+                colors: col_b,
+                cones: self.cones.b.as_array(),
+                cuts: vec![&pb.cut.path_a, &pb.cut.path_c],
+                label: format!(
+                    "B {} (up {}): A's colours through the map",
+                    file_name(&self.inputs.b),
+                    up(1)
+                ),
+            },
+        ];
+        let rep = &self.report;
+        let r = &self.map;
+        let footer = vec![
+            format!(
+                "times: matches {:.1}s ({}), cones {:.1}s, cut+layout {:.1}s, map {:.1}s",
+                rep.secs("matches"),
+                match rep.cache.matches {
+                    crate::cache::Outcome::Hit => "cached",
+                    _ => "computed",
+                },
+                rep.secs("cones"),
+                rep.secs("cut_and_layout"),
+                rep.secs("map")
+            ),
+            format!(
+                "{} fuzzy matches, {} kept; Inv {:.2}%, Bij {:.4}{}",
+                self.matches.matches.len(),
+                r.training.matches_kept,
+                r.inv_percent,
+                r.bij,
+                rep.metrics
+                    .acc_x100
+                    .as_ref()
+                    .map_or(String::new(), |x| format!(
+                        "; Acc {:.1} (x100/sqrt area)",
+                        x.mean
+                    ))
+            ),
+            "dots: cones (red root, green a, blue c); dark lines: the cut".to_string(),
+        ];
+        crate::picture::summary_png(&panels, 4, 256, &footer).map_err(|msg| PairError::Picture {
+            what: "summary picture",
+            msg,
+        })
+    }
+}

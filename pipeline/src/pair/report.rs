@@ -1,0 +1,255 @@
+//! The typed report of one pair (written as DIR/report.json), and the orientation messages the
+//! pipeline gives its caller.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use semmap_models::distil::DistilSettings;
+use semmap_models::neural::{FitReport, NeuralSettings};
+
+use super::{Level, MapStage, PairInputs, PairSettings};
+use crate::cache::Outcome;
+use crate::eval::ErrorStats;
+use crate::matching::{Alignment, MatchSet, Orientation, UpChoice};
+use crate::mesh::Mesh;
+use crate::param::{ConeSettings, Cones, LayoutSettings};
+use crate::upright::Decided;
+
+/// Seconds per stage, by name (sorted, as report.json lists them).
+pub type Seconds = BTreeMap<String, f64>;
+
+/// Record the seconds since `t` under `name`, and restart `t`.
+pub(crate) fn lap(times: &mut Seconds, name: &str, t: &mut Instant) {
+    times.insert(name.to_string(), t.elapsed().as_secs_f64());
+    *t = Instant::now();
+}
+
+/// report.json (FORMATS.md): inputs, settings, times, cache use, orientation, cones, metrics, and
+/// the notes and warnings the run printed.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PairReport {
+    pub inputs: InputsReport,
+    pub settings: SettingsReport,
+    /// B's neural surface fit, when one was used.
+    pub surface_b: Option<SurfaceFit>,
+    pub seconds: Seconds,
+    /// Wall time from the start to the end of writing the outputs.
+    pub seconds_total: f64,
+    pub cache: CacheReport,
+    pub fuzzy_matches: usize,
+    pub kept_matches: usize,
+    pub alignment: Option<Alignment>,
+    pub orientation: Option<Orientation>,
+    pub cones: ConesReport,
+    pub metrics: MetricsReport,
+    pub notes: Vec<String>,
+    pub warnings: Vec<String>,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct InputsReport {
+    pub a: InputReport,
+    pub b: InputReport,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct InputReport {
+    pub path: String,
+    pub vertices: usize,
+    pub faces: usize,
+    pub genus: Option<i64>,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SettingsReport {
+    pub model: String,
+    /// Matching views, headings x tilts.
+    pub views: String,
+    pub size: u32,
+    pub align_size: u32,
+    pub up: UpChoice,
+    pub cones: ConeSettings,
+    pub layout: LayoutSettings,
+    pub map: DistilSettings,
+    pub seed: u64,
+    pub surface_b: SurfaceChoice,
+}
+
+/// B's surface in the match term: "pl", or {"neural": settings}.
+#[derive(Clone, Debug, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SurfaceChoice {
+    Pl,
+    Neural(NeuralSettings),
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SurfaceFit {
+    pub fit: FitReport,
+    pub cached: bool,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CacheReport {
+    pub matches: Outcome,
+    pub cones: Outcome,
+    /// The matching stage's key (its cache entries are named by it).
+    pub key: String,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ConesReport {
+    pub a: Cones,
+    pub b: Cones,
+    pub match_counts: [u32; 3],
+    pub distances: [f64; 3],
+    pub tau: f64,
+}
+
+/// The metrics of FORMATS.md that need no ground truth, computed on the tables written
+/// ([`crate::metrics`], as `semmap eval` computes them), and Acc with ground truth.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct MetricsReport {
+    pub inv_percent: f64,
+    pub collapsed_percent: f64,
+    /// Percent of A's triangles where the continuous map reverses orientation (det J_h ≤ 0).
+    pub inv_jacobian_percent: f64,
+    pub bij: f64,
+    pub inverse_failures: usize,
+    pub layout_sd_mean: [f64; 2],
+    pub acc_x100: Option<ErrorStats>,
+}
+
+/// What [`PairReport::new`] is built from.
+pub(crate) struct Parts<'a> {
+    pub inputs: &'a PairInputs,
+    pub a: &'a Mesh,
+    pub b: &'a Mesh,
+    pub s: &'a PairSettings,
+    pub set: &'a MatchSet,
+    pub stage: &'a MapStage,
+    pub times: Seconds,
+    pub cache: CacheReport,
+    pub acc: Option<ErrorStats>,
+    pub messages: Vec<(Level, String)>,
+}
+
+impl PairReport {
+    pub(crate) fn new(p: Parts) -> Self {
+        let input = |path: &std::path::Path, m: &Mesh| InputReport {
+            path: path.display().to_string(),
+            vertices: m.vertices.len(),
+            faces: m.faces.len(),
+            genus: crate::mesh::validate(m).genus,
+        };
+        let (s, r, pick) = (p.s, &p.stage.map, &p.stage.pick);
+        let said = |level: Level| {
+            p.messages
+                .iter()
+                .filter(|(l, _)| *l == level)
+                .map(|(_, t)| t.clone())
+                .collect()
+        };
+        PairReport {
+            inputs: InputsReport {
+                a: input(&p.inputs.a, p.a),
+                b: input(&p.inputs.b, p.b),
+            },
+            settings: SettingsReport {
+                model: s
+                    .model
+                    .as_ref()
+                    .map_or("default (DinoV2 ViT-S/14)".to_string(), |m| {
+                        m.display().to_string()
+                    }),
+                views: format!("{}x{}", s.matching.views.0, s.matching.views.1),
+                size: s.matching.render.size,
+                align_size: s.matching.align_size,
+                up: s.matching.up.clone(),
+                cones: s.cones.clone(),
+                layout: s.layout.clone(),
+                map: s.distil.clone(),
+                seed: s.distil.seed,
+                surface_b: s
+                    .neural_b
+                    .clone()
+                    .map_or(SurfaceChoice::Pl, SurfaceChoice::Neural),
+            },
+            surface_b: p.stage.surface.clone().map(|(fit, cached)| SurfaceFit { fit, cached }),
+            seconds: p.times,
+            seconds_total: 0.0,
+            cache: p.cache,
+            fuzzy_matches: p.set.matches.len(),
+            kept_matches: r.training.matches_kept,
+            alignment: p.set.alignment.clone(),
+            orientation: p.set.orientation.clone(),
+            cones: ConesReport {
+                a: pick.a,
+                b: pick.b,
+                match_counts: pick.counts,
+                distances: pick.distances,
+                tau: pick.tau,
+            },
+            metrics: MetricsReport {
+                inv_percent: r.inv_percent,
+                collapsed_percent: r.collapsed_percent,
+                inv_jacobian_percent: r.inv_jacobian_percent,
+                bij: r.bij,
+                inverse_failures: r.inverse_failures,
+                layout_sd_mean: [p.stage.pa.report.sd_mean, p.stage.pb.report.sd_mean],
+                acc_x100: p.acc,
+            },
+            notes: said(Level::Note),
+            warnings: said(Level::Warning),
+        }
+    }
+
+    /// A stage's seconds (0 when it did not run).
+    pub fn secs(&self, stage: &str) -> f64 {
+        self.seconds.get(stage).copied().unwrap_or(0.0)
+    }
+}
+
+/// What the user should read about the orientation found: by default, when each shape kept its
+/// own estimate (files of different formats), when A was turned by the pooled up estimate, or when
+/// it was taken as given (+y) while its own ground supports clearly point elsewhere; and a near tie
+/// between up axes, whatever the choice (report.json has the numbers).
+pub fn orientation_messages(set: &MatchSet, up: &UpChoice) -> Vec<(Level, String)> {
+    let mut out = Vec::new();
+    let Some(or) = &set.orientation else {
+        return out;
+    };
+    if *up == UpChoice::default_separate() {
+        out.push((Level::Note, format!(
+            "A and B are files of different formats, so each shape's up axis comes from its own ground supports where they decide (A {}, B {}); give --up AXIS if both share one",
+            or.up_a, or.up_b
+        )));
+    } else if let (true, Some(own), Some(pooled)) = (
+        *up == UpChoice::default_pair(),
+        or.estimates.first(),
+        or.estimates.get(2),
+    ) {
+        if or.up_a != "+y" {
+            out.push((Level::Note, format!(
+                "A's up axis taken as {} from both shapes' ground supports (decided by {}); --up-a +y keeps A as given",
+                or.up_a,
+                pooled.decided_by.as_str()
+            )));
+        } else if pooled.is_weak() && own.decided_by == Decided::Supports && own.axis != "+y" {
+            out.push((Level::Note, format!(
+                "A is taken as given (+y up): the two shapes' ground supports do not decide, but A's alone say it stands on {}: if the map looks wrong, try --up-a auto",
+                own.axis
+            )));
+        }
+    }
+    tracing::info!(up_a = %or.up_a, up_b = %or.up_b, margin = ?or.margin, relative_margin = or.relative_margin, "orientation");
+    let low = Orientation::LOW_MARGIN;
+    if let Some(m) = or.margin.filter(|&m| m < low) {
+        let est = |k: usize| or.estimates.get(k).map_or("?", |e| e.axis.as_str());
+        out.push((Level::Warning, format!(
+            "near tie between up axes (A {}, B {}; score margin {m:.3} < {low}): if the map looks wrong, give --up-a/--up-b (the ground-support estimate says A {}, B {})",
+            or.up_a, or.up_b, est(0), est(1)
+        )));
+    }
+    out
+}

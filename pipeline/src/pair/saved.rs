@@ -1,0 +1,177 @@
+//! The map saved with a pair's outputs (docs/FILES.md): `DIR/map_h.pt` holds h's weights (libtorch),
+//! `DIR/map_h.json` what it needs besides — the two input files (with their hashes), the cones and
+//! the layout and distillation settings. Loading rebuilds both layouts from the cones (the layout is
+//! deterministic) and evaluates the map at any surface point of A (`semmap apply`).
+
+use std::path::{Path, PathBuf};
+
+use semmap_models::distil::{DistilSettings, MapH};
+
+use super::{PairError, PairMap};
+use crate::mesh::FacePoint;
+use crate::mesh::{self, Mesh, Topology};
+use crate::param::{ConePick, LayoutSettings, SquareParam};
+
+/// The weights file beside `map_h.json`.
+pub const WEIGHTS: &str = "map_h.pt";
+/// The descriptor file.
+pub const DESCRIPTOR: &str = "map_h.json";
+
+/// One input file as the map was made from it.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct SavedInput {
+    /// As given.
+    pub path: PathBuf,
+    /// Absolute, when it could be resolved.
+    pub absolute: Option<PathBuf>,
+    /// Hash of the file's bytes (a changed file is refused).
+    pub hash: String,
+    pub vertices: usize,
+    pub faces: usize,
+}
+
+/// `DIR/map_h.json`.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct SavedMap {
+    pub format: u32,
+    pub a: SavedInput,
+    pub b: SavedInput,
+    pub cones: ConePick,
+    pub layout: LayoutSettings,
+    /// h's architecture (width, blocks) and how it was trained.
+    pub distil: DistilSettings,
+    pub weights: String,
+}
+
+/// A saved map, loaded: both meshes, their layouts and h.
+pub struct LoadedMap {
+    pub a: Mesh,
+    pub b: Mesh,
+    pub layout_a: SquareParam,
+    pub layout_b: SquareParam,
+    pub h: MapH,
+}
+
+fn file_hash(path: &Path) -> Result<String, PairError> {
+    let mut k = crate::cache::Key::new("file");
+    k.add_file(path)?;
+    Ok(k.hex())
+}
+
+fn saved_input(path: &Path, m: &Mesh) -> Result<SavedInput, PairError> {
+    Ok(SavedInput {
+        path: path.to_path_buf(),
+        absolute: std::fs::canonicalize(path).ok(),
+        hash: file_hash(path)?,
+        vertices: m.vertices.len(),
+        faces: m.faces.len(),
+    })
+}
+
+impl SavedMap {
+    pub(crate) fn of(p: &PairMap) -> Result<SavedMap, PairError> {
+        Ok(SavedMap {
+            format: 1,
+            a: saved_input(&p.inputs.a, &p.a)?,
+            b: saved_input(&p.inputs.b, &p.b)?,
+            cones: p.cones.clone(),
+            layout: p.report.settings.layout.clone(),
+            distil: p.report.settings.map.clone(),
+            weights: WEIGHTS.to_string(),
+        })
+    }
+
+    /// Write `dir/map_h.pt` (through a temporary name) and `dir/map_h.json`.
+    pub fn save(&self, dir: &Path, h: &MapH) -> Result<(), PairError> {
+        let tmp = dir.join(format!(".{WEIGHTS}.tmp"));
+        h.save(&tmp)?;
+        std::fs::rename(&tmp, dir.join(WEIGHTS)).map_err(|e| PairError::File {
+            path: dir.join(WEIGHTS),
+            msg: format!("cannot write: {e}"),
+        })?;
+        mesh::write_atomic(
+            &dir.join(DESCRIPTOR),
+            serde_json::to_string_pretty(self)?.as_bytes(),
+        )?;
+        Ok(())
+    }
+
+    /// Read `dir/map_h.json`, load both meshes (refused if they changed), rebuild the layouts and h.
+    pub fn load(dir: &Path) -> Result<LoadedMap, PairError> {
+        let path = dir.join(DESCRIPTOR);
+        let text = std::fs::read_to_string(&path).map_err(|e| PairError::File {
+            path: path.clone(),
+            msg: format!("cannot read ({e}): is this the output folder of `semmap A B`?"),
+        })?;
+        let saved: SavedMap = serde_json::from_str(&text).map_err(|e| PairError::File {
+            path: path.clone(),
+            msg: format!("not a saved map: {e}"),
+        })?;
+        let (a, b) = (saved.a.load(&path)?, saved.b.load(&path)?);
+        let (ta, tb) = (Topology::new(&a), Topology::new(&b));
+        let (_, layout_a, layout_b) = crate::param::param_pair_options(
+            (&a, &ta),
+            (&b, &tb),
+            std::slice::from_ref(&saved.cones),
+            &saved.layout,
+        )
+        .map_err(PairError::Layout)?;
+        let mut h = MapH::new(&saved.distil, semmap_models::device());
+        h.load(&dir.join(&saved.weights))?;
+        Ok(LoadedMap {
+            a,
+            b,
+            layout_a,
+            layout_b,
+            h,
+        })
+    }
+}
+
+impl SavedInput {
+    /// The mesh, from the path as given or else its absolute form, checked against the hash.
+    fn load(&self, descriptor: &Path) -> Result<Mesh, PairError> {
+        let path = [Some(&self.path), self.absolute.as_ref()]
+            .into_iter()
+            .flatten()
+            .find(|p| p.is_file())
+            .ok_or_else(|| PairError::File {
+                path: self.path.clone(),
+                msg: format!("not found (named by {})", descriptor.display()),
+            })?;
+        if file_hash(path)? != self.hash {
+            return Err(PairError::File {
+                path: path.clone(),
+                msg: format!(
+                    "changed since the map in {} was made from it",
+                    descriptor.display()
+                ),
+            });
+        }
+        Ok(super::load_genus0(path)?)
+    }
+}
+
+impl LoadedMap {
+    /// Images on B of points of A (input face + barycentrics), through h.
+    pub fn apply(&self, points: &[FacePoint]) -> Result<Vec<FacePoint>, PairError> {
+        for (i, p) in points.iter().enumerate() {
+            if p.face as usize >= self.a.faces.len() {
+                return Err(PairError::File {
+                    path: PathBuf::from(format!("point {}", i + 1)),
+                    msg: format!(
+                        "face {} out of range (A has {} faces)",
+                        p.face,
+                        self.a.faces.len()
+                    ),
+                });
+            }
+        }
+        Ok(crate::map::apply(
+            &self.h,
+            &self.layout_a,
+            &self.layout_b,
+            points,
+        )?)
+    }
+}

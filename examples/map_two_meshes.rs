@@ -52,6 +52,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         bary: [1.0 / 3.0; 3],
     };
     let image = saved.apply(&[centre])?[0];
-    println!("the centroid of A's face 0 maps to B's face {} at {:?}", image.face, image.bary);
+    println!(
+        "the centroid of A's face 0 maps to B's face {} at {:?}",
+        image.face, image.bary
+    );
     Ok(())
 }

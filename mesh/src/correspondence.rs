@@ -92,7 +92,10 @@ pub enum CodecError {
     #[error("truncated: {bytes} bytes for {count} matches")]
     Truncated { bytes: usize, count: u64 },
     #[error("{path}: {source}")]
-    File { path: PathBuf, source: Box<CodecError> },
+    File {
+        path: PathBuf,
+        source: Box<CodecError>,
+    },
     #[error(transparent)]
     Io(#[from] MeshError),
 }
@@ -140,9 +143,8 @@ pub fn decode(bytes: &[u8]) -> Result<Vec<Correspondence>, CodecError> {
     let word = |o: usize| [bytes[o], bytes[o + 1], bytes[o + 2], bytes[o + 3]];
     let f32at = |o: usize| f32::from_le_bytes(word(o));
     let u32at = |o: usize| u32::from_le_bytes(word(o));
-    let point = |o: usize| {
-        FacePoint::from_f32(u32at(o), [f32at(o + 4), f32at(o + 8), f32at(o + 12)])
-    };
+    let point =
+        |o: usize| FacePoint::from_f32(u32at(o), [f32at(o + 4), f32at(o + 8), f32at(o + 12)]);
     Ok((0..count as usize)
         .map(|k| {
             let o = 16 + k * RECORD;
@@ -192,6 +194,9 @@ mod tests {
             decode(&bytes[..bytes.len() - 1]),
             Err(CodecError::Truncated { count: 1, .. })
         ));
-        assert!(matches!(decode(b"SEMMAPM0xxxxxxxx"), Err(CodecError::BadMagic)));
+        assert!(matches!(
+            decode(b"SEMMAPM0xxxxxxxx"),
+            Err(CodecError::BadMagic)
+        ));
     }
 }

@@ -180,15 +180,6 @@ pub fn gt_heading(a: &Mesh, b: &Mesh, gt_a: &[u32], gt_b: &[u32]) -> f64 {
     sy.atan2(sx).to_degrees().rem_euclid(360.0)
 }
 
-/// The angle (degrees) of the rotation taking `r` to `s` (both rotations, row-major).
-pub fn rotation_angle(r: &semmap_render::Mat3, s: &semmap_render::Mat3) -> f64 {
-    // trace(rᵀ s) = 1 + 2 cos θ.
-    let tr: f64 = (0..3)
-        .map(|i| (0..3).map(|k| r[k][i] as f64 * s[k][i] as f64).sum::<f64>())
-        .sum();
-    ((tr - 1.0) / 2.0).clamp(-1.0, 1.0).acos().to_degrees()
-}
-
 /// Circular difference of two headings in degrees, in [0, 180].
 pub fn angle_diff(a: f64, b: f64) -> f64 {
     let d = (a - b).rem_euclid(360.0);

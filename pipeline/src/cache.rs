@@ -196,8 +196,8 @@ impl StageCache {
 
 #[derive(Serialize, serde::Deserialize)]
 struct MatchMeta {
-    alignment: Option<crate::matching::Alignment>,
-    orientation: Option<crate::matching::Orientation>,
+    alignment: Option<crate::orient::Alignment>,
+    orientation: Option<crate::orient::Orientation>,
     foreground_iou: f64,
     views: usize,
 }

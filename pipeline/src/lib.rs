@@ -8,16 +8,17 @@
 pub mod bench;
 pub mod cache;
 pub mod eval;
+pub mod features;
 pub mod map;
 pub mod matching;
 pub mod metrics;
+pub mod orient;
 pub mod pair;
 pub mod param;
 pub mod peers;
 pub mod picture;
 pub mod renders;
 pub mod surfaces;
-pub mod upright;
 
 pub use semmap_mesh as mesh;
 pub use semmap_mesh::geodesic;

@@ -19,7 +19,6 @@ pub enum MapError {
     Model(#[from] semmap_models::ModelError),
 }
 
-
 /// The map both ways and its self-checks.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct MapResult {

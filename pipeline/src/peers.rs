@@ -4,8 +4,8 @@
 
 use rayon::prelude::*;
 
-use crate::mesh::FacePoint;
 use crate::mesh::closest::ClosestPoint;
+use crate::mesh::FacePoint;
 use crate::mesh::{dot, sub, Mesh, SurfacePoint, Vec3};
 
 /// A copy of `m` normalized to the unit box and turned by `r` (the orientation stage's rotation).

@@ -252,7 +252,11 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let ev: serde_json::Value = serde_json::from_slice(&r.stdout).expect("eval json");
     for k in ["inv_percent", "collapsed_percent", "bij"] {
-        assert_eq!(ev[k], rep["metrics"][k], "{k}: eval {ev} vs report {}", rep["metrics"]);
+        assert_eq!(
+            ev[k], rep["metrics"][k],
+            "{k}: eval {ev} vs report {}",
+            rep["metrics"]
+        );
     }
     // The saved map evaluated at points of A (`semmap apply`): at vertices (corner 0 of faces) it
     // gives the table's images; a point off the mesh is refused with the line named.

@@ -1,8 +1,9 @@
 //! The matching stage with the real default model: alignment about the up axis and self-matches.
 
-use semmap::matching::{align, fuzzy_matches, MatchSettings};
+use semmap::matching::{fuzzy_matches, MatchSettings};
 use semmap::mesh::correspondence::{load as load_matches, save as save_matches};
 use semmap::mesh::{load_mesh, Mesh, SurfacePoint};
+use semmap::orient::align;
 use semmap_onnx::{default_model_path, ModelSpec, Vit};
 use semmap_render::{rot_y, RenderSettings};
 use semmap_tests::{repo_root, shared};
@@ -42,20 +43,22 @@ fn shuffled(m: &Mesh, seed: u64) -> (Mesh, Vec<u32>) {
     (Mesh::new(v, f), perm)
 }
 
-fn settings() -> MatchSettings {
-    // The test shapes stand upright (+y): the up-axis search is tested on its own below.
-    let up = semmap::matching::UpChoice {
+/// The test shapes stand upright (+y): the up-axis search is tested on its own below.
+fn upright() -> semmap::orient::UpChoice {
+    semmap::orient::UpChoice {
         a: Some("+y".into()),
         b: Some("+y".into()),
         ..Default::default()
-    };
+    }
+}
+
+fn settings() -> MatchSettings {
     MatchSettings {
         render: RenderSettings {
             size: 224,
             ..Default::default()
         },
         views: (4, 2),
-        up,
         ..Default::default()
     }
 }
@@ -99,7 +102,8 @@ fn self_matches_land_near_the_truth() {
         .0;
     let (copy, perm) = shuffled(&spot, 11);
     let b = rotated(&copy, 90.0);
-    let set = fuzzy_matches(&mut vit, &spot, &b, &settings(), |_, _, _| {}).expect("matches");
+    let set =
+        fuzzy_matches(&mut vit, &spot, &b, &settings(), &upright(), |_, _, _| {}).expect("matches");
     // B = R_y(90°)·A, so B is turned back by 270° (shift 9 of 12).
     assert_eq!(
         set.alignment.as_ref().map(|a| a.shift),
@@ -185,7 +189,7 @@ fn upright_animals_get_a_sensible_front() {
 /// a wrong up axis or a heading off by ≥ 30° moves them by ≥ 0.2; the true rotation leaves ~0.04.
 #[test]
 fn orientation_search_recovers_all_24_rotations() {
-    use semmap::matching::{orient, UpChoice, UP_AXES};
+    use semmap::orient::{orient, UpChoice, UP_AXES};
     let mut vit = vit();
     let s = MatchSettings {
         refine_degrees: vec![],

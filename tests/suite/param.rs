@@ -6,8 +6,8 @@ use semmap::matching::Correspondence;
 use semmap::mesh::{dist, load_mesh, shapes, validate, Mesh, SurfacePoint, Topology};
 use semmap::param::cones::farthest_cones;
 use semmap::param::{
-    CutFault,
-    cut_through, pick_cones, ConeSettings, Cones, Layout, LayoutSettings, ParamError, SquareParam,
+    cut_through, pick_cones, ConeSettings, Cones, CutFault, Layout, LayoutSettings, ParamError,
+    SquareParam,
 };
 use semmap_tests::{data, repo_root, shared, Lcg};
 
@@ -392,7 +392,6 @@ fn bad_cones_and_genus_one_fail_clearly() {
         ),
     }
 }
-
 
 /// Cones from ground-truth matches plus 30% outliers on a FAUST pair: the three pairs are far apart
 /// and correspond under the ground truth.

@@ -2,9 +2,9 @@
 //! default): equivariant under the 24 axis-aligned rotations, and as often right on the benchmark
 //! data as measured (docs/BENCHMARKS.md).
 
-use semmap::matching::UpChoice;
 use semmap::mesh::load_mesh;
-use semmap::upright::{estimate_shared_up, estimate_up};
+use semmap::orient::estimate::{estimate_shared_up, estimate_up};
+use semmap::orient::UpChoice;
 use semmap_tests::{repo_root, shared};
 
 fn axis_vector(axis: &str) -> [i32; 3] {

@@ -163,7 +163,7 @@ pub(crate) fn bench_align(
                 refine_degrees: if refine { vec![-10.0, 10.0] } else { vec![] },
                 ..Default::default()
             };
-            let al = semmap::matching::align(&mut vit, &a, &b, &s)?;
+            let al = semmap::orient::align(&mut vit, &a, &b, &s)?;
             let e = semmap::bench::angle_diff(al.degrees as f64, gt);
             errs[k].push(e);
             row += &format!(" {:>15.0}° ({:>3.0})", al.degrees, e);
@@ -215,7 +215,8 @@ pub(crate) fn bench_orient(
         "default" => UpChoice::default_pair(),
         x => bail!("--search {x}: expected both, b, auto, auto-both, shared or default"),
     };
-    use semmap::matching::{fuzzy_matches, MatchSettings, UpChoice};
+    use semmap::matching::{fuzzy_matches, MatchSettings};
+    use semmap::orient::UpChoice;
     use semmap_render::{matmul, rot_y, transpose};
     let ds = semmap::bench::Dataset::open(dir)?;
     let truth = semmap::up_rotation(up).with_context(|| format!("--up {up}"))?;
@@ -244,8 +245,8 @@ pub(crate) fn bench_orient(
         let base = MatchSettings {
             views: views.unwrap_or((1, 1)),
             orient_score: match std::env::var("SEMMAP_ORIENT_SCORE").as_deref() {
-                Ok("fraction") => semmap::matching::OrientScore::Fraction,
-                _ => semmap::matching::OrientScore::Count,
+                Ok("fraction") => semmap::features::OrientScore::Fraction,
+                _ => semmap::features::OrientScore::Count,
             },
             orient_verify: std::env::var("SEMMAP_ORIENT_VERIFY")
                 .ok()
@@ -253,21 +254,14 @@ pub(crate) fn bench_orient(
                 .unwrap_or(1),
             ..Default::default()
         };
-        let auto = MatchSettings {
-            up: searched.clone(),
-            ..base.clone()
-        };
-        let hand = MatchSettings {
-            up: UpChoice {
-                a: Some(up.to_string()),
-                b: Some(up.to_string()),
-                ..Default::default()
-            },
-            ..base
+        let hand = UpChoice {
+            a: Some(up.to_string()),
+            b: Some(up.to_string()),
+            ..Default::default()
         };
         let (o, e_auto, e_hand) = if views.is_some() {
-            let sa = fuzzy_matches(&mut vit, &a, &b, &auto, |_, _, _| {})?;
-            let sh = fuzzy_matches(&mut vit, &a, &b, &hand, |_, _, _| {})?;
+            let sa = fuzzy_matches(&mut vit, &a, &b, &base, &searched, |_, _, _| {})?;
+            let sh = fuzzy_matches(&mut vit, &a, &b, &base, &hand, |_, _, _| {})?;
             let e =
                 |m: &[semmap::matching::Correspondence]| -> Result<f64> {
                     Ok(semmap::eval::stats(semmap::eval::match_errors(
@@ -282,16 +276,16 @@ pub(crate) fn bench_orient(
             )
         } else {
             (
-                semmap::matching::orient(&mut vit, &a, &b, &auto, &searched)?,
+                semmap::orient::orient(&mut vit, &a, &b, &base, &searched)?,
                 None,
                 None,
             )
         };
         tracing::info!(scores = ?o.scores, verify = ?o.verify, "orientation scores (rows: A's +y -y +z -z +x -x)");
         let found_rel = matmul(&transpose(&o.rotation_a), &o.rotation_b);
-        let rot_err = semmap::bench::rotation_angle(&found_rel, &true_rel);
+        let rot_err = semmap::orient::rotation_angle(&found_rel, &true_rel);
         for alt in &o.alternatives {
-            let e = semmap::bench::rotation_angle(
+            let e = semmap::orient::rotation_angle(
                 &matmul(&transpose(&alt.rotation_a), &alt.rotation_b),
                 &true_rel,
             );
@@ -339,7 +333,8 @@ pub(crate) fn bench_up(
     ups: &str,
     reference: Option<&Path>,
 ) -> Result<ExitCode> {
-    use semmap::matching::{orient, MatchSettings, UpChoice};
+    use semmap::matching::MatchSettings;
+    use semmap::orient::{orient, UpChoice};
     let ups: Vec<&str> = ups.split(',').collect();
     if ups.len() != datasets.len() {
         bail!(
@@ -365,7 +360,7 @@ pub(crate) fn bench_up(
         let mut loaded = std::collections::HashMap::new();
         for p in &names {
             let x = load_genus0(p, None)?;
-            let e = semmap::upright::estimate_up(&x);
+            let e = semmap::orient::estimate::estimate_up(&x);
             let by_ref = match &mut vit_ref {
                 Some((vit, r)) => {
                     let choice = UpChoice {
@@ -471,6 +466,7 @@ pub(crate) fn bench_matches(
     struct V {
         name: String,
         settings: semmap::matching::MatchSettings,
+        up: semmap::orient::UpChoice,
         output: String,
     }
     let vs: Vec<V> = variants
@@ -494,19 +490,11 @@ pub(crate) fn bench_matches(
                         ..Default::default()
                     },
                     views: parse_grid(t[1])?,
-                    up: if t.len() == 5 {
-                        semmap::matching::UpChoice {
-                            a: Some(up.to_string()),
-                            b: None,
-                            ..Default::default()
-                        }
-                    } else {
-                        semmap::matching::UpChoice {
-                            a: Some(up.to_string()),
-                            b: Some(up_b.unwrap_or(up).to_string()),
-                            ..Default::default()
-                        }
-                    },
+                    ..Default::default()
+                },
+                up: semmap::orient::UpChoice {
+                    a: Some(up.to_string()),
+                    b: (t.len() != 5).then(|| up_b.unwrap_or(up).to_string()),
                     ..Default::default()
                 },
                 output: t[2].to_string(),
@@ -537,7 +525,14 @@ pub(crate) fn bench_matches(
             let ga = semmap::eval::load_vts(&ds.corres(na), a.vertices.len())?;
             let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
             let t = std::time::Instant::now();
-            let set = semmap::matching::fuzzy_matches(&mut vit, &a, &b, &v.settings, |_, _, _| {})?;
+            let set = semmap::matching::fuzzy_matches(
+                &mut vit,
+                &a,
+                &b,
+                &v.settings,
+                &v.up,
+                |_, _, _| {},
+            )?;
             let dt = t.elapsed().as_secs_f64();
             let st = semmap::eval::stats(semmap::eval::match_errors(
                 &set.matches,

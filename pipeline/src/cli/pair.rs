@@ -17,7 +17,8 @@ pub(crate) fn pair_settings(p: &PairArgs, inputs: &PairInputs) -> Result<PairSet
         model: o.model.clone(),
         model_spec: o.model_spec.clone(),
         match_output: o.match_output.clone(),
-        matching: match_settings(o, &inputs.a, &inputs.b)?,
+        up: up_choice(o, &inputs.a, &inputs.b),
+        matching: match_settings(o)?,
         cones,
         layout,
         distil: semmap_models::distil::DistilSettings {

@@ -183,11 +183,12 @@ pub(crate) fn matches_cmd(
     settings.model = o.model.clone();
     settings.model_spec = o.model_spec.clone();
     settings.match_output = o.match_output.clone();
-    settings.matching = match_settings(o, a_path, b_path)?;
+    settings.matching = match_settings(o)?;
+    settings.up = up_choice(o, a_path, b_path);
     let plan = semmap::pair::MatchPlan::new(&settings)?;
     let mut bars = Bars::new(false);
     let set = plan.run(&a, &b, o.threads, &mut |e| bars.event(e))?;
-    for (level, text) in semmap::pair::report::orientation_messages(&set, &settings.matching.up) {
+    for (level, text) in semmap::pair::report::orientation_messages(&set, &settings.up) {
         bars.event(semmap::pair::Event::Message { level, text: &text });
     }
     let secs = t0.elapsed().as_secs_f64();
@@ -508,11 +509,7 @@ pub(crate) fn map_cmd(
     Ok(ExitCode::SUCCESS)
 }
 
-pub(crate) fn match_settings(
-    o: &MatchOpts,
-    a: &Path,
-    b: &Path,
-) -> Result<semmap::matching::MatchSettings> {
+pub(crate) fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSettings> {
     let views = parse_grid(&o.views)?;
     let settings = semmap::matching::MatchSettings {
         render: semmap_render::RenderSettings {
@@ -528,7 +525,6 @@ pub(crate) fn match_settings(
         gbuffer_mask: o.gbuffer_mask,
         align_gbuffer_mask: !o.align_pca_mask,
         skip_alignment: o.no_align,
-        up: up_choice(o, a, b),
         ..Default::default()
     };
     Ok(settings)
@@ -539,8 +535,8 @@ pub(crate) fn match_settings(
 /// files of different formats (`UpChoice::default_separate`) — unless `--orient-both` (searched)
 /// or `--no-orient` / `--no-align` (as given); B's searched unless `--no-orient` (+y). `--up` alone says both
 /// shapes share one up axis (`--up auto`: estimated from both shapes pooled, weak or not).
-pub(crate) fn up_choice(o: &MatchOpts, a: &Path, b: &Path) -> semmap::matching::UpChoice {
-    use semmap::matching::UpChoice;
+pub(crate) fn up_choice(o: &MatchOpts, a: &Path, b: &Path) -> semmap::orient::UpChoice {
+    use semmap::orient::UpChoice;
     if up_by_default(o) {
         return UpChoice::for_files(a, b);
     }

@@ -23,8 +23,9 @@ use semmap_models::distil::{DistilSettings, MapH};
 use semmap_models::neural::{FitReport, NeuralSettings, NeuralSurface};
 
 use crate::cache::{Key, Outcome, StageCache};
-use crate::matching::{Correspondence, MatchError, MatchSet, MatchSettings, UpChoice};
+use crate::matching::{Correspondence, MatchError, MatchSet, MatchSettings};
 use crate::mesh::{self, Mesh, MeshError, Topology};
+use crate::orient::UpChoice;
 use crate::param::{ConePick, ConeSettings, LayoutSettings, ParamError, SquareParam};
 
 pub use report::PairReport;
@@ -86,7 +87,9 @@ pub struct PairSettings {
     pub model_spec: Option<PathBuf>,
     /// Descriptor output used for matching, overriding the spec's.
     pub match_output: Option<String>,
-    /// Renders, views, orientation (`matching.up`) and matching.
+    /// Which up axes are fixed, estimated or searched ([`UpChoice::for_files`] by default).
+    pub up: UpChoice,
+    /// Renders, views, the orientation search and matching.
     pub matching: MatchSettings,
     pub cones: ConeSettings,
     pub layout: LayoutSettings,
@@ -107,10 +110,8 @@ impl PairSettings {
             model: None,
             model_spec: None,
             match_output: None,
-            matching: MatchSettings {
-                up: UpChoice::for_files(a, b),
-                ..Default::default()
-            },
+            up: UpChoice::for_files(a, b),
+            matching: MatchSettings::default(),
             cones: ConeSettings::default(),
             layout: LayoutSettings::default(),
             distil: DistilSettings::default(),
@@ -151,7 +152,10 @@ pub enum Level {
 #[derive(Clone, Debug)]
 pub enum Event<'a> {
     /// A stage starts; it will report `steps` steps (0: none).
-    Start { stage: Stage, steps: usize },
+    Start {
+        stage: Stage,
+        steps: usize,
+    },
     /// `done` of the stage's steps are done; `loss` for training stages.
     Step {
         stage: Stage,
@@ -159,8 +163,13 @@ pub enum Event<'a> {
         loss: Option<f64>,
     },
     /// The stage finished.
-    Finish { stage: Stage },
-    Message { level: Level, text: &'a str },
+    Finish {
+        stage: Stage,
+    },
+    Message {
+        level: Level,
+        text: &'a str,
+    },
 }
 
 /// A progress callback.
@@ -171,6 +180,7 @@ pub struct MatchPlan {
     pub model_path: PathBuf,
     pub spec: semmap_onnx::ModelSpec,
     pub settings: MatchSettings,
+    pub up: UpChoice,
 }
 
 impl MatchPlan {
@@ -187,6 +197,7 @@ impl MatchPlan {
             model_path,
             spec,
             settings: s.matching.clone(),
+            up: s.up.clone(),
         })
     }
 
@@ -195,7 +206,8 @@ impl MatchPlan {
         let mut k = Key::new("matches");
         k.add_file(a)?.add_file(b)?.add_file(&self.model_path)?;
         k.add(format!("{:?}", self.spec).as_bytes())
-            .add(format!("{:?}", self.settings).as_bytes());
+            .add(format!("{:?}", self.settings).as_bytes())
+            .add(format!("{:?}", self.up).as_bytes());
         Ok(k)
     }
 
@@ -213,13 +225,14 @@ impl MatchPlan {
             stage: Stage::Matches,
             steps: p * t,
         });
-        let set = crate::matching::fuzzy_matches(&mut vit, a, b, &self.settings, |_, k, _| {
-            progress(Event::Step {
-                stage: Stage::Matches,
-                done: k,
-                loss: None,
-            })
-        })?;
+        let set =
+            crate::matching::fuzzy_matches(&mut vit, a, b, &self.settings, &self.up, |_, k, _| {
+                progress(Event::Step {
+                    stage: Stage::Matches,
+                    done: k,
+                    loss: None,
+                })
+            })?;
         progress(Event::Finish {
             stage: Stage::Matches,
         });
@@ -326,9 +339,8 @@ pub fn map_stage(
         steps: 0,
     });
     let (ta, tb) = (Topology::new(a), Topology::new(b));
-    let (pick, pa, pb) =
-        crate::param::param_pair_options((a, &ta), (b, &tb), &options, &s.layout)
-            .map_err(PairError::Layout)?;
+    let (pick, pa, pb) = crate::param::param_pair_options((a, &ta), (b, &tb), &options, &s.layout)
+        .map_err(PairError::Layout)?;
     progress(Event::Finish {
         stage: Stage::Layouts,
     });
@@ -336,7 +348,15 @@ pub fn map_stage(
     let t = Instant::now();
     let surface = match &s.neural_b {
         None => None,
-        Some(ns) => Some(neural_surface(b, &pb, &pick, s, ns, neural_cache, progress)?),
+        Some(ns) => Some(neural_surface(
+            b,
+            &pb,
+            &pick,
+            s,
+            ns,
+            neural_cache,
+            progress,
+        )?),
     };
     let t_surface = t.elapsed().as_secs_f64();
     let t = Instant::now();
@@ -387,11 +407,13 @@ fn neural_surface(
         .add(serde_json::to_string(&pick.b)?.as_bytes())
         .add(format!("{:?}{:?}", s.cones, s.layout).as_bytes())
         .add(serde_json::to_string(ns)?.as_bytes());
-    let cached = cache.get::<FitReport>("surface_b", &k).and_then(|(bytes, rep)| {
-        NeuralSurface::from_bytes(&bytes, ns, semmap_models::device())
-            .ok()
-            .map(|f| (f, rep))
-    });
+    let cached = cache
+        .get::<FitReport>("surface_b", &k)
+        .and_then(|(bytes, rep)| {
+            NeuralSurface::from_bytes(&bytes, ns, semmap_models::device())
+                .ok()
+                .map(|f| (f, rep))
+        });
     let (f, rep, hit) = match cached {
         Some((f, rep)) => (f, rep, true),
         None => {
@@ -435,7 +457,7 @@ pub fn run(
     let mut times = report::Seconds::new();
     let mut t = Instant::now();
     // Inputs first: both meshes, ground truth, the settings, the model.
-    s.matching.up.check()?;
+    s.up.check()?;
     let a = load_genus0(&inputs.a)?;
     let b = load_genus0(&inputs.b)?;
     let gt = match &inputs.gt {
@@ -457,7 +479,9 @@ pub fn run(
         Some(set) => {
             let text = format!(
                 "fuzzy matches: reused from {} ({} matches)",
-                cache.dir().map_or(String::new(), |d| d.display().to_string()),
+                cache
+                    .dir()
+                    .map_or(String::new(), |d| d.display().to_string()),
                 set.matches.len()
             );
             progress(Event::Message {
@@ -472,7 +496,7 @@ pub fn run(
             (set, outcome(false))
         }
     };
-    let messages = report::orientation_messages(&set, &s.matching.up);
+    let messages = report::orientation_messages(&set, &s.up);
     for (level, text) in &messages {
         progress(Event::Message {
             level: *level,
@@ -533,7 +557,12 @@ pub fn run(
         messages,
     });
     let MapStage {
-        pick, pa, pb, h, map, ..
+        pick,
+        pa,
+        pb,
+        h,
+        map,
+        ..
     } = stage;
     Ok(PairMap {
         inputs: inputs.clone(),

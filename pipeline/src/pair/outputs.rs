@@ -7,7 +7,10 @@ use super::{PairError, PairMap};
 use crate::mesh::{self, Mesh};
 
 /// Colours of A by position (its bounding box as RGB), and B's carried through `b_to_a`.
-pub fn transfer_colors(a: &Mesh, b_to_a: &[crate::mesh::FacePoint]) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+pub fn transfer_colors(
+    a: &Mesh,
+    b_to_a: &[crate::mesh::FacePoint],
+) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
     let (lo, hi) = a.bounds();
     let col_a: Vec<[f64; 3]> = a
         .vertices

@@ -10,10 +10,11 @@ use semmap_models::neural::{FitReport, NeuralSettings};
 use super::{Level, MapStage, PairInputs, PairSettings};
 use crate::cache::Outcome;
 use crate::eval::ErrorStats;
-use crate::matching::{Alignment, MatchSet, Orientation, UpChoice};
+use crate::matching::MatchSet;
 use crate::mesh::Mesh;
+use crate::orient::estimate::Decided;
+use crate::orient::{Alignment, Orientation, UpChoice};
 use crate::param::{ConeSettings, Cones, LayoutSettings};
-use crate::upright::Decided;
 
 /// Seconds per stage, by name (sorted, as report.json lists them).
 pub type Seconds = BTreeMap<String, f64>;
@@ -165,7 +166,7 @@ impl PairReport {
                 views: format!("{}x{}", s.matching.views.0, s.matching.views.1),
                 size: s.matching.render.size,
                 align_size: s.matching.align_size,
-                up: s.matching.up.clone(),
+                up: s.up.clone(),
                 cones: s.cones.clone(),
                 layout: s.layout.clone(),
                 map: s.distil.clone(),
@@ -175,7 +176,11 @@ impl PairReport {
                     .clone()
                     .map_or(SurfaceChoice::Pl, SurfaceChoice::Neural),
             },
-            surface_b: p.stage.surface.clone().map(|(fit, cached)| SurfaceFit { fit, cached }),
+            surface_b: p
+                .stage
+                .surface
+                .clone()
+                .map(|(fit, cached)| SurfaceFit { fit, cached }),
             seconds: p.times,
             seconds_total: 0.0,
             cache: p.cache,

@@ -212,30 +212,28 @@ pub fn cut_through(mesh: &Mesh, topo: &Topology, cones: Cones) -> Result<CutMesh
     }
     let mut blocked = vec![false; n];
     blocked[c as usize] = true;
-    let path_a = shortest_path(mesh, topo, r, a, &blocked).ok_or(ParamError::Cut(
-        CutFault::NoPath {
+    let path_a =
+        shortest_path(mesh, topo, r, a, &blocked).ok_or(ParamError::Cut(CutFault::NoPath {
             root: r,
             to: a,
             avoiding: "cone c",
-        },
-    ))?;
+        }))?;
     blocked[c as usize] = false;
     for &v in &path_a[1..] {
         blocked[v as usize] = true;
     }
-    let path_c = shortest_path(mesh, topo, r, c, &blocked).ok_or(ParamError::Cut(
-        CutFault::NoPath {
+    let path_c =
+        shortest_path(mesh, topo, r, c, &blocked).ok_or(ParamError::Cut(CutFault::NoPath {
             root: r,
             to: c,
             avoiding: "the path to cone a",
-        },
-    ))?;
+        }))?;
 
     let mut is_cut = vec![false; topo.edges.len()];
     for p in [&path_a, &path_c] {
         for w in p.windows(2) {
-            let e = edge_between(topo, w[0], w[1])
-                .ok_or(ParamError::Cut(CutFault::PathLeftEdges))?;
+            let e =
+                edge_between(topo, w[0], w[1]).ok_or(ParamError::Cut(CutFault::PathLeftEdges))?;
             is_cut[e as usize] = true;
         }
     }

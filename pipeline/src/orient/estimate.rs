@@ -22,6 +22,9 @@
 use crate::mesh::topology::UnionFind;
 use crate::Mesh;
 
+/// The six candidate up axes.
+pub const UP_AXES: [&str; 6] = ["+y", "-y", "+z", "-z", "+x", "-x"];
+
 /// Bottom (and top) slab, as a fraction of the extent along the candidate up direction.
 pub const SLAB: f64 = 0.2;
 /// A slab piece touches the ground when it reaches this fraction of the extent above the minimum.
@@ -157,7 +160,7 @@ fn candidates(mesh: &Mesh) -> Vec<UpCandidate> {
             used[v as usize] = true;
         }
     }
-    crate::matching::UP_AXES
+    UP_AXES
         .iter()
         .map(|a| measure(mesh, &used, a, largest))
         .collect()

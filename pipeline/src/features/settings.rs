@@ -1,0 +1,129 @@
+//! The settings and errors of the ViT stages (orientation and matching).
+
+use semmap_onnx::OnnxError;
+use semmap_render::{Fov, RenderSettings};
+
+use crate::mesh::{Mesh, MeshError};
+
+/// Settings of the matching stage.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MatchSettings {
+    /// Renders for matching (image side = model input side).
+    pub render: RenderSettings,
+    /// Headings × tilts of the matching view set.
+    pub views: (usize, usize),
+    /// Renders for the alignment about the up axis.
+    pub align_size: u32,
+    pub align_views: usize,
+    /// Elevations (degrees) of the alignment rings, `align_views` headings each (default: one ring at
+    /// 0°; adding a ring at 25° was measured slightly better on SMAL_r, 13/15 vs 12/15 headings within
+    /// 30°, and the same on TOSCA, 8/19, at twice the ViT time — docs/BENCHMARKS.md).
+    pub align_elevations: Vec<f32>,
+    /// Saliency threshold orienting the PCA foreground (reference: 0.05).
+    pub saliency_threshold: f32,
+    /// Use the G-buffer's coverage as the foreground instead of the PCA mask (matching).
+    pub gbuffer_mask: bool,
+    /// The same for the alignment renders. Default on: measured on SMAL_r (`semmap bench align`),
+    /// it finds the heading within 30° on 13 of 15 pairs against 12 with the PCA mask.
+    pub align_gbuffer_mask: bool,
+    /// Offsets (degrees) tried around the winning heading; kept when they raise the best-buddy count.
+    pub refine_degrees: Vec<f32>,
+    /// How ring pairings are scored in the orientation search.
+    pub orient_score: OrientScore,
+    /// Candidates (distinct relative rotations, best first) re-scored over views from all around;
+    /// 1 = the ring score alone decides (default: re-scoring 3 was measured no better on SMAL_r,
+    /// docs/BENCHMARKS.md).
+    pub orient_verify: usize,
+    /// Headings × tilts of the verification views.
+    pub orient_verify_views: (usize, usize),
+    /// Skip the alignment (the shapes are already aligned about the up axis).
+    pub skip_alignment: bool,
+    /// Views per ONNX run (alignment: images per run; matching: this many views of both shapes).
+    /// 2 (4 images of 224²) runs about 20% faster per image than 1 (`semmap bench vit`).
+    pub batch: usize,
+}
+
+impl Default for MatchSettings {
+    fn default() -> Self {
+        MatchSettings {
+            // 224²: the same per-match error as 448² at a quarter of the ViT time (docs/BENCHMARKS.md).
+            render: RenderSettings {
+                size: 224,
+                ..Default::default()
+            },
+            views: (20, 10),
+            align_size: 224,
+            align_views: 12,
+            align_elevations: vec![0.0],
+            saliency_threshold: 0.05,
+            gbuffer_mask: false,
+            align_gbuffer_mask: true,
+            refine_degrees: vec![-10.0, 10.0],
+            orient_score: OrientScore::Count,
+            orient_verify: 1,
+            orient_verify_views: (4, 3),
+            skip_alignment: false,
+            batch: 2,
+        }
+    }
+}
+
+/// How the orientation search scores a pairing of two rings at one heading shift.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum OrientScore {
+    /// Σ best-buddy counts over the paired views.
+    Count,
+    /// Σ best-buddy counts ÷ the smaller foreground of each view pair.
+    Fraction,
+}
+
+pub const ORIENT_SCORES: [OrientScore; 2] = [OrientScore::Count, OrientScore::Fraction];
+
+/// Errors of the matching stage.
+#[derive(Debug, thiserror::Error)]
+pub enum MatchError {
+    #[error(transparent)]
+    Onnx(#[from] OnnxError),
+    #[error(transparent)]
+    Render(#[from] semmap_render::RenderError),
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error(transparent)]
+    Codec(#[from] crate::mesh::correspondence::CodecError),
+    #[error("{path}: {msg}")]
+    File {
+        path: std::path::PathBuf,
+        msg: String,
+    },
+    #[error("up axis {0:?}: expected +y, -y, +z, -z, +x, -x or auto")]
+    UpAxis(String),
+}
+
+/// Render settings with one field of view for two shapes: the larger of their fitted fovs (or the
+/// fixed one). Rotations about the origin do not change a shape's bounding sphere, so the result holds
+/// for any rotation of either shape.
+pub(crate) fn pair_settings(
+    a: &Mesh,
+    b: &Mesh,
+    settings: RenderSettings,
+) -> Result<RenderSettings, semmap_render::RenderError> {
+    Ok(match settings.fov {
+        Fov::FitSphere { margin } => {
+            let fa = semmap_render::fitted_fov_degrees(
+                &crate::renders::render_geometry(a).0,
+                settings.distance,
+                margin,
+            )?;
+            let fb = semmap_render::fitted_fov_degrees(
+                &crate::renders::render_geometry(b).0,
+                settings.distance,
+                margin,
+            )?;
+            RenderSettings {
+                fov: Fov::Degrees(fa.max(fb)),
+                ..settings
+            }
+        }
+        Fov::Degrees(_) => settings,
+    })
+}

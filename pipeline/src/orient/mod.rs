@@ -1,0 +1,15 @@
+//! Orientation: each shape's up axis (estimated from its ground supports, [`estimate`], or searched)
+//! and B's heading about it, found by matching ViT features of cheap renders ([`search`]); which
+//! axes are fixed, estimated or searched is the policy ([`UpChoice`]). Built on [`crate::features`];
+//! [`crate::matching`] runs it first.
+
+pub mod estimate;
+mod policy;
+mod search;
+
+pub use estimate::{UpEstimate, UP_AXES};
+pub use policy::UpChoice;
+pub(crate) use search::fixed_up;
+pub use search::{
+    align, orient, ring_views, rotation_angle, Alignment, Alternative, Orientation, SAME_UP_MARGIN,
+};

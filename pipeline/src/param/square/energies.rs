@@ -1,0 +1,109 @@
+//! Per-triangle distortion: 2D rest frames, Jacobians, the symmetric Dirichlet energy, signed areas.
+
+use rayon::prelude::*;
+
+use super::types::Uv;
+use crate::mesh::{cross, dot, norm, scale3, sub, Mesh};
+use crate::param::cut::CutMesh;
+
+/// A triangle's 2D rest frame: the inverse of its edge matrix, and its area.
+pub(super) type Frame = ([[f64; 2]; 2], f64);
+
+/// The 2D rest frame of every triangle (3D scaled to total area 4) as the inverse edge matrix and area.
+pub(super) fn rest_frames(mesh: &Mesh) -> Vec<Frame> {
+    let s = (4.0 / mesh.area()).sqrt();
+    mesh.faces
+        .iter()
+        .map(|f| {
+            let p = f.map(|v| scale3(mesh.vertices[v as usize], s));
+            let e1 = sub(p[1], p[0]);
+            let e2 = sub(p[2], p[0]);
+            let l1 = norm(e1);
+            let x2 = dot(e2, e1) / l1;
+            let y2 = norm(cross(e1, e2)) / l1;
+            // D = [[l1, x2], [0, y2]] (columns are the edges); D⁻¹:
+            let det = l1 * y2;
+            let inv = [[1.0 / l1, -x2 / det], [0.0, 1.0 / y2]];
+            (inv, 0.5 * det)
+        })
+        .collect()
+}
+
+/// Jacobian of the UV map on a triangle: [u1 − u0, u2 − u0] · D⁻¹ (rows u, v).
+#[inline]
+pub(super) fn jacobian(u: [Uv; 3], inv: &[[f64; 2]; 2]) -> [[f64; 2]; 2] {
+    let e = [
+        [u[1][0] - u[0][0], u[2][0] - u[0][0]],
+        [u[1][1] - u[0][1], u[2][1] - u[0][1]],
+    ];
+    let mut j = [[0.0; 2]; 2];
+    for r in 0..2 {
+        for c in 0..2 {
+            j[r][c] = e[r][0] * inv[0][c] + e[r][1] * inv[1][c];
+        }
+    }
+    j
+}
+
+/// Symmetric Dirichlet ‖J‖² + ‖J⁻¹‖² (infinite for a flipped or degenerate triangle).
+#[inline]
+pub(super) fn sym_dirichlet(j: &[[f64; 2]; 2]) -> f64 {
+    let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+    if det <= 0.0 {
+        return f64::INFINITY;
+    }
+    let f2 = j[0][0] * j[0][0] + j[0][1] * j[0][1] + j[1][0] * j[1][0] + j[1][1] * j[1][1];
+    f2 + f2 / (det * det)
+}
+
+/// 2×2 SVD J = Rot(φ) · diag(s1, s2) · Rot(θ) in closed form; returns (φ, s1, s2, θ).
+pub(super) fn svd2(j: &[[f64; 2]; 2]) -> (f64, f64, f64, f64) {
+    let (a, b, c, d) = (j[0][0], j[0][1], j[1][0], j[1][1]);
+    let e = 0.5 * (a + d);
+    let f = 0.5 * (a - d);
+    let g = 0.5 * (c + b);
+    let h = 0.5 * (c - b);
+    let q = (e * e + h * h).sqrt();
+    let r = (f * f + g * g).sqrt();
+    let a1 = g.atan2(f);
+    let a2 = h.atan2(e);
+    (0.5 * (a2 + a1), q + r, q - r, 0.5 * (a2 - a1))
+}
+
+pub(super) fn signed_area(u: [Uv; 3]) -> f64 {
+    0.5 * ((u[1][0] - u[0][0]) * (u[2][1] - u[0][1]) - (u[2][0] - u[0][0]) * (u[1][1] - u[0][1]))
+}
+
+/// Symmetric Dirichlet energy of every triangle of a layout (3D scaled to the square's area).
+pub fn triangle_energies(mesh: &Mesh, cut: &CutMesh, uv: &[Uv]) -> Vec<f64> {
+    let frames = rest_frames(mesh);
+    cut.faces
+        .iter()
+        .zip(&frames)
+        .map(|(f, (inv, _))| sym_dirichlet(&jacobian(f.map(|v| uv[v as usize]), inv)))
+        .collect()
+}
+
+/// Area-weighted mean and max symmetric Dirichlet energy.
+pub(super) fn energy(cut: &CutMesh, frames: &[Frame], uv: &[Uv]) -> (f64, f64) {
+    let (sum, area, max) = cut
+        .faces
+        .par_iter()
+        .zip(frames)
+        .map(|(f, (inv, a))| {
+            let e = sym_dirichlet(&jacobian(f.map(|v| uv[v as usize]), inv));
+            (a * e, *a, e)
+        })
+        .reduce(
+            || (0.0, 0.0, 0.0),
+            |x, y| (x.0 + y.0, x.1 + y.1, x.2.max(y.2)),
+        );
+    (sum / area, max)
+}
+
+pub(super) fn uv_flips(cut: &CutMesh, uv: &[Uv]) -> usize {
+    cut.faces
+        .iter()
+        .filter(|f| signed_area(f.map(|v| uv[v as usize])) <= 0.0)
+        .count()
+}

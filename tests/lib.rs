@@ -37,18 +37,22 @@ pub fn shared() -> Option<PathBuf> {
     None
 }
 
-/// A deterministic stream of numbers in [0, 1) (a 64-bit LCG), for seeded test inputs.
-pub struct Lcg(pub u64);
+/// A deterministic stream of numbers in [0, 1), for seeded test inputs (the project's one seeded
+/// generator, ChaCha8).
+pub struct TestRng(rand_chacha::ChaCha8Rng);
 
-impl Lcg {
+impl TestRng {
+    /// The stream for `seed`.
+    pub fn new(seed: u64) -> Self {
+        use rand::SeedableRng;
+        TestRng(rand_chacha::ChaCha8Rng::seed_from_u64(seed))
+    }
+
     // Not an Iterator: an endless stream the tests draw from by hand.
     #[allow(clippy::should_implement_trait)]
     pub fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        use rand::Rng;
+        self.0.random::<f64>()
     }
 
     /// A uniformly random face of `m` and a uniform point in it (barycentrics).

@@ -5,6 +5,8 @@
 //! Smooth where the piecewise-linear map has kinks at every edge, so its Jacobian field is what the
 //! map's smoothness term is meant for; a few hundred kilobytes instead of the mesh and its layout.
 
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use tch::nn::{Module, OptimizerConfig};
 use tch::{nn, Device, Kind, Tensor};
 
@@ -93,11 +95,9 @@ pub struct NeuralSurface {
     settings: NeuralSettings,
 }
 
-fn lcg(state: &mut u64) -> f64 {
-    *state = state
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
-    (*state >> 11) as f64 / (1u64 << 53) as f64
+/// A uniform draw in [0, 1) from the fit's seeded generator.
+fn uniform(rng: &mut ChaCha8Rng) -> f64 {
+    rng.random::<f64>()
 }
 
 /// Area-weighted samples: (UV, position, unit normal) per point.
@@ -128,13 +128,13 @@ impl<'a> Sampler<'a> {
         Sampler { data, cdf, normals }
     }
 
-    fn sample(&self, n: usize, rng: &mut u64) -> (Vec<[f32; 2]>, Vec<f32>, Vec<f32>) {
+    fn sample(&self, n: usize, rng: &mut ChaCha8Rng) -> (Vec<[f32; 2]>, Vec<f32>, Vec<f32>) {
         let mut uv = Vec::with_capacity(n);
         let mut pos = Vec::with_capacity(3 * n);
         let mut nrm = Vec::with_capacity(3 * n);
         let total = *self.cdf.last().unwrap_or(&0.0);
         for _ in 0..n {
-            let r = lcg(rng) * total;
+            let r = uniform(rng) * total;
             let t = self.cdf.partition_point(|&c| c < r).min(self.cdf.len() - 1);
             let (u, p) = (self.data.tri_uv[t], self.data.tri_pos[t]);
             let at = |b: [f64; 3]| {
@@ -145,7 +145,7 @@ impl<'a> Sampler<'a> {
             };
             let mut b = [1.0 / 3.0; 3];
             for _ in 0..64 {
-                let (mut x, mut y) = (lcg(rng), lcg(rng));
+                let (mut x, mut y) = (uniform(rng), uniform(rng));
                 if x + y > 1.0 {
                     (x, y) = (1.0 - x, 1.0 - y);
                 }
@@ -272,7 +272,7 @@ impl NeuralSurface {
             FitOptimizer::RmsProp => nn::RmsProp::default().build(&f.vs, s.lr)?,
         };
         let sampler = Sampler::new(data);
-        let mut rng = s.seed ^ 0x5DEECE66D;
+        let mut rng = ChaCha8Rng::seed_from_u64(s.seed);
         let seam_first: Vec<[f32; 2]> = data.seams.iter().map(|p| p.0).collect();
         let seam_second: Vec<[f32; 2]> = data.seams.iter().map(|p| p.1).collect();
         let mut report = FitReport {
@@ -307,7 +307,9 @@ impl NeuralSurface {
             if s.w_seam > 0.0 && !seam_first.is_empty() {
                 let k = (s.batch as usize / 4).min(seam_first.len());
                 let idx: Vec<usize> = (0..k)
-                    .map(|_| (lcg(&mut rng) * seam_first.len() as f64) as usize % seam_first.len())
+                    .map(|_| {
+                        (uniform(&mut rng) * seam_first.len() as f64) as usize % seam_first.len()
+                    })
                     .collect();
                 let a: Vec<[f32; 2]> = idx.iter().map(|&i| seam_first[i]).collect();
                 let b: Vec<[f32; 2]> = idx.iter().map(|&i| seam_second[i]).collect();
@@ -341,7 +343,7 @@ impl NeuralSurface {
         let _g = tch::no_grad_guard();
         let dev = self.device();
         let sampler = Sampler::new(data);
-        let mut rng = 12345u64;
+        let mut rng = ChaCha8Rng::seed_from_u64(12345);
         let (uv, pos, nrm) = sampler.sample(20_000, &mut rng);
         let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
         for p in data.tri_pos.iter().flatten() {
@@ -403,23 +405,6 @@ impl NeuralSurface {
     ) -> Result<Self, ModelError> {
         let mut f = NeuralSurface::new(s, device);
         f.vs.load_from_stream(std::io::Cursor::new(bytes))?;
-        f.vs.freeze();
-        Ok(f)
-    }
-
-    /// Save the weights (libtorch's format); the settings travel beside them (the caller's JSON).
-    pub fn save(&self, path: &std::path::Path) -> Result<(), ModelError> {
-        Ok(self.vs.save(path)?)
-    }
-
-    /// A surface with these settings and the weights saved at `path`.
-    pub fn load(
-        path: &std::path::Path,
-        s: &NeuralSettings,
-        device: Device,
-    ) -> Result<Self, ModelError> {
-        let mut f = NeuralSurface::new(s, device);
-        f.vs.load(path)?;
         f.vs.freeze();
         Ok(f)
     }

@@ -2,9 +2,8 @@
 
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Parser;
-use semmap::mesh::shapes;
 
 mod cli;
 
@@ -60,59 +59,8 @@ fn run(cmd: Command) -> Result<ExitCode> {
             kind,
             out,
             subdivisions,
-        } => {
-            let m = match kind {
-                ShapeKind::Sphere => shapes::icosphere(subdivisions),
-                ShapeKind::Blob => shapes::blob(subdivisions),
-                ShapeKind::Box => shapes::cuboid(1.0, 0.6, 0.4),
-                ShapeKind::Torus => shapes::torus(48, 24, 1.0, 0.35),
-            };
-            save_mesh(&out, &m)?;
-            println!(
-                "wrote {} ({} vertices, {} faces)",
-                out.display(),
-                m.vertices.len(),
-                m.faces.len()
-            );
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Render {
-            mesh,
-            views,
-            size,
-            out,
-            lights,
-            spp,
-            fov,
-            distance,
-            backend,
-            no_shadows,
-            gbuffer,
-        } => {
-            let views = parse_views(&views)?;
-            let fov = if fov == "auto" {
-                semmap_render::Fov::FitSphere { margin: 0.05 }
-            } else {
-                semmap_render::Fov::Degrees(
-                    fov.parse()
-                        .with_context(|| format!("--fov {fov}: not a number or 'auto'"))?,
-                )
-            };
-            let settings = semmap_render::RenderSettings {
-                size,
-                distance,
-                fov,
-                lights: match lights {
-                    Lights::Colored => semmap_render::LightColors::Colored,
-                    Lights::White => semmap_render::LightColors::White,
-                },
-                shadows: !no_shadows,
-                spp,
-                backend: backend.parse()?,
-                ..Default::default()
-            };
-            render(&mesh, &views, settings, &out, gbuffer)
-        }
+        } => shape_cmd(kind, &out, subdivisions),
+        c @ Command::Render { .. } => render_cmd(c),
         Command::Matches { a, b, out, opts } => matches_cmd(&a, &b, &out, &opts),
         Command::Cut {
             a,

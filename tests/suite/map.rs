@@ -5,12 +5,12 @@ use semmap::matching::{Correspondence, FacePoint};
 use semmap::mesh::{dist, load_mesh, Mesh, SurfacePoint, Topology};
 use semmap::param::{param_pair, pick_cones, ConeSettings, LayoutSettings, SquareParam};
 use semmap_models::distil::{DistilSettings, MapH};
-use semmap_tests::{data, repo_root, Lcg};
+use semmap_tests::{data, repo_root, TestRng};
 
 /// Matches at the same (face, barycentrics) on two meshes of one connectivity; a fraction of them
 /// replaced by random points of B (outliers).
 fn same_point_matches(m: &Mesh, n: usize, outliers: f64, seed: u64) -> Vec<Correspondence> {
-    let mut rng = Lcg(seed);
+    let mut rng = TestRng::new(seed);
     (0..n)
         .map(|k| {
             let (fa, ba) = rng.point(m);
@@ -159,7 +159,7 @@ fn non_isometric_pair_with_outliers_is_recovered() {
     let (mean, _) = identity_error(&b, &r.a_to_b);
     // The outliers' own error: random point pairs.
     let outlier = {
-        let mut rng = Lcg(1);
+        let mut rng = TestRng::new(1);
         let sb = b.area().sqrt();
         (0..500)
             .map(|_| {

@@ -9,7 +9,7 @@ use semmap::param::{
     cut_through, pick_cones, ConeSettings, Cones, CutFault, Layout, LayoutSettings, ParamError,
     SquareParam,
 };
-use semmap_tests::{data, repo_root, shared, Lcg};
+use semmap_tests::{data, repo_root, shared, TestRng};
 
 /// Every check the next stage relies on; returns the mean symmetric Dirichlet energy.
 fn check_param(name: &str, m: &Mesh, p: &SquareParam) -> f64 {
@@ -56,7 +56,7 @@ fn check_param(name: &str, m: &Mesh, p: &SquareParam) -> f64 {
         "{name}: corners"
     );
     // UV → (face, barycentrics) → 3D and back, on seeded random points.
-    let mut rng = Lcg(7);
+    let mut rng = TestRng::new(7);
     for _ in 0..300 {
         let (f, bary) = rng.point(m);
         let uv = p.uv_in_face(f, bary);
@@ -412,7 +412,7 @@ fn cones_from_noisy_ground_truth_correspond() {
     let gb =
         semmap::eval::load_vts(&d.join(format!("corres/{nb}.vts")), b.vertices.len()).expect("vts");
     let (ta, tb) = (Topology::new(&a), Topology::new(&b));
-    let mut rng = Lcg(11);
+    let mut rng = TestRng::new(11);
     let mut matches = Vec::new();
     for (k, (&va, &vb)) in ga.iter().zip(&gb).enumerate() {
         let vb = if rng.next() < 0.3 {

@@ -9,6 +9,70 @@ use semmap::mesh::{self, validate, ValidationReport};
 
 use super::*;
 
+/// `semmap shape KIND --out FILE`.
+pub(crate) fn shape_cmd(kind: ShapeKind, out: &Path, subdivisions: u32) -> Result<ExitCode> {
+    use semmap::mesh::shapes;
+
+    let m = match kind {
+        ShapeKind::Sphere => shapes::icosphere(subdivisions),
+        ShapeKind::Blob => shapes::blob(subdivisions),
+        ShapeKind::Box => shapes::cuboid(1.0, 0.6, 0.4),
+        ShapeKind::Torus => shapes::torus(48, 24, 1.0, 0.35),
+    };
+    save_mesh(out, &m)?;
+    println!(
+        "wrote {} ({} vertices, {} faces)",
+        out.display(),
+        m.vertices.len(),
+        m.faces.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `semmap render MESH …`: the settings from the options, then [`render`].
+pub(crate) fn render_cmd(c: Command) -> Result<ExitCode> {
+    let Command::Render {
+        mesh,
+        views,
+        size,
+        out,
+        lights,
+        spp,
+        fov,
+        distance,
+        backend,
+        no_shadows,
+        gbuffer,
+    } = c
+    else {
+        bail!("render_cmd: not a render command");
+    };
+
+    let views = parse_views(&views)?;
+    let fov = if fov == "auto" {
+        semmap_render::Fov::FitSphere { margin: 0.05 }
+    } else {
+        semmap_render::Fov::Degrees(
+            fov.parse()
+                .with_context(|| format!("--fov {fov}: not a number or 'auto'"))?,
+        )
+    };
+    let settings = semmap_render::RenderSettings {
+        size,
+        distance,
+        fov,
+        lights: match lights {
+            Lights::Colored => semmap_render::LightColors::Colored,
+            Lights::White => semmap_render::LightColors::White,
+        },
+        shadows: !no_shadows,
+        spp,
+        backend: backend.parse()?,
+        ..Default::default()
+    };
+    render(&mesh, &views, settings, &out, gbuffer)
+}
+
 pub(crate) fn render(
     path: &Path,
     views: &[semmap_render::View],

@@ -33,28 +33,16 @@ pub fn pca_foreground(
     mean.iter_mut().for_each(|m| *m /= n as f64);
     let x = Mat::<f64>::from_fn(n, d, |i, j| rows[i][j] as f64 - mean[j]);
     let cov = x.transpose() * &x;
-    // Power iteration for the top eigenvector (deterministic start).
-    let mut v: Vec<f64> = (0..d)
-        .map(|j| 1.0 + (j as f64 * 0.618).sin() * 0.1)
-        .collect();
-    for _ in 0..200 {
-        let mut w = vec![0.0; d];
-        for i in 0..d {
-            w[i] = (0..d).map(|j| cov[(i, j)] * v[j]).sum();
+    // The top eigenvector of the covariance (faer's self-adjoint eigensolver; eigenvalues ascend).
+    let v: Vec<f64> = match cov.self_adjoint_eigen(faer::Side::Lower) {
+        Ok(e) => (0..d).map(|j| e.U()[(j, d - 1)]).collect(),
+        Err(err) => {
+            tracing::warn!(
+                "PCA foreground: eigensolver failed ({err:?}); using the mean direction"
+            );
+            vec![1.0 / (d as f64).sqrt(); d]
         }
-        let nrm = w
-            .iter()
-            .map(|x| x * x)
-            .sum::<f64>()
-            .sqrt()
-            .max(f64::MIN_POSITIVE);
-        let next: Vec<f64> = w.iter().map(|x| x / nrm).collect();
-        let delta: f64 = next.iter().zip(&v).map(|(p, q)| (p - q).abs()).sum();
-        v = next;
-        if delta < 1e-10 {
-            break;
-        }
-    }
+    };
     let proj: Vec<f64> = (0..n)
         .map(|i| (0..d).map(|j| x[(i, j)] * v[j]).sum())
         .collect();

@@ -2,8 +2,6 @@
 //! Hand-written: a bucket grid over a planar triangulation with exact barycentric tests is ~60 lines,
 //! faster for this query (uniformly spread, equal-sized triangles) than a general R-tree.
 
-use rayon::prelude::*;
-
 use super::square::Uv;
 
 pub struct UvLocator {
@@ -130,10 +128,5 @@ impl UvLocator {
         let c = b.map(|x| x.max(0.0));
         let s = c[0] + c[1] + c[2];
         Some((f, c.map(|x| x / s)))
-    }
-
-    /// [`Self::locate`] for many points, in parallel.
-    pub fn locate_all(&self, ps: &[Uv]) -> Vec<Option<(u32, [f64; 3])>> {
-        ps.par_iter().map(|&p| self.locate(p)).collect()
     }
 }

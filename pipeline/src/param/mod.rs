@@ -272,13 +272,6 @@ impl SquareParam {
         t.map(|p| g.apply(p))
     }
 
-    /// UV of a surface point of the input mesh (a point on the cut has several; this gives the one
-    /// seen from the face that `in_face` picks).
-    pub fn uv_of(&self, mesh: &Mesh, topo: &Topology, p: &SurfacePoint) -> Option<Uv> {
-        let (f, b) = p.in_face(mesh, topo)?;
-        Some(self.uv_in_face(f, b))
-    }
-
     /// The input face and barycentrics at `uv` (`None` outside the square).
     pub fn locate(&self, uv: Uv) -> Option<(u32, [f64; 3])> {
         let (t, b) = self.locator.locate(uv)?;

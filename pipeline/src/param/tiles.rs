@@ -313,11 +313,9 @@ mod tests {
                 "{i},{j}"
             );
         }
-        let mut state = 7u64;
-        let mut next = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
-            ((state >> 11) as f64 / (1u64 << 53) as f64) * 24.0 - 12.0
-        };
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut next = || rng.random_range(-12.0..12.0);
         for _ in 0..2000 {
             let p = [next(), next()];
             let (q, g) = fold(p);

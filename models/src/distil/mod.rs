@@ -1,0 +1,327 @@
+//! The inter-surface map h: square → square, distilled from fuzzy matches (thesis §4.2.7–4.2.9).
+//!
+//! h(x) = MLP(x) + x, a residual Softplus MLP with its last layer zero-initialised, so h starts as the
+//! identity: both layouts put corresponding cones on the same corners (root (1,1) and (−1,−1), a at
+//! (−1,1), c at (1,−1)), so the rotation R of the thesis is the identity here. Outputs that leave the
+//! square are folded back by the quarter turns about a and c (the sphere's seamless structure).
+//!
+//! Loss (eq. 4.10, reference weights as defaults): L1 of f_B(h(u_A)) − q_B over a batch of matches;
+//! fold penalty on det J_h; cones ‖h(corner) − corner‖²; seam equivariance ‖R h(p) − h(R p)‖² over
+//! boundary points of A; smoothness ‖J_Ψ(p) − J_Ψ(p')‖² of Ψ = f_B ∘ h ∘ f_A⁻¹ between nearby points.
+//! At fixed fractions of training the worst 20% of the remaining matches are dropped and the match
+//! weight raised (×1.42).
+
+mod map_h;
+mod problem;
+mod terms;
+
+use tch::nn::OptimizerConfig;
+use tch::{nn, Device, Kind, Tensor};
+
+use crate::surface::uv_tensor;
+use crate::ModelError;
+
+use map_h::rotate_cw;
+pub use map_h::{fold, MapH};
+pub use problem::{DistilReport, DistilSettings, MapProblem, CORNERS};
+use terms::*;
+
+/// Distil h. `progress(iteration, loss)` is called every 50 iterations.
+pub fn distil(
+    p: &MapProblem,
+    s: &DistilSettings,
+    progress: &mut dyn FnMut(usize, f64),
+) -> Result<(MapH, DistilReport), ModelError> {
+    let t0 = std::time::Instant::now();
+    let dev = crate::device();
+    // libtorch's generator is global: seed and initialise under a lock, so that maps trained side by
+    // side (tests, a collection) each get exactly the weights their seed gives. Training itself draws
+    // from its own seeded generator.
+    let h = {
+        static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _lock = INIT.lock().unwrap_or_else(|e| e.into_inner());
+        crate::seed(s.seed);
+        MapH::new(s, dev)
+    };
+    let mut opt = nn::Adam::default().build(&h.vs, s.lr)?;
+    let n_matches = p.match_uv_a.len();
+    if n_matches == 0 {
+        return Err(ModelError::Shape(
+            "no matches to distil the map from".into(),
+        ));
+    }
+    let all_uv = uv_tensor(&p.match_uv_a, dev);
+    let q_flat: Vec<f32> = p.match_q_b.iter().flatten().copied().collect();
+    let all_q = Tensor::from_slice(&q_flat)
+        .reshape([n_matches as i64, 3])
+        .to_device(dev);
+    let mut active: Vec<i64> = (0..n_matches as i64).collect();
+    let mut w_match = s.w_match;
+    let mut cdf = Vec::with_capacity(p.tri_area_a.len());
+    let mut acc = 0.0;
+    for &a in &p.tri_area_a {
+        acc += a;
+        cdf.push(acc);
+    }
+    let corners = uv_tensor(&CORNERS, dev);
+    // Pseudo-inverses (JᵀJ)⁻¹Jᵀ of A's constant per-triangle Jacobians, once.
+    let pinv_a = {
+        let jt = p.jac_a.transpose(1, 2);
+        jt.matmul(&p.jac_a).inverse().matmul(&jt)
+    };
+    let centre_a = Tensor::from_slice(&CORNERS[1]).to_device(dev);
+    let centre_c = Tensor::from_slice(&CORNERS[3]).to_device(dev);
+    let seam_top: Vec<[f32; 2]> = p.seam_a.iter().filter(|x| x.1 == 1).map(|x| x.0).collect();
+    let seam_bottom: Vec<[f32; 2]> = p.seam_a.iter().filter(|x| x.1 == 3).map(|x| x.0).collect();
+    let mut filter_steps: Vec<usize> = s
+        .filter_at
+        .iter()
+        .map(|f| (f * s.iterations as f64) as usize)
+        .collect();
+    filter_steps.sort_unstable();
+    let mut rng = s.seed.wrapping_add(0x9E3779B97F4A7C15);
+    let mut report = DistilReport {
+        matches_in: n_matches,
+        ..Default::default()
+    };
+    let pick = |n: usize, len: usize, rng: &mut u64| -> Vec<i64> {
+        (0..n)
+            .map(|_| ((lcg_next(rng) >> 33) as usize % len.max(1)) as i64)
+            .collect()
+    };
+    for it in 0..s.iterations {
+        if filter_steps.first() == Some(&it) {
+            filter_steps.remove(0);
+            let _g = tch::no_grad_guard();
+            let idx = Tensor::from_slice(&active).to_device(dev);
+            let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
+            let err = (fb - all_q.index_select(0, &idx)).abs().sum_dim_intlist(
+                [1i64].as_slice(),
+                false,
+                Kind::Float,
+            );
+            let err: Vec<f32> = Vec::<f32>::try_from(err.to_device(Device::Cpu).contiguous())?;
+            let mut order: Vec<usize> = (0..active.len()).collect();
+            order.sort_by(|&x, &y| err[x].total_cmp(&err[y]));
+            let keep = ((1.0 - s.filter_drop) * active.len() as f64).ceil() as usize;
+            let mut kept: Vec<i64> = order[..keep.max(1)].iter().map(|&i| active[i]).collect();
+            kept.sort_unstable();
+            active = kept;
+            w_match *= s.filter_boost;
+        }
+        // Cosine learning-rate schedule.
+        let lr =
+            s.lr * 0.5 * (1.0 + (std::f64::consts::PI * it as f64 / s.iterations as f64).cos());
+        opt.set_lr(lr);
+        // Matches.
+        let sel: Vec<i64> = pick(s.batch_matches as usize, active.len(), &mut rng)
+            .into_iter()
+            .map(|i| active[i as usize])
+            .collect();
+        let idx = Tensor::from_slice(&sel).to_device(dev);
+        let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
+        let l_match = (fb - all_q.index_select(0, &idx))
+            .abs()
+            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+            .mean(Kind::Float);
+        // Fold and smoothness on area-sampled points of A.
+        let (u, u_nb, tri_a) = sample_a(
+            p,
+            &cdf,
+            s.batch_samples as usize,
+            s.smooth_eps,
+            &mut rng,
+            dev,
+        );
+        let (jp, det) = psi_jacobian(&h, p, &pinv_a, &u, &tri_a, s.jacobian_by_differences)?;
+        let l_fold = (-det.sign() * (-&det).exp())
+            .clamp_min(0.0)
+            .mean(Kind::Float);
+        let mut loss = &l_match * w_match + &l_fold * s.w_fold;
+        if s.w_smooth > 0.0 {
+            let (jq, _) = psi_jacobian(&h, p, &pinv_a, &u_nb, &tri_a, s.jacobian_by_differences)?;
+            let l_smooth = (jp - jq)
+                .square()
+                .sum_dim_intlist([1i64, 2].as_slice(), false, Kind::Float)
+                .mean(Kind::Float);
+            loss = loss + l_smooth * s.w_smooth;
+        }
+        // Cones: corners stay corners.
+        let l_cone = (h.raw(&corners) - &corners).square().sum(Kind::Float);
+        loss = loss + l_cone * s.w_cone;
+        // Seam equivariance: h(R p) = R h(p) for the quarter turns about a and c.
+        for (pts, centre) in [(&seam_top, &centre_a), (&seam_bottom, &centre_c)] {
+            if pts.is_empty() {
+                continue;
+            }
+            let sel: Vec<[f32; 2]> = pick(s.batch_seam as usize, pts.len(), &mut rng)
+                .into_iter()
+                .map(|i| pts[i as usize])
+                .collect();
+            let x = uv_tensor(&sel, dev);
+            let lhs = h.raw(&rotate_cw(&x, centre));
+            let rhs = rotate_cw(&h.raw(&x), centre);
+            loss = loss
+                + (lhs - rhs)
+                    .square()
+                    .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+                    .mean(Kind::Float)
+                    * s.w_seam;
+        }
+        opt.zero_grad();
+        loss.backward();
+        opt.step();
+        if it % 50 == 0 || it + 1 == s.iterations {
+            let l = loss.double_value(&[]);
+            if it % 100 == 0 {
+                report.losses.push((it, l));
+            }
+            progress(it, l);
+        }
+    }
+    {
+        let _g = tch::no_grad_guard();
+        let idx = Tensor::from_slice(&active).to_device(dev);
+        let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
+        report.final_match_error = (fb - all_q.index_select(0, &idx))
+            .abs()
+            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+            .mean(Kind::Float)
+            .double_value(&[]);
+    }
+    report.iterations = s.iterations;
+    report.matches_kept = active.len();
+    report.seconds = t0.elapsed().as_secs_f64();
+    Ok((h, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::map_h::jacobian_fd;
+    use super::*;
+    use crate::batch_jacobian;
+
+    fn v(t: &Tensor) -> Vec<f32> {
+        Vec::<f32>::try_from(t.reshape([-1])).expect("vec")
+    }
+
+    /// Folding: a point just past each side comes back next to the paired side, and the fold is a
+    /// rotation (distances between nearby points are kept).
+    #[test]
+    fn fold_pairs_the_sides_by_quarter_turns() {
+        let e = 0.01f32;
+        let cases = [
+            ([0.3, 1.0 + e], [-1.0 + e, -0.3]), // top → left (about a)
+            ([-1.0 - e, 0.4], [-0.4, 1.0 - e]), // left → top
+            ([0.2, -1.0 - e], [1.0 - e, -0.2]), // bottom → right (about c)
+            ([1.0 + e, -0.5], [0.5, -1.0 + e]), // right → bottom
+            ([0.1, 0.2], [0.1, 0.2]),           // inside: unchanged
+        ];
+        for (p, q) in cases {
+            let got = v(&fold(&uv_tensor(&[p], Device::Cpu)));
+            assert!(
+                (got[0] - q[0]).abs() < 1e-6 && (got[1] - q[1]).abs() < 1e-6,
+                "{p:?} → {got:?}, expected {q:?}"
+            );
+        }
+    }
+
+    /// Central-difference Jacobian of h against autograd.
+    #[test]
+    fn finite_difference_jacobian_matches_autograd() {
+        let h = MapH::new(
+            &DistilSettings {
+                width: 16,
+                blocks: 2,
+                ..Default::default()
+            },
+            Device::Cpu,
+        );
+        // Deterministic, non-trivial weights (no global RNG: tests run side by side).
+        tch::no_grad(|| {
+            let mut vars: Vec<(String, Tensor)> = h.vs.variables().into_iter().collect();
+            vars.sort_by(|a, b| a.0.cmp(&b.0));
+            for (k, (_, mut t)) in vars.into_iter().enumerate() {
+                let n = t.numel() as i64;
+                let w = ((Tensor::arange(n, (Kind::Float, Device::Cpu)) * 0.7 + k as f64).sin()
+                    * 0.3)
+                    .reshape(t.size());
+                t.copy_(&w);
+            }
+        });
+        let u = uv_tensor(&[[0.1, -0.4], [0.7, 0.2]], Device::Cpu).set_requires_grad(true);
+        let exact = v(&batch_jacobian(&h.raw(&u), &u).expect("jacobian"));
+        let fd = v(&jacobian_fd(&h, &u.detach()));
+        // Central differences at step 1e-3 in f32: round-off ~1e-4, truncation ~1e-6 times the third derivative.
+        for (a, b) in exact.iter().zip(&fd) {
+            assert!(
+                (a - b).abs() < 2e-3 * a.abs().max(1.0),
+                "autograd {exact:?} vs differences {fd:?}"
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod fit_tests {
+    use super::*;
+    use crate::surface::PlSurface;
+
+    /// On the flat square (f_B(u) = (u, 0)), matches that ask for a smooth displacement are fitted.
+    #[test]
+    fn fits_a_smooth_displacement_on_the_flat_square() {
+        let uv = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]];
+        let pos = uv.map(|u| [u[0], u[1], 0.0]);
+        let faces = [[0u32, 1, 2], [0, 2, 3]];
+        let surf = PlSurface::new(&uv, &pos, &faces, Device::Cpu).expect("surface");
+        let locate = |u: &[[f32; 2]]| -> Vec<i64> {
+            u.iter().map(|p| if p[0] >= p[1] { 0 } else { 1 }).collect()
+        };
+        let mut rng = 1u64;
+        let mut next =
+            || ((lcg_next(&mut rng) >> 11) as f64 / (1u64 << 53) as f64) as f32 * 1.6 - 0.8;
+        let pts: Vec<[f32; 2]> = (0..2000).map(|_| [next(), next()]).collect();
+        let target = |p: [f32; 2]| {
+            [
+                p[0] + 0.1 * (1.0 - p[0] * p[0]) * (1.0 - p[1] * p[1]),
+                p[1],
+                0.0,
+            ]
+        };
+        let problem = MapProblem {
+            surface_b: &surf,
+            locate_b: &locate,
+            jac_a: surf.all_jacobians(),
+            tri_uv_a: faces
+                .iter()
+                .map(|f| f.map(|v| [uv[v as usize][0] as f32, uv[v as usize][1] as f32]))
+                .collect(),
+            tri_area_a: vec![2.0, 2.0],
+            match_uv_a: pts.clone(),
+            match_q_b: pts.iter().map(|&p| target(p)).collect(),
+            seam_a: vec![],
+        };
+        let s = DistilSettings {
+            iterations: 400,
+            filter_at: vec![],
+            ..Default::default()
+        };
+        let (h, r) = distil(&problem, &s, &mut |_, _| {}).expect("distil");
+        let start: f64 = pts
+            .iter()
+            .map(|&p| (target(p)[0] - p[0]).abs() as f64)
+            .sum::<f64>()
+            / pts.len() as f64;
+        assert!(
+            r.final_match_error < start / 5.0,
+            "match error {} from {start}",
+            r.final_match_error
+        );
+        let m = h.map(&[[0.0, 0.0]]).expect("map");
+        assert!(
+            (m[0][0] - 0.1).abs() < 0.02 && m[0][1].abs() < 0.02,
+            "h(0) = {:?}",
+            m[0]
+        );
+    }
+}

@@ -1,0 +1,133 @@
+//! The loss terms' pieces: B's surface at h(u), area-weighted samples of A (the training sampler's
+//! seeded stream), J_h by central differences and Ψ's Jacobian for the smoothness term.
+
+use tch::{Device, Kind, Tensor};
+
+use crate::surface::{uv_tensor, uv_vec};
+use crate::{batch_jacobian, ModelError};
+
+use super::map_h::*;
+use super::problem::*;
+
+/// Map a batch through h, fold, and evaluate B there: points `[N, 3]`.
+pub(super) fn f_b_of_h(h: &MapH, p: &MapProblem, u: &Tensor) -> Result<Tensor, ModelError> {
+    let y = fold(&h.raw(u));
+    let tri = triangles_b(p, &y, h.device())?;
+    Ok(p.surface_b.points(&y, &tri))
+}
+
+/// B's triangles at UVs `y` when B's surface needs them (an empty tensor otherwise).
+pub(super) fn triangles_b(p: &MapProblem, y: &Tensor, dev: Device) -> Result<Tensor, ModelError> {
+    if !p.surface_b.needs_triangles() {
+        return Ok(Tensor::zeros([0], (Kind::Int64, dev)));
+    }
+    let tri: Vec<i64> = (p.locate_b)(&uv_vec(y)?);
+    Ok(Tensor::from_slice(&tri).to_device(dev))
+}
+
+/// One step of the seeded 64-bit LCG (Knuth's MMIX constants) that drives sampling; returns the new
+/// state. Sampling does not touch libtorch's global generator, so training is reproducible per seed.
+pub(super) fn lcg_next(state: &mut u64) -> u64 {
+    *state = state
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    *state
+}
+
+/// Area-weighted random points on A's UV triangles: (UV `[N, 2]`, A triangle `[N]`, and a neighbour
+/// in the same triangle moved by `eps` in barycentric coordinates).
+pub(super) fn sample_a(
+    p: &MapProblem,
+    cdf: &[f64],
+    n: usize,
+    eps: f64,
+    rng: &mut u64,
+    dev: Device,
+) -> (Tensor, Tensor, Tensor) {
+    let mut next = || (lcg_next(rng) >> 11) as f64 / (1u64 << 53) as f64;
+    let mut uv = Vec::with_capacity(n);
+    let mut nb = Vec::with_capacity(n);
+    let mut tri = Vec::with_capacity(n);
+    for _ in 0..n {
+        let r = next() * cdf[cdf.len() - 1];
+        let t = cdf.partition_point(|&c| c < r).min(cdf.len() - 1);
+        let c = p.tri_uv_a[t];
+        let at = |x: f64, y: f64| {
+            let b = [1.0 - x - y, x, y];
+            [0, 1].map(|i| {
+                (b[0] * c[0][i] as f64 + b[1] * c[1][i] as f64 + b[2] * c[2][i] as f64) as f32
+            })
+        };
+        // A's triangles may reach past the square (an orbifold layout's cover: their weights are
+        // the part inside); draw again until the point is inside, so the density is uniform there.
+        let outside = |u: [f32; 2]| u[0].abs() > 1.0 + 1e-6 || u[1].abs() > 1.0 + 1e-6;
+        let (mut x, mut y) = (0.0, 0.0);
+        for _ in 0..64 {
+            (x, y) = (next(), next());
+            if x + y > 1.0 {
+                (x, y) = (1.0 - x, 1.0 - y);
+            }
+            if !outside(at(x, y)) {
+                break;
+            }
+        }
+        uv.push(at(x, y).map(|v| v.clamp(-1.0, 1.0)));
+        // Gaussian-ish perturbation (sum of uniforms), clamped to the triangle.
+        let mut g = |v: f64| v + eps * ((next() + next() + next()) - 1.5) * 2.0;
+        let (mut x2, mut y2) = (g(x).clamp(0.0, 1.0), g(y).clamp(0.0, 1.0));
+        if x2 + y2 > 1.0 {
+            let s = x2 + y2;
+            (x2, y2) = (x2 / s, y2 / s);
+        }
+        nb.push(at(x2, y2));
+        tri.push(t as i64);
+    }
+    (
+        uv_tensor(&uv, dev),
+        uv_tensor(&nb, dev),
+        Tensor::from_slice(&tri).to_device(dev),
+    )
+}
+
+/// Ψ's Jacobian J_{f_B}(h(u)) · R · J_h(u) · J_{f_A}(u)⁺ `[N, 3, 3]` (R: the fold's rotation where it
+/// acts), and det J_h `[N]`.
+pub(super) fn psi_jacobian(
+    h: &MapH,
+    p: &MapProblem,
+    pinv_a: &Tensor,
+    u: &Tensor,
+    tri_a: &Tensor,
+    fd: bool,
+) -> Result<(Tensor, Tensor), ModelError> {
+    let jh = if fd {
+        jacobian_fd(h, u)
+    } else {
+        let ug = u.detach().set_requires_grad(true);
+        batch_jacobian(&h.raw(&ug), &ug)?
+    };
+    let det = jh.select(1, 0).select(1, 0) * jh.select(1, 1).select(1, 1)
+        - jh.select(1, 0).select(1, 1) * jh.select(1, 1).select(1, 0);
+    let (y, rot) = {
+        let _g = tch::no_grad_guard();
+        let raw = h.raw(u);
+        let y = fold(&raw);
+        // Folding is a rotation where it acts: its first column from a small step.
+        let e = 1e-3;
+        let yx = fold(&(&raw + Tensor::from_slice(&[e as f32, 0.0]).to_device(h.device())));
+        let rx = (&yx - &y) / e;
+        let rot = Tensor::stack(
+            &[
+                rx.select(1, 0),
+                -rx.select(1, 1),
+                rx.select(1, 1),
+                rx.select(1, 0),
+            ],
+            1,
+        )
+        .reshape([-1, 2, 2]);
+        (y, rot)
+    };
+    let tri_b = triangles_b(p, &y, h.device())?;
+    let jb = p.surface_b.jacobians(&y, &tri_b).matmul(&rot); // [N, 3, 2]
+    Ok((jb.matmul(&jh).matmul(&pinv_a.index_select(0, tri_a)), det))
+}

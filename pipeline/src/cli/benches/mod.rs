@@ -1,0 +1,104 @@
+//! `semmap bench …`: benchmarks and measurements against the benchmark datasets (docs/BENCHMARKS.md).
+
+mod matches;
+mod orient;
+mod param;
+
+use std::process::ExitCode;
+
+use anyhow::Result;
+use semmap::mesh::{self, shapes};
+
+use super::*;
+use matches::{bench_cones, bench_matches};
+use orient::{bench_align, bench_orient, bench_up};
+use param::bench_param;
+
+/// `semmap bench …`: one benchmark.
+pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
+    match what {
+        Bench::Matches {
+            dataset,
+            up,
+            variants,
+            up_b,
+            pairs,
+            sample,
+        } => bench_matches(&dataset, &up, up_b.as_deref(), &variants, pairs, sample),
+        Bench::Vit { sizes, repeat } => {
+            let sizes: Vec<usize> = sizes
+                .split(',')
+                .map(|s| s.parse())
+                .collect::<Result<_, _>>()?;
+            semmap::bench::vit(&semmap_onnx::default_model_path()?, &sizes, repeat)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Bench::Param {
+            meshes,
+            slim_iterations,
+            json,
+        } => bench_param(&meshes, slim_iterations, json.as_deref()),
+        Bench::Cones {
+            dataset,
+            matches,
+            patches,
+        } => bench_cones(&dataset, &matches, &patches),
+        Bench::Align {
+            dataset,
+            up,
+            variants,
+            pairs,
+        } => bench_align(&dataset, &up, &variants, pairs),
+        Bench::Orient {
+            dataset,
+            up,
+            pairs,
+            views,
+            sample,
+            search,
+        } => bench_orient(&dataset, &up, pairs, &views, sample, &search),
+        Bench::Up {
+            datasets,
+            up,
+            reference,
+        } => bench_up(&datasets, &up, reference.as_deref()),
+        Bench::Surface {
+            meshes,
+            variants,
+            json,
+        } => {
+            let mut ms = Vec::new();
+            for p in mesh_files(&meshes)? {
+                let (m, _) = mesh::load_mesh(&p)?;
+                mesh::validate::validate(&m).require_genus0(&p)?;
+                let name = p
+                    .file_stem()
+                    .map_or(String::new(), |s| s.to_string_lossy().into_owned());
+                ms.push((name, m));
+            }
+            let variants: Vec<String> = variants.split(',').map(str::to_owned).collect();
+            let rows = semmap::surfaces::bench(&ms, &variants).map_err(|e| anyhow::anyhow!(e))?;
+            if let Some(j) = json {
+                mesh::write_atomic(&j, serde_json::to_string_pretty(&rows)?.as_bytes())?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Bench::Render {
+            mesh,
+            size,
+            views,
+            repeat,
+            spp,
+        } => {
+            let m = match &mesh {
+                Some(p) => load_checked(p)?,
+                None => shapes::blob(6),
+            };
+            let name = mesh
+                .as_ref()
+                .map_or("blob(6)".to_string(), |p| p.display().to_string());
+            semmap::bench::render(&m, &name, size, views, repeat, spp)?;
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

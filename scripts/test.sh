@@ -1,7 +1,13 @@
 #!/usr/bin/env bash
-# The test command: installs what is missing (scripts/setup.sh), then runs the whole test suite.
+# The test command: installs what is missing (scripts/setup.sh), runs the whole test suite, then the
+# library example (examples/map_two_meshes.rs) on the bundled spot with a short schedule.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 bash scripts/setup.sh
 cargo test --workspace --locked "$@"
+out="$(mktemp -d)"
+trap 'rm -rf "$out"' EXIT
+cargo run --locked -q -p semmap --example map_two_meshes -- examples/spot.obj examples/spot.obj "$out" --quick
+test -s "$out/a_to_b.txt" && test -s "$out/report.json" && test -s "$out/map_h.pt"
+echo "[test] library example ok"

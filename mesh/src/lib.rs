@@ -6,9 +6,11 @@
 pub mod closest;
 pub mod correspondence;
 pub mod geodesic;
+pub mod graph;
 pub mod io;
 pub mod surface_point;
 pub mod topology;
+pub mod up;
 pub mod validate;
 
 use std::path::PathBuf;
@@ -18,6 +20,7 @@ pub use correspondence::{Correspondence, FacePoint};
 pub use io::{load_mesh, save_obj, save_ply, write_atomic, LoadInfo};
 pub use surface_point::SurfacePoint;
 pub use topology::Topology;
+pub use up::UpAxis;
 pub use validate::{validate, ValidationReport};
 
 pub type Vec3 = [f64; 3];

@@ -24,21 +24,6 @@ pub use semmap_mesh as mesh;
 pub use semmap_mesh::geodesic;
 pub use semmap_mesh::{Mesh, MeshError, SurfacePoint};
 
-/// The rotation that turns `axis` ("+y", "-y", "+z", "-z", "+x", "-x") into +y, the up axis the
-/// renderer and the ViT expect.
-pub fn up_rotation(axis: &str) -> Option<semmap_render::Mat3> {
-    use semmap_render::{rot_x, rot_z, IDENTITY};
-    Some(match axis {
-        "+y" | "y" => IDENTITY,
-        "-y" => rot_x(180.0),
-        "+z" | "z" => rot_x(-90.0),
-        "-z" => rot_x(90.0),
-        "+x" | "x" => rot_z(90.0),
-        "-x" => rot_z(-90.0),
-        _ => return None,
-    })
-}
-
 /// Rotate a mesh's vertices in place.
 pub fn rotate_mesh(mesh: &mut Mesh, r: &semmap_render::Mat3) {
     for v in &mut mesh.vertices {

@@ -144,7 +144,8 @@ pub fn inv(a: &Mesh, b: &Mesh, a_to_b: &[FacePoint]) -> (f64, f64) {
 /// mean (Euclidean, like the map's own Bij).
 pub fn bij(a: &Mesh, b: &Mesh, a_to_b: &[FacePoint], b_to_a: &[FacePoint]) -> f64 {
     let sa = a.area().sqrt();
-    let total: f64 = (0..a.vertices.len())
+    // Distances in parallel, summed in vertex order: the same number whatever the thread count.
+    let d: Vec<f64> = (0..a.vertices.len())
         .into_par_iter()
         .map(|v| {
             let im = a_to_b[v];
@@ -158,8 +159,8 @@ pub fn bij(a: &Mesh, b: &Mesh, a_to_b: &[FacePoint], b_to_a: &[FacePoint]) -> f6
             });
             crate::mesh::dist(back, a.vertices[v]) / sa
         })
-        .sum();
-    total / a.vertices.len().max(1) as f64
+        .collect();
+    d.iter().sum::<f64>() / a.vertices.len().max(1) as f64
 }
 
 /// Acc: geodesic error on B (Steiner geodesics, ×100 / √area(B)) of the images of A's ground-truth

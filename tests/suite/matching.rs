@@ -2,8 +2,10 @@
 
 use semmap::matching::{fuzzy_matches, MatchSettings};
 use semmap::mesh::correspondence::{load as load_matches, save as save_matches};
+use semmap::mesh::UpAxis;
 use semmap::mesh::{load_mesh, Mesh, SurfacePoint};
 use semmap::orient::align;
+use semmap::orient::Up;
 use semmap_onnx::{default_model_path, ModelSpec, Vit};
 use semmap_render::{rot_y, RenderSettings};
 use semmap_tests::{repo_root, shared};
@@ -46,8 +48,8 @@ fn shuffled(m: &Mesh, seed: u64) -> (Mesh, Vec<u32>) {
 /// The test shapes stand upright (+y): the up-axis search is tested on its own below.
 fn upright() -> semmap::orient::UpChoice {
     semmap::orient::UpChoice {
-        a: Some("+y".into()),
-        b: Some("+y".into()),
+        a: Some(Up::Axis(UpAxis::PosY)),
+        b: Some(Up::Axis(UpAxis::PosY)),
         ..Default::default()
     }
 }
@@ -151,7 +153,7 @@ fn upright_animals_get_a_sensible_front() {
     let Some(sh) = shared() else { return };
     let ds = semmap::bench::Dataset::open(&sh.join("data/SMAL_r")).expect("SMAL_r");
     let mut vit = vit();
-    let up = semmap::up_rotation("-y").expect("axis");
+    let up = UpAxis::NegY.rotation();
     for (na, nb) in [
         ("MaleLion800", "hippo_alpha"),
         ("hippo_alpha", "MaleLion800"),
@@ -189,7 +191,7 @@ fn upright_animals_get_a_sensible_front() {
 /// a wrong up axis or a heading off by ≥ 30° moves them by ≥ 0.2; the true rotation leaves ~0.04.
 #[test]
 fn orientation_search_recovers_all_24_rotations() {
-    use semmap::orient::{orient, UpChoice, UP_AXES};
+    use semmap::orient::{orient, UpChoice};
     let mut vit = vit();
     let s = MatchSettings {
         refine_degrees: vec![],
@@ -214,7 +216,7 @@ fn orientation_search_recovers_all_24_rotations() {
     // As the default has it (shapes taken to share an up axis: B's equal to A's preferred unless
     // another scores 25 % more), so the preference is checked never to hide a B turned otherwise.
     let up = UpChoice {
-        a: Some("+y".into()),
+        a: Some(Up::Axis(UpAxis::PosY)),
         b: None,
         pooled: true,
         weak: None,
@@ -224,10 +226,10 @@ fn orientation_search_recovers_all_24_rotations() {
         let mut a = a.clone();
         a.normalize_unit_box();
         let mut wrong = Vec::new();
-        for (k, axis) in UP_AXES.iter().enumerate() {
+        for (k, axis) in UpAxis::ALL.iter().enumerate() {
             for quarter in (0..4).filter(|q| *turns == 4 || *q == k % 4) {
                 let deg = 90.0 * quarter as f32 + 7.0;
-                let tip = semmap_render::transpose(&semmap::up_rotation(axis).expect("axis"));
+                let tip = semmap_render::transpose(&axis.rotation());
                 let mut b = rotated(&a, deg);
                 semmap::rotate_mesh(&mut b, &tip);
                 let (b, perm) = shuffled(&b, (k * 4 + quarter) as u64);

@@ -3,9 +3,18 @@
 //! data as measured (docs/BENCHMARKS.md).
 
 use semmap::mesh::load_mesh;
+use semmap::mesh::UpAxis;
 use semmap::orient::estimate::{estimate_shared_up, estimate_up};
-use semmap::orient::UpChoice;
+use semmap::orient::{Up, UpChoice};
 use semmap_tests::{repo_root, shared};
+
+fn ax(s: &str) -> UpAxis {
+    s.parse().expect("axis")
+}
+
+fn up(s: &str) -> Option<Up> {
+    Some(Up::Axis(ax(s)))
+}
 
 fn axis_vector(axis: &str) -> [i32; 3] {
     let s = if axis.starts_with('-') { -1 } else { 1 };
@@ -67,7 +76,7 @@ fn up_estimate_turns_with_the_shape() {
     ] {
         let (m, _) = load_mesh(&root.join(file)).expect("shape");
         let e = estimate_up(&m);
-        assert_eq!(e.axis, truth, "{file}: {e:?}");
+        assert_eq!(e.axis, ax(truth), "{file}: {e:?}");
         assert!(!e.is_weak(), "{file}: decided by {}", e.decided_by.as_str());
         for r in &rotations {
             let mut t = m.clone();
@@ -75,18 +84,18 @@ fn up_estimate_turns_with_the_shape() {
                 let q = *p;
                 *p = [0, 1, 2].map(|i| (0..3).map(|j| r[i][j] as f64 * q[j]).sum());
             }
-            let want = axis_name(apply(r, axis_vector(truth)));
+            let want = ax(&axis_name(apply(r, axis_vector(truth))));
             let got = estimate_up(&t);
             assert_eq!(got.axis, want, "{file} turned by {r:?}: {got:?}");
             let (choice, est) = UpChoice {
-                a: Some("auto".into()),
-                b: Some("+x".into()),
+                a: Some(Up::Auto),
+                b: up("+x"),
                 ..Default::default()
             }
             .resolve(&t, &m);
-            assert_eq!(choice.a.as_deref(), Some(want.as_str()));
-            assert_eq!(choice.b.as_deref(), Some("+x"));
-            assert_eq!(est[1].axis, truth);
+            assert_eq!(choice.a, Some(Up::Axis(want)));
+            assert_eq!(choice.b, up("+x"));
+            assert_eq!(est[1].axis, ax(truth));
             // Pooled with a copy turned the same way: the shared estimate turns too.
             assert_eq!(estimate_shared_up(&t, &t).axis, want, "{file} pooled");
         }
@@ -102,26 +111,26 @@ fn default_up_keeps_a_as_given_where_the_contacts_do_not_decide() {
     let pooled = estimate_shared_up(&spot, &spot);
     assert!(pooled.is_weak(), "spot pooled: {pooled:?}");
     let (choice, est) = UpChoice::default_pair().resolve(&spot, &spot);
-    assert_eq!(choice.a.as_deref(), Some("+y"));
+    assert_eq!(choice.a, up("+y"));
     assert_eq!(choice.b, None, "B stays searched");
     assert_eq!(est.len(), 3);
     assert_eq!(est[2], pooled);
     let forced = UpChoice {
-        a: Some("auto".into()),
-        b: Some("auto".into()),
+        a: Some(Up::Auto),
+        b: Some(Up::Auto),
         pooled: true,
         weak: None,
         search_weak_b: false,
     };
     let (choice, _) = forced.resolve(&spot, &spot);
-    assert_eq!(choice.a.as_deref(), Some(pooled.axis.as_str()));
+    assert_eq!(choice.a, Some(Up::Axis(pooled.axis)));
     assert_eq!(choice.b, choice.a);
     let Some(root) = shared() else { return };
     // A quadruped standing on four legs decides, even pooled with a B of another convention
     // (spot, +y up): SMAL_r's cow is −y up as given.
     let (cow, _) = load_mesh(&root.join("data/SMAL_r/shapes/cow2.off")).expect("cow2");
     let (choice, _) = UpChoice::default_pair().resolve(&cow, &spot);
-    assert_eq!(choice.a.as_deref(), Some("-y"));
+    assert_eq!(choice.a, up("-y"));
 }
 
 /// Files of different formats (`semmap A B` then uses `UpChoice::default_separate`): spot.obj (+y
@@ -135,18 +144,14 @@ fn files_of_other_formats_keep_their_own_up() {
     let (spot, _) = load_mesh(&repo_root().join("examples/spot.obj")).expect("spot");
     let (cow, _) = load_mesh(&root.join("data/SMAL_r/shapes/cow2.off")).expect("cow2");
     let (pooled, _) = UpChoice::default_pair().resolve(&spot, &cow);
-    assert_eq!(
-        pooled.a.as_deref(),
-        Some("-y"),
-        "the hazard pooling has here"
-    );
+    assert_eq!(pooled.a, up("-y"), "the hazard pooling has here");
     let (choice, est) = UpChoice::default_separate().resolve(&spot, &cow);
     assert!(est[0].is_weak(), "spot alone: {:?}", est[0]);
-    assert_eq!(choice.a.as_deref(), Some("+y"));
-    assert_eq!(choice.b.as_deref(), Some("-y"));
+    assert_eq!(choice.a, up("+y"));
+    assert_eq!(choice.b, up("-y"));
     assert!(!choice.pooled, "no preference for A's axis in B's search");
     let (choice, _) = UpChoice::default_separate().resolve(&cow, &spot);
-    assert_eq!(choice.a.as_deref(), Some("-y"));
+    assert_eq!(choice.a, up("-y"));
     assert_eq!(choice.b, None, "spot undecided: searched");
 }
 
@@ -175,13 +180,13 @@ fn up_estimate_accuracy_on_the_benchmark_data() {
         for f in &files {
             let (m, _) = load_mesh(f).expect("shape");
             let e = estimate_up(&m);
-            ok += (e.axis == truth) as usize;
+            ok += (e.axis == ax(truth)) as usize;
             if !e.is_weak() {
                 strong += 1;
-                strong_ok += (e.axis == truth) as usize;
+                strong_ok += (e.axis == ax(truth)) as usize;
             }
             let stem = f.file_stem().expect("stem").to_string_lossy().into_owned();
-            shapes.insert(stem, (m, e.axis == truth));
+            shapes.insert(stem, (m, e.axis == ax(truth)));
         }
         assert!(
             ok >= floor,
@@ -196,7 +201,7 @@ fn up_estimate_accuracy_on_the_benchmark_data() {
         {
             let (ma, a_ok) = &shapes[&a];
             let (mb, _) = &shapes[&b];
-            pooled += (estimate_shared_up(ma, mb).axis == truth) as usize;
+            pooled += (estimate_shared_up(ma, mb).axis == ax(truth)) as usize;
             alone += *a_ok as usize;
             n += 1;
         }

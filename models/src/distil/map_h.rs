@@ -165,12 +165,23 @@ impl MapH {
         Ok((uv_vec(&x)?, res))
     }
 
-    pub fn save(&self, path: &std::path::Path) -> Result<(), ModelError> {
-        Ok(self.vs.save(path)?)
+    /// The weights in libtorch's stream format (what `DIR/map_h.pt` holds; the architecture is
+    /// given by the settings).
+    pub fn to_bytes(&self) -> Result<Vec<u8>, ModelError> {
+        let mut out = Vec::new();
+        self.vs.save_to_stream(&mut out)?;
+        Ok(out)
     }
 
-    pub fn load(&mut self, path: &std::path::Path) -> Result<(), ModelError> {
-        Ok(self.vs.load(path)?)
+    /// A map with these settings and the weights from [`Self::to_bytes`].
+    pub fn from_bytes(
+        bytes: &[u8],
+        s: &DistilSettings,
+        device: Device,
+    ) -> Result<Self, ModelError> {
+        let mut h = MapH::new(s, device);
+        h.vs.load_from_stream(std::io::Cursor::new(bytes))?;
+        Ok(h)
     }
 }
 

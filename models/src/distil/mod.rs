@@ -226,7 +226,7 @@ mod tests {
         }
     }
 
-    /// Central-difference Jacobian of h against autograd.
+    /// Central-difference Jacobian of h against autograd; the weights survive their byte form.
     #[test]
     fn finite_difference_jacobian_matches_autograd() {
         let h = MapH::new(
@@ -249,6 +249,15 @@ mod tests {
                 t.copy_(&w);
             }
         });
+        // The weights round-trip through their byte form (what DIR/map_h.pt holds).
+        let s = DistilSettings {
+            width: 16,
+            blocks: 2,
+            ..Default::default()
+        };
+        let back = MapH::from_bytes(&h.to_bytes().expect("bytes"), &s, Device::Cpu).expect("load");
+        let pts = [[0.1f32, -0.4], [0.9, 0.95], [-0.3, 0.6]];
+        assert_eq!(h.map(&pts).expect("map"), back.map(&pts).expect("map"));
         let u = uv_tensor(&[[0.1, -0.4], [0.7, 0.2]], Device::Cpu).set_requires_grad(true);
         let exact = v(&batch_jacobian(&h.raw(&u), &u).expect("jacobian"));
         let fd = v(&jacobian_fd(&h, &u.detach()));

@@ -264,14 +264,14 @@ pub(crate) enum Bench {
     Matches {
         dataset: PathBuf,
         #[arg(long, allow_hyphen_values = true, default_value = "+y")]
-        up: String,
+        up: semmap::mesh::UpAxis,
         /// Settings, comma-separated, each SIZE/PxT/OUTPUT/LIGHTS[/orient] (e.g. 224/8x4/keys9/colored;
         /// "/orient" searches B's up axis instead of taking --up-b).
         #[arg(long, default_value = "224/8x4/keys9/colored")]
         variants: String,
         /// Up axis of the B shapes, when it differs from --up (e.g. to test the orientation search).
         #[arg(long, allow_hyphen_values = true)]
-        up_b: Option<String>,
+        up_b: Option<semmap::mesh::UpAxis>,
         #[arg(long)]
         pairs: Option<usize>,
         /// Matches sampled per pair for the error statistics.
@@ -285,7 +285,7 @@ pub(crate) enum Bench {
         dataset: PathBuf,
         /// Up axis of the dataset's shapes.
         #[arg(long, allow_hyphen_values = true, default_value = "+y")]
-        up: String,
+        up: semmap::mesh::UpAxis,
         /// Settings to compare: SIZE:MASK[:refine][:eDEG/DEG…], MASK = pca or gbuffer, e = ring
         /// elevations (e.g. 224:pca,224:gbuffer:refine,224:gbuffer:refine:e0/25).
         #[arg(long, default_value = "224:pca,224:gbuffer,224:gbuffer:refine")]
@@ -302,7 +302,7 @@ pub(crate) enum Bench {
         dataset: PathBuf,
         /// The dataset's up axis (the hand-fixed truth).
         #[arg(long, allow_hyphen_values = true)]
-        up: String,
+        up: semmap::mesh::UpAxis,
         /// Only the first N pairs.
         #[arg(long)]
         pairs: Option<usize>,
@@ -477,11 +477,11 @@ pub(crate) struct MatchOpts {
     /// axis-aligned rotations × 12 headings, refined ±10°). docs/BENCHMARKS.md: how often each is
     /// right.
     #[arg(long, allow_hyphen_values = true)]
-    pub(crate) up: Option<String>,
+    pub(crate) up: Option<semmap::orient::Up>,
     #[arg(long, allow_hyphen_values = true)]
-    pub(crate) up_a: Option<String>,
+    pub(crate) up_a: Option<semmap::orient::Up>,
     #[arg(long, allow_hyphen_values = true)]
-    pub(crate) up_b: Option<String>,
+    pub(crate) up_b: Option<semmap::orient::Up>,
     /// The shapes are already aligned about the up axis: skip the alignment search.
     #[arg(long)]
     pub(crate) no_align: bool,

@@ -47,16 +47,14 @@ pub(crate) fn save_mesh(path: &Path, m: &mesh::Mesh) -> Result<()> {
 }
 
 /// Load a mesh that the method can use (closed, manifold, genus 0), rotated so `up` is +y.
-pub(crate) fn load_genus0(path: &Path, up: Option<&str>) -> Result<mesh::Mesh> {
+pub(crate) fn load_genus0(path: &Path, up: Option<mesh::UpAxis>) -> Result<mesh::Mesh> {
     upright(semmap::pair::load_genus0(path)?, up)
 }
 
 /// The mesh rotated so that its `up` axis becomes +y (unchanged without one).
-pub(crate) fn upright(mut m: mesh::Mesh, up: Option<&str>) -> Result<mesh::Mesh> {
+pub(crate) fn upright(mut m: mesh::Mesh, up: Option<mesh::UpAxis>) -> Result<mesh::Mesh> {
     if let Some(axis) = up {
-        let r = semmap::up_rotation(axis)
-            .with_context(|| format!("--up {axis}: expected +y, -y, +z, -z, +x or -x"))?;
-        semmap::rotate_mesh(&mut m, &r);
+        semmap::rotate_mesh(&mut m, &axis.rotation());
     }
     Ok(m)
 }

@@ -11,7 +11,6 @@ use super::*;
 /// The pipeline's settings from the command line's options.
 pub(crate) fn pair_settings(p: &PairArgs, inputs: &PairInputs) -> Result<PairSettings> {
     let o = &p.matching;
-    check_up(o)?;
     let (cones, layout) = p.cut.settings();
     Ok(PairSettings {
         model: o.model.clone(),

@@ -235,7 +235,6 @@ pub(crate) fn matches_cmd(
 ) -> Result<ExitCode> {
     let t0 = std::time::Instant::now();
     // Every input is checked before any heavy work.
-    check_up(o)?;
     let a = semmap::pair::load_genus0(a_path)?;
     let b = semmap::pair::load_genus0(b_path)?;
     let gt = match (&o.gt_a, &o.gt_b) {
@@ -600,14 +599,15 @@ pub(crate) fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSet
 /// or `--no-orient` / `--no-align` (as given); B's searched unless `--no-orient` (+y). `--up` alone says both
 /// shapes share one up axis (`--up auto`: estimated from both shapes pooled, weak or not).
 pub(crate) fn up_choice(o: &MatchOpts, a: &Path, b: &Path) -> semmap::orient::UpChoice {
-    use semmap::orient::UpChoice;
+    use semmap::mesh::UpAxis;
+    use semmap::orient::{Up, UpChoice};
     if up_by_default(o) {
         return UpChoice::for_files(a, b);
     }
-    let given = |x: &Option<String>| x.clone().or_else(|| o.up.clone());
+    let given = |x: &Option<Up>| x.or(o.up);
     UpChoice {
-        a: given(&o.up_a).or_else(|| (!o.orient_both).then(|| "+y".to_string())),
-        b: given(&o.up_b).or_else(|| o.no_orient.then(|| "+y".to_string())),
+        a: given(&o.up_a).or_else(|| (!o.orient_both).then_some(Up::Axis(UpAxis::PosY))),
+        b: given(&o.up_b).or_else(|| o.no_orient.then_some(Up::Axis(UpAxis::PosY))),
         pooled: o.up.is_some() && o.up_a.is_none() && o.up_b.is_none(),
         weak: None,
         search_weak_b: false,
@@ -624,14 +624,4 @@ pub(crate) fn up_by_default(o: &MatchOpts) -> bool {
         && !o.orient_both
         && !o.no_orient
         && !o.no_align
-}
-
-/// Every given up axis names one of the six (checked before any heavy work).
-pub(crate) fn check_up(o: &MatchOpts) -> Result<()> {
-    for x in [&o.up, &o.up_a, &o.up_b].into_iter().flatten() {
-        if x != "auto" && semmap::up_rotation(x).is_none() {
-            bail!("--up {x}: expected +y, -y, +z, -z, +x, -x or auto");
-        }
-    }
-    Ok(())
 }

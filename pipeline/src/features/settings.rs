@@ -95,8 +95,8 @@ pub enum MatchError {
         path: std::path::PathBuf,
         msg: String,
     },
-    #[error("up axis {0:?}: expected +y, -y, +z, -z, +x, -x or auto")]
-    UpAxis(String),
+    #[error("an up axis set to auto was used before it was estimated")]
+    UnresolvedUp,
 }
 
 /// Render settings with one field of view for two shapes: the larger of their fitted fovs (or the

@@ -20,10 +20,8 @@
 //! (docs/BENCHMARKS.md, where the accuracy and the failures are listed); there is no held-out set.
 
 use crate::mesh::topology::UnionFind;
+use crate::mesh::UpAxis;
 use crate::Mesh;
-
-/// The six candidate up axes.
-pub const UP_AXES: [&str; 6] = ["+y", "-y", "+z", "-z", "+x", "-x"];
 
 /// Bottom (and top) slab, as a fraction of the extent along the candidate up direction.
 pub const SLAB: f64 = 0.2;
@@ -38,7 +36,7 @@ pub const FLAT: f64 = 0.3;
 /// One candidate up axis and its ground-support measures.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct UpCandidate {
-    pub axis: String,
+    pub axis: UpAxis,
     pub supports: usize,
     pub top_pieces: usize,
     pub extent: f64,
@@ -47,8 +45,8 @@ pub struct UpCandidate {
 /// The estimated up axis with every candidate's measures.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct UpEstimate {
-    /// The chosen axis ("+y", "-y", "+z", "-z", "+x", "-x").
-    pub axis: String,
+    /// The chosen axis.
+    pub axis: UpAxis,
     /// What separated the winner from the runner-up.
     pub decided_by: Decided,
     pub candidates: Vec<UpCandidate>,
@@ -86,16 +84,6 @@ impl UpEstimate {
     }
 }
 
-/// The unit direction of an axis name.
-fn direction(axis: &str) -> [f64; 3] {
-    let s = if axis.starts_with('-') { -1.0 } else { 1.0 };
-    match axis.trim_start_matches(['+', '-']) {
-        "x" => [s, 0.0, 0.0],
-        "z" => [0.0, 0.0, s],
-        _ => [0.0, s, 0.0],
-    }
-}
-
 /// Join the vertices with `inside[v]` along the mesh edges between them, in `uf`.
 fn join(mesh: &Mesh, inside: &[bool], uf: &mut UnionFind) {
     for f in &mesh.faces {
@@ -116,8 +104,8 @@ fn distinct(uf: &mut UnionFind, vs: impl Iterator<Item = u32>) -> usize {
     roots.len()
 }
 
-fn measure(mesh: &Mesh, used: &[bool], axis: &str, largest: f64) -> UpCandidate {
-    let d = direction(axis);
+fn measure(mesh: &Mesh, used: &[bool], axis: UpAxis, largest: f64) -> UpCandidate {
+    let d = axis.direction();
     let h: Vec<f64> = mesh
         .vertices
         .iter()
@@ -142,14 +130,14 @@ fn measure(mesh: &Mesh, used: &[bool], axis: &str, largest: f64) -> UpCandidate 
     join(mesh, &top, &mut uf);
     let top_pieces = distinct(&mut uf, (0..n as u32).filter(|&v| top[v as usize]));
     UpCandidate {
-        axis: axis.to_string(),
+        axis,
         supports,
         top_pieces,
         extent,
     }
 }
 
-/// Every candidate up axis's measures for `mesh`, in the order of `UP_AXES`.
+/// Every candidate up axis's measures for `mesh`, in the order of [`UpAxis::ALL`].
 fn candidates(mesh: &Mesh) -> Vec<UpCandidate> {
     let (lo, hi) = mesh.bounds();
     let largest = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max);
@@ -160,14 +148,14 @@ fn candidates(mesh: &Mesh) -> Vec<UpCandidate> {
             used[v as usize] = true;
         }
     }
-    UP_AXES
+    UpAxis::ALL
         .iter()
-        .map(|a| measure(mesh, &used, a, largest))
+        .map(|&a| measure(mesh, &used, a, largest))
         .collect()
 }
 
 /// The winner among `candidates` (most supports, then fewer top pieces, then larger extent; among
-/// exact ties the earlier axis of `UP_AXES`, +y first).
+/// exact ties the earlier axis of [`UpAxis::ALL`], +y first).
 fn choose(candidates: Vec<UpCandidate>) -> UpEstimate {
     let mut order: Vec<usize> = (0..candidates.len()).collect();
     // Stable sort: exact ties keep the candidate order.
@@ -189,7 +177,7 @@ fn choose(candidates: Vec<UpCandidate>) -> UpEstimate {
         Decided::Tie
     };
     UpEstimate {
-        axis: w.axis.clone(),
+        axis: w.axis,
         decided_by,
         candidates,
     }
@@ -216,7 +204,7 @@ pub fn pool(a: &UpEstimate, b: &UpEstimate) -> UpEstimate {
         .iter()
         .zip(&b.candidates)
         .map(|(x, y)| UpCandidate {
-            axis: x.axis.clone(),
+            axis: x.axis,
             supports: x.supports + y.supports,
             top_pieces: x.top_pieces + y.top_pieces,
             extent: 0.5 * (x.extent + y.extent),

@@ -7,8 +7,8 @@ pub mod estimate;
 mod policy;
 mod search;
 
-pub use estimate::{UpEstimate, UP_AXES};
-pub use policy::UpChoice;
+pub use estimate::UpEstimate;
+pub use policy::{Up, UpChoice};
 pub(crate) use search::fixed_up;
 pub use search::{
     align, orient, ring_views, rotation_angle, Alignment, Alternative, Orientation, SAME_UP_MARGIN,

@@ -4,17 +4,57 @@
 use std::path::Path;
 
 use super::estimate::UpEstimate;
-use crate::features::MatchError;
+use crate::mesh::UpAxis;
 use crate::Mesh;
+
+/// A shape's up axis as asked for: one of the six, or estimated from its ground supports
+/// ([`super::estimate`]). Written "+y", …, or "auto".
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Up {
+    Axis(UpAxis),
+    Auto,
+}
+
+impl From<UpAxis> for Up {
+    fn from(a: UpAxis) -> Self {
+        Up::Axis(a)
+    }
+}
+
+impl std::str::FromStr for Up {
+    type Err = crate::mesh::up::BadAxis;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s == "auto" {
+            Ok(Up::Auto)
+        } else {
+            s.parse().map(Up::Axis)
+        }
+    }
+}
+
+impl std::fmt::Display for Up {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Up::Axis(a) => a.fmt(f),
+            Up::Auto => f.write_str("auto"),
+        }
+    }
+}
+
+impl serde::Serialize for Up {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
 
 /// Which up axes the orientation search may choose for each shape.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct UpChoice {
-    /// A's up axis, fixed (one of [`super::UP_AXES`], or "auto": estimated from the shapes' ground
-    /// supports, [`super::estimate`]); `None`: searched.
-    pub a: Option<String>,
-    /// B's up axis, fixed or "auto"; `None`: searched.
-    pub b: Option<String>,
+    /// A's up axis, fixed (or [`Up::Auto`]: estimated from the shapes' ground supports,
+    /// [`super::estimate`]); `None`: searched.
+    pub a: Option<Up>,
+    /// B's up axis, fixed or estimated; `None`: searched.
+    pub b: Option<Up>,
     /// The shapes are taken to share an up axis, as files from one source do: "auto" pools both
     /// shapes' evidence ([`super::estimate::estimate_shared_up`]) instead of each shape's own, and
     /// where B's up is searched, B's axis equal to A's wins unless another scores
@@ -22,7 +62,7 @@ pub struct UpChoice {
     pub pooled: bool,
     /// Where an "auto" estimate rests on the extent or the tie order alone (weak), take this axis
     /// instead (the default: "+y", the file as given); `None`: the estimate even so.
-    pub weak: Option<String>,
+    pub weak: Option<UpAxis>,
     /// Where B's "auto" estimate is weak, search B's up instead of taking `weak`.
     #[serde(default)]
     pub search_weak_b: bool,
@@ -33,10 +73,10 @@ impl UpChoice {
     /// their ground contacts decide, else A as given (+y); B's searched against A.
     pub fn default_pair() -> UpChoice {
         UpChoice {
-            a: Some("auto".into()),
+            a: Some(Up::Auto),
             b: None,
             pooled: true,
-            weak: Some("+y".into()),
+            weak: Some(UpAxis::PosY),
             search_weak_b: false,
         }
     }
@@ -47,10 +87,10 @@ impl UpChoice {
     /// they decide; else A as given (+y) and B searched against A, with no preference for A's axis.
     pub fn default_separate() -> UpChoice {
         UpChoice {
-            a: Some("auto".into()),
-            b: Some("auto".into()),
+            a: Some(Up::Auto),
+            b: Some(Up::Auto),
             pooled: false,
-            weak: Some("+y".into()),
+            weak: Some(UpAxis::PosY),
             search_weak_b: true,
         }
     }
@@ -71,17 +111,7 @@ impl UpChoice {
         }
     }
 
-    /// Every fixed axis names one of [`super::UP_AXES`] or "auto".
-    pub fn check(&self) -> Result<(), MatchError> {
-        for x in [&self.a, &self.b, &self.weak].into_iter().flatten() {
-            if x != "auto" && crate::up_rotation(x).is_none() {
-                return Err(MatchError::UpAxis(x.clone()));
-            }
-        }
-        Ok(())
-    }
-
-    /// "auto" replaced by the estimated up axis (see the fields). The estimates of A and B, and
+    /// [`Up::Auto`] replaced by the estimated up axis (see the fields). The estimates of A and B, and
     /// third the pooled one, are computed whether or not they are used (they take milliseconds
     /// and go into the report).
     pub fn resolve(&self, a: &Mesh, b: &Mesh) -> (UpChoice, Vec<UpEstimate>) {
@@ -92,24 +122,24 @@ impl UpChoice {
         let shared = super::estimate::pool(&ea, &eb);
         let est = vec![ea, eb, shared];
         // A weak "auto" estimate gives way: to a search (`search_if_weak`), else to `weak`.
-        let pick = |x: &Option<String>, own: &UpEstimate, search_if_weak: bool| {
-            if x.as_deref() != Some("auto") {
-                return x.clone();
+        let pick = |x: &Option<Up>, own: &UpEstimate, search_if_weak: bool| {
+            if *x != Some(Up::Auto) {
+                return *x;
             }
             let e = if self.pooled { &est[2] } else { own };
             if !e.is_weak() {
-                Some(e.axis.clone())
+                Some(Up::Axis(e.axis))
             } else if search_if_weak {
                 None
             } else {
-                Some(self.weak.clone().unwrap_or_else(|| e.axis.clone()))
+                Some(Up::Axis(self.weak.unwrap_or(e.axis)))
             }
         };
         let choice = UpChoice {
             a: pick(&self.a, &est[0], false),
             b: pick(&self.b, &est[1], self.search_weak_b),
             pooled: self.pooled,
-            weak: self.weak.clone(),
+            weak: self.weak,
             search_weak_b: self.search_weak_b,
         };
         (choice, est)

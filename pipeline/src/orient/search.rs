@@ -7,12 +7,13 @@ use faer::Mat;
 use semmap_onnx::Vit;
 use semmap_render::{rot_y, Mat3, RenderSettings, View};
 
-use super::estimate::{UpEstimate, UP_AXES};
-use super::policy::UpChoice;
+use super::estimate::UpEstimate;
+use super::policy::{Up, UpChoice};
 use crate::features::{
     best_buddies, describe, nearest_both_ways, normalized, pair_settings, Described, MatchError,
     MatchSettings, OrientScore, ORIENT_SCORES,
 };
+use crate::mesh::UpAxis;
 use crate::renders::renderer_rotated;
 use crate::Mesh;
 
@@ -93,8 +94,8 @@ pub fn align(
     s: &MatchSettings,
 ) -> Result<Alignment, MatchError> {
     let up = UpChoice {
-        a: Some("+y".into()),
-        b: Some("+y".into()),
+        a: Some(Up::Axis(UpAxis::PosY)),
+        b: Some(Up::Axis(UpAxis::PosY)),
         ..Default::default()
     };
     Ok(orient(vit, a, b, s, &up)?.alignment)
@@ -103,10 +104,10 @@ pub fn align(
 /// The orientation of both shapes found by [`orient`]: each shape's up axis and B's heading about it.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Orientation {
-    /// A's axis taken as up ("+y", "-y", "+z", "-z", "+x", "-x").
-    pub up_a: String,
+    /// A's axis taken as up.
+    pub up_a: UpAxis,
     /// B's axis taken as up.
-    pub up_b: String,
+    pub up_b: UpAxis,
     /// Whether each up axis was searched (false: given by the user).
     pub searched: [bool; 2],
     /// The alignment about the up axis for that choice.
@@ -116,7 +117,7 @@ pub struct Orientation {
     /// The rotation applied to B (its up axis to +y, then the heading), row-major.
     pub rotation_b: Mat3,
     /// Candidate up axes of A and B (rows and columns of `scores`).
-    pub candidates: [Vec<String>; 2],
+    pub candidates: [Vec<UpAxis>; 2],
     /// Best alignment score (best-buddy count, or fraction sum, over the heading shifts) per
     /// (A up, B up) candidate.
     pub scores: Vec<Vec<f64>>,
@@ -124,7 +125,7 @@ pub struct Orientation {
     pub alternatives: Vec<Alternative>,
     /// The shortlisted candidates (A up, B up) and their verification scores (best buddies over
     /// views from all around), when more than one was verified.
-    pub verify: Vec<(String, String, usize)>,
+    pub verify: Vec<(UpAxis, UpAxis, usize)>,
     /// The chosen up pair's score over the best score of any other up pair (near 1 is uncertain;
     /// under 1 where the shared-up preference of [`UpChoice::pooled`] kept a lower score); `None`
     /// when both up axes were given.
@@ -152,8 +153,8 @@ impl Orientation {
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Alternative {
     pub score: OrientScore,
-    pub up_a: String,
-    pub up_b: String,
+    pub up_a: UpAxis,
+    pub up_b: UpAxis,
     pub rotation_a: Mat3,
     pub rotation_b: Mat3,
 }
@@ -167,7 +168,7 @@ pub const SAME_UP_MARGIN: f64 = 0.25;
 
 /// A shape's alignment ring (views about the up axis) for one up candidate.
 struct Ring {
-    axis: String,
+    axis: UpAxis,
     rotation: Mat3,
     views: Described,
     /// L2-normalised foreground descriptors per view, computed once for all pairings.
@@ -175,36 +176,27 @@ struct Ring {
 }
 
 /// The rotation of a fixed up axis (identity when none is given).
-pub(crate) fn fixed_up(axis: &Option<String>) -> Result<Mat3, MatchError> {
+pub(crate) fn fixed_up(axis: &Option<Up>) -> Result<Mat3, MatchError> {
     match axis {
         None => Ok(semmap_render::IDENTITY),
-        Some(x) => up_rotation_checked(x),
+        Some(Up::Axis(x)) => Ok(x.rotation()),
+        Some(Up::Auto) => Err(MatchError::UnresolvedUp),
     }
-}
-
-fn up_rotation_checked(axis: &str) -> Result<Mat3, MatchError> {
-    crate::up_rotation(axis).ok_or_else(|| MatchError::File {
-        path: "--up".into(),
-        msg: format!(
-            "unknown axis {axis}: expected one of {}",
-            UP_AXES.join(", ")
-        ),
-    })
 }
 
 fn ring(
     vit: &mut Vit,
     m: &Mesh,
-    axis: &str,
+    axis: UpAxis,
     rs: RenderSettings,
     views: &[View],
     s: &MatchSettings,
 ) -> Result<Ring, MatchError> {
-    let rotation = up_rotation_checked(axis)?;
+    let rotation = axis.rotation();
     let d = describe(vit, &renderer_rotated(m, &rotation, rs)?, views, s)?;
     let unit = d.iter().map(|(f, mask)| normalized(f, mask).0).collect();
     Ok(Ring {
-        axis: axis.to_string(),
+        axis,
         rotation,
         views: d,
         unit,
@@ -294,20 +286,21 @@ pub fn orient(
     let up = &up;
     let rs = align_settings(a, b, s)?;
     let views = ring_views(s.align_views, &s.align_elevations);
-    let cands = |fixed: &Option<String>| -> Vec<String> {
+    let cands = |fixed: &Option<Up>| -> Result<Vec<UpAxis>, MatchError> {
         match fixed {
-            Some(x) => vec![x.clone()],
-            None => UP_AXES.iter().map(|x| x.to_string()).collect(),
+            Some(Up::Axis(x)) => Ok(vec![*x]),
+            None => Ok(UpAxis::ALL.to_vec()),
+            Some(Up::Auto) => Err(MatchError::UnresolvedUp),
         }
     };
-    let (ca, cb) = (cands(&up.a), cands(&up.b));
+    let (ca, cb) = (cands(&up.a)?, cands(&up.b)?);
     let mut rings_a = Vec::with_capacity(ca.len());
     for axis in &ca {
-        rings_a.push(ring(vit, a, axis, rs, &views, s)?);
+        rings_a.push(ring(vit, a, *axis, rs, &views, s)?);
     }
     let mut rings_b = Vec::with_capacity(cb.len());
     for axis in &cb {
-        rings_b.push(ring(vit, b, axis, rs, &views, s)?);
+        rings_b.push(ring(vit, b, *axis, rs, &views, s)?);
     }
     let pairs: Vec<(usize, usize)> = (0..ca.len())
         .flat_map(|i| (0..cb.len()).map(move |j| (i, j)))
@@ -336,8 +329,8 @@ pub fn orient(
             let (i, j) = pairs[x];
             Alternative {
                 score,
-                up_a: ca[i].clone(),
-                up_b: cb[j].clone(),
+                up_a: ca[i],
+                up_b: cb[j],
                 rotation_a: rings_a[i].rotation,
                 rotation_b: semmap_render::matmul(
                     &rot_y(360.0 * k as f32 / n_views as f32),
@@ -466,13 +459,13 @@ pub fn orient(
     let verify = shortlist
         .iter()
         .zip(&verify_scores)
-        .map(|(&x, &sc)| (ca[pairs[x].0].clone(), cb[pairs[x].1].clone(), sc))
+        .map(|(&x, &sc)| (ca[pairs[x].0], cb[pairs[x].1], sc))
         .collect();
     Ok(Orientation {
         alternatives,
         verify,
-        up_a: ra.axis.clone(),
-        up_b: rb.axis.clone(),
+        up_a: ra.axis,
+        up_b: rb.axis,
         searched: [up.a.is_none(), up.b.is_none()],
         rotation_a: ra.rotation,
         rotation_b,

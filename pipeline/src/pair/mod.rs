@@ -457,7 +457,6 @@ pub fn run(
     let mut times = report::Seconds::new();
     let mut t = Instant::now();
     // Inputs first: both meshes, ground truth, the settings, the model.
-    s.up.check()?;
     let a = load_genus0(&inputs.a)?;
     let b = load_genus0(&inputs.b)?;
     let gt = match &inputs.gt {

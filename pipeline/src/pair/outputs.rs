@@ -90,11 +90,11 @@ impl PairMap {
             self.matches
                 .orientation
                 .as_ref()
-                .map_or("+y".to_string(), |o| {
+                .map_or(crate::mesh::UpAxis::PosY, |o| {
                     if k == 0 {
-                        o.up_a.clone()
+                        o.up_a
                     } else {
-                        o.up_b.clone()
+                        o.up_b
                     }
                 })
         };

@@ -12,6 +12,7 @@ use crate::cache::Outcome;
 use crate::eval::ErrorStats;
 use crate::matching::MatchSet;
 use crate::mesh::Mesh;
+use crate::mesh::UpAxis;
 use crate::orient::estimate::Decided;
 use crate::orient::{Alignment, Orientation, UpChoice};
 use crate::param::{ConeSettings, Cones, LayoutSettings};
@@ -234,13 +235,16 @@ pub fn orientation_messages(set: &MatchSet, up: &UpChoice) -> Vec<(Level, String
         or.estimates.first(),
         or.estimates.get(2),
     ) {
-        if or.up_a != "+y" {
+        if or.up_a != UpAxis::PosY {
             out.push((Level::Note, format!(
                 "A's up axis taken as {} from both shapes' ground supports (decided by {}); --up-a +y keeps A as given",
                 or.up_a,
                 pooled.decided_by.as_str()
             )));
-        } else if pooled.is_weak() && own.decided_by == Decided::Supports && own.axis != "+y" {
+        } else if pooled.is_weak()
+            && own.decided_by == Decided::Supports
+            && own.axis != UpAxis::PosY
+        {
             out.push((Level::Note, format!(
                 "A is taken as given (+y up): the two shapes' ground supports do not decide, but A's alone say it stands on {}: if the map looks wrong, try --up-a auto",
                 own.axis
@@ -250,7 +254,7 @@ pub fn orientation_messages(set: &MatchSet, up: &UpChoice) -> Vec<(Level, String
     tracing::info!(up_a = %or.up_a, up_b = %or.up_b, margin = ?or.margin, relative_margin = or.relative_margin, "orientation");
     let low = Orientation::LOW_MARGIN;
     if let Some(m) = or.margin.filter(|&m| m < low) {
-        let est = |k: usize| or.estimates.get(k).map_or("?", |e| e.axis.as_str());
+        let est = |k: usize| or.estimates.get(k).map_or("?", |e| e.axis.name());
         out.push((Level::Warning, format!(
             "near tie between up axes (A {}, B {}; score margin {m:.3} < {low}): if the map looks wrong, give --up-a/--up-b (the ground-support estimate says A {}, B {})",
             or.up_a, or.up_b, est(0), est(1)

@@ -81,14 +81,9 @@ impl SavedMap {
         })
     }
 
-    /// Write `dir/map_h.pt` (through a temporary name) and `dir/map_h.json`.
+    /// Write `dir/map_h.pt` and `dir/map_h.json`, each atomically.
     pub fn save(&self, dir: &Path, h: &MapH) -> Result<(), PairError> {
-        let tmp = dir.join(format!(".{WEIGHTS}.tmp"));
-        h.save(&tmp)?;
-        std::fs::rename(&tmp, dir.join(WEIGHTS)).map_err(|e| PairError::File {
-            path: dir.join(WEIGHTS),
-            msg: format!("cannot write: {e}"),
-        })?;
+        mesh::write_atomic(&dir.join(WEIGHTS), &h.to_bytes()?)?;
         mesh::write_atomic(
             &dir.join(DESCRIPTOR),
             serde_json::to_string_pretty(self)?.as_bytes(),
@@ -116,8 +111,17 @@ impl SavedMap {
             &saved.layout,
         )
         .map_err(PairError::Layout)?;
-        let mut h = MapH::new(&saved.distil, semmap_models::device());
-        h.load(&dir.join(&saved.weights))?;
+        let weights = dir.join(&saved.weights);
+        let bytes = std::fs::read(&weights).map_err(|e| PairError::File {
+            path: weights.clone(),
+            msg: format!("cannot read: {e}"),
+        })?;
+        let h = MapH::from_bytes(&bytes, &saved.distil, semmap_models::device()).map_err(|e| {
+            PairError::File {
+                path: weights,
+                msg: format!("not the weights of this map: {e}"),
+            }
+        })?;
         Ok(LoadedMap {
             a,
             b,

@@ -10,10 +10,11 @@ use std::collections::HashMap;
 
 use pathfinding::prelude::{kuhn_munkres, Matrix};
 
-use super::cut::{edge_dijkstra, Cones};
+use super::cut::Cones;
 use super::ParamError;
 use crate::geodesic::SteinerGeodesics;
 use crate::matching::{Correspondence, FacePoint};
+use crate::mesh::graph::edge_dijkstra;
 use crate::mesh::topology::{Topology, NONE};
 use crate::mesh::{dist, Mesh, SurfacePoint, Vec3};
 

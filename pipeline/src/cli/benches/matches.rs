@@ -5,6 +5,9 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
 
+use semmap::mesh::UpAxis;
+use semmap::orient::Up;
+
 use super::super::*;
 use semmap::mesh;
 
@@ -17,7 +20,7 @@ struct V {
 }
 
 /// `--variants` of `semmap bench matches`: SIZE/PxT/OUTPUT/LIGHTS[/orient], comma-separated.
-fn match_variants(variants: &str, up: &str, up_b: Option<&str>) -> Result<Vec<V>> {
+fn match_variants(variants: &str, up: UpAxis, up_b: Option<UpAxis>) -> Result<Vec<V>> {
     variants
         .split(',')
         .map(|v| {
@@ -42,8 +45,8 @@ fn match_variants(variants: &str, up: &str, up_b: Option<&str>) -> Result<Vec<V>
                     ..Default::default()
                 },
                 up: semmap::orient::UpChoice {
-                    a: Some(up.to_string()),
-                    b: (t.len() != 5).then(|| up_b.unwrap_or(up).to_string()),
+                    a: Some(Up::Axis(up)),
+                    b: (t.len() != 5).then(|| Up::Axis(up_b.unwrap_or(up))),
                     ..Default::default()
                 },
                 output: t[2].to_string(),
@@ -54,8 +57,8 @@ fn match_variants(variants: &str, up: &str, up_b: Option<&str>) -> Result<Vec<V>
 
 pub(crate) fn bench_matches(
     dir: &Path,
-    up: &str,
-    up_b: Option<&str>,
+    up: UpAxis,
+    up_b: Option<UpAxis>,
     variants: &str,
     limit: Option<usize>,
     sample: usize,

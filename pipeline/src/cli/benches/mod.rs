@@ -24,7 +24,7 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             up_b,
             pairs,
             sample,
-        } => bench_matches(&dataset, &up, up_b.as_deref(), &variants, pairs, sample),
+        } => bench_matches(&dataset, up, up_b, &variants, pairs, sample),
         Bench::Vit { sizes, repeat } => {
             let sizes: Vec<usize> = sizes
                 .split(',')
@@ -48,7 +48,7 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             up,
             variants,
             pairs,
-        } => bench_align(&dataset, &up, &variants, pairs),
+        } => bench_align(&dataset, up, &variants, pairs),
         Bench::Orient {
             dataset,
             up,
@@ -56,7 +56,7 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             views,
             sample,
             search,
-        } => bench_orient(&dataset, &up, pairs, &views, sample, &search),
+        } => bench_orient(&dataset, up, pairs, &views, sample, &search),
         Bench::Up {
             datasets,
             up,

@@ -6,11 +6,14 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
 
+use semmap::mesh::UpAxis;
+use semmap::orient::Up;
+
 use super::super::*;
 
 pub(crate) fn bench_align(
     dir: &Path,
-    up: &str,
+    up: UpAxis,
     variants: &str,
     limit: Option<usize>,
 ) -> Result<ExitCode> {
@@ -97,23 +100,23 @@ fn search_choice(search: &str) -> Result<semmap::orient::UpChoice> {
     Ok(match search {
         "both" => UpChoice::default(),
         "b" => UpChoice {
-            a: Some("+y".into()),
+            a: Some(Up::Axis(UpAxis::PosY)),
             b: None,
             ..Default::default()
         },
         "auto" => UpChoice {
-            a: Some("auto".into()),
+            a: Some(Up::Auto),
             b: None,
             ..Default::default()
         },
         "auto-both" => UpChoice {
-            a: Some("auto".into()),
-            b: Some("auto".into()),
+            a: Some(Up::Auto),
+            b: Some(Up::Auto),
             ..Default::default()
         },
         "shared" => UpChoice {
-            a: Some("auto".into()),
-            b: Some("auto".into()),
+            a: Some(Up::Auto),
+            b: Some(Up::Auto),
             pooled: true,
             weak: None,
             search_weak_b: false,
@@ -142,7 +145,7 @@ fn orient_settings(views: Option<(usize, usize)>) -> semmap::matching::MatchSett
 
 pub(crate) fn bench_orient(
     dir: &Path,
-    up: &str,
+    up: UpAxis,
     limit: Option<usize>,
     views: &str,
     sample: usize,
@@ -153,7 +156,7 @@ pub(crate) fn bench_orient(
     use semmap::orient::UpChoice;
     use semmap_render::{matmul, rot_y, transpose};
     let ds = semmap::bench::Dataset::open(dir)?;
-    let truth = semmap::up_rotation(up).with_context(|| format!("--up {up}"))?;
+    let truth = up.rotation();
     let views = if views == "0" {
         None
     } else {
@@ -178,8 +181,8 @@ pub(crate) fn bench_orient(
         let true_rel = matmul(&matmul(&transpose(&truth), &rot_y(gt)), &truth);
         let base = orient_settings(views);
         let hand = UpChoice {
-            a: Some(up.to_string()),
-            b: Some(up.to_string()),
+            a: Some(Up::Axis(up)),
+            b: Some(Up::Axis(up)),
             ..Default::default()
         };
         let (o, e_auto, e_hand) = if views.is_some() {
@@ -258,7 +261,10 @@ pub(crate) fn bench_up(
 ) -> Result<ExitCode> {
     use semmap::matching::MatchSettings;
     use semmap::orient::{orient, UpChoice};
-    let ups: Vec<&str> = ups.split(',').collect();
+    let ups: Vec<UpAxis> = ups
+        .split(',')
+        .map(|x| x.parse())
+        .collect::<Result<_, _>>()?;
     if ups.len() != datasets.len() {
         bail!(
             "--up: one axis per dataset ({} given for {})",
@@ -287,7 +293,7 @@ pub(crate) fn bench_up(
             let by_ref = match &mut vit_ref {
                 Some((vit, r)) => {
                     let choice = UpChoice {
-                        a: Some("+y".into()),
+                        a: Some(Up::Axis(UpAxis::PosY)),
                         b: None,
                         ..Default::default()
                     };
@@ -300,7 +306,7 @@ pub(crate) fn bench_up(
                 None => None,
             };
             dok += (e.axis == *truth) as usize;
-            dref += by_ref.as_ref().is_some_and(|a| a == truth) as usize;
+            dref += (by_ref == Some(*truth)) as usize;
             weak += e.is_weak() as usize;
             dn += 1;
             let cells: Vec<String> = e
@@ -315,7 +321,7 @@ pub(crate) fn bench_up(
                 truth,
                 e.axis,
                 e.decided_by.as_str(),
-                by_ref.unwrap_or_else(|| "-".into()),
+                by_ref.map_or("-".to_string(), |a| a.to_string()),
                 cells.join(" ")
             );
             if let Some(stem) = p.file_stem() {
@@ -336,7 +342,7 @@ pub(crate) fn bench_up(
         n += dn;
         // Pairs: the estimate both shapes share (`--up auto`) against A's alone (`--up-a auto`).
         if dir.join("pairs.txt").is_file() {
-            pooled_pairs(dir, &loaded, truth)?;
+            pooled_pairs(dir, &loaded, *truth)?;
         }
     }
     println!(
@@ -355,7 +361,7 @@ pub(crate) fn bench_up(
 fn pooled_pairs(
     dir: &Path,
     loaded: &std::collections::HashMap<String, semmap::Mesh>,
-    truth: &str,
+    truth: UpAxis,
 ) -> Result<()> {
     use semmap::orient::UpChoice;
     let ds = semmap::bench::Dataset::open(dir)?;
@@ -371,7 +377,7 @@ fn pooled_pairs(
         let e = &est[2];
         pooled += (e.axis == truth) as usize;
         alone += (est[0].axis == truth) as usize;
-        dflt += (choice.a.as_deref() == Some(truth)) as usize;
+        dflt += (choice.a == Some(Up::Axis(truth))) as usize;
         pn += 1;
         if e.axis != truth {
             println!(

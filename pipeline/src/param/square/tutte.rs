@@ -71,7 +71,7 @@ pub(super) fn distance_from_cut(mesh: &Mesh, cut: &CutMesh) -> Vec<f64> {
     }
     let pos = |v: u32| mesh.vertices[cut.to_input[v as usize] as usize];
     let mut d = vec![f64::INFINITY; n];
-    crate::param::cut::dijkstra(
+    crate::mesh::graph::dijkstra(
         cut.boundary.iter().copied(),
         &mut d,
         |v| adj[v as usize].iter().copied(),

@@ -179,3 +179,19 @@ pub fn tch_version_probe() -> f64 {
         .trace()
         .double_value(&[])
 }
+
+/// A var store's weights as bytes (libtorch's stream format): a cache entry, `DIR/map_h.pt`.
+pub(crate) fn weights_to_bytes(vs: &tch::nn::VarStore) -> Result<Vec<u8>, ModelError> {
+    let mut out = Vec::new();
+    vs.save_to_stream(&mut out)?;
+    Ok(out)
+}
+
+/// Load [`weights_to_bytes`]'s bytes into a var store of the same architecture.
+pub(crate) fn weights_from_bytes(
+    vs: &mut tch::nn::VarStore,
+    bytes: &[u8],
+) -> Result<(), ModelError> {
+    vs.load_from_stream(std::io::Cursor::new(bytes))?;
+    Ok(())
+}

@@ -392,9 +392,7 @@ impl NeuralSurface {
 
     /// The weights as bytes (libtorch's format), for a cache entry.
     pub fn to_bytes(&self) -> Result<Vec<u8>, ModelError> {
-        let mut out = Vec::new();
-        self.vs.save_to_stream(&mut out)?;
-        Ok(out)
+        crate::weights_to_bytes(&self.vs)
     }
 
     /// A surface with these settings and the weights from [`Self::to_bytes`].
@@ -404,7 +402,7 @@ impl NeuralSurface {
         device: Device,
     ) -> Result<Self, ModelError> {
         let mut f = NeuralSurface::new(s, device);
-        f.vs.load_from_stream(std::io::Cursor::new(bytes))?;
+        crate::weights_from_bytes(&mut f.vs, bytes)?;
         f.vs.freeze();
         Ok(f)
     }

@@ -168,9 +168,7 @@ impl MapH {
     /// The weights in libtorch's stream format (what `DIR/map_h.pt` holds; the architecture is
     /// given by the settings).
     pub fn to_bytes(&self) -> Result<Vec<u8>, ModelError> {
-        let mut out = Vec::new();
-        self.vs.save_to_stream(&mut out)?;
-        Ok(out)
+        crate::weights_to_bytes(&self.vs)
     }
 
     /// A map with these settings and the weights from [`Self::to_bytes`].
@@ -180,7 +178,7 @@ impl MapH {
         device: Device,
     ) -> Result<Self, ModelError> {
         let mut h = MapH::new(s, device);
-        h.vs.load_from_stream(std::io::Cursor::new(bytes))?;
+        crate::weights_from_bytes(&mut h.vs, bytes)?;
         Ok(h)
     }
 }

@@ -28,6 +28,20 @@ pub struct Panel<'a> {
 const CONE_COLORS: [[f32; 3]; 3] = [[0.9, 0.1, 0.1], [0.1, 0.75, 0.1], [0.15, 0.3, 0.95]];
 const GLYPH: u32 = 2; // scale of the 8-pixel glyphs
 
+/// Why a picture could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum PictureError {
+    #[error("picture size {0}×{1} is not drawable")]
+    Size(u32, u32),
+    #[error(transparent)]
+    Render(#[from] semmap_render::RenderError),
+    #[error("PNG encoding: {0}")]
+    Png(#[from] image::ImageError),
+    /// tiny-skia's encoder (its error type is from a png crate semmap does not depend on).
+    #[error("PNG encoding: {0}")]
+    Encode(Box<dyn std::error::Error + Send + Sync>),
+}
+
 /// The picture as PNG bytes: one row per panel, `headings` views of `cell`² pixels each, then the
 /// `footer` lines.
 pub fn summary_png(
@@ -35,7 +49,7 @@ pub fn summary_png(
     headings: usize,
     cell: u32,
     footer: &[String],
-) -> Result<Vec<u8>, String> {
+) -> Result<Vec<u8>, PictureError> {
     let line_h = 10 * GLYPH;
     let label_h = line_h + 4;
     let width = cell * headings as u32;
@@ -51,8 +65,7 @@ pub fn summary_png(
     for (row, p) in panels.iter().enumerate() {
         let y0 = row as u32 * (cell + label_h);
         text(&mut img, 4, y0 + 2, &p.label, [0, 0, 0]);
-        let ren = crate::renders::renderer_rotated(p.mesh, &p.rotation, settings)
-            .map_err(|e| e.to_string())?;
+        let ren = crate::renders::renderer_rotated(p.mesh, &p.rotation, settings)?;
         // Marks in the renderer's (normalized, rotated) coordinates.
         let verts = ren.vertices();
         let mut marks = Vec::new();
@@ -122,8 +135,7 @@ pub fn summary_png(
         text(&mut img, 4, fy + k as u32 * line_h, l, [0, 0, 0]);
     }
     let mut out = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
-        .map_err(|e| e.to_string())?;
+    img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)?;
     Ok(out)
 }
 

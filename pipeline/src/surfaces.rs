@@ -97,12 +97,26 @@ pub fn distance_to_mesh(
     ))
 }
 
+/// Errors of the neural-surface helpers.
+#[derive(Debug, thiserror::Error)]
+pub enum SurfaceError {
+    #[error("surface variant {variant:?}: bad part {part:?} (expected WIDTHxBLOCKS/fFREQ/ITERATIONS/adam|rmsprop/LR/BATCH/WNORMAL)")]
+    Variant { variant: String, part: String },
+    #[error(transparent)]
+    Param(#[from] crate::param::ParamError),
+    #[error(transparent)]
+    Model(#[from] semmap_models::ModelError),
+}
+
 /// Settings from `WIDTHxBLOCKS/fFREQ/ITERATIONS/OPTIMIZER/LR/BATCH/WNORMAL` (e.g.
 /// `64x3/f2/3000/adam/3e-3/1024/0.1`, the defaults); missing parts keep the defaults.
-pub fn parse_variant(v: &str) -> Result<NeuralSettings, String> {
+pub fn parse_variant(v: &str) -> Result<NeuralSettings, SurfaceError> {
     let mut s = NeuralSettings::default();
     for (k, part) in v.split('/').enumerate() {
-        let bad = || format!("bad surface variant part {part:?} in {v:?}");
+        let bad = || SurfaceError::Variant {
+            variant: v.to_string(),
+            part: part.to_string(),
+        };
         match k {
             0 => {
                 let (w, b) = part.split_once('x').ok_or_else(bad)?;
@@ -142,7 +156,7 @@ pub struct SurfaceRow {
 pub fn bench(
     meshes: &[(String, Mesh)],
     variants: &[String],
-) -> Result<Vec<SurfaceRow>, Box<dyn std::error::Error + Send + Sync>> {
+) -> Result<Vec<SurfaceRow>, SurfaceError> {
     let settings: Vec<NeuralSettings> = variants
         .iter()
         .map(|v| parse_variant(v))

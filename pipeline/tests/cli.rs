@@ -379,3 +379,28 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
     );
     assert!(!out2.exists());
 }
+
+/// A malformed neural-surface variant is refused before any work, naming the part that is wrong.
+#[test]
+fn bad_surface_variant_is_refused_first() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("map");
+    let spot = repo().join("examples/spot.obj");
+    let s = spot.to_str().expect("path");
+    let r = run(&[
+        s,
+        s,
+        "--surface",
+        "neural",
+        "--neural",
+        "64y3/f2",
+        "--out",
+        out.to_str().expect("path"),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("\"64y3\"") && err.contains("WIDTHxBLOCKS"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing written");
+}

@@ -406,9 +406,7 @@ impl SurfaceOpts {
     pub(crate) fn settings(&self) -> Result<Option<semmap_models::neural::NeuralSettings>> {
         match self.surface {
             SurfaceKind::Pl => Ok(None),
-            SurfaceKind::Neural => Ok(Some(
-                semmap::surfaces::parse_variant(&self.neural).map_err(|e| anyhow::anyhow!(e))?,
-            )),
+            SurfaceKind::Neural => Ok(Some(semmap::surfaces::parse_variant(&self.neural)?)),
         }
     }
 }

@@ -431,8 +431,7 @@ pub(crate) fn cut_cmd(
         mesh::write_atomic(&out.join("b_cut.obj"), pb.obj_with_uv(b).as_bytes())?;
         items.push((b, pb));
     }
-    let png = semmap::param::draw::layouts_png(&items, 768)
-        .map_err(|e| anyhow::anyhow!("layout picture: {e}"))?;
+    let png = semmap::param::draw::layouts_png(&items, 768).context("layout picture")?;
     mesh::write_atomic(&out.join("layouts.png"), &png)?;
     let shape_json = |p: &SquareParam, path: &Path| {
         serde_json::json!({

@@ -52,8 +52,11 @@ pub enum PairError {
     Geodesic(#[from] crate::geodesic::GeodesicError),
     #[error("{path}: {msg}")]
     File { path: PathBuf, msg: String },
-    #[error("{what}: {msg}")]
-    Picture { what: &'static str, msg: String },
+    #[error("{what}: {source}")]
+    Picture {
+        what: &'static str,
+        source: crate::picture::PictureError,
+    },
     #[error("JSON: {0}")]
     Json(#[from] serde_json::Error),
 }

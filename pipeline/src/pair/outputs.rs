@@ -59,9 +59,9 @@ impl PairMap {
         mesh::save_ply(&dir.join("b.ply"), b, Some(&to_u8(&col_b)))?;
         super::SavedMap::of(self)?.save(dir, &self.h)?;
         let png = crate::param::draw::layouts_png(&[(a, &self.layout_a), (b, &self.layout_b)], 768)
-            .map_err(|msg| PairError::Picture {
+            .map_err(|source| PairError::Picture {
                 what: "layout picture",
-                msg,
+                source,
             })?;
         mesh::write_atomic(&dir.join("layouts.png"), &png)?;
         let png = self.summary_png(&col_a, &col_b)?;
@@ -155,9 +155,9 @@ impl PairMap {
             ),
             "dots: cones (red root, green a, blue c); dark lines: the cut".to_string(),
         ];
-        crate::picture::summary_png(&panels, 4, 256, &footer).map_err(|msg| PairError::Picture {
+        crate::picture::summary_png(&panels, 4, 256, &footer).map_err(|source| PairError::Picture {
             what: "summary picture",
-            msg,
+            source,
         })
     }
 }

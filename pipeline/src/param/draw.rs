@@ -6,6 +6,7 @@ use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, Stroke, Transform};
 use super::square::{triangle_energies, Uv, CORNERS};
 use super::SquareParam;
 use crate::mesh::Mesh;
+use crate::picture::PictureError;
 
 fn to_px(p: Uv, size: f32, x0: f32) -> (f32, f32) {
     let m = 0.04 * size;
@@ -138,10 +139,11 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
 
 /// A PNG with the layouts side by side (`size` pixels each; each drawn into its own panel, which
 /// clips what an orbifold cover has past the square's margin).
-pub fn layouts_png(items: &[(&Mesh, &SquareParam)], size: u32) -> Result<Vec<u8>, String> {
-    let mut pix = Pixmap::new(size * items.len() as u32, size).ok_or("bad picture size")?;
+pub fn layouts_png(items: &[(&Mesh, &SquareParam)], size: u32) -> Result<Vec<u8>, PictureError> {
+    let width = size * items.len() as u32;
+    let mut pix = Pixmap::new(width, size).ok_or(PictureError::Size(width, size))?;
     for (i, (m, p)) in items.iter().enumerate() {
-        let mut panel = Pixmap::new(size, size).ok_or("bad picture size")?;
+        let mut panel = Pixmap::new(size, size).ok_or(PictureError::Size(size, size))?;
         panel.fill(Color::from_rgba8(245, 245, 245, 255));
         draw_layout(&mut panel, m, p, size as f32, 0.0);
         pix.draw_pixmap(
@@ -153,5 +155,6 @@ pub fn layouts_png(items: &[(&Mesh, &SquareParam)], size: u32) -> Result<Vec<u8>
             None,
         );
     }
-    pix.encode_png().map_err(|e| e.to_string())
+    pix.encode_png()
+        .map_err(|e| PictureError::Encode(Box::new(e)))
 }

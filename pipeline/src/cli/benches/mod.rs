@@ -77,7 +77,7 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
                 ms.push((name, m));
             }
             let variants: Vec<String> = variants.split(',').map(str::to_owned).collect();
-            let rows = semmap::surfaces::bench(&ms, &variants).map_err(|e| anyhow::anyhow!(e))?;
+            let rows = semmap::surfaces::bench(&ms, &variants)?;
             if let Some(j) = json {
                 mesh::write_atomic(&j, serde_json::to_string_pretty(&rows)?.as_bytes())?;
             }

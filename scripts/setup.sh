@@ -79,7 +79,7 @@ SEMMAP_VENV = \"$venv\"
 [target.x86_64-unknown-linux-gnu]
 rustflags = [\"-C\", \"link-arg=-Wl,-rpath,$site/torch/lib\"]
 "
-if [ ! -f "$cfg" ] || [ "$(cat "$cfg")" != "$want" ]; then
+if ! printf '%s' "$want" | cmp -s - "$cfg"; then
   printf '%s' "$want" > "$cfg"
   log "wrote $cfg"
 fi

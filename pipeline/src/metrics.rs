@@ -11,12 +11,18 @@ use crate::mesh::{cross, dot, sub, Mesh, MeshError, SurfacePoint};
 
 pub use crate::mesh::FacePoint;
 
-/// One table line, `f b0 b1 b2` (FORMATS.md), without the newline.
-pub fn table_line(im: &FacePoint) -> String {
-    format!(
-        "{} {:.9} {:.9} {:.9}",
-        im.face, im.bary[0], im.bary[1], im.bary[2]
-    )
+/// The table's text (FORMATS.md): one `f b0 b1 b2` line per point.
+pub fn table_text(images: &[FacePoint]) -> String {
+    use std::fmt::Write;
+    let mut s = String::with_capacity(images.len() * 40);
+    for im in images {
+        let _ = writeln!(
+            s,
+            "{} {:.9} {:.9} {:.9}",
+            im.face, im.bary[0], im.bary[1], im.bary[2]
+        );
+    }
+    s
 }
 
 /// The point as a table holds it (barycentrics at the written precision), so that metrics computed in
@@ -30,12 +36,7 @@ pub fn as_written(p: &FacePoint) -> FacePoint {
 
 /// `f b0 b1 b2` per line (FORMATS.md), written atomically.
 pub fn write_table(path: &Path, images: &[FacePoint]) -> Result<(), MeshError> {
-    let mut s = String::with_capacity(images.len() * 40);
-    for im in images {
-        s.push_str(&table_line(im));
-        s.push('\n');
-    }
-    crate::mesh::write_atomic(path, s.as_bytes())
+    crate::mesh::write_atomic(path, table_text(images).as_bytes())
 }
 
 /// Read a map table (`f b0 b1 b2` per line, one line per vertex of the source) onto `target`.

@@ -137,13 +137,13 @@ pub(crate) fn step_template(what: &str) -> String {
     format!("{what} {{bar:40}} {{pos}}/{{len}} steps, loss {{msg}} (eta {{eta}})")
 }
 
-/// A progress bar over training steps (hidden when quiet).
-pub(crate) fn step_bar(quiet: bool, steps: usize, what: &str) -> indicatif::ProgressBar {
+/// A progress bar of `len` steps drawn with `template` (hidden when quiet).
+pub(crate) fn progress_bar(quiet: bool, len: usize, template: &str) -> indicatif::ProgressBar {
     let bar = if quiet {
         indicatif::ProgressBar::hidden()
     } else {
-        indicatif::ProgressBar::new(steps as u64)
+        indicatif::ProgressBar::new(len as u64)
     };
-    bar.set_style(indicatif::ProgressStyle::with_template(&step_template(what)).expect("template"));
+    bar.set_style(indicatif::ProgressStyle::with_template(template).expect("template"));
     bar
 }

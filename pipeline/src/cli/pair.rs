@@ -10,14 +10,8 @@ use super::*;
 
 /// The pipeline's settings from the command line's options.
 pub(crate) fn pair_settings(p: &PairArgs, inputs: &PairInputs) -> Result<PairSettings> {
-    let o = &p.matching;
     let (cones, layout) = p.cut.settings();
     Ok(PairSettings {
-        model: o.model.clone(),
-        model_spec: o.model_spec.clone(),
-        match_output: o.match_output.clone(),
-        up: up_choice(o, &inputs.a, &inputs.b),
-        matching: match_settings(o)?,
         cones,
         layout,
         distil: semmap_models::distil::DistilSettings {
@@ -26,7 +20,25 @@ pub(crate) fn pair_settings(p: &PairArgs, inputs: &PairInputs) -> Result<PairSet
             ..Default::default()
         },
         neural_b: p.surface.settings()?,
+        ..matching_part(&p.matching, &inputs.a, &inputs.b)?
+    })
+}
+
+/// The matching stage's part of the settings (model, up axes, renders and views, threads) from the
+/// matching options, the rest as [`PairSettings::for_files`] has it; `semmap matches` runs on these.
+pub(crate) fn matching_part(
+    o: &MatchOpts,
+    a: &std::path::Path,
+    b: &std::path::Path,
+) -> Result<PairSettings> {
+    Ok(PairSettings {
+        model: o.model.clone(),
+        model_spec: o.model_spec.clone(),
+        match_output: o.match_output.clone(),
+        up: up_choice(o, a, b),
+        matching: match_settings(o)?,
         threads: o.threads,
+        ..PairSettings::for_files(a, b)
     })
 }
 
@@ -63,10 +75,7 @@ impl Bars {
                     Stage::SurfaceB => (step_template("B's neural surface"), ""),
                     _ => (step_template("map"), ""),
                 };
-                let bar = step_bar(self.quiet, steps, "");
-                bar.set_style(
-                    indicatif::ProgressStyle::with_template(&template).expect("template"),
-                );
+                let bar = progress_bar(self.quiet, steps, &template);
                 bar.set_message(msg);
                 self.bar = Some(bar);
             }

@@ -84,11 +84,10 @@ pub(crate) fn render(
     let t0 = std::time::Instant::now();
     let ren =
         semmap::renders::renderer(&m, settings).with_context(|| format!("{}", path.display()))?;
-    let bar = indicatif::ProgressBar::new(views.len() as u64).with_style(
-        indicatif::ProgressStyle::with_template(
-            "render {bar:40} {pos}/{len} views  {elapsed} (eta {eta})",
-        )
-        .expect("template"),
+    let bar = progress_bar(
+        false,
+        views.len(),
+        "render {bar:40} {pos}/{len} views  {elapsed} (eta {eta})",
     );
     let rendered = ren.render_all(views, |i| bar.set_position(i as u64));
     bar.finish_and_clear();
@@ -242,12 +241,7 @@ pub(crate) fn matches_cmd(
         _ => None,
     };
     set_threads(o.threads);
-    let mut settings = semmap::pair::PairSettings::for_files(a_path, b_path);
-    settings.model = o.model.clone();
-    settings.model_spec = o.model_spec.clone();
-    settings.match_output = o.match_output.clone();
-    settings.matching = match_settings(o)?;
-    settings.up = up_choice(o, a_path, b_path);
+    let settings = matching_part(o, a_path, b_path)?;
     let plan = semmap::pair::MatchPlan::new(&settings)?;
     let mut bars = Bars::new(false);
     let set = plan.run(&a, &b, o.threads, &mut |e| bars.event(e))?;
@@ -331,13 +325,7 @@ pub(crate) fn apply_cmd(dir: &Path, points: &Path, out: Option<&Path>) -> Result
             semmap::metrics::write_table(path, &images)?;
             eprintln!("{} points mapped; wrote {}", images.len(), path.display());
         }
-        None => {
-            use std::io::Write;
-            let mut s = std::io::stdout().lock();
-            for im in &images {
-                writeln!(s, "{}", semmap::metrics::table_line(im))?;
-            }
-        }
+        None => print!("{}", semmap::metrics::table_text(&images)),
     }
     Ok(ExitCode::SUCCESS)
 }

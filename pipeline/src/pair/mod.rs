@@ -204,10 +204,13 @@ impl MatchPlan {
         })
     }
 
-    /// The cache key of the matching stage: both meshes' files, the model file and spec, the settings.
-    pub fn key(&self, a: &Path, b: &Path) -> Result<Key, PairError> {
+    /// The cache key of the matching stage: both meshes' files (by their [`file_hash`]es), the
+    /// model file and spec, the settings.
+    pub fn key(&self, hash_a: &str, hash_b: &str) -> Result<Key, PairError> {
         let mut k = Key::new("matches");
-        k.add_file(a)?.add_file(b)?.add_file(&self.model_path)?;
+        k.add(hash_a.as_bytes())
+            .add(hash_b.as_bytes())
+            .add_file(&self.model_path)?;
         k.add(format!("{:?}", self.spec).as_bytes())
             .add(format!("{:?}", self.settings).as_bytes())
             .add(format!("{:?}", self.up).as_bytes());
@@ -241,6 +244,13 @@ impl MatchPlan {
         });
         Ok(set)
     }
+}
+
+/// A hash of a file's bytes (hex): what the stage cache keys and the saved map check inputs by.
+pub fn file_hash(path: &Path) -> Result<String, PairError> {
+    let mut k = Key::new("file");
+    k.add_file(path)?;
+    Ok(k.hex())
 }
 
 /// Load a mesh the method can use: a closed, manifold, genus-0 surface (file order kept).
@@ -288,6 +298,8 @@ pub struct PairMap {
     /// The vertex tables both ways and their metrics.
     pub map: crate::map::MapResult,
     pub report: PairReport,
+    /// [`file_hash`] of A's and B's files, read once at the start.
+    input_hashes: [String; 2],
     started: Instant,
 }
 
@@ -467,7 +479,8 @@ pub fn run(
         None => None,
     };
     let plan = MatchPlan::new(s)?;
-    let mkey = plan.key(&inputs.a, &inputs.b)?;
+    let input_hashes = [file_hash(&inputs.a)?, file_hash(&inputs.b)?];
+    let mkey = plan.key(&input_hashes[0], &input_hashes[1])?;
     let mut ckey = Key::new("cones");
     ckey.add(mkey.hex().as_bytes())
         .add(format!("{:?}{:?}", s.cones, s.layout).as_bytes());
@@ -577,6 +590,7 @@ pub fn run(
         h,
         map,
         report,
+        input_hashes,
         started,
     })
 }

@@ -57,7 +57,7 @@ impl PairMap {
         crate::metrics::write_table(&dir.join("b_to_a.txt"), &r.b_to_a)?;
         mesh::save_ply(&dir.join("a.ply"), a, Some(&to_u8(&col_a)))?;
         mesh::save_ply(&dir.join("b.ply"), b, Some(&to_u8(&col_b)))?;
-        super::SavedMap::of(self)?.save(dir, &self.h)?;
+        super::SavedMap::of(self).save(dir, &self.h)?;
         let png = crate::param::draw::layouts_png(&[(a, &self.layout_a), (b, &self.layout_b)], 768)
             .map_err(|source| PairError::Picture {
                 what: "layout picture",

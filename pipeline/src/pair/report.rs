@@ -142,7 +142,8 @@ impl PairReport {
             path: path.display().to_string(),
             vertices: m.vertices.len(),
             faces: m.faces.len(),
-            genus: crate::mesh::validate(m).genus,
+            // Both meshes passed `load_genus0`: validated closed and of genus 0 on load.
+            genus: Some(0),
         };
         let (s, r, pick) = (p.s, &p.stage.map, &p.stage.pick);
         let said = |level: Level| {

@@ -52,33 +52,27 @@ pub struct LoadedMap {
     pub h: MapH,
 }
 
-fn file_hash(path: &Path) -> Result<String, PairError> {
-    let mut k = crate::cache::Key::new("file");
-    k.add_file(path)?;
-    Ok(k.hex())
-}
-
-fn saved_input(path: &Path, m: &Mesh) -> Result<SavedInput, PairError> {
-    Ok(SavedInput {
+fn saved_input(path: &Path, hash: &str, m: &Mesh) -> SavedInput {
+    SavedInput {
         path: path.to_path_buf(),
         absolute: std::fs::canonicalize(path).ok(),
-        hash: file_hash(path)?,
+        hash: hash.to_string(),
         vertices: m.vertices.len(),
         faces: m.faces.len(),
-    })
+    }
 }
 
 impl SavedMap {
-    pub(crate) fn of(p: &PairMap) -> Result<SavedMap, PairError> {
-        Ok(SavedMap {
+    pub(crate) fn of(p: &PairMap) -> SavedMap {
+        SavedMap {
             format: 1,
-            a: saved_input(&p.inputs.a, &p.a)?,
-            b: saved_input(&p.inputs.b, &p.b)?,
+            a: saved_input(&p.inputs.a, &p.input_hashes[0], &p.a),
+            b: saved_input(&p.inputs.b, &p.input_hashes[1], &p.b),
             cones: p.cones.clone(),
             layout: p.report.settings.layout.clone(),
             distil: p.report.settings.map.clone(),
             weights: WEIGHTS.to_string(),
-        })
+        }
     }
 
     /// Write `dir/map_h.pt` and `dir/map_h.json`, each atomically.
@@ -143,7 +137,7 @@ impl SavedInput {
                 path: self.path.clone(),
                 msg: format!("not found (named by {})", descriptor.display()),
             })?;
-        if file_hash(path)? != self.hash {
+        if super::file_hash(path)? != self.hash {
             return Err(PairError::File {
                 path: path.clone(),
                 msg: format!(

@@ -69,8 +69,7 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
         } => {
             let mut ms = Vec::new();
             for p in mesh_files(&meshes)? {
-                let (m, _) = mesh::load_mesh(&p)?;
-                mesh::validate::validate(&m).require_genus0(&p)?;
+                let m = load_genus0(&p, None)?;
                 let name = p
                     .file_stem()
                     .map_or(String::new(), |s| s.to_string_lossy().into_owned());

@@ -4,6 +4,7 @@ use rstar::{PointDistance, RTree, RTreeObject, AABB};
 
 use super::{add, dot, scale3, sub, Mesh, SurfacePoint, Vec3};
 
+#[derive(Clone)]
 struct Tri {
     f: u32,
     p: [Vec3; 3],
@@ -75,8 +76,17 @@ pub fn closest_on_triangle(q: Vec3, p: &[Vec3; 3]) -> (Vec3, [f64; 3]) {
 }
 
 /// A closest-point query structure over a mesh's faces.
+#[derive(Clone)]
 pub struct ClosestPoint {
     tree: RTree<Tri>,
+}
+
+impl std::fmt::Debug for ClosestPoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ClosestPoint")
+            .field("faces", &self.tree.size())
+            .finish()
+    }
 }
 
 impl ClosestPoint {

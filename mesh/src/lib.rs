@@ -5,9 +5,11 @@
 
 pub mod closest;
 pub mod correspondence;
+pub mod defects;
 pub mod geodesic;
 pub mod graph;
 pub mod io;
+pub mod repair;
 pub mod surface_point;
 pub mod topology;
 pub mod up;
@@ -18,6 +20,7 @@ use std::path::PathBuf;
 pub use closest::ClosestPoint;
 pub use correspondence::{Correspondence, FacePoint};
 pub use io::{load_mesh, save_obj, save_ply, write_atomic, LoadInfo};
+pub use repair::{repair, Refusal, RepairAction, RepairKind, RepairSettings, Repaired};
 pub use surface_point::SurfacePoint;
 pub use topology::Topology;
 pub use up::UpAxis;
@@ -124,6 +127,11 @@ pub enum MeshError {
     },
     #[error("{path}: the surface has genus {genus}; semmap needs genus 0 (a sphere-like surface)")]
     Genus { path: PathBuf, genus: i64 },
+    #[error("{path}: cannot be repaired into a closed genus-0 surface: {reason}")]
+    Repair {
+        path: PathBuf,
+        reason: repair::Refusal,
+    },
 }
 
 impl Mesh {

@@ -126,6 +126,37 @@ impl Topology {
             .map(move |&e| self.other(e as usize, v as u32))
     }
 
+    /// The fans of faces around vertex `v`: faces joined across the manifold edges (two faces) that
+    /// contain `v`. `fan[i]` is the fan of `vertex_faces(v)[i]`, numbered from 0; returns the count.
+    /// A manifold vertex has one fan; a pinched vertex several.
+    pub fn vertex_fans(&self, v: usize, fan: &mut Vec<u32>) -> usize {
+        let faces = self.vertex_faces(v);
+        fan.clear();
+        fan.extend(0..faces.len() as u32);
+        let mut uf = UnionFind::new(faces.len());
+        for &e in self.vertex_edges(v) {
+            let ef = self.edge_faces(e as usize);
+            if ef.len() == 2 {
+                let i = faces.iter().position(|&f| f == ef[0]);
+                let j = faces.iter().position(|&f| f == ef[1]);
+                if let (Some(i), Some(j)) = (i, j) {
+                    uf.union(i as u32, j as u32);
+                }
+            }
+        }
+        let mut label = vec![u32::MAX; faces.len()];
+        let mut count = 0;
+        for i in 0..faces.len() {
+            let r = uf.find(i as u32) as usize;
+            if label[r] == u32::MAX {
+                label[r] = count;
+                count += 1;
+            }
+            fan[i] = label[r];
+        }
+        count as usize
+    }
+
     /// Faces across each edge of face `f` (`NONE` on a boundary; the first other face on a non-manifold edge).
     pub fn face_neighbors(&self, f: usize) -> [u32; 3] {
         self.face_edges[f].map(|e| {

@@ -224,26 +224,12 @@ pub fn validate(mesh: &Mesh) -> ValidationReport {
         .count();
 
     // Vertices: fans around each vertex, joined across manifold edges containing it.
-    let mut local: Vec<u32> = Vec::new();
+    let mut fan: Vec<u32> = Vec::new();
     for v in 0..nv {
-        let faces = topo.vertex_faces(v);
-        if faces.len() < 2 {
+        if topo.vertex_faces(v).len() < 2 {
             continue;
         }
-        local.clear();
-        local.extend_from_slice(faces);
-        let mut uf = UnionFind::new(faces.len());
-        for &e in topo.vertex_edges(v) {
-            let ef = topo.edge_faces(e as usize);
-            if ef.len() == 2 {
-                let i = local.iter().position(|&f| f == ef[0]);
-                let j = local.iter().position(|&f| f == ef[1]);
-                if let (Some(i), Some(j)) = (i, j) {
-                    uf.union(i as u32, j as u32);
-                }
-            }
-        }
-        let fans = (0..faces.len() as u32).filter(|&i| uf.find(i) == i).count();
+        let fans = topo.vertex_fans(v, &mut fan);
         // A vertex on a non-manifold edge is already reported through that edge.
         let on_nm_edge = topo
             .vertex_edges(v)

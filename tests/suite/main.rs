@@ -5,5 +5,6 @@ mod malformed;
 mod map;
 mod matching;
 mod param;
+mod repair;
 mod shared_data;
 mod upright;

@@ -1,0 +1,427 @@
+//! Closing holes: each boundary loop is closed by ear clipping (the smallest angle first), the fill is
+//! refined until its edges are about as long as the hole's boundary edges (long edges split, then
+//! Delaunay flips), and faired: its new vertices solve the uniform bi-Laplace equation with the
+//! surrounding surface fixed, so the fill continues the surface smoothly across the boundary.
+//!
+//! Written here because no maintained Rust crate fills holes in a triangle mesh; the sparse solve is
+//! faer's Cholesky.
+
+use std::collections::{HashMap, HashSet};
+
+use faer::linalg::solvers::Solve;
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{Mat, Side};
+
+use super::clean::Work;
+use super::{Refusal, RepairKind, RepairSettings, FILL};
+use crate::topology::Topology;
+use crate::{add, cross, dist, dot, norm, scale3, sub, Mesh, Vec3};
+
+/// The boundary loops of a mesh whose vertices lie on at most one loop each, in fill order: for
+/// consecutive vertices `(p, q)` the mesh has the half-edge `q → p`, so a fill face `(p, q, r)`
+/// agrees with its neighbours.
+pub fn boundary_loops(mesh: &Mesh) -> Result<Vec<Vec<u32>>, Refusal> {
+    let topo = Topology::new(mesh);
+    let mut succ: HashMap<u32, u32> = HashMap::new();
+    for (f, face) in mesh.faces.iter().enumerate() {
+        for k in 0..3 {
+            if topo.edge_faces(topo.face_edges[f][k] as usize).len() == 1 {
+                let (a, b) = (face[k], face[(k + 1) % 3]);
+                if succ.insert(b, a).is_some() {
+                    return Err(Refusal::Remaining(format!(
+                        "vertex {b} lies on two boundary loops"
+                    )));
+                }
+            }
+        }
+    }
+    let mut starts: Vec<u32> = succ.keys().copied().collect();
+    starts.sort_unstable();
+    let mut done: HashSet<u32> = HashSet::new();
+    let mut loops = Vec::new();
+    for s in starts {
+        if done.contains(&s) {
+            continue;
+        }
+        let mut lp = vec![s];
+        done.insert(s);
+        let mut v = s;
+        loop {
+            let Some(&n) = succ.get(&v) else {
+                return Err(Refusal::Remaining(format!(
+                    "the boundary through vertex {v} is not a closed loop"
+                )));
+            };
+            if n == s {
+                break;
+            }
+            if !done.insert(n) {
+                return Err(Refusal::Remaining(format!(
+                    "the boundary through vertex {n} is not a simple loop"
+                )));
+            }
+            lp.push(n);
+            v = n;
+        }
+        loops.push(lp);
+    }
+    Ok(loops)
+}
+
+/// The interior angle at `q` of the loop `p → q → r` about the loop normal `n`, in (0, 2π).
+fn interior_angle(p: Vec3, q: Vec3, r: Vec3, n: Vec3) -> f64 {
+    let (u, w) = (sub(p, q), sub(r, q));
+    let a = norm(cross(u, w)).atan2(dot(u, w));
+    if dot(cross(sub(q, p), sub(r, q)), n) >= 0.0 {
+        a
+    } else {
+        std::f64::consts::TAU - a
+    }
+}
+
+/// Triangles closing `lp` (fill order) without new vertices: the ear at the smallest interior angle
+/// first, never adding an edge in `taken`.
+fn ear_clip(pos: &[Vec3], lp: &[u32], taken: &mut HashSet<(u32, u32)>) -> Vec<[u32; 3]> {
+    let n = lp.len();
+    let key = |a: u32, b: u32| (a.min(b), a.max(b));
+    let p = |i: usize| pos[lp[i] as usize];
+    let mut normal = [0.0; 3];
+    for i in 0..n {
+        normal = add(normal, cross(p(i), p((i + 1) % n)));
+    }
+    let mut prev: Vec<usize> = (0..n).map(|i| (i + n - 1) % n).collect();
+    let mut next: Vec<usize> = (0..n).map(|i| (i + 1) % n).collect();
+    let angle = |i: usize, prev: &[usize], next: &[usize]| {
+        interior_angle(p(prev[i]), p(i), p(next[i]), normal)
+    };
+    let mut ang: Vec<f64> = (0..n).map(|i| angle(i, &prev, &next)).collect();
+    let mut alive = vec![true; n];
+    let mut left = n;
+    let mut tris = Vec::with_capacity(n.saturating_sub(2));
+    let mut i0 = 0;
+    while left > 3 {
+        let mut best: Option<(bool, f64, usize)> = None;
+        for i in (0..n).filter(|&i| alive[i]) {
+            let free = !taken.contains(&key(lp[prev[i]], lp[next[i]]));
+            let cand = (free, ang[i], i);
+            let better = match best {
+                None => true,
+                Some((bf, ba, _)) => (free && !bf) || (free == bf && ang[i] < ba),
+            };
+            if better {
+                best = Some(cand);
+            }
+        }
+        let Some((_, _, i)) = best else { break };
+        let (a, c) = (prev[i], next[i]);
+        tris.push([lp[a], lp[i], lp[c]]);
+        taken.insert(key(lp[a], lp[c]));
+        alive[i] = false;
+        next[a] = c;
+        prev[c] = a;
+        left -= 1;
+        ang[a] = angle(a, &prev, &next);
+        ang[c] = angle(c, &prev, &next);
+        i0 = a;
+    }
+    let a = prev[i0];
+    tris.push([lp[a], lp[i0], lp[next[i0]]]);
+    tris
+}
+
+/// Rotate `face` so that it starts at `v`.
+fn starting_at(face: [u32; 3], v: u32) -> [u32; 3] {
+    let k = face.iter().position(|&x| x == v).unwrap_or(0);
+    [face[k], face[(k + 1) % 3], face[(k + 2) % 3]]
+}
+
+fn face_normal(pos: &[Vec3], f: [u32; 3]) -> Vec3 {
+    let [a, b, c] = f.map(|v| pos[v as usize]);
+    cross(sub(b, a), sub(c, a))
+}
+
+/// The angle at `o` between `p` and `q`.
+fn angle_at(o: Vec3, p: Vec3, q: Vec3) -> f64 {
+    let (u, w) = (sub(p, o), sub(q, o));
+    norm(cross(u, w)).atan2(dot(u, w))
+}
+
+/// Refine the fill faces `fill` (indices into `w.mesh.faces`), each with its hole's target edge
+/// length: interior edges longer than 4/3 of it split at their midpoints, then Delaunay flips.
+fn refine(w: &mut Work, fill: &mut Vec<(usize, f64)>, fixed_edges: &HashSet<(u32, u32)>) {
+    let key = |a: u32, b: u32| (a.min(b), a.max(b));
+    for _ in 0..16 {
+        let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+        for (i, &(f, _)) in fill.iter().enumerate() {
+            let face = w.mesh.faces[f];
+            for k in 0..3 {
+                edges
+                    .entry(key(face[k], face[(k + 1) % 3]))
+                    .or_default()
+                    .push(i);
+            }
+        }
+        let mut long: Vec<(f64, (u32, u32))> = edges
+            .iter()
+            .filter(|(_, fs)| fs.len() == 2)
+            .filter_map(|(&(a, b), fs)| {
+                let l = dist(w.mesh.vertices[a as usize], w.mesh.vertices[b as usize]);
+                let target = fill[fs[0]].1.min(fill[fs[1]].1);
+                (l > 4.0 / 3.0 * target).then_some((l, (a, b)))
+            })
+            .collect();
+        if long.is_empty() {
+            break;
+        }
+        long.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.cmp(&y.1)));
+        let mut touched = vec![false; fill.len()];
+        for (_, (a, b)) in long {
+            let fs = &edges[&(a, b)];
+            let (i1, i2) = (fs[0], fs[1]);
+            if touched[i1] || touched[i2] {
+                continue;
+            }
+            touched[i1] = true;
+            touched[i2] = true;
+            let (f1, t) = fill[i1];
+            let f2 = fill[i2].0;
+            // f1 = (x, y, u) with x → y, f2 = (y, x, w).
+            let g1 = w.mesh.faces[f1];
+            let k = (0..3)
+                .find(|&k| key(g1[k], g1[(k + 1) % 3]) == (a, b))
+                .unwrap_or(0);
+            let (x, y, u) = (g1[k], g1[(k + 1) % 3], g1[(k + 2) % 3]);
+            let ww = starting_at(w.mesh.faces[f2], x)[1];
+            let m = w.mesh.vertices.len() as u32;
+            let mid = scale3(
+                add(w.mesh.vertices[x as usize], w.mesh.vertices[y as usize]),
+                0.5,
+            );
+            w.mesh.vertices.push(mid);
+            w.v_origin.push(FILL);
+            w.mesh.faces[f1] = [x, m, u];
+            w.mesh.faces[f2] = [y, m, ww];
+            let n = w.mesh.faces.len();
+            w.push_face([m, y, u], FILL, [0, 1, 2]);
+            w.push_face([m, x, ww], FILL, [0, 1, 2]);
+            fill.push((n, t));
+            fill.push((n + 1, t));
+            touched.extend([true, true]);
+        }
+        flips(w, fill, fixed_edges);
+    }
+}
+
+/// Delaunay flips of the fill's interior edges (never onto an edge the mesh already has, never
+/// folding a face).
+fn flips(w: &mut Work, fill: &[(usize, f64)], fixed_edges: &HashSet<(u32, u32)>) {
+    let key = |a: u32, b: u32| (a.min(b), a.max(b));
+    for _ in 0..10 {
+        let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+        for &(f, _) in fill {
+            let face = w.mesh.faces[f];
+            for k in 0..3 {
+                edges
+                    .entry(key(face[k], face[(k + 1) % 3]))
+                    .or_default()
+                    .push(f);
+            }
+        }
+        let mut list: Vec<(u32, u32)> = edges
+            .iter()
+            .filter(|(_, fs)| fs.len() == 2)
+            .map(|(&e, _)| e)
+            .collect();
+        list.sort_unstable();
+        let mut changed = false;
+        let mut touched: HashSet<usize> = HashSet::new();
+        for (a, b) in list {
+            let fs = &edges[&(a, b)];
+            let (f1, f2) = (fs[0], fs[1]);
+            if touched.contains(&f1) || touched.contains(&f2) {
+                continue;
+            }
+            let g1 = w.mesh.faces[f1];
+            let k = (0..3)
+                .find(|&k| key(g1[k], g1[(k + 1) % 3]) == (a, b))
+                .unwrap_or(0);
+            let (x, y, u) = (g1[k], g1[(k + 1) % 3], g1[(k + 2) % 3]);
+            let v = starting_at(w.mesh.faces[f2], x)[1];
+            if u == v || fixed_edges.contains(&key(u, v)) || edges.contains_key(&key(u, v)) {
+                continue;
+            }
+            let pos = &w.mesh.vertices;
+            let p = |i: u32| pos[i as usize];
+            let opposite = angle_at(p(u), p(x), p(y)) + angle_at(p(v), p(y), p(x));
+            if opposite <= std::f64::consts::PI + 1e-9 {
+                continue;
+            }
+            let (n1, n2) = ([x, v, u], [v, y, u]);
+            let before = add(face_normal(pos, g1), face_normal(pos, w.mesh.faces[f2]));
+            if dot(face_normal(pos, n1), before) <= 0.0 || dot(face_normal(pos, n2), before) <= 0.0
+            {
+                continue;
+            }
+            w.mesh.faces[f1] = n1;
+            w.mesh.faces[f2] = n2;
+            touched.insert(f1);
+            touched.insert(f2);
+            changed = true;
+        }
+        if !changed {
+            break;
+        }
+    }
+}
+
+/// Move the fill vertices (`first..`) to the solution of the uniform bi-Laplace equation with every
+/// other vertex fixed. Returns false when the system could not be solved (the fill is then flat).
+fn fair(w: &mut Work, first: usize) -> bool {
+    let n = w.mesh.vertices.len();
+    if first >= n {
+        return true;
+    }
+    let topo = Topology::new(&w.mesh);
+    let unknown = |v: usize| v >= first;
+    let m = n - first;
+    let neighbors = |v: usize| topo.vertex_neighbors(v).map(|x| x as usize);
+    let deg = |v: usize| topo.vertex_edges(v).len() as f64;
+    let mut trip: Vec<Triplet<usize, usize, f64>> = Vec::new();
+    let mut rhs = Mat::<f64>::zeros(m, 3);
+    // Row u of L² with L = D − A: deg(u)·L_u· − Σ_{v ~ u} L_v·.
+    let add_row = |u: usize, v: usize, scale: f64, trip: &mut Vec<_>, rhs: &mut Mat<f64>| {
+        let mut put = |col: usize, c: f64| {
+            if unknown(col) {
+                trip.push(Triplet::new(u - first, col - first, c));
+            } else {
+                let x = w.mesh.vertices[col];
+                for k in 0..3 {
+                    rhs[(u - first, k)] -= c * x[k];
+                }
+            }
+        };
+        put(v, scale * deg(v));
+        for nb in neighbors(v) {
+            put(nb, -scale);
+        }
+    };
+    for u in first..n {
+        add_row(u, u, deg(u), &mut trip, &mut rhs);
+        for v in neighbors(u) {
+            add_row(u, v, -1.0, &mut trip, &mut rhs);
+        }
+    }
+    let Ok(a) = SparseColMat::try_new_from_triplets(m, m, &trip) else {
+        return false;
+    };
+    let Ok(llt) = a.sp_cholesky(Side::Lower) else {
+        return false;
+    };
+    let x = llt.solve(&rhs);
+    if (0..m).any(|i| (0..3).any(|k| !x[(i, k)].is_finite())) {
+        return false;
+    }
+    for i in 0..m {
+        w.mesh.vertices[first + i] = [x[(i, 0)], x[(i, 1)], x[(i, 2)]];
+    }
+    true
+}
+
+/// Close every hole of `w` (see the module), or refuse when the fills would add more than
+/// `s.max_fill_area` of the surface's area.
+pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
+    let loops = boundary_loops(&w.mesh)?;
+    if loops.is_empty() {
+        return Ok(());
+    }
+    let total = w.mesh.area().max(f64::MIN_POSITIVE);
+    let key = |a: u32, b: u32| (a.min(b), a.max(b));
+    // Edges the mesh has among boundary vertices: a fill must not add them again.
+    let on_loop: HashSet<u32> = loops.iter().flatten().copied().collect();
+    let mut fixed: HashSet<(u32, u32)> = HashSet::new();
+    for face in &w.mesh.faces {
+        for k in 0..3 {
+            let (a, b) = (face[k], face[(k + 1) % 3]);
+            if on_loop.contains(&a) && on_loop.contains(&b) {
+                fixed.insert(key(a, b));
+            }
+        }
+    }
+    let mut taken = fixed.clone();
+    let mut tris: Vec<(Vec<[u32; 3]>, f64)> = Vec::with_capacity(loops.len());
+    let mut added = 0.0;
+    for lp in &loops {
+        let t = ear_clip(&w.mesh.vertices, lp, &mut taken);
+        added += t
+            .iter()
+            .map(|&f| 0.5 * norm(face_normal(&w.mesh.vertices, f)))
+            .sum::<f64>();
+        let n = lp.len();
+        let target = (0..n)
+            .map(|i| {
+                dist(
+                    w.mesh.vertices[lp[i] as usize],
+                    w.mesh.vertices[lp[(i + 1) % n] as usize],
+                )
+            })
+            .sum::<f64>()
+            / n as f64;
+        tris.push((t, target));
+    }
+    let percent = 100.0 * added / total;
+    let largest = loops.iter().map(Vec::len).max().unwrap_or(0);
+    if added > 0.5 * total {
+        return Err(Refusal::MostlyHoles {
+            holes: loops.len(),
+            percent,
+        });
+    }
+    if added > s.max_fill_area * total {
+        let scans = RepairSettings::for_scans().max_fill_area;
+        return Err(Refusal::LargeHoles {
+            holes: loops.len(),
+            percent,
+            largest,
+            limit: 100.0 * s.max_fill_area,
+            hint: if s.max_fill_area < scans {
+                "for a scan, `semmap register` closes holes up to 20% of the area; or fill them in a mesh editor"
+            } else {
+                "fill the largest holes in a mesh editor first"
+            },
+        });
+    }
+    let first_new = w.mesh.vertices.len();
+    let mut fill: Vec<(usize, f64)> = Vec::new();
+    for (t, target) in tris {
+        for f in t {
+            fill.push((w.mesh.faces.len(), target));
+            w.push_face(f, FILL, [0, 1, 2]);
+        }
+    }
+    refine(w, &mut fill, &fixed);
+    let faired = fair(w, first_new);
+    if !faired {
+        tracing::warn!("repair: the hole fill could not be faired; it stays flat");
+    }
+    let new_vertices = w.mesh.vertices.len() - first_new;
+    let at: Vec<usize> = loops
+        .iter()
+        .take(8)
+        .map(|lp| w.v_origin[lp[0] as usize] as usize)
+        .collect();
+    w.note(
+        RepairKind::Holes,
+        loops.len(),
+        format!(
+            "closed {} ({} faces, {} new vertices, {:.2}% of the area added{}; the largest had {} boundary edges)",
+            if loops.len() == 1 { "1 hole".to_string() } else { format!("{} holes", loops.len()) },
+            fill.len(),
+            new_vertices,
+            percent,
+            if faired { ", faired" } else { ", left flat" },
+            largest
+        ),
+        at,
+    );
+    Ok(())
+}

@@ -54,21 +54,39 @@ fn main() -> ExitCode {
 
 fn run(cmd: Command) -> Result<ExitCode> {
     match cmd {
-        Command::Check { meshes, json } => check(&meshes, json),
+        Command::Check {
+            meshes,
+            json,
+            repair,
+        } => check(&meshes, json, repair.settings().as_ref()),
         Command::Shape {
             kind,
             out,
             subdivisions,
         } => shape_cmd(kind, &out, subdivisions),
         c @ Command::Render { .. } => render_cmd(c),
-        Command::Matches { a, b, out, opts } => matches_cmd(&a, &b, &out, &opts),
+        Command::Matches {
+            a,
+            b,
+            out,
+            opts,
+            repair,
+        } => matches_cmd(&a, &b, &out, &opts, repair.settings().as_ref()),
         Command::Cut {
             a,
             b,
             matches,
             out,
             opts,
-        } => cut_cmd(&a, b.as_deref(), matches.as_deref(), &out, &opts),
+            repair,
+        } => cut_cmd(
+            &a,
+            b.as_deref(),
+            matches.as_deref(),
+            &out,
+            &opts,
+            repair.settings().as_ref(),
+        ),
         Command::Map {
             a,
             b,
@@ -76,6 +94,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             out,
             cut,
             surface,
+            repair,
             iterations,
             no_filter,
             autograd_jacobian,
@@ -92,7 +111,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 &b,
                 &matches,
                 &out,
-                (&cut, &surface),
+                (&cut, &surface, repair.settings().as_ref()),
                 iterations,
                 flags,
                 seed,
@@ -100,6 +119,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 threads,
             )
         }
+        Command::Register { pair } => register_cmd(&pair),
         Command::Doctor => doctor(),
         Command::Apply { dir, points, out } => apply_cmd(&dir, &points, out.as_deref()),
         Command::Eval {

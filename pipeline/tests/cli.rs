@@ -404,3 +404,234 @@ fn bad_surface_variant_is_refused_first() {
     );
     assert!(!out.exists(), "nothing written");
 }
+
+/// Lines of a 0/1 mask file.
+fn mask(path: &Path) -> Vec<bool> {
+    std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .lines()
+        .map(|l| l == "1")
+        .collect()
+}
+
+/// Lines of a table file: (face, barycentrics).
+fn table(path: &Path) -> Vec<(usize, [f64; 3])> {
+    std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .lines()
+        .map(|l| {
+            let t: Vec<f64> = l
+                .split_whitespace()
+                .map(|x| x.parse().expect("number"))
+                .collect();
+            (t[0] as usize, [t[1], t[2], t[3]])
+        })
+        .collect()
+}
+
+/// A file with ordinary defects (a duplicated face, a fin, a flipped face, an unreferenced vertex, a
+/// small hole and a floater) is repaired on load, each repair listed, and the outputs index the file
+/// as given; `--no-repair` refuses it, naming the file, and writes nothing; `semmap check` says
+/// what would be repaired.
+#[test]
+fn defective_files_are_repaired_and_listed() {
+    use semmap::mesh::defects::{scan, ScanDamage};
+    let dir = tempfile::tempdir().expect("tmp");
+    let spot_path = repo().join("examples/spot.obj");
+    let spot = semmap::mesh::load_mesh(&spot_path).expect("spot").0;
+    let damage = ScanDamage {
+        holes: 1,
+        radius: (0.02, 0.02),
+        noise: 0.0,
+        ..Default::default()
+    };
+    let bad = scan(&spot, &damage);
+    let bad_path = dir.path().join("bad_spot.obj");
+    semmap::mesh::save_obj(&bad_path, &bad, None).expect("write");
+    let (s, b) = (
+        spot_path.to_str().expect("path"),
+        bad_path.to_str().expect("path"),
+    );
+    let r = run(&["check", b]);
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(r.status.success(), "{text}");
+    for what in [
+        "ok after repair",
+        "would repair: dropped 1 duplicate face",
+        "fins",
+        "closed 1 hole",
+        "floating component",
+    ] {
+        assert!(text.contains(what), "{what}: {text}");
+    }
+    let r = run(&["check", "--no-repair", b]);
+    assert_eq!(r.status.code(), Some(1));
+
+    let out = dir.path().join("map");
+    let o = out.to_str().expect("path");
+    let args = [
+        "--views",
+        "2x1",
+        "--iterations",
+        "60",
+        "--threads",
+        "1",
+        "--up=+y",
+        "--out",
+        o,
+    ];
+    let strict: Vec<&str> = [s, b, "--no-repair"].iter().chain(&args).copied().collect();
+    let r = run(&strict);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("bad_spot.obj"), "{err}");
+    assert!(!out.exists(), "a refused run wrote {}", out.display());
+    let all: Vec<&str> = [s, b].iter().chain(&args).copied().collect();
+    let r = run(&all);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{err}");
+    assert!(
+        err.contains("B (") && err.contains("repaired: closed 1 hole"),
+        "{err}"
+    );
+    // Tables in the files' indices: one line per vertex of each file, faces of the other file.
+    let ab = table(&out.join("a_to_b.txt"));
+    let ba = table(&out.join("b_to_a.txt"));
+    assert_eq!(
+        (ab.len(), ba.len()),
+        (spot.vertices.len(), bad.vertices.len())
+    );
+    assert!(ab.iter().all(|(f, _)| *f < bad.faces.len()));
+    assert!(ba.iter().all(|(f, _)| *f < spot.faces.len()));
+    // No image lands on a face the repair dropped: the holed spot's faces come first, then the
+    // duplicate, the fin and the floater's 320 faces.
+    let n0 = bad.faces.len() - 2 - 320;
+    assert!(n0 < spot.faces.len());
+    assert!(ab.iter().all(|(f, _)| *f < n0));
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json");
+    let kinds: Vec<&str> = rep["inputs"]["b"]["repairs"]
+        .as_array()
+        .expect("repairs")
+        .iter()
+        .map(|a| a["kind"].as_str().expect("kind"))
+        .collect();
+    assert_eq!(
+        kinds,
+        [
+            "duplicate_faces",
+            "non_manifold_edges",
+            "floaters",
+            "orientation",
+            "holes",
+            "unreferenced_vertices"
+        ],
+        "{}",
+        rep["inputs"]["b"]
+    );
+    assert_eq!(
+        rep["inputs"]["a"]["repairs"].as_array().map(Vec::len),
+        Some(0)
+    );
+    assert_eq!(
+        rep["inputs"]["b"]["vertices"].as_u64(),
+        Some(bad.vertices.len() as u64)
+    );
+    // B's mask: the floater's 162 vertices, the fin's tip, the unreferenced vertex and the vertices
+    // inside the hole are dropped; everything else is real.
+    let real = mask(&out.join("b_real.txt"));
+    assert_eq!(real.len(), bad.vertices.len());
+    let dropped_vertices = real.iter().filter(|&&k| !k).count();
+    assert!(
+        (162 + 2..162 + 2 + 40).contains(&dropped_vertices),
+        "{dropped_vertices}"
+    );
+    assert!(real[..spot.vertices.len()].iter().filter(|&&k| k).count() > spot.vertices.len() - 40);
+    assert_eq!(
+        mask(&out.join("a_to_b_in_hole.txt")).len(),
+        spot.vertices.len()
+    );
+    assert!(!out.join("a_real.txt").exists(), "A needed no repair");
+}
+
+/// `semmap register`: a scan made from spot (4 holes of 2–5 % of the diagonal, noise, a floater, a
+/// fin, a duplicated face) registered onto the clean spot. Scan vertex i is spot's vertex i, so the
+/// registration error is known; the template vertices that fell into the scan's holes are flagged.
+#[test]
+fn register_a_holed_noisy_scan_onto_its_template() {
+    use semmap::mesh::defects::{scan, ScanDamage};
+    let dir = tempfile::tempdir().expect("tmp");
+    let spot_path = repo().join("examples/spot.obj");
+    let spot = semmap::mesh::load_mesh(&spot_path).expect("spot").0;
+    let damage = ScanDamage::default();
+    let sc = scan(&spot, &damage);
+    let scan_path = dir.path().join("scan.obj");
+    semmap::mesh::save_obj(&scan_path, &sc, None).expect("write");
+    let out = dir.path().join("reg");
+    let r = run(&[
+        "register",
+        scan_path.to_str().expect("path"),
+        spot_path.to_str().expect("path"),
+        "--views",
+        "4x2",
+        "--iterations",
+        "300",
+        "--up=+y",
+        "--quiet",
+        "--out",
+        out.to_str().expect("path"),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{err}");
+    let ab = table(&out.join("a_to_b.txt"));
+    let real = mask(&out.join("a_real.txt"));
+    let in_hole = mask(&out.join("b_to_a_in_hole.txt"));
+    assert_eq!(
+        (ab.len(), real.len()),
+        (sc.vertices.len(), sc.vertices.len())
+    );
+    assert_eq!(in_hole.len(), spot.vertices.len());
+    // The error of every real scan vertex against its own vertex on spot, ÷ √area.
+    let pos = |(f, b): (usize, [f64; 3])| {
+        let c = spot.corners(f);
+        [0, 1, 2].map(|k| b[0] * c[0][k] + b[1] * c[1][k] + b[2] * c[2][k])
+    };
+    let scale = spot.area().sqrt();
+    let mut e: Vec<f64> = (0..spot.vertices.len())
+        .filter(|&v| real[v])
+        .map(|v| semmap::mesh::dist(pos(ab[v]), spot.vertices[v]) / scale)
+        .collect();
+    e.sort_by(f64::total_cmp);
+    let median = e[e.len() / 2];
+    eprintln!(
+        "registration error ÷ √area: median {median:.4}, 90th {:.4}",
+        e[e.len() * 9 / 10]
+    );
+    assert!(median < 0.05, "median registration error {median}");
+    // Spot vertices the scan lost to its holes map into the fills, and are flagged; real ones are not.
+    let lost: Vec<usize> = (0..spot.vertices.len()).filter(|&v| !real[v]).collect();
+    assert!(lost.len() > 20, "{} vertices in holes", lost.len());
+    let flagged = lost.iter().filter(|&&v| in_hole[v]).count();
+    assert!(
+        2 * flagged > lost.len(),
+        "{flagged} of {} lost vertices flagged",
+        lost.len()
+    );
+    let false_flags = (0..spot.vertices.len())
+        .filter(|&v| real[v] && in_hole[v])
+        .count();
+    assert!(
+        false_flags * 20 < spot.vertices.len(),
+        "{false_flags} real vertices flagged"
+    );
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json");
+    let holes = rep["inputs"]["a"]["repairs"]
+        .as_array()
+        .expect("repairs")
+        .iter()
+        .find(|a| a["kind"] == "holes")
+        .expect("holes repaired");
+    assert_eq!(holes["count"].as_u64(), Some(damage.holes as u64));
+}

@@ -51,12 +51,37 @@ pub(crate) struct PairArgs {
     pub(crate) cut: CutOpts,
     #[command(flatten)]
     pub(crate) surface: SurfaceOpts,
+    #[command(flatten)]
+    pub(crate) repair: RepairOpts,
+}
+
+/// Repair on load (FORMATS.md): what every command that needs a closed genus-0 surface does with
+/// ordinary defects.
+#[derive(clap::Args, Clone, Debug)]
+pub(crate) struct RepairOpts {
+    /// Refuse defective meshes instead of repairing them (duplicate, degenerate or fin faces,
+    /// pinched vertices, inconsistent orientation, floaters, small holes are repaired by default and
+    /// each repair listed).
+    #[arg(long)]
+    pub(crate) no_repair: bool,
+}
+
+impl RepairOpts {
+    pub(crate) fn settings(&self) -> Option<semmap::mesh::RepairSettings> {
+        (!self.no_repair).then(semmap::mesh::RepairSettings::default)
+    }
+
+    /// The same for both shapes of a pair.
+    pub(crate) fn pair(&self) -> [Option<semmap::mesh::RepairSettings>; 2] {
+        [self.settings(), self.settings()]
+    }
 }
 
 #[derive(Subcommand)]
 pub(crate) enum Command {
-    /// Validate meshes: counts, boundary, manifoldness, components, Euler characteristic, genus.
-    /// Exits with status 1 when a mesh is not a closed genus-0 surface (what the map needs).
+    /// Validate meshes: counts, boundary, manifoldness, components, Euler characteristic, genus,
+    /// and what repair on load would do. Exits with status 1 when a mesh cannot be used (not a
+    /// closed genus-0 surface, even after repair; with --no-repair, not as given).
     Check {
         /// Mesh files (.obj, .ply, .off).
         #[arg(required = true)]
@@ -64,6 +89,8 @@ pub(crate) enum Command {
         /// Print one JSON object per mesh instead of text.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        repair: RepairOpts,
     },
     /// Write a shape the project generates (redistributable test and demo meshes).
     Shape {
@@ -111,6 +138,15 @@ pub(crate) enum Command {
         #[arg(long)]
         gbuffer: bool,
     },
+    /// Register a scan onto a template: `semmap A B` with the scan as A, repaired as a scan (holes
+    /// up to 20 % of the area closed and faired, floaters and non-manifold bits dropped; matches on
+    /// the fills not used). Writes what `semmap A B` writes, in the scan file's own indices, and
+    /// DIR/a_real.txt (which scan vertices are real surface) and DIR/b_to_a_in_hole.txt (template
+    /// vertices whose image fell into a filled hole).
+    Register {
+        #[command(flatten)]
+        pair: PairArgs,
+    },
     /// Fuzzy matches between two shapes: align about the up axis, render both, match ViT patch
     /// descriptors, lift to the surfaces. Writes DIR/matches.bin and DIR/matches.json.
     Matches {
@@ -120,6 +156,8 @@ pub(crate) enum Command {
         out: PathBuf,
         #[command(flatten)]
         opts: MatchOpts,
+        #[command(flatten)]
+        repair: RepairOpts,
     },
     /// Cones, cut and square parametrization: with B and --matches, three corresponding cones from
     /// the fuzzy matches and both shapes cut through them; with A alone, cones spread by farthest
@@ -134,6 +172,8 @@ pub(crate) enum Command {
         out: PathBuf,
         #[command(flatten)]
         opts: CutOpts,
+        #[command(flatten)]
+        repair: RepairOpts,
     },
     /// The map from fuzzy matches: cones, cut, square layouts, then h distilled (libtorch) and the
     /// vertex tables both ways. Writes DIR/a_to_b.txt, DIR/b_to_a.txt and DIR/map.json (Inv, Bij,
@@ -149,6 +189,8 @@ pub(crate) enum Command {
         cut: CutOpts,
         #[command(flatten)]
         surface: SurfaceOpts,
+        #[command(flatten)]
+        repair: RepairOpts,
         /// Training iterations of h.
         #[arg(long, default_value_t = 2000)]
         iterations: usize,
@@ -258,6 +300,21 @@ pub(crate) enum Bench {
         sizes: String,
         #[arg(long, default_value_t = 10)]
         repeat: usize,
+    },
+    /// Scan registration: for every pair of a dataset, A damaged like a raw scan (3–6 holes of 2–5 %
+    /// of the diagonal in radius, noise 0.2 % of the diagonal, a floater, a fin, a duplicated face;
+    /// seeded by the pair's line) and registered onto B with `semmap register`'s defaults; Acc
+    /// against the dataset's ground truth (scan vertex i is A's vertex i), over all landmarks and
+    /// over those on real scan surface. Writes OUT/<line>/ and OUT/register.json.
+    Register {
+        dataset: PathBuf,
+        #[arg(long, default_value = "out/bench_register")]
+        out: PathBuf,
+        #[arg(long)]
+        pairs: Option<usize>,
+        /// Only these pair lines (0-based, comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<usize>,
     },
     /// Fuzzy-match quality against ground truth on a dataset's pairs, for several settings:
     /// median / mean geodesic error (×100 / √area) of the lifted matches, counts and times.

@@ -20,6 +20,7 @@ pub(crate) fn pair_settings(p: &PairArgs, inputs: &PairInputs) -> Result<PairSet
             ..Default::default()
         },
         neural_b: p.surface.settings()?,
+        repair: p.repair.pair(),
         ..matching_part(&p.matching, &inputs.a, &inputs.b)?
     })
 }
@@ -123,11 +124,52 @@ pub(crate) fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
     let mut bars = Bars::new(p.quiet);
     let mut map = pair::run(&inputs, &settings, &cache, &mut |e| bars.event(e))?;
     map.write(&p.out)?;
-    let (r, rep) = (&map.map, &map.report);
+    println!("{}", summary_line(&map, &p.out));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `semmap register SCAN TEMPLATE`: the pair command with the scan repaired as a scan.
+pub(crate) fn register_cmd(p: &PairArgs) -> Result<ExitCode> {
+    let (Some(scan), Some(template)) = (&p.a, &p.b) else {
+        bail!("semmap register SCAN TEMPLATE: two mesh files are needed");
+    };
+    if p.matching.gt_a.is_some() || p.matching.gt_b.is_some() {
+        bail!("semmap register takes no ground truth; score the tables with `semmap eval`");
+    }
+    let mut s = semmap::register::RegisterSettings::for_files(scan, template);
+    let inputs = PairInputs::new(scan, template);
+    let given = pair_settings(p, &inputs)?;
+    s.pair = PairSettings {
+        repair: if p.repair.no_repair {
+            [None, None]
+        } else {
+            s.pair.repair.clone()
+        },
+        ..given
+    };
+    set_threads(p.matching.threads);
+    p.surface.apply_device()?;
+    let cache = semmap::cache::StageCache::new(&p.out, !p.no_cache);
+    let mut bars = Bars::new(p.quiet);
+    let mut map = semmap::register::run(scan, template, &s, &cache, &mut |e| bars.event(e))?;
+    semmap::register::write(&mut map, &p.out)?;
+    let real = map.repaired[0].kept.iter().filter(|&&k| k).count();
+    let in_holes = map.tables.b_to_a_in_hole.iter().filter(|&&h| h).count();
     println!(
+        "{}; scan vertices real {real} of {}, template vertices mapped into filled holes {in_holes}",
+        summary_line(&map, &p.out),
+        map.repaired[0].kept.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The one line `semmap A B` and `semmap register` end with.
+fn summary_line(map: &pair::PairMap, out: &std::path::Path) -> String {
+    let (r, rep) = (&map.map, &map.report);
+    format!(
         "{} → {}: {}{} fuzzy matches, {} kept; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}; {:.0} s (matches {:.0} s, map {:.0} s); wrote {}",
-        inputs.a.display(),
-        inputs.b.display(),
+        map.inputs.a.display(),
+        map.inputs.b.display(),
         map.matches.orientation.as_ref().map_or(String::new(), |o| format!("up A {} / B {}, B turned {:.0}°; ", o.up_a, o.up_b, o.alignment.degrees)),
         map.matches.matches.len(),
         r.training.matches_kept,
@@ -138,7 +180,6 @@ pub(crate) fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
         rep.seconds_total,
         rep.secs("matches"),
         rep.secs("map"),
-        p.out.display()
-    );
-    Ok(ExitCode::SUCCESS)
+        out.display()
+    )
 }

@@ -110,7 +110,11 @@ pub(crate) fn render(
     Ok(ExitCode::SUCCESS)
 }
 
-pub(crate) fn check(meshes: &[PathBuf], json: bool) -> Result<ExitCode> {
+pub(crate) fn check(
+    meshes: &[PathBuf],
+    json: bool,
+    repair: Option<&mesh::RepairSettings>,
+) -> Result<ExitCode> {
     let mut all_ok = true;
     for path in meshes {
         let (m, info) = match mesh::load_mesh(path) {
@@ -129,23 +133,58 @@ pub(crate) fn check(meshes: &[PathBuf], json: bool) -> Result<ExitCode> {
             }
         };
         let r = validate(&m);
-        let verdict = r.require_genus0(path);
-        all_ok &= verdict.is_ok();
+        let strict = r.require_genus0(path);
+        // What repair on load would do (the same function `semmap A B` runs).
+        let repaired = match (&strict, repair) {
+            (Err(_), Some(s)) => {
+                Some(
+                    mesh::repair(&m, s).map_err(|reason| semmap::MeshError::Repair {
+                        path: path.clone(),
+                        reason,
+                    }),
+                )
+            }
+            _ => None,
+        };
+        let ok = strict.is_ok() || matches!(repaired, Some(Ok(_)));
+        all_ok &= ok;
+        let repairs: Vec<mesh::RepairAction> = match &repaired {
+            Some(Ok(x)) => x.log.clone(),
+            _ => Vec::new(),
+        };
+        let error = match (&strict, &repaired) {
+            (Ok(()), _) | (_, Some(Ok(_))) => None,
+            (_, Some(Err(e))) => Some(e.to_string()),
+            (Err(e), None) => Some(e.to_string()),
+        };
         if json {
             let mut v = serde_json::to_value(&r)?;
             v["path"] = serde_json::json!(path);
             v["format"] = serde_json::json!(info.format);
             v["polygons_triangulated"] = serde_json::json!(info.polygons_triangulated);
-            v["ok"] = serde_json::json!(verdict.is_ok());
-            if let Err(e) = &verdict {
-                v["error"] = serde_json::json!(e.to_string());
+            v["ok"] = serde_json::json!(ok);
+            v["ok_as_given"] = serde_json::json!(strict.is_ok());
+            v["repairs"] = serde_json::to_value(&repairs)?;
+            if let Some(e) = &error {
+                v["error"] = serde_json::json!(e);
             }
             println!("{}", serde_json::to_string(&v)?);
         } else {
             print_report(path, &r, info.polygons_triangulated);
-            match &verdict {
-                Ok(()) => println!("  ok: closed genus-0 surface"),
-                Err(e) => println!("  not usable: {e}"),
+            if strict.is_ok() {
+                println!("  ok: closed genus-0 surface");
+            } else if let Some(Ok(x)) = &repaired {
+                println!(
+                    "  ok after repair (on load; --no-repair refuses it): {} vertices, {} faces",
+                    x.mesh.vertices.len(),
+                    x.mesh.faces.len()
+                );
+                for a in &x.log {
+                    println!("    would repair: {a}");
+                }
+            }
+            if let Some(e) = &error {
+                println!("  not usable: {e}");
             }
         }
     }
@@ -231,30 +270,41 @@ pub(crate) fn matches_cmd(
     b_path: &Path,
     out: &Path,
     o: &MatchOpts,
+    repair: Option<&mesh::RepairSettings>,
 ) -> Result<ExitCode> {
     let t0 = std::time::Instant::now();
-    // Every input is checked before any heavy work.
-    let a = semmap::pair::load_genus0(a_path)?;
-    let b = semmap::pair::load_genus0(b_path)?;
+    // Every input is checked (and repaired) before any heavy work.
+    let ra = semmap::pair::load_surface(a_path, repair)?;
+    let rb = semmap::pair::load_surface(b_path, repair)?;
     let gt = match (&o.gt_a, &o.gt_b) {
-        (Some(ga), Some(gb)) => Some(semmap::pair::load_gt(ga, gb, &a, &b)?),
+        (Some(ga), Some(gb)) => Some(semmap::pair::load_gt(ga, gb, &ra.file, &rb.file)?),
         _ => None,
     };
+    let (a, b) = (&ra.mesh, &rb.mesh);
     set_threads(o.threads);
     let settings = matching_part(o, a_path, b_path)?;
     let plan = semmap::pair::MatchPlan::new(&settings)?;
     let mut bars = Bars::new(false);
-    let set = plan.run(&a, &b, o.threads, &mut |e| bars.event(e))?;
+    for (level, text) in semmap::pair::repair_messages("A", a_path, &ra)
+        .into_iter()
+        .chain(semmap::pair::repair_messages("B", b_path, &rb))
+    {
+        bars.event(semmap::pair::Event::Message { level, text: &text });
+    }
+    let mut set = plan.run(a, b, o.threads, &mut |e| bars.event(e))?;
     for (level, text) in semmap::pair::report::orientation_messages(&set, &settings.up) {
         bars.event(semmap::pair::Event::Message { level, text: &text });
     }
+    // The matches as written: in the files' faces, none in a filled hole.
+    set.matches = semmap::pair::matches_to_files(&set.matches, &ra, &rb);
+    let (a, b) = (&ra.file, &rb.file);
     let secs = t0.elapsed().as_secs_f64();
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     let errors = match &gt {
         Some((va, vb)) => Some(semmap::eval::stats(semmap::eval::match_errors(
             &set.matches,
-            &a,
-            &b,
+            a,
+            b,
             va,
             vb,
             2000,
@@ -270,6 +320,7 @@ pub(crate) fn matches_cmd(
         "alignment": set.alignment,
         "orientation": set.orientation,
         "foreground_iou": set.foreground_iou,
+        "repairs": { "a": ra.log, "b": rb.log },
         "seconds": secs,
         "gt_error_x100_sqrt_area": errors,
     });
@@ -318,7 +369,7 @@ pub(crate) fn eval_cmd(
 
 pub(crate) fn apply_cmd(dir: &Path, points: &Path, out: Option<&Path>) -> Result<ExitCode> {
     let map = semmap::pair::SavedMap::load(dir)?;
-    let pts = semmap::metrics::read_points(points, &map.a)?;
+    let pts = semmap::metrics::read_points(points, &map.repaired[0].file)?;
     let images = map.apply(&pts)?;
     match out {
         Some(path) => {
@@ -365,16 +416,26 @@ pub(crate) fn cut_cmd(
     matches: Option<&Path>,
     out: &Path,
     o: &CutOpts,
+    repair: Option<&mesh::RepairSettings>,
 ) -> Result<ExitCode> {
     use semmap::param::SquareParam;
     let t0 = std::time::Instant::now();
-    let a = semmap::pair::load_genus0(a_path)?;
-    let b = match b_path {
-        Some(p) => Some(semmap::pair::load_genus0(p)?),
+    let ra = semmap::pair::load_surface(a_path, repair)?;
+    let rb = match b_path {
+        Some(p) => Some(semmap::pair::load_surface(p, repair)?),
         None => None,
     };
-    let fuzzy = match (&b, matches) {
-        (Some(b), Some(m)) => Some(load_pair_matches(m, &a, b)?),
+    for a in ra.log.iter().chain(rb.iter().flat_map(|r| &r.log)) {
+        eprintln!("repaired: {a}");
+    }
+    let a = ra.mesh.clone();
+    let b = rb.as_ref().map(|r| r.mesh.clone());
+    let fuzzy = match (&rb, matches) {
+        (Some(rb), Some(m)) => Some(semmap::pair::matches_from_files(
+            &load_pair_matches(m, &ra.file, &rb.file)?,
+            &ra,
+            rb,
+        )),
         (Some(_), None) => bail!("semmap cut A B needs --matches FILE (from semmap matches)"),
         (None, Some(_)) => bail!("--matches needs both shapes: semmap cut A B --matches FILE"),
         (None, None) => None,
@@ -421,10 +482,12 @@ pub(crate) fn cut_cmd(
     }
     let png = semmap::param::draw::layouts_png(&items, 768).context("layout picture")?;
     mesh::write_atomic(&out.join("layouts.png"), &png)?;
-    let shape_json = |p: &SquareParam, path: &Path| {
+    // Cones in the files' vertex indices; the cut paths and UVs are the repaired surface's.
+    let shape_json = |p: &SquareParam, path: &Path, r: &mesh::Repaired| {
         serde_json::json!({
             "path": path.display().to_string(),
-            "cones": p.cut.cones,
+            "cones": semmap::pair::report::FileCones::new(&p.cut.cones, r),
+            "repairs": r.log,
             "path_to_a": p.cut.path_a,
             "path_to_c": p.cut.path_c,
             "cut_vertices": p.cut.n_vertices(),
@@ -432,12 +495,12 @@ pub(crate) fn cut_cmd(
         })
     };
     let mut j = serde_json::json!({
-        "a": shape_json(&pa, a_path),
+        "a": shape_json(&pa, a_path, &ra),
         "settings": { "cones": cs, "layout": ls },
         "seconds": { "cones": t_cones, "cut_and_layout": t_param },
     });
-    if let (Some(pb), Some(bp)) = (&pb, b_path) {
-        j["b"] = shape_json(pb, bp);
+    if let (Some(pb), Some(bp), Some(rb)) = (&pb, b_path, &rb) {
+        j["b"] = shape_json(pb, bp, rb);
     }
     if let Some(p) = &pick {
         j["pick"] = serde_json::to_value(p)?;
@@ -474,7 +537,7 @@ pub(crate) fn map_cmd(
     b_path: &Path,
     matches: &Path,
     out: &Path,
-    (o, so): (&CutOpts, &SurfaceOpts),
+    (o, so, repair): (&CutOpts, &SurfaceOpts, Option<&mesh::RepairSettings>),
     iterations: usize,
     (no_filter, autograd_jacobian, w_smooth, w_seam): (bool, bool, Option<f64>, Option<f64>),
     seed: u64,
@@ -484,13 +547,21 @@ pub(crate) fn map_cmd(
     let t0 = std::time::Instant::now();
     set_threads(threads);
     so.apply_device()?;
-    let a = semmap::pair::load_genus0(a_path)?;
-    let b = semmap::pair::load_genus0(b_path)?;
-    let ms = load_pair_matches(matches, &a, &b)?;
+    let ra = semmap::pair::load_surface(a_path, repair)?;
+    let rb = semmap::pair::load_surface(b_path, repair)?;
+    for a in ra.log.iter().chain(&rb.log) {
+        eprintln!("repaired: {a}");
+    }
+    let ms = semmap::pair::matches_from_files(
+        &load_pair_matches(matches, &ra.file, &rb.file)?,
+        &ra,
+        &rb,
+    );
     let gt = match gt {
-        Some((ga, gb)) => Some(semmap::pair::load_gt(ga, gb, &a, &b)?),
+        Some((ga, gb)) => Some(semmap::pair::load_gt(ga, gb, &ra.file, &rb.file)?),
         None => None,
     };
+    let (a, b) = (&ra.mesh, &rb.mesh);
     let mut s = semmap::pair::PairSettings::for_files(a_path, b_path);
     (s.cones, s.layout) = o.settings();
     s.neural_b = so.settings()?;
@@ -521,17 +592,23 @@ pub(crate) fn map_cmd(
         surface,
         seconds: [t_cones, t_param, t_surface, t_map],
         ..
-    } = semmap::pair::map_stage(&a, &b, &ms, &s, None, (&cache, &key), &mut |e| {
-        bars.event(e)
-    })?;
+    } = semmap::pair::map_stage(a, b, &ms, &s, None, (&cache, &key), &mut |e| bars.event(e))?;
+    let tables = semmap::pair::FileTables::new(&r, &ra, &rb);
     let acc = match &gt {
-        Some((ga, gb)) => Some(semmap::metrics::accuracy(&b, &r.a_to_b, ga, gb, 1000, 0)?),
+        Some((ga, gb)) => Some(semmap::metrics::accuracy(
+            &rb.file,
+            &tables.a_to_b,
+            ga,
+            gb,
+            1000,
+            0,
+        )?),
         None => None,
     };
     std::fs::create_dir_all(out)
         .with_context(|| format!("{}: cannot create the output folder", out.display()))?;
-    semmap::metrics::write_table(&out.join("a_to_b.txt"), &r.a_to_b)?;
-    semmap::metrics::write_table(&out.join("b_to_a.txt"), &r.b_to_a)?;
+    semmap::metrics::write_table(&out.join("a_to_b.txt"), &tables.a_to_b)?;
+    semmap::metrics::write_table(&out.join("b_to_a.txt"), &tables.b_to_a)?;
     let j = serde_json::json!({
         "a": a_path.display().to_string(), "b": b_path.display().to_string(),
         "cones": pick, "layout_a": pa.report, "layout_b": pb.report,

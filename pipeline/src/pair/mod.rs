@@ -24,7 +24,7 @@ use semmap_models::neural::{FitReport, NeuralSettings, NeuralSurface};
 
 use crate::cache::{Key, Outcome, StageCache};
 use crate::matching::{Correspondence, MatchError, MatchSet, MatchSettings};
-use crate::mesh::{self, Mesh, MeshError, Topology};
+use crate::mesh::{self, FacePoint, Mesh, MeshError, RepairSettings, Repaired, Topology};
 use crate::orient::UpChoice;
 use crate::param::{ConePick, ConeSettings, LayoutSettings, ParamError, SquareParam};
 
@@ -103,6 +103,10 @@ pub struct PairSettings {
     pub neural_b: Option<NeuralSettings>,
     /// Threads for ONNX Runtime (0: all cores). Rayon's and libtorch's pools are the caller's.
     pub threads: usize,
+    /// How A's and B's ordinary defects are repaired on load ([`mesh::repair`]); `None` refuses
+    /// any defect (`--no-repair`). Registration repairs the scan (A) with
+    /// [`RepairSettings::for_scans`].
+    pub repair: [Option<RepairSettings>; 2],
 }
 
 impl PairSettings {
@@ -120,6 +124,10 @@ impl PairSettings {
             distil: DistilSettings::default(),
             neural_b: None,
             threads: 0,
+            repair: [
+                Some(RepairSettings::default()),
+                Some(RepairSettings::default()),
+            ],
         }
     }
 }
@@ -260,6 +268,69 @@ pub fn load_genus0(path: &Path) -> Result<Mesh, MeshError> {
     Ok(m)
 }
 
+/// Load a mesh and repair its ordinary defects with `repair` (a clean file comes back unchanged);
+/// with `None`, any defect is refused as [`load_genus0`] refuses it.
+pub fn load_surface(path: &Path, repair: Option<&RepairSettings>) -> Result<Repaired, MeshError> {
+    let (m, _) = mesh::load_mesh(path)?;
+    match repair {
+        None => {
+            mesh::validate(&m).require_genus0(path)?;
+            Ok(Repaired::identity(m))
+        }
+        Some(s) => mesh::repair(&m, s).map_err(|reason| MeshError::Repair {
+            path: path.to_path_buf(),
+            reason,
+        }),
+    }
+}
+
+/// Matches between two repaired meshes in their files' faces; matches with an end in a filled hole
+/// are left out.
+pub fn matches_to_files(ms: &[Correspondence], a: &Repaired, b: &Repaired) -> Vec<Correspondence> {
+    ms.iter()
+        .filter_map(|m| {
+            let (pa, ha) = a.to_file(m.a);
+            let (pb, hb) = b.to_file(m.b);
+            (!ha && !hb).then_some(Correspondence { a: pa, b: pb, ..*m })
+        })
+        .collect()
+}
+
+/// Matches given in the files' faces, on the repaired meshes.
+pub fn matches_from_files(
+    ms: &[Correspondence],
+    a: &Repaired,
+    b: &Repaired,
+) -> Vec<Correspondence> {
+    ms.iter()
+        .map(|m| Correspondence {
+            a: a.from_file(m.a),
+            b: b.from_file(m.b),
+            ..*m
+        })
+        .collect()
+}
+
+/// Matches that land in a filled hole on either side are no evidence: dropped. Returns how many.
+pub fn drop_matches_in_fills(ms: &mut Vec<Correspondence>, a: &Repaired, b: &Repaired) -> usize {
+    let n = ms.len();
+    ms.retain(|m| !a.is_fill(m.a.face) && !b.is_fill(m.b.face));
+    n - ms.len()
+}
+
+/// Repair messages for the caller: one line per repair of each shape.
+pub fn repair_messages(name: &str, path: &Path, r: &Repaired) -> Vec<(Level, String)> {
+    r.log
+        .iter()
+        .map(|a| {
+            (
+                Level::Note,
+                format!("{name} ({}): repaired: {a}", path.display()),
+            )
+        })
+        .collect()
+}
+
 /// Ground-truth correspondences of a pair (`.vts`, 1-based), checked against the meshes and each other.
 pub fn load_gt(
     ga: &Path,
@@ -286,9 +357,15 @@ pub fn load_gt(
 /// The map of two shapes and everything that made it.
 pub struct PairMap {
     pub inputs: PairInputs,
-    /// The meshes as loaded (file order, not rotated: the orientation turns only the renders).
+    /// The surfaces the stages worked on: the meshes as loaded, repaired where they had ordinary
+    /// defects (not rotated: the orientation turns only the renders). Cones, layouts and
+    /// `map` index these; `tables` and every file written index the files' own vertices and faces.
     pub a: Mesh,
     pub b: Mesh,
+    /// Each shape's repair: the file as loaded and the way back to its indices.
+    pub repaired: [Repaired; 2],
+    /// The vertex tables in the files' indices (what a_to_b.txt and b_to_a.txt hold).
+    pub tables: FileTables,
     pub matches: MatchSet,
     pub cones: ConePick,
     pub layout_a: SquareParam,
@@ -300,7 +377,34 @@ pub struct PairMap {
     pub report: PairReport,
     /// [`file_hash`] of A's and B's files, read once at the start.
     input_hashes: [String; 2],
+    /// The repair settings A and B were loaded with.
+    repair: [Option<RepairSettings>; 2],
     started: Instant,
+}
+
+/// The map's vertex tables in the files' own indices: one image per vertex of A's file on B's file
+/// (and back), and per line whether the image fell into a hole repair closed (then it is the
+/// nearest point of the real surface).
+#[derive(Clone, Debug)]
+pub struct FileTables {
+    pub a_to_b: Vec<FacePoint>,
+    pub b_to_a: Vec<FacePoint>,
+    pub a_to_b_in_hole: Vec<bool>,
+    pub b_to_a_in_hole: Vec<bool>,
+}
+
+impl FileTables {
+    /// The tables of `map` (over the repaired meshes) as tables over the files.
+    pub fn new(map: &crate::map::MapResult, a: &Repaired, b: &Repaired) -> Self {
+        let (a_to_b, a_to_b_in_hole) = a.file_table(&map.a_to_b, b);
+        let (b_to_a, b_to_a_in_hole) = b.file_table(&map.b_to_a, a);
+        FileTables {
+            a_to_b,
+            b_to_a,
+            a_to_b_in_hole,
+            b_to_a_in_hole,
+        }
+    }
 }
 
 /// Cone choices tried, in rank order, until both layouts are bijective (each failure costs ~50 ms).
@@ -471,16 +575,39 @@ pub fn run(
     let started = Instant::now();
     let mut times = report::Seconds::new();
     let mut t = Instant::now();
-    // Inputs first: both meshes, ground truth, the settings, the model.
-    let a = load_genus0(&inputs.a)?;
-    let b = load_genus0(&inputs.b)?;
+    // Inputs first: both meshes (repaired where they have ordinary defects), ground truth, the
+    // settings, the model.
+    let ra = load_surface(&inputs.a, s.repair[0].as_ref())?;
+    let rb = load_surface(&inputs.b, s.repair[1].as_ref())?;
     let gt = match &inputs.gt {
-        Some((ga, gb)) => Some(load_gt(ga, gb, &a, &b)?),
+        Some((ga, gb)) => Some(load_gt(ga, gb, &ra.file, &rb.file)?),
         None => None,
     };
+    let mut messages = repair_messages("A", &inputs.a, &ra);
+    messages.extend(repair_messages("B", &inputs.b, &rb));
+    for (level, text) in &messages {
+        progress(Event::Message {
+            level: *level,
+            text,
+        });
+    }
+    let (a, b) = (ra.mesh.clone(), rb.mesh.clone());
     let plan = MatchPlan::new(s)?;
     let input_hashes = [file_hash(&inputs.a)?, file_hash(&inputs.b)?];
-    let mkey = plan.key(&input_hashes[0], &input_hashes[1])?;
+    // A repaired shape's renders depend on the repair too.
+    let shape_key = |hash: &str, r: &Repaired, rs: &Option<RepairSettings>| {
+        if !r.changed() {
+            return Ok::<_, PairError>(hash.to_string());
+        }
+        let mut k = Key::new("repaired");
+        k.add(hash.as_bytes())
+            .add(serde_json::to_string(rs)?.as_bytes());
+        Ok(k.hex())
+    };
+    let mkey = plan.key(
+        &shape_key(&input_hashes[0], &ra, &s.repair[0])?,
+        &shape_key(&input_hashes[1], &rb, &s.repair[1])?,
+    )?;
     let mut ckey = Key::new("cones");
     ckey.add(mkey.hex().as_bytes())
         .add(format!("{:?}{:?}", s.cones, s.layout).as_bytes());
@@ -511,13 +638,22 @@ pub fn run(
             (set, outcome(false))
         }
     };
-    let messages = report::orientation_messages(&set, &s.up);
-    for (level, text) in &messages {
+    let mut set = set;
+    let in_fills = drop_matches_in_fills(&mut set.matches, &ra, &rb);
+    let mut said = report::orientation_messages(&set, &s.up);
+    if in_fills > 0 {
+        said.push((
+            Level::Note,
+            format!("{in_fills} fuzzy matches landed in filled holes and are not used"),
+        ));
+    }
+    for (level, text) in &said {
         progress(Event::Message {
             level: *level,
             text,
         });
     }
+    messages.extend(said);
     report::lap(&mut times, "matches", &mut t);
     let cached_cones: Option<ConePick> = cache.get_json("cones", &ckey);
     let cones_cache = outcome(cached_cones.is_some());
@@ -540,10 +676,11 @@ pub fn run(
         times.insert(name.to_string(), secs);
     }
     t = Instant::now();
+    let tables = FileTables::new(&stage.map, &ra, &rb);
     let acc = match &gt {
         Some((ga, gb)) => Some(crate::metrics::accuracy(
-            &b,
-            &stage.map.a_to_b,
+            &rb.file,
+            &tables.a_to_b,
             ga,
             gb,
             1000,
@@ -557,8 +694,8 @@ pub fn run(
     }
     let report = PairReport::new(report::Parts {
         inputs,
-        a: &a,
-        b: &b,
+        repaired: [&ra, &rb],
+        tables: &tables,
         s,
         set: &set,
         stage: &stage,
@@ -583,6 +720,8 @@ pub fn run(
         inputs: inputs.clone(),
         a,
         b,
+        repaired: [ra, rb],
+        tables,
         matches: set,
         cones: pick,
         layout_a: pa,
@@ -591,6 +730,7 @@ pub fn run(
         map,
         report,
         input_hashes,
+        repair: s.repair.clone(),
         started,
     })
 }

@@ -50,13 +50,23 @@ impl PairMap {
             path: dir.to_path_buf(),
             msg: format!("cannot create the output folder: {e}"),
         })?;
-        let (a, b, r) = (&self.a, &self.b, &self.map);
-        let (col_a, col_b) = transfer_colors(a, &r.b_to_a);
-        crate::mesh::correspondence::save(&dir.join("matches.bin"), &self.matches.matches)?;
-        crate::metrics::write_table(&dir.join("a_to_b.txt"), &r.a_to_b)?;
-        crate::metrics::write_table(&dir.join("b_to_a.txt"), &r.b_to_a)?;
-        mesh::save_ply(&dir.join("a.ply"), a, Some(&to_u8(&col_a)))?;
-        mesh::save_ply(&dir.join("b.ply"), b, Some(&to_u8(&col_b)))?;
+        let (a, b, tables) = (&self.a, &self.b, &self.tables);
+        let [ra, rb] = &self.repaired;
+        // Every file written indexes the input files' own vertices and faces.
+        let matches = super::matches_to_files(&self.matches.matches, ra, rb);
+        crate::mesh::correspondence::save(&dir.join("matches.bin"), &matches)?;
+        crate::metrics::write_table(&dir.join("a_to_b.txt"), &tables.a_to_b)?;
+        crate::metrics::write_table(&dir.join("b_to_a.txt"), &tables.b_to_a)?;
+        let (file_a, file_b) = (&ra.file, &rb.file);
+        let (fcol_a, fcol_b) = transfer_colors(file_a, &tables.b_to_a);
+        mesh::save_ply(&dir.join("a.ply"), file_a, Some(&to_u8(&fcol_a)))?;
+        mesh::save_ply(&dir.join("b.ply"), file_b, Some(&to_u8(&fcol_b)))?;
+        // The pictures show the surfaces mapped (repaired, with their cuts).
+        let (col_a, col_b) = if ra.changed() || rb.changed() {
+            transfer_colors(a, &self.map.b_to_a)
+        } else {
+            (fcol_a, fcol_b)
+        };
         super::SavedMap::of(self).save(dir, &self.h)?;
         let png = crate::param::draw::layouts_png(&[(a, &self.layout_a), (b, &self.layout_b)], 768)
             .map_err(|source| PairError::Picture {
@@ -66,6 +76,7 @@ impl PairMap {
         mesh::write_atomic(&dir.join("layouts.png"), &png)?;
         let png = self.summary_png(&col_a, &col_b)?;
         mesh::write_atomic(&dir.join("summary.png"), &png)?;
+        self.write_masks(dir, [false, false])?;
         self.report
             .seconds
             .insert("write".to_string(), t.elapsed().as_secs_f64());
@@ -74,6 +85,33 @@ impl PairMap {
             &dir.join("report.json"),
             serde_json::to_string_pretty(&self.report)?.as_bytes(),
         )?;
+        Ok(())
+    }
+
+    /// The masks of repaired shapes (docs/FILES.md): `a_real.txt` (per vertex of A's file: 1 real
+    /// surface, 0 dropped by repair and mapped as its nearest kept vertex) and `b_to_a_in_hole.txt`
+    /// (per vertex of B: 1 when its image fell into a hole of A that repair closed), and the same
+    /// for B. Written for a shape that repair changed, or where `force` says.
+    pub fn write_masks(&self, dir: &Path, force: [bool; 2]) -> Result<(), PairError> {
+        let lines = |bits: &[bool]| -> String {
+            bits.iter()
+                .map(|&b| if b { "1\n" } else { "0\n" })
+                .collect()
+        };
+        let t = &self.tables;
+        for (k, (name, in_hole, other)) in [
+            ("a_real.txt", &t.b_to_a_in_hole, "b_to_a_in_hole.txt"),
+            ("b_real.txt", &t.a_to_b_in_hole, "a_to_b_in_hole.txt"),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let r = &self.repaired[k];
+            if r.changed() || force[k] {
+                mesh::write_atomic(&dir.join(name), lines(&r.kept).as_bytes())?;
+                mesh::write_atomic(&dir.join(other), lines(in_hole).as_bytes())?;
+            }
+        }
         Ok(())
     }
 

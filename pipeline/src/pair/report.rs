@@ -11,8 +11,7 @@ use super::{Level, MapStage, PairInputs, PairSettings};
 use crate::cache::Outcome;
 use crate::eval::ErrorStats;
 use crate::matching::MatchSet;
-use crate::mesh::Mesh;
-use crate::mesh::UpAxis;
+use crate::mesh::{RepairAction, Repaired, UpAxis};
 use crate::orient::estimate::Decided;
 use crate::orient::{Alignment, Orientation, UpChoice};
 use crate::param::{ConeSettings, Cones, LayoutSettings};
@@ -57,9 +56,71 @@ pub struct InputsReport {
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct InputReport {
     pub path: String,
+    /// The file's counts (what the tables index).
     pub vertices: usize,
     pub faces: usize,
     pub genus: Option<i64>,
+    /// Every repair done on load, in order (empty for a clean file).
+    pub repairs: Vec<RepairAction>,
+    /// The repaired surface, when repairs changed it.
+    pub repaired: Option<RepairedReport>,
+}
+
+/// What repair made of a file.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RepairedReport {
+    pub vertices: usize,
+    pub faces: usize,
+    /// Faces and vertices added to close holes.
+    pub fill_faces: usize,
+    pub fill_vertices: usize,
+    /// File vertices repair dropped (unreferenced, on floaters or fins): each takes the map of its
+    /// nearest kept vertex in the tables.
+    pub dropped_vertices: Vec<u32>,
+    /// Vertices of the other shape whose image fell into a hole of this one closed by repair: their
+    /// table line gives the nearest point of this shape's real surface.
+    pub images_in_holes: Vec<u32>,
+}
+
+fn repaired_report(r: &Repaired, images_in_holes: &[bool]) -> Option<RepairedReport> {
+    r.changed().then(|| RepairedReport {
+        vertices: r.mesh.vertices.len(),
+        faces: r.mesh.faces.len(),
+        fill_faces: r.fill_faces(),
+        fill_vertices: r
+            .vertex_origin
+            .iter()
+            .filter(|&&o| o == crate::mesh::repair::FILL)
+            .count(),
+        dropped_vertices: (0..r.kept.len() as u32)
+            .filter(|&v| !r.kept[v as usize])
+            .collect(),
+        images_in_holes: (0..images_in_holes.len() as u32)
+            .filter(|&v| images_in_holes[v as usize])
+            .collect(),
+    })
+}
+
+/// Cone vertices in the file's indices (`None` for a cone on a vertex added to close a hole).
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct FileCones {
+    pub root: Option<u32>,
+    pub a: Option<u32>,
+    pub c: Option<u32>,
+}
+
+impl FileCones {
+    pub fn new(c: &Cones, r: &Repaired) -> Self {
+        let f = |v: u32| {
+            let o = r.vertex_origin[v as usize];
+            (o != crate::mesh::repair::FILL).then_some(o)
+        };
+        FileCones {
+            root: f(c.root),
+            a: f(c.a),
+            c: f(c.c),
+        }
+    }
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -101,8 +162,9 @@ pub struct CacheReport {
 
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct ConesReport {
-    pub a: Cones,
-    pub b: Cones,
+    /// The cones in the files' vertex indices.
+    pub a: FileCones,
+    pub b: FileCones,
     pub match_counts: [u32; 3],
     pub distances: [f64; 3],
     pub tau: f64,
@@ -125,8 +187,8 @@ pub struct MetricsReport {
 /// What [`PairReport::new`] is built from.
 pub(crate) struct Parts<'a> {
     pub inputs: &'a PairInputs,
-    pub a: &'a Mesh,
-    pub b: &'a Mesh,
+    pub repaired: [&'a Repaired; 2],
+    pub tables: &'a super::FileTables,
     pub s: &'a PairSettings,
     pub set: &'a MatchSet,
     pub stage: &'a MapStage,
@@ -138,13 +200,16 @@ pub(crate) struct Parts<'a> {
 
 impl PairReport {
     pub(crate) fn new(p: Parts) -> Self {
-        let input = |path: &std::path::Path, m: &Mesh| InputReport {
+        let input = |path: &std::path::Path, r: &Repaired, in_holes: &[bool]| InputReport {
             path: path.display().to_string(),
-            vertices: m.vertices.len(),
-            faces: m.faces.len(),
-            // Both meshes passed `load_genus0`: validated closed and of genus 0 on load.
+            vertices: r.file.vertices.len(),
+            faces: r.file.faces.len(),
+            // Both surfaces are closed and of genus 0 on load (validated, or repaired and validated).
             genus: Some(0),
+            repairs: r.log.clone(),
+            repaired: repaired_report(r, in_holes),
         };
+        let [ra, rb] = p.repaired;
         let (s, r, pick) = (p.s, &p.stage.map, &p.stage.pick);
         let said = |level: Level| {
             p.messages
@@ -155,8 +220,8 @@ impl PairReport {
         };
         PairReport {
             inputs: InputsReport {
-                a: input(&p.inputs.a, p.a),
-                b: input(&p.inputs.b, p.b),
+                a: input(&p.inputs.a, ra, &p.tables.b_to_a_in_hole),
+                b: input(&p.inputs.b, rb, &p.tables.a_to_b_in_hole),
             },
             settings: SettingsReport {
                 model: s
@@ -191,8 +256,8 @@ impl PairReport {
             alignment: p.set.alignment.clone(),
             orientation: p.set.orientation.clone(),
             cones: ConesReport {
-                a: pick.a,
-                b: pick.b,
+                a: FileCones::new(&pick.a, ra),
+                b: FileCones::new(&pick.b, rb),
                 match_counts: pick.counts,
                 distances: pick.distances,
                 tau: pick.tau,

@@ -9,7 +9,7 @@ use semmap_models::distil::{DistilSettings, MapH};
 
 use super::{PairError, PairMap};
 use crate::mesh::FacePoint;
-use crate::mesh::{self, Mesh, Topology};
+use crate::mesh::{self, Mesh, RepairSettings, Repaired, Topology};
 use crate::param::{ConePick, LayoutSettings, SquareParam};
 
 /// The weights file beside `map_h.json`.
@@ -41,12 +41,18 @@ pub struct SavedMap {
     /// h's architecture (width, blocks) and how it was trained.
     pub distil: DistilSettings,
     pub weights: String,
+    /// How A and B were repaired on load (absent: refused any defect); the cones index the
+    /// repaired surfaces.
+    #[serde(default)]
+    pub repair: [Option<RepairSettings>; 2],
 }
 
-/// A saved map, loaded: both meshes, their layouts and h.
+/// A saved map, loaded: both meshes (as repaired on load), their layouts and h.
 pub struct LoadedMap {
     pub a: Mesh,
     pub b: Mesh,
+    /// Each file as loaded, and the way between its indices and the repaired surface's.
+    pub repaired: [Repaired; 2],
     pub layout_a: SquareParam,
     pub layout_b: SquareParam,
     pub h: MapH,
@@ -66,12 +72,13 @@ impl SavedMap {
     pub(crate) fn of(p: &PairMap) -> SavedMap {
         SavedMap {
             format: 1,
-            a: saved_input(&p.inputs.a, &p.input_hashes[0], &p.a),
-            b: saved_input(&p.inputs.b, &p.input_hashes[1], &p.b),
+            a: saved_input(&p.inputs.a, &p.input_hashes[0], &p.repaired[0].file),
+            b: saved_input(&p.inputs.b, &p.input_hashes[1], &p.repaired[1].file),
             cones: p.cones.clone(),
             layout: p.report.settings.layout.clone(),
             distil: p.report.settings.map.clone(),
             weights: WEIGHTS.to_string(),
+            repair: p.repair.clone(),
         }
     }
 
@@ -96,7 +103,12 @@ impl SavedMap {
             path: path.clone(),
             msg: format!("not a saved map: {e}"),
         })?;
-        let (a, b) = (saved.a.load(&path)?, saved.b.load(&path)?);
+        let [qa, qb] = &saved.repair;
+        let (ra, rb) = (
+            saved.a.load(&path, qa.as_ref())?,
+            saved.b.load(&path, qb.as_ref())?,
+        );
+        let (a, b) = (ra.mesh.clone(), rb.mesh.clone());
         let (ta, tb) = (Topology::new(&a), Topology::new(&b));
         let (_, layout_a, layout_b) = crate::param::param_pair_options(
             (&a, &ta),
@@ -119,6 +131,7 @@ impl SavedMap {
         Ok(LoadedMap {
             a,
             b,
+            repaired: [ra, rb],
             layout_a,
             layout_b,
             h,
@@ -128,7 +141,11 @@ impl SavedMap {
 
 impl SavedInput {
     /// The mesh, from the path as given or else its absolute form, checked against the hash.
-    fn load(&self, descriptor: &Path) -> Result<Mesh, PairError> {
+    fn load(
+        &self,
+        descriptor: &Path,
+        repair: Option<&RepairSettings>,
+    ) -> Result<Repaired, PairError> {
         let path = [Some(&self.path), self.absolute.as_ref()]
             .into_iter()
             .flatten()
@@ -146,30 +163,29 @@ impl SavedInput {
                 ),
             });
         }
-        Ok(super::load_genus0(path)?)
+        Ok(super::load_surface(path, repair)?)
     }
 }
 
 impl LoadedMap {
-    /// Images on B of points of A (input face + barycentrics), through h.
+    /// Images on B's file of points of A's file (face + barycentrics), through h. An image in a hole
+    /// that repair closed on B is the nearest point of B's real surface.
     pub fn apply(&self, points: &[FacePoint]) -> Result<Vec<FacePoint>, PairError> {
+        let [ra, rb] = &self.repaired;
         for (i, p) in points.iter().enumerate() {
-            if p.face as usize >= self.a.faces.len() {
+            if p.face as usize >= ra.file.faces.len() {
                 return Err(PairError::File {
                     path: PathBuf::from(format!("point {}", i + 1)),
                     msg: format!(
                         "face {} out of range (A has {} faces)",
                         p.face,
-                        self.a.faces.len()
+                        ra.file.faces.len()
                     ),
                 });
             }
         }
-        Ok(crate::map::apply(
-            &self.h,
-            &self.layout_a,
-            &self.layout_b,
-            points,
-        )?)
+        let on_a: Vec<FacePoint> = points.iter().map(|&p| ra.from_file(p)).collect();
+        let images = crate::map::apply(&self.h, &self.layout_a, &self.layout_b, &on_a)?;
+        Ok(images.into_iter().map(|p| rb.to_file(p).0).collect())
     }
 }

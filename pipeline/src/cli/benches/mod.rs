@@ -3,6 +3,7 @@
 mod matches;
 mod orient;
 mod param;
+mod register;
 
 use std::process::ExitCode;
 
@@ -13,6 +14,7 @@ use super::*;
 use matches::{bench_cones, bench_matches};
 use orient::{bench_align, bench_orient, bench_up};
 use param::bench_param;
+use register::bench_register;
 
 /// `semmap bench …`: one benchmark.
 pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
@@ -25,6 +27,12 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             pairs,
             sample,
         } => bench_matches(&dataset, up, up_b, &variants, pairs, sample),
+        Bench::Register {
+            dataset,
+            out,
+            pairs,
+            only,
+        } => bench_register(&dataset, &out, pairs, &only),
         Bench::Vit { sizes, repeat } => {
             let sizes: Vec<usize> = sizes
                 .split(',')

@@ -1,0 +1,93 @@
+//! `semmap bench register DATASET`: scans made from a dataset's A shapes, registered onto B.
+
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use semmap::mesh::defects::{scan, ScanDamage};
+
+use super::*;
+
+pub(crate) fn bench_register(
+    dataset: &Path,
+    out: &Path,
+    pairs: Option<usize>,
+    only: &[usize],
+) -> Result<ExitCode> {
+    let ds = semmap::bench::Dataset::open(dataset)?;
+    let mut rows = Vec::new();
+    println!(
+        "| pair | holes | fill % | Acc all | Acc real | Inv % | template vertices in holes | s |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for (i, (na, nb)) in ds.first(pairs).iter().enumerate() {
+        if !only.is_empty() && !only.contains(&i) {
+            continue;
+        }
+        let dir = out.join(i.to_string());
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
+        let a = semmap::pair::load_genus0(&ds.shape(na))?;
+        let damage = ScanDamage {
+            holes: 3 + i % 4,
+            seed: i as u64,
+            ..Default::default()
+        };
+        let sc = scan(&a, &damage);
+        let scan_path = dir.join("scan.obj");
+        mesh::save_obj(&scan_path, &sc, None)?;
+        let template = ds.shape(nb);
+        let mut s = semmap::register::RegisterSettings::for_files(&scan_path, &template);
+        // The clean pair's orientation policy (both files of one format): the scan is written as .obj.
+        s.pair.up = semmap::orient::UpChoice::default_pair();
+        let cache = semmap::cache::StageCache::new(&dir, true);
+        let t = Instant::now();
+        let mut map = semmap::register::run(&scan_path, &template, &s, &cache, &mut |_| {})?;
+        semmap::register::write(&mut map, &dir)?;
+        let secs = t.elapsed().as_secs_f64();
+        let [ra, rb] = &map.repaired;
+        let va = semmap::eval::load_vts(&ds.corres(na), a.vertices.len())?;
+        let vb = semmap::eval::load_vts(&ds.corres(nb), rb.file.vertices.len())?;
+        let acc_all = semmap::metrics::accuracy(&rb.file, &map.tables.a_to_b, &va, &vb, 1000, 0)?;
+        let (ra_ids, rb_ids): (Vec<u32>, Vec<u32>) = va
+            .iter()
+            .zip(&vb)
+            .filter(|(x, _)| ra.kept[**x as usize])
+            .map(|(x, y)| (*x, *y))
+            .unzip();
+        let acc_real =
+            semmap::metrics::accuracy(&rb.file, &map.tables.a_to_b, &ra_ids, &rb_ids, 1000, 0)?;
+        let fill = 100.0 * (ra.mesh.area() - ra.file.area()).max(0.0) / a.area();
+        let in_holes = map.tables.b_to_a_in_hole.iter().filter(|&&h| h).count();
+        println!(
+            "| {na} → {nb} | {} | {fill:.2} | {:.1} | {:.1} | {:.2} | {in_holes} | {secs:.0} |",
+            damage.holes, acc_all.mean, acc_real.mean, map.map.inv_percent
+        );
+        rows.push(serde_json::json!({
+            "line": i, "a": na, "b": nb, "holes": damage.holes, "fill_percent": fill,
+            "acc_all": acc_all, "acc_real": acc_real, "inv_percent": map.map.inv_percent,
+            "template_vertices_in_holes": in_holes, "seconds": secs,
+            "repairs": ra.log,
+        }));
+        mesh::write_atomic(
+            &out.join("register.json"),
+            serde_json::to_string_pretty(&rows)?.as_bytes(),
+        )?;
+    }
+    let mean = |k: &str| {
+        let v: Vec<f64> = rows.iter().filter_map(|r| r[k]["mean"].as_f64()).collect();
+        let mut s = v.clone();
+        s.sort_by(f64::total_cmp);
+        (
+            v.iter().sum::<f64>() / v.len().max(1) as f64,
+            s.get(s.len() / 2).copied().unwrap_or(f64::NAN),
+        )
+    };
+    let (am, amed) = mean("acc_all");
+    let (rm, rmed) = mean("acc_real");
+    println!(
+        "| **mean / median of pair means** | | | {am:.1} / {amed:.1} | {rm:.1} / {rmed:.1} | | | |"
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -64,6 +64,13 @@ fn run(cmd: Command) -> Result<ExitCode> {
             out,
             subdivisions,
         } => shape_cmd(kind, &out, subdivisions),
+        Command::Damage {
+            mesh,
+            out,
+            kind,
+            holes,
+            seed,
+        } => damage_cmd(&mesh, &out, kind, holes, seed),
         c @ Command::Render { .. } => render_cmd(c),
         Command::Matches {
             a,
@@ -119,7 +126,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 threads,
             )
         }
-        Command::Register { pair } => register_cmd(&pair),
+        Command::Register { pair, max_faces } => register_cmd(&pair, max_faces),
         Command::Doctor => doctor(),
         Command::Apply { dir, points, out } => apply_cmd(&dir, &points, out.as_deref()),
         Command::Eval {

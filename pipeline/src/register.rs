@@ -4,7 +4,10 @@
 //! refinement, bi-Laplacian fairing) so the renders see a closed surface, and matches that land on a
 //! fill are not used as evidence. The outputs index every vertex of the scan file as given, say which
 //! scan vertices are real surface (`a_real.txt`) and which template vertices map into a filled hole
-//! (`b_to_a_in_hole.txt`; their line in `b_to_a.txt` is the nearest point of the real scan).
+//! (`b_to_a_in_hole.txt`; their line in `b_to_a.txt` is the nearest point of the real scan). A scan
+//! with more faces than [`RegisterSettings::max_faces`] is decimated for the stages
+//! ([`crate::mesh::repair::decimate`], meshoptimizer); its table is then evaluated through h at every
+//! vertex of the scan file, not only at the kept ones.
 //!
 //! ```no_run
 //! use semmap::register::{self, RegisterSettings};
@@ -16,15 +19,18 @@
 //! ```
 
 use std::path::Path;
+use std::time::Instant;
 
 use crate::cache::StageCache;
-use crate::mesh::RepairSettings;
-use crate::pair::{self, PairError, PairInputs, PairMap, PairSettings, Progress};
+use crate::mesh::{ClosestPoint, FacePoint, RepairSettings, SurfacePoint, Vec3};
+use crate::pair::{self, Event, Level, PairError, PairInputs, PairMap, PairSettings, Progress};
 
 /// What registration runs with: the pair settings, with the scan's repair for scans.
 #[derive(Clone, Debug)]
 pub struct RegisterSettings {
     pub pair: PairSettings,
+    /// A repaired scan with more faces is decimated to this many for the stages (`None`: never).
+    pub max_faces: Option<usize>,
 }
 
 impl RegisterSettings {
@@ -35,7 +41,10 @@ impl RegisterSettings {
             Some(RepairSettings::for_scans()),
             Some(RepairSettings::default()),
         ];
-        RegisterSettings { pair }
+        RegisterSettings {
+            pair,
+            max_faces: Some(20_000),
+        }
     }
 }
 
@@ -47,9 +56,51 @@ pub fn run(
     cache: &StageCache,
     progress: Progress,
 ) -> Result<PairMap, PairError> {
-    let mut inputs = PairInputs::new(scan, template);
-    inputs.gt = None;
-    pair::run(&inputs, &s.pair, cache, progress)
+    let started = Instant::now();
+    let inputs = PairInputs::new(scan, template);
+    let ra = pair::load_surface(scan, s.pair.repair[0].as_ref())?;
+    let rb = pair::load_surface(template, s.pair.repair[1].as_ref())?;
+    // Where each scan vertex is on the full-resolution repaired surface, kept for the tables.
+    let (ra, anchors) = match s.max_faces {
+        Some(n) if ra.mesh.faces.len() > n => {
+            let anchors: Vec<Vec3> = ra
+                .vertex_of_file
+                .iter()
+                .map(|&v| ra.mesh.vertices[v as usize])
+                .collect();
+            match crate::mesh::repair::decimate::decimate(&ra, n) {
+                Some(d) => (d, Some(anchors)),
+                None => {
+                    progress(Event::Message {
+                        level: Level::Warning,
+                        text: "the scan could not be decimated to a closed surface; the stages run at full resolution",
+                    });
+                    (ra, None)
+                }
+            }
+        }
+        _ => (ra, None),
+    };
+    let mut map = pair::run_loaded(&inputs, ra, rb, &s.pair, cache, progress, started)?;
+    if let Some(anchors) = anchors {
+        // Every scan vertex through h from its closest point on the decimated surface.
+        let cp = ClosestPoint::new(&map.a);
+        let pts: Vec<FacePoint> = anchors
+            .iter()
+            .map(|&q| match cp.query(q) {
+                Some((SurfacePoint::Face { f, bary }, _)) => FacePoint::new(f, bary),
+                _ => FacePoint::new(0, [1.0, 0.0, 0.0]),
+            })
+            .collect();
+        let images = crate::map::apply(&map.h, &map.layout_a, &map.layout_b, &pts)?;
+        let (ab, in_hole) = images
+            .into_iter()
+            .map(|p| map.repaired[1].to_file(p))
+            .unzip();
+        map.tables.a_to_b = ab;
+        map.tables.a_to_b_in_hole = in_hole;
+    }
+    Ok(map)
 }
 
 /// Write the pair outputs, and the scan's masks even when the scan needed no repair.

@@ -567,7 +567,30 @@ fn register_a_holed_noisy_scan_onto_its_template() {
     let sc = scan(&spot, &damage);
     let scan_path = dir.path().join("scan.obj");
     semmap::mesh::save_obj(&scan_path, &sc, None).expect("write");
-    let out = dir.path().join("reg");
+    // At full resolution, and decimated to 3,000 faces for the stages (the tables still for every
+    // scan vertex).
+    for max_faces in ["20000", "3000"] {
+        check_registration(
+            &dir.path().join(max_faces),
+            &scan_path,
+            &spot_path,
+            &sc,
+            &spot,
+            &damage,
+            max_faces,
+        );
+    }
+}
+
+fn check_registration(
+    out: &Path,
+    scan_path: &Path,
+    spot_path: &Path,
+    sc: &semmap::Mesh,
+    spot: &semmap::Mesh,
+    damage: &semmap::mesh::defects::ScanDamage,
+    max_faces: &str,
+) {
     let r = run(&[
         "register",
         scan_path.to_str().expect("path"),
@@ -577,12 +600,14 @@ fn register_a_holed_noisy_scan_onto_its_template() {
         "--iterations",
         "300",
         "--up=+y",
-        "--quiet",
+        "--max-faces",
+        max_faces,
         "--out",
         out.to_str().expect("path"),
     ]);
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(r.status.success(), "{err}");
+    assert_eq!(err.contains("decimated from"), max_faces == "3000", "{err}");
     let ab = table(&out.join("a_to_b.txt"));
     let real = mask(&out.join("a_real.txt"));
     let in_hole = mask(&out.join("b_to_a_in_hole.txt"));

@@ -13,6 +13,7 @@
 //! A clean closed genus-0 mesh comes back unchanged (same arrays, no repairs listed).
 
 mod clean;
+pub mod decimate;
 pub mod holes;
 
 use std::sync::OnceLock;
@@ -71,6 +72,8 @@ pub enum RepairKind {
     Orientation,
     Holes,
     UnreferencedVertices,
+    /// Not a repair: the surface simplified for the stages (`semmap register` on large scans).
+    Decimated,
 }
 
 /// One repair: what, how many, and where (the first offenders, in the file's indices).

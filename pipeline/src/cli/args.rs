@@ -103,6 +103,24 @@ pub(crate) enum Command {
         #[arg(long, default_value_t = 3)]
         subdivisions: u32,
     },
+    /// Damage a mesh on purpose (seeded), keeping vertex i of the input as vertex i: `scan` cuts
+    /// holes of 2–5 % of the diagonal in radius, adds noise along the normals (0.2 % of the
+    /// diagonal), a floater, a fin and a duplicated face; `ordinary` adds only the defects research
+    /// files carry (a duplicated face, a fin, a flipped face, an unreferenced vertex). For trying
+    /// repair and `semmap register` on meshes whose map to the original is known.
+    Damage {
+        mesh: PathBuf,
+        /// Output file (.obj or .ply).
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, value_enum, default_value_t = DamageKind::Scan)]
+        kind: DamageKind,
+        /// Number of holes (scan).
+        #[arg(long, default_value_t = 4)]
+        holes: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Render a mesh from a set of views (coloured point lights, hard shadows) and write PNGs.
     Render {
         /// Mesh file (.obj, .ply, .off); must be a valid triangle mesh.
@@ -146,6 +164,10 @@ pub(crate) enum Command {
     Register {
         #[command(flatten)]
         pair: PairArgs,
+        /// A repaired scan with more faces is decimated to this many for the stages (meshoptimizer;
+        /// the tables are still written for every scan vertex); 0: never.
+        #[arg(long, default_value_t = 20_000)]
+        max_faces: usize,
     },
     /// Fuzzy matches between two shapes: align about the up axis, render both, match ViT patch
     /// descriptors, lift to the surfaces. Writes DIR/matches.bin and DIR/matches.json.
@@ -568,6 +590,12 @@ pub(crate) struct MatchOpts {
 pub(crate) enum Lights {
     Colored,
     White,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum DamageKind {
+    Scan,
+    Ordinary,
 }
 
 #[derive(Clone, Copy, ValueEnum)]

@@ -129,7 +129,7 @@ pub(crate) fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
 }
 
 /// `semmap register SCAN TEMPLATE`: the pair command with the scan repaired as a scan.
-pub(crate) fn register_cmd(p: &PairArgs) -> Result<ExitCode> {
+pub(crate) fn register_cmd(p: &PairArgs, max_faces: usize) -> Result<ExitCode> {
     let (Some(scan), Some(template)) = (&p.a, &p.b) else {
         bail!("semmap register SCAN TEMPLATE: two mesh files are needed");
     };
@@ -137,6 +137,7 @@ pub(crate) fn register_cmd(p: &PairArgs) -> Result<ExitCode> {
         bail!("semmap register takes no ground truth; score the tables with `semmap eval`");
     }
     let mut s = semmap::register::RegisterSettings::for_files(scan, template);
+    s.max_faces = (max_faces > 0).then_some(max_faces);
     let inputs = PairInputs::new(scan, template);
     let given = pair_settings(p, &inputs)?;
     s.pair = PairSettings {

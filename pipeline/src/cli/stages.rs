@@ -29,6 +29,38 @@ pub(crate) fn shape_cmd(kind: ShapeKind, out: &Path, subdivisions: u32) -> Resul
     Ok(ExitCode::SUCCESS)
 }
 
+pub(crate) fn damage_cmd(
+    input: &Path,
+    out: &Path,
+    kind: DamageKind,
+    holes: usize,
+    seed: u64,
+) -> Result<ExitCode> {
+    use semmap::mesh::defects;
+    let (m, _) = mesh::load_mesh(input)?;
+    let d = match kind {
+        DamageKind::Scan => defects::scan(
+            &m,
+            &defects::ScanDamage {
+                holes,
+                seed,
+                ..Default::default()
+            },
+        ),
+        DamageKind::Ordinary => defects::ordinary(&m, seed),
+    };
+    save_mesh(out, &d)?;
+    println!(
+        "wrote {} ({} vertices, {} faces; vertex i < {} is vertex i of {})",
+        out.display(),
+        d.vertices.len(),
+        d.faces.len(),
+        m.vertices.len(),
+        input.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 /// `semmap render MESH …`: the settings from the options, then [`render`].
 pub(crate) fn render_cmd(c: Command) -> Result<ExitCode> {
     let Command::Render {

@@ -573,12 +573,26 @@ pub fn run(
     progress: Progress,
 ) -> Result<PairMap, PairError> {
     let started = Instant::now();
-    let mut times = report::Seconds::new();
-    let mut t = Instant::now();
     // Inputs first: both meshes (repaired where they have ordinary defects), ground truth, the
     // settings, the model.
     let ra = load_surface(&inputs.a, s.repair[0].as_ref())?;
     let rb = load_surface(&inputs.b, s.repair[1].as_ref())?;
+    run_loaded(inputs, ra, rb, s, cache, progress, started)
+}
+
+/// [`run`] on the surfaces of `inputs`' files already loaded (repaired, or prepared further, as
+/// registration decimates a large scan); `started` is when the caller began loading them.
+pub fn run_loaded(
+    inputs: &PairInputs,
+    ra: Repaired,
+    rb: Repaired,
+    s: &PairSettings,
+    cache: &StageCache,
+    progress: Progress,
+    started: Instant,
+) -> Result<PairMap, PairError> {
+    let mut times = report::Seconds::new();
+    let mut t = started;
     let gt = match &inputs.gt {
         Some((ga, gb)) => Some(load_gt(ga, gb, &ra.file, &rb.file)?),
         None => None,
@@ -601,7 +615,8 @@ pub fn run(
         }
         let mut k = Key::new("repaired");
         k.add(hash.as_bytes())
-            .add(serde_json::to_string(rs)?.as_bytes());
+            .add(serde_json::to_string(rs)?.as_bytes())
+            .add(serde_json::to_string(&r.log)?.as_bytes());
         Ok(k.hex())
     };
     let mkey = plan.key(

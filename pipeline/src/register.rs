@@ -83,6 +83,7 @@ pub fn run(
     };
     let mut map = pair::run_loaded(&inputs, ra, rb, &s.pair, cache, progress, started)?;
     if let Some(anchors) = anchors {
+        map.decimated[0] = s.max_faces;
         // Every scan vertex through h from its closest point on the decimated surface.
         let cp = ClosestPoint::new(&map.a);
         let pts: Vec<FacePoint> = anchors

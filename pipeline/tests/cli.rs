@@ -629,7 +629,7 @@ fn check_registration(
     e.sort_by(f64::total_cmp);
     let median = e[e.len() / 2];
     eprintln!(
-        "registration error ÷ √area: median {median:.4}, 90th {:.4}",
+        "max faces {max_faces}: registration error ÷ √area: median {median:.4}, 90th {:.4}",
         e[e.len() * 9 / 10]
     );
     assert!(median < 0.05, "median registration error {median}");
@@ -648,6 +648,36 @@ fn check_registration(
     assert!(
         false_flags * 20 < spot.vertices.len(),
         "{false_flags} real vertices flagged"
+    );
+    // The saved map (`semmap apply`) at scan vertices gives their table lines (the surfaces rebuilt
+    // as registration made them, decimated or not).
+    let faces: Vec<usize> = (0..sc.faces.len())
+        .step_by(53)
+        .filter(|&f| real[sc.faces[f][0] as usize])
+        .collect();
+    let pts = out.join("points.txt");
+    let text: String = faces.iter().map(|f| format!("{f} 1 0 0\n")).collect();
+    std::fs::write(&pts, text).expect("points");
+    let images = out.join("images.txt");
+    let r = run(&[
+        "apply",
+        out.to_str().expect("path"),
+        "--points",
+        pts.to_str().expect("path"),
+        "--out",
+        images.to_str().expect("path"),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let got = table(&images);
+    let same = got
+        .iter()
+        .zip(&faces)
+        .filter(|(g, &f)| semmap::mesh::dist(pos(**g), pos(ab[sc.faces[f][0] as usize])) < 1e-6)
+        .count();
+    assert!(
+        10 * same >= 8 * faces.len(),
+        "{same} of {} apply images agree with the table",
+        faces.len()
     );
     let rep: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))

@@ -671,7 +671,16 @@ impl Work {
                 }
             }
         }
+        let mut real_file_faces: Vec<u32> = self
+            .f_origin
+            .iter()
+            .copied()
+            .filter(|&o| o != FILL)
+            .collect();
+        real_file_faces.sort_unstable();
+        real_file_faces.dedup();
         Ok(Repaired {
+            real_file_faces,
             mesh: self.mesh,
             file: self.file,
             vertex_origin: origin,

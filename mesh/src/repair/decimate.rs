@@ -123,6 +123,7 @@ pub fn decimate(r: &Repaired, target_faces: usize) -> Option<Repaired> {
         face_origin,
         face_corner: vec![SPLIT; nf],
         log,
+        real_file_faces: r.real_file_faces.clone(),
         file_faces: Default::default(),
         repaired_faces: Default::default(),
         face_of_file: Default::default(),

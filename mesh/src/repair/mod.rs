@@ -148,6 +148,8 @@ pub struct Repaired {
     pub face_corner: Vec<[u8; 3]>,
     /// Every repair done, in order; empty when the file was clean.
     pub log: Vec<RepairAction>,
+    /// The file faces on the repaired surface (what a point converts to), sorted.
+    pub real_file_faces: Vec<u32>,
     file_faces: OnceLock<(ClosestPoint, Vec<u32>)>,
     repaired_faces: OnceLock<ClosestPoint>,
     face_of_file: OnceLock<Vec<u32>>,
@@ -173,6 +175,7 @@ impl Repaired {
             face_origin: (0..nf as u32).collect(),
             face_corner: vec![[0, 1, 2]; nf],
             log: Vec::new(),
+            real_file_faces: (0..nf as u32).collect(),
             file_faces: OnceLock::new(),
             repaired_faces: OnceLock::new(),
             face_of_file: OnceLock::new(),
@@ -207,14 +210,7 @@ impl Repaired {
             return (FacePoint::new(o, bary), false);
         }
         let (tree, faces) = self.file_faces.get_or_init(|| {
-            let mut faces: Vec<u32> = self
-                .face_origin
-                .iter()
-                .copied()
-                .filter(|&o| o != FILL)
-                .collect();
-            faces.sort_unstable();
-            faces.dedup();
+            let faces = self.real_file_faces.clone();
             let sub = Mesh::new(
                 self.file.vertices.clone(),
                 faces.iter().map(|&f| self.file.faces[f as usize]).collect(),

@@ -366,6 +366,9 @@ pub struct PairMap {
     pub repaired: [Repaired; 2],
     /// The vertex tables in the files' indices (what a_to_b.txt and b_to_a.txt hold).
     pub tables: FileTables,
+    /// The face count each repaired surface was decimated to for the stages (registration of large
+    /// scans), so a saved map rebuilds the same surfaces.
+    pub decimated: [Option<usize>; 2],
     pub matches: MatchSet,
     pub cones: ConePick,
     pub layout_a: SquareParam,
@@ -737,6 +740,7 @@ pub fn run_loaded(
         b,
         repaired: [ra, rb],
         tables,
+        decimated: [None, None],
         matches: set,
         cones: pick,
         layout_a: pa,

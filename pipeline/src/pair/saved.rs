@@ -45,6 +45,9 @@ pub struct SavedMap {
     /// repaired surfaces.
     #[serde(default)]
     pub repair: [Option<RepairSettings>; 2],
+    /// The face counts A and B were decimated to after repair (`semmap register` on a large scan).
+    #[serde(default)]
+    pub decimated: [Option<usize>; 2],
 }
 
 /// A saved map, loaded: both meshes (as repaired on load), their layouts and h.
@@ -79,6 +82,7 @@ impl SavedMap {
             distil: p.report.settings.map.clone(),
             weights: WEIGHTS.to_string(),
             repair: p.repair.clone(),
+            decimated: p.decimated,
         }
     }
 
@@ -104,10 +108,18 @@ impl SavedMap {
             msg: format!("not a saved map: {e}"),
         })?;
         let [qa, qb] = &saved.repair;
-        let (ra, rb) = (
+        let (mut ra, mut rb) = (
             saved.a.load(&path, qa.as_ref())?,
             saved.b.load(&path, qb.as_ref())?,
         );
+        for (r, n) in [(&mut ra, saved.decimated[0]), (&mut rb, saved.decimated[1])] {
+            if let Some(n) = n {
+                *r = mesh::repair::decimate::decimate(r, n).ok_or_else(|| PairError::File {
+                    path: path.clone(),
+                    msg: "the decimation the map was made on could not be repeated".to_string(),
+                })?;
+            }
+        }
         let (a, b) = (ra.mesh.clone(), rb.mesh.clone());
         let (ta, tb) = (Topology::new(&a), Topology::new(&b));
         let (_, layout_a, layout_b) = crate::param::param_pair_options(

@@ -37,6 +37,22 @@ pub fn shared() -> Option<PathBuf> {
     None
 }
 
+/// Every shape file of the three benchmark datasets of the shared data at `root` (FAUST_5k, SMAL_r,
+/// TOSCA non-isometric), in name order within each.
+pub fn benchmark_shapes(root: &Path) -> Vec<PathBuf> {
+    let mut all = Vec::new();
+    for set in ["FAUST_5k", "SMAL_r", "TOSCA_nonIsometric_5k"] {
+        let dir = root.join("data").join(set).join("shapes");
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+            .map(|e| e.expect("entry").path())
+            .collect();
+        files.sort();
+        all.extend(files);
+    }
+    all
+}
+
 /// A deterministic stream of numbers in [0, 1), for seeded test inputs (the project's one seeded
 /// generator, ChaCha8).
 pub struct TestRng(rand_chacha::ChaCha8Rng);

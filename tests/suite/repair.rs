@@ -3,7 +3,7 @@
 
 use semmap::mesh::defects;
 use semmap::mesh::{load_mesh, repair, validate, Refusal, RepairKind, RepairSettings};
-use semmap_tests::shared;
+use semmap_tests::{benchmark_shapes, shared};
 
 #[test]
 fn single_meshes_repair_or_are_refused_with_the_reason() {
@@ -66,35 +66,27 @@ fn single_meshes_repair_or_are_refused_with_the_reason() {
 fn benchmark_shapes_with_ordinary_defects_repair_back_to_themselves() {
     let Some(root) = shared() else { return };
     let mut n = 0;
-    for set in ["FAUST_5k", "SMAL_r", "TOSCA_nonIsometric_5k"] {
-        let dir = root.join("data").join(set).join("shapes");
-        let mut files: Vec<_> = std::fs::read_dir(&dir)
-            .expect("shapes dir")
-            .map(|e| e.expect("entry").path())
-            .collect();
-        files.sort();
-        for (i, p) in files.iter().enumerate() {
-            let (clean, _) = load_mesh(p).unwrap_or_else(|e| panic!("{e}"));
-            // A clean benchmark shape is its own repair.
-            let same = repair(&clean, &RepairSettings::default()).expect("clean");
-            assert!(!same.changed() && same.mesh == clean, "{}", p.display());
-            let bad = defects::ordinary(&clean, i as u64);
-            let r = repair(&bad, &RepairSettings::default())
-                .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-            assert_eq!(r.mesh.vertices, clean.vertices, "{}", p.display());
-            assert_eq!(r.mesh.faces.len(), clean.faces.len(), "{}", p.display());
-            for (f, g) in r.mesh.faces.iter().zip(&clean.faces) {
-                let rotations = [0, 1, 2].map(|k| [f[k], f[(k + 1) % 3], f[(k + 2) % 3]]);
-                assert!(rotations.contains(g), "{}: {f:?} vs {g:?}", p.display());
-            }
-            // The file's vertices are where they were; the fin's tip is dropped and marked.
-            assert_eq!(
-                &r.vertex_of_file[..clean.vertices.len()],
-                &(0..clean.vertices.len() as u32).collect::<Vec<_>>()[..]
-            );
-            assert!(!r.kept[clean.vertices.len()]);
-            n += 1;
+    for (i, p) in benchmark_shapes(&root).iter().enumerate() {
+        let (clean, _) = load_mesh(p).unwrap_or_else(|e| panic!("{e}"));
+        // A clean benchmark shape is its own repair.
+        let same = repair(&clean, &RepairSettings::default()).expect("clean");
+        assert!(!same.changed() && same.mesh == clean, "{}", p.display());
+        let bad = defects::ordinary(&clean, i as u64);
+        let r = repair(&bad, &RepairSettings::default())
+            .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        assert_eq!(r.mesh.vertices, clean.vertices, "{}", p.display());
+        assert_eq!(r.mesh.faces.len(), clean.faces.len(), "{}", p.display());
+        for (f, g) in r.mesh.faces.iter().zip(&clean.faces) {
+            let rotations = [0, 1, 2].map(|k| [f[k], f[(k + 1) % 3], f[(k + 2) % 3]]);
+            assert!(rotations.contains(g), "{}: {f:?} vs {g:?}", p.display());
         }
+        // The file's vertices are where they were; the fin's tip is dropped and marked.
+        assert_eq!(
+            &r.vertex_of_file[..clean.vertices.len()],
+            &(0..clean.vertices.len() as u32).collect::<Vec<_>>()[..]
+        );
+        assert!(!r.kept[clean.vertices.len()]);
+        n += 1;
     }
     assert_eq!(n, 69);
 }

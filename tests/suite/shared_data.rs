@@ -1,7 +1,7 @@
 //! `semmap check` on the shared benchmark data agrees with the data's own README tables.
 
 use semmap::mesh::{load_mesh, validate};
-use semmap_tests::shared;
+use semmap_tests::{benchmark_shapes, shared};
 
 /// The single-mesh table of ../shared/data/meshes/README.md:
 /// | shape | V | F | E | boundary edges | non-manifold edges | components | Euler chi | genus | ok | notes |
@@ -62,19 +62,11 @@ fn single_meshes_match_the_readme_table() {
 fn every_benchmark_shape_is_a_closed_genus0_surface() {
     let Some(root) = shared() else { return };
     let mut n = 0;
-    for set in ["FAUST_5k", "SMAL_r", "TOSCA_nonIsometric_5k"] {
-        let dir = root.join("data").join(set).join("shapes");
-        let mut files: Vec<_> = std::fs::read_dir(&dir)
-            .expect("shapes dir")
-            .map(|e| e.expect("entry").path())
-            .collect();
-        files.sort();
-        for p in files {
-            let (m, _) = load_mesh(&p).unwrap_or_else(|e| panic!("{e}"));
-            let r = validate(&m);
-            r.require_genus0(&p).unwrap_or_else(|e| panic!("{e}"));
-            n += 1;
-        }
+    for p in benchmark_shapes(&root) {
+        let (m, _) = load_mesh(&p).unwrap_or_else(|e| panic!("{e}"));
+        let r = validate(&m);
+        r.require_genus0(&p).unwrap_or_else(|e| panic!("{e}"));
+        n += 1;
     }
     assert_eq!(n, 20 + 25 + 24);
 }

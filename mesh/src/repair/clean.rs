@@ -18,6 +18,11 @@ pub(crate) struct Work {
     diag: f64,
 }
 
+/// True when the face's three corners are distinct vertices.
+fn distinct(f: &[u32; 3]) -> bool {
+    f[0] != f[1] && f[1] != f[2] && f[0] != f[2]
+}
+
 /// The first eight of `items`, for a repair's `at`.
 fn first8(items: impl IntoIterator<Item = usize>) -> Vec<usize> {
     let mut v: Vec<usize> = items.into_iter().collect();
@@ -98,12 +103,7 @@ impl Work {
 
     /// Faces with a repeated vertex index carry no surface: dropped.
     pub fn drop_repeated(&mut self) {
-        let keep: Vec<bool> = self
-            .mesh
-            .faces
-            .iter()
-            .map(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2])
-            .collect();
+        let keep: Vec<bool> = self.mesh.faces.iter().map(distinct).collect();
         let bad: Vec<usize> = (0..keep.len()).filter(|&f| !keep[f]).collect();
         if bad.is_empty() {
             return;
@@ -179,12 +179,7 @@ impl Work {
                 *v = uf.find(*v);
             }
         }
-        let keep: Vec<bool> = self
-            .mesh
-            .faces
-            .iter()
-            .map(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2])
-            .collect();
+        let keep: Vec<bool> = self.mesh.faces.iter().map(distinct).collect();
         let collapsed = keep.iter().filter(|&&k| !k).count();
         self.keep_faces(&keep);
         self.note(

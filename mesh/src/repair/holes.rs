@@ -399,7 +399,12 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
         }
     }
     refine(w, &mut fill, &fixed);
-    let faired = fair(w, first_new);
+    // Fair, flip once more on the faired shape (fairing can thin triangles the flat fill had not),
+    // and fair the new connectivity.
+    let faired = fair(w, first_new) && {
+        flips(w, &fill, &fixed);
+        fair(w, first_new)
+    };
     if !faired {
         tracing::warn!("repair: the hole fill could not be faired; it stays flat");
     }

@@ -65,9 +65,19 @@ pub fn distil(
     }
     let corners = uv_tensor(&CORNERS, dev);
     // Pseudo-inverses (JᵀJ)⁻¹Jᵀ of A's constant per-triangle Jacobians, once.
+    // A triangle degenerate in single precision would make JᵀJ singular: an error, not a panic.
     let pinv_a = {
         let jt = p.jac_a.transpose(1, 2);
-        jt.matmul(&p.jac_a).inverse().matmul(&jt)
+        jt.matmul(&p.jac_a)
+            .f_inverse()
+            .map_err(|e| {
+                let e = e.to_string();
+                ModelError::Shape(format!(
+                    "a triangle of A is degenerate in single precision (its Jacobian cannot be inverted): {}",
+                    e.lines().next().unwrap_or_default()
+                ))
+            })?
+            .matmul(&jt)
     };
     let centre_a = Tensor::from_slice(&CORNERS[1]).to_device(dev);
     let centre_c = Tensor::from_slice(&CORNERS[3]).to_device(dev);

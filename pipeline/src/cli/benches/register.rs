@@ -43,7 +43,17 @@ pub(crate) fn bench_register(
         s.pair.up = semmap::orient::UpChoice::default_pair();
         let cache = semmap::cache::StageCache::new(&dir, true);
         let t = Instant::now();
-        let mut map = semmap::register::run(&scan_path, &template, &s, &cache, &mut |_| {})?;
+        // A pair that fails is a row of the table, not the end of the benchmark.
+        let mut map = match semmap::register::run(&scan_path, &template, &s, &cache, &mut |_| {}) {
+            Ok(m) => m,
+            Err(e) => {
+                println!("| {na} → {nb} | {} | failed: {e} | | | | | |", damage.holes);
+                rows.push(
+                    serde_json::json!({ "line": i, "a": na, "b": nb, "error": e.to_string() }),
+                );
+                continue;
+            }
+        };
         semmap::register::write(&mut map, &dir)?;
         let secs = t.elapsed().as_secs_f64();
         let [ra, rb] = &map.repaired;

@@ -140,6 +140,17 @@ fn face_normal(pos: &[Vec3], f: [u32; 3]) -> Vec3 {
     cross(sub(b, a), sub(c, a))
 }
 
+/// Twice the area over the longest edge squared (0 for a degenerate triangle).
+fn aspect(pos: &[Vec3], f: [u32; 3]) -> f64 {
+    let [a, b, c] = f.map(|v| pos[v as usize]);
+    let l = dist(a, b).max(dist(b, c)).max(dist(c, a));
+    if l > 0.0 {
+        norm(face_normal(pos, f)) / (l * l)
+    } else {
+        0.0
+    }
+}
+
 /// The angle at `o` between `p` and `q`.
 fn angle_at(o: Vec3, p: Vec3, q: Vec3) -> f64 {
     let (u, w) = (sub(p, o), sub(q, o));
@@ -401,10 +412,25 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
     refine(w, &mut fill, &fixed);
     // Fair, flip once more on the faired shape (fairing can thin triangles the flat fill had not),
     // and fair the new connectivity.
-    let faired = fair(w, first_new) && {
+    let faired = fair(w, first_new);
+    if faired {
+        let faces: Vec<[u32; 3]> = fill.iter().map(|&(f, _)| w.mesh.faces[f]).collect();
+        let verts: Vec<Vec3> = w.mesh.vertices[first_new..].to_vec();
+        let worst = |w: &Work| {
+            fill.iter()
+                .map(|&(f, _)| aspect(&w.mesh.vertices, w.mesh.faces[f]))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let before = worst(w);
         flips(w, &fill, &fixed);
-        fair(w, first_new)
-    };
+        // Kept only where it made the worst triangle better.
+        if !fair(w, first_new) || worst(w) <= before {
+            for (&(f, _), face) in fill.iter().zip(faces) {
+                w.mesh.faces[f] = face;
+            }
+            w.mesh.vertices[first_new..].copy_from_slice(&verts);
+        }
+    }
     if !faired {
         tracing::warn!("repair: the hole fill could not be faired; it stays flat");
     }

@@ -140,6 +140,62 @@ fn face_normal(pos: &[Vec3], f: [u32; 3]) -> Vec3 {
     cross(sub(b, a), sub(c, a))
 }
 
+/// The fill as it stands (its faces and new vertices), to go back to.
+struct Snapshot {
+    faces: Vec<[u32; 3]>,
+    fill: Vec<(usize, f64)>,
+    vertices: Vec<Vec3>,
+    first_face: usize,
+    first_new: usize,
+}
+
+impl Snapshot {
+    fn take(w: &Work, first_face: usize, first_new: usize, fill: &[(usize, f64)]) -> Self {
+        Snapshot {
+            faces: w.mesh.faces[first_face..].to_vec(),
+            fill: fill.to_vec(),
+            vertices: w.mesh.vertices[first_new..].to_vec(),
+            first_face,
+            first_new,
+        }
+    }
+
+    fn restore(&self, w: &mut Work, fill: &mut Vec<(usize, f64)>) {
+        let nf = self.first_face + self.faces.len();
+        w.mesh.faces.truncate(self.first_face);
+        w.mesh.faces.extend_from_slice(&self.faces);
+        w.f_origin.truncate(nf);
+        w.f_corner.truncate(nf);
+        w.mesh.vertices.truncate(self.first_new);
+        w.mesh.vertices.extend_from_slice(&self.vertices);
+        w.v_origin.truncate(self.first_new + self.vertices.len());
+        *fill = self.fill.clone();
+    }
+}
+
+/// True when no edge has more than two fill faces and no two fill faces share their vertices.
+fn manifold(w: &Work, fill: &[(usize, f64)]) -> bool {
+    let mut edges: HashMap<(u32, u32), u8> = HashMap::new();
+    let mut faces: HashSet<[u32; 3]> = HashSet::new();
+    for &(f, _) in fill {
+        let face = w.mesh.faces[f];
+        let mut k = face;
+        k.sort_unstable();
+        if !faces.insert(k) {
+            return false;
+        }
+        for i in 0..3 {
+            let (a, b) = (face[i], face[(i + 1) % 3]);
+            let n = edges.entry((a.min(b), a.max(b))).or_default();
+            *n += 1;
+            if *n > 2 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
 /// Twice the area over the longest edge squared (0 for a degenerate triangle).
 fn aspect(pos: &[Vec3], f: [u32; 3]) -> f64 {
     let [a, b, c] = f.map(|v| pos[v as usize]);
@@ -246,6 +302,7 @@ fn flips(w: &mut Work, fill: &[(usize, f64)], fixed_edges: &HashSet<(u32, u32)>)
         list.sort_unstable();
         let mut changed = false;
         let mut touched: HashSet<usize> = HashSet::new();
+        let mut made: HashSet<(u32, u32)> = HashSet::new();
         for (a, b) in list {
             let fs = &edges[&(a, b)];
             let (f1, f2) = (fs[0], fs[1]);
@@ -258,7 +315,11 @@ fn flips(w: &mut Work, fill: &[(usize, f64)], fixed_edges: &HashSet<(u32, u32)>)
                 .unwrap_or(0);
             let (x, y, u) = (g1[k], g1[(k + 1) % 3], g1[(k + 2) % 3]);
             let v = starting_at(w.mesh.faces[f2], x)[1];
-            if u == v || fixed_edges.contains(&key(u, v)) || edges.contains_key(&key(u, v)) {
+            if u == v
+                || fixed_edges.contains(&key(u, v))
+                || edges.contains_key(&key(u, v))
+                || made.contains(&key(u, v))
+            {
                 continue;
             }
             let pos = &w.mesh.vertices;
@@ -275,6 +336,8 @@ fn flips(w: &mut Work, fill: &[(usize, f64)], fixed_edges: &HashSet<(u32, u32)>)
             }
             w.mesh.faces[f1] = n1;
             w.mesh.faces[f2] = n2;
+            // Two flips of one pass must not make the same edge.
+            made.insert(key(u, v));
             touched.insert(f1);
             touched.insert(f2);
             changed = true;
@@ -402,6 +465,7 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
         });
     }
     let first_new = w.mesh.vertices.len();
+    let first_face = w.mesh.faces.len();
     let mut fill: Vec<(usize, f64)> = Vec::new();
     for (t, target) in tris {
         for f in t {
@@ -409,13 +473,31 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
             w.push_face(f, FILL, [0, 1, 2]);
         }
     }
+    let min_area = 1e-12
+        * w.mesh
+            .bounds()
+            .0
+            .iter()
+            .zip(w.mesh.bounds().1)
+            .map(|(l, h)| (h - l).powi(2))
+            .sum::<f64>();
+    // A fill is usable when it is manifold and no triangle is (nearly) degenerate.
+    let usable = |w: &Work, fill: &[(usize, f64)]| {
+        manifold(w, fill)
+            && fill.iter().all(|&(f, _)| {
+                0.5 * norm(face_normal(&w.mesh.vertices, w.mesh.faces[f])) > min_area
+                    && aspect(&w.mesh.vertices, w.mesh.faces[f]) > 1e-4
+            })
+    };
+    let clipped = Snapshot::take(w, first_face, first_new, &fill);
     refine(w, &mut fill, &fixed);
+    let flat = Snapshot::take(w, first_face, first_new, &fill);
     // Fair, flip once more on the faired shape (fairing can thin triangles the flat fill had not),
-    // and fair the new connectivity.
-    let faired = fair(w, first_new);
-    if faired {
-        let faces: Vec<[u32; 3]> = fill.iter().map(|&(f, _)| w.mesh.faces[f]).collect();
-        let verts: Vec<Vec3> = w.mesh.vertices[first_new..].to_vec();
+    // and fair the new connectivity; each step kept only where the fill stays usable (and, for the
+    // second pass, where the worst triangle gets better); else the step before it.
+    let mut how = "faired";
+    if fair(w, first_new) && usable(w, &fill) {
+        let faired = Snapshot::take(w, first_face, first_new, &fill);
         let worst = |w: &Work| {
             fill.iter()
                 .map(|&(f, _)| aspect(&w.mesh.vertices, w.mesh.faces[f]))
@@ -423,16 +505,20 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
         };
         let before = worst(w);
         flips(w, &fill, &fixed);
-        // Kept only where it made the worst triangle better.
-        if !fair(w, first_new) || worst(w) <= before {
-            for (&(f, _), face) in fill.iter().zip(faces) {
-                w.mesh.faces[f] = face;
-            }
-            w.mesh.vertices[first_new..].copy_from_slice(&verts);
+        if !fair(w, first_new) || worst(w) <= before || !usable(w, &fill) {
+            faired.restore(w, &mut fill);
         }
+    } else if {
+        flat.restore(w, &mut fill);
+        usable(w, &fill)
+    } {
+        how = "left flat";
+    } else {
+        clipped.restore(w, &mut fill);
+        how = "left flat and unrefined";
     }
-    if !faired {
-        tracing::warn!("repair: the hole fill could not be faired; it stays flat");
+    if how != "faired" {
+        tracing::warn!("repair: a hole fill could not be faired; it is {how}");
     }
     let new_vertices = w.mesh.vertices.len() - first_new;
     let at: Vec<usize> = loops
@@ -449,7 +535,7 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
             fill.len(),
             new_vertices,
             percent,
-            if faired { ", faired" } else { ", left flat" },
+            format!(", {how}"),
             largest
         ),
         at,

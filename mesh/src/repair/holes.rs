@@ -508,14 +508,13 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
         if !fair(w, first_new) || worst(w) <= before || !usable(w, &fill) {
             faired.restore(w, &mut fill);
         }
-    } else if {
-        flat.restore(w, &mut fill);
-        usable(w, &fill)
-    } {
-        how = "left flat";
     } else {
-        clipped.restore(w, &mut fill);
-        how = "left flat and unrefined";
+        flat.restore(w, &mut fill);
+        how = "left flat";
+        if !usable(w, &fill) {
+            clipped.restore(w, &mut fill);
+            how = "left flat and unrefined";
+        }
     }
     if how != "faired" {
         tracing::warn!("repair: a hole fill could not be faired; it is {how}");
@@ -530,12 +529,11 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
         RepairKind::Holes,
         loops.len(),
         format!(
-            "closed {} ({} faces, {} new vertices, {:.2}% of the area added{}; the largest had {} boundary edges)",
+            "closed {} ({} faces, {} new vertices, {:.2}% of the area added, {how}; the largest had {} boundary edges)",
             if loops.len() == 1 { "1 hole".to_string() } else { format!("{} holes", loops.len()) },
             fill.len(),
             new_vertices,
             percent,
-            format!(", {how}"),
             largest
         ),
         at,

@@ -13,7 +13,8 @@ use crate::{add, dist, normalize, scale3, shapes, Mesh};
 /// Scan-like damage.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ScanDamage {
-    /// Number of holes, spread over the surface (farthest points from a random start).
+    /// Number of holes, spread over the surface (farthest points from a random start); a hole that
+    /// would cut a part off is made smaller or left out.
     pub holes: usize,
     /// Hole radii, as fractions of the bounding-box diagonal, drawn uniformly in this range.
     pub radius: (f64, f64),
@@ -95,20 +96,45 @@ pub fn scan(m: &Mesh, d: &ScanDamage) -> Mesh {
         .iter()
         .map(|_| diag * rng.random_range(d.radius.0..=d.radius.1))
         .collect();
-    let mut out = m.clone();
-    out.faces.retain(|f| {
-        let c = scale3(
+    // Holes cut one at a time; a hole that would cut a part off (a hand at the wrist), join another
+    // hole or leave a band is made smaller (three quarters, up to six times) or left out: a scan
+    // misses patches of its surface, it does not come in pieces.
+    let centroid = |f: &[u32; 3]| {
+        scale3(
             add(
                 add(m.vertices[f[0] as usize], m.vertices[f[1] as usize]),
                 m.vertices[f[2] as usize],
             ),
             1.0 / 3.0,
-        );
-        centres
-            .iter()
-            .zip(&radii)
-            .all(|(&v, &r)| dist(c, m.vertices[v]) > r)
-    });
+        )
+    };
+    let mut out = m.clone();
+    let mut cut = 0;
+    for (&v, &r0) in centres.iter().zip(&radii) {
+        let mut r = r0;
+        for _ in 0..7 {
+            let kept: Vec<[u32; 3]> = out
+                .faces
+                .iter()
+                .filter(|f| dist(centroid(f), m.vertices[v]) > r)
+                .copied()
+                .collect();
+            if kept.len() == out.faces.len() {
+                break;
+            }
+            let trial = Mesh {
+                vertices: out.vertices.clone(),
+                faces: kept,
+            };
+            let rep = crate::validate(&trial);
+            if rep.components == 1 && rep.boundary_loops == cut + 1 && rep.non_manifold_vertices == 0 {
+                out = trial;
+                cut += 1;
+                break;
+            }
+            r *= 0.75;
+        }
+    }
     // Noise along the normals (Box–Muller normal deviates).
     if d.noise > 0.0 {
         let normals = m.vertex_normals();

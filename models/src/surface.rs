@@ -32,6 +32,8 @@ pub struct PlSurface {
     /// Per triangle: the 3×2 Jacobian `[F, 3, 2]` and offset `[F, 3]`.
     jac: Tensor,
     offset: Tensor,
+    /// Per triangle: the pseudo-inverse (JᵀJ)⁻¹Jᵀ `[F, 2, 3]`, computed in double precision.
+    pinv: Tensor,
     pub n_faces: usize,
 }
 
@@ -52,6 +54,7 @@ impl PlSurface {
         }
         let mut jac = Vec::with_capacity(faces.len() * 6);
         let mut off = Vec::with_capacity(faces.len() * 3);
+        let mut pinv = Vec::with_capacity(faces.len() * 6);
         for f in faces {
             let [i, j, k] = f.map(|v| v as usize);
             if i.max(j).max(k) >= uv.len() {
@@ -79,6 +82,7 @@ impl PlSurface {
                 jac.extend_from_slice(&[a[r][0] as f32, a[r][1] as f32]);
                 off.push((pos[i][r] - a[r][0] * uv[i][0] - a[r][1] * uv[i][1]) as f32);
             }
+            pinv.extend_from_slice(&pseudo_inverse(&a).map(|x| x as f32));
         }
         let n = faces.len() as i64;
         Ok(PlSurface {
@@ -86,6 +90,9 @@ impl PlSurface {
                 .reshape([n, 3, 2])
                 .to_device(device),
             offset: Tensor::from_slice(&off).reshape([n, 3]).to_device(device),
+            pinv: Tensor::from_slice(&pinv)
+                .reshape([n, 2, 3])
+                .to_device(device),
             n_faces: faces.len(),
         })
     }
@@ -96,6 +103,38 @@ impl PlSurface {
     pub fn all_jacobians(&self) -> Tensor {
         self.jac.shallow_clone()
     }
+
+    /// The pseudo-inverses (JᵀJ)⁻¹Jᵀ of all triangles' Jacobians `[F, 2, 3]`.
+    pub fn all_jacobian_pinvs(&self) -> Tensor {
+        self.pinv.shallow_clone()
+    }
+}
+
+/// (JᵀJ)⁻¹Jᵀ of a 3×2 Jacobian, row-major 2×3, in double precision. A sliver triangle (real scans
+/// and noisy fills have them) makes JᵀJ nearly singular, beyond single precision: JᵀJ is regularised
+/// by 1e-8 of its trace, which caps the ratio of the triangle's singular values at 1e-4 and leaves
+/// ordinary triangles as they are to far below single precision; a triangle of zero area gets zero.
+fn pseudo_inverse(a: &[[f64; 2]; 3]) -> [f64; 6] {
+    let (mut g00, mut g01, mut g11) = (0.0, 0.0, 0.0);
+    for r in a {
+        g00 += r[0] * r[0];
+        g01 += r[0] * r[1];
+        g11 += r[1] * r[1];
+    }
+    let eps = 1e-8 * (g00 + g11);
+    let (g00, g11) = (g00 + eps, g11 + eps);
+    let det = g00 * g11 - g01 * g01;
+    if !(det > 0.0) || !det.is_finite() {
+        return [0.0; 6];
+    }
+    let inv = [[g11 / det, -g01 / det], [-g01 / det, g00 / det]];
+    let mut p = [0.0; 6];
+    for k in 0..2 {
+        for r in 0..3 {
+            p[k * 3 + r] = inv[k][0] * a[r][0] + inv[k][1] * a[r][1];
+        }
+    }
+    p
 }
 
 impl Surface for PlSurface {
@@ -185,5 +224,40 @@ mod tests {
                 assert!((jr[2 * r + k] - jv[2 * r + k]).abs() < 1e-6);
             }
         }
+    }
+
+    /// The pseudo-inverse is a left inverse of the Jacobian; a sliver whose JᵀJ is singular in single
+    /// precision (the case that stopped scan registrations) still gets a finite one.
+    #[test]
+    fn jacobian_pseudo_inverses_are_left_inverses_and_finite_on_slivers() {
+        let uv = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]];
+        let pos = [
+            [0.0, 0.0, 0.0],
+            [2.0, 0.5, 0.0],
+            [0.0, 1.0, 1.0],
+            // Nearly on the line through vertices 1 and 2: triangle 1 is a sliver in 3D.
+            [-2.0, 1.5, 2.0 + 1e-6],
+        ];
+        let s = PlSurface::new(&uv, &pos, &[[0, 1, 2], [1, 3, 2]], Device::Cpu).expect("surface");
+        let j = s.all_jacobians();
+        // In single precision JᵀJ of the sliver is singular (or its inverse worthless).
+        let g = j.transpose(1, 2).matmul(&j).narrow(0, 1, 1);
+        let det = f64::try_from(g.det().sum(Kind::Double)).expect("det");
+        let tr = f64::try_from(g.diagonal(0, 1, 2).sum(Kind::Double)).expect("trace");
+        assert!(det.abs() < 1e-9 * tr * tr, "sliver det {det} trace {tr}");
+        let p = s.all_jacobian_pinvs();
+        let pv: Vec<f32> = Vec::<f32>::try_from(p.reshape([-1])).expect("vec");
+        assert!(pv.iter().all(|x| x.is_finite()), "{pv:?}");
+        // On the ordinary triangle P J = I.
+        let pj = p.narrow(0, 0, 1).matmul(&j.narrow(0, 0, 1));
+        let pj: Vec<f32> = Vec::<f32>::try_from(pj.reshape([-1])).expect("vec");
+        for (a, b) in pj.iter().zip([1.0f32, 0.0, 0.0, 1.0]) {
+            assert!((a - b).abs() < 1e-5, "P J = {pj:?}");
+        }
+        // On the sliver P J stays bounded (the regularisation caps it): it maps the sliver's long
+        // direction back as the identity does.
+        let pj = p.narrow(0, 1, 1).matmul(&j.narrow(0, 1, 1));
+        let pj: Vec<f32> = Vec::<f32>::try_from(pj.reshape([-1])).expect("vec");
+        assert!(pj.iter().all(|x| x.abs() <= 1.0 + 1e-3), "sliver P J = {pj:?}");
     }
 }

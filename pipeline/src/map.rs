@@ -126,7 +126,7 @@ pub fn map_pair(
         dev,
     )?;
     let surface_a = PlSurface::new(&pa.cover.uv, &cover_positions(pa, a), &pa.cover.faces, dev)?;
-    let jac_a = surface_a.all_jacobians();
+    let pinv_a = surface_a.all_jacobian_pinvs();
     let locate_b = |uv: &[[f32; 2]]| -> Vec<i64> {
         uv.par_iter()
             .map(|u| locate_in_square(pb, [u[0] as f64, u[1] as f64]).map_or(0, |x| x.0) as i64)
@@ -174,7 +174,7 @@ pub fn map_pair(
     let problem = MapProblem {
         surface_b: surface,
         locate_b: &locate_b,
-        jac_a,
+        pinv_a,
         tri_uv_a,
         tri_area_a,
         match_uv_a,

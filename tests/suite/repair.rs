@@ -1,7 +1,8 @@
 //! Repair on load on real files: the single test meshes of ../shared/data repair or are refused for
-//! the right reason, and every benchmark shape with ordinary defects injected repairs back to itself.
+//! the right reason, every benchmark shape with ordinary defects injected repairs back to itself, and
+//! every benchmark shape made into a scan (holes, noise, a floater) closes every hole and fairs it.
 
-use semmap::mesh::defects;
+use semmap::mesh::defects::{self, ScanDamage};
 use semmap::mesh::{load_mesh, repair, validate, Refusal, RepairKind, RepairSettings};
 use semmap_tests::{benchmark_shapes, shared};
 
@@ -89,4 +90,66 @@ fn benchmark_shapes_with_ordinary_defects_repair_back_to_themselves() {
         n += 1;
     }
     assert_eq!(n, 69);
+}
+
+/// The registration benchmark's scans of every benchmark shape (3–6 holes of 2–5 % of the diagonal,
+/// noise, a floater, a fin, a duplicated face): each repairs for registration to a closed genus-0
+/// surface with every hole closed and faired (not left flat), the real surface's vertices kept, and
+/// no fill triangle degenerate. FAUST tr_reg_030's sixth hole once left every fill of its scan flat,
+/// with a degenerate ear, and the scan refused.
+#[test]
+fn benchmark_shapes_made_scans_close_and_fair_every_hole() {
+    let Some(root) = shared() else { return };
+    let shapes = benchmark_shapes(&root);
+    for (i, p) in shapes.iter().enumerate() {
+        let (clean, _) = load_mesh(p).unwrap_or_else(|e| panic!("{e}"));
+        let damage = ScanDamage {
+            holes: 3 + i % 4,
+            seed: i as u64,
+            ..Default::default()
+        };
+        let sc = defects::scan(&clean, &damage);
+        let r = repair(&sc, &RepairSettings::for_scans())
+            .unwrap_or_else(|e| panic!("{} as a scan: {e}", p.display()));
+        assert!(validate(&r.mesh).is_genus0_surface(), "{}", p.display());
+        let holes = r
+            .log
+            .iter()
+            .find(|a| a.kind == RepairKind::Holes)
+            .unwrap_or_else(|| panic!("{}: no hole closed", p.display()));
+        assert!(holes.count >= 1, "{}", p.display());
+        assert!(
+            holes.what.contains(", faired;"),
+            "{}: {}",
+            p.display(),
+            holes.what
+        );
+        // Fill triangles are proper triangles (twice the area over the longest edge squared).
+        for f in (0..r.mesh.faces.len()).filter(|&f| r.is_fill(f as u32)) {
+            let [a, b, c] = r.mesh.faces[f].map(|v| r.mesh.vertices[v as usize]);
+            let e = |x: [f64; 3], y: [f64; 3]| {
+                ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)).sqrt()
+            };
+            let (u, v) = (
+                [b[0] - a[0], b[1] - a[1], b[2] - a[2]],
+                [c[0] - a[0], c[1] - a[1], c[2] - a[2]],
+            );
+            let n = [
+                u[1] * v[2] - u[2] * v[1],
+                u[2] * v[0] - u[0] * v[2],
+                u[0] * v[1] - u[1] * v[0],
+            ];
+            let l = e(a, b).max(e(b, c)).max(e(c, a));
+            let aspect = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() / (l * l);
+            assert!(aspect > 1e-4, "{}: fill face {f} aspect {aspect}", p.display());
+        }
+        // The shape's vertices that the damage left on the surface are all kept.
+        let kept = (0..clean.vertices.len()).filter(|&v| r.kept[v]).count();
+        assert!(
+            kept as f64 > 0.85 * clean.vertices.len() as f64,
+            "{}: {kept} of {} vertices kept",
+            p.display(),
+            clean.vertices.len()
+        );
+    }
 }

@@ -160,6 +160,17 @@ impl Snapshot {
         }
     }
 
+    /// The state before any of the fill (faces from `first_face`, vertices from `first_new`).
+    fn before(first_face: usize, first_new: usize) -> Self {
+        Snapshot {
+            faces: Vec::new(),
+            fill: Vec::new(),
+            vertices: Vec::new(),
+            first_face,
+            first_new,
+        }
+    }
+
     fn restore(&self, w: &mut Work, fill: &mut Vec<(usize, f64)>) {
         let nf = self.first_face + self.faces.len();
         w.mesh.faces.truncate(self.first_face);
@@ -349,15 +360,44 @@ fn flips(w: &mut Work, fill: &[(usize, f64)], fixed_edges: &HashSet<(u32, u32)>)
 }
 
 /// Move the fill vertices (`first..`) to the solution of the uniform bi-Laplace equation with every
-/// other vertex fixed. Returns false when the system could not be solved (the fill is then flat).
-fn fair(w: &mut Work, first: usize) -> bool {
-    let n = w.mesh.vertices.len();
-    if first >= n {
+/// other vertex fixed. `ring` are the faces of the mesh around the hole's boundary (with the fill
+/// faces, all the bi-Laplacian of the new vertices reads), so the cost is the hole's, not the mesh's.
+/// Returns false when the system could not be solved (the fill is then flat).
+fn fair(w: &mut Work, first: usize, fill: &[(usize, f64)], ring: &[usize]) -> bool {
+    if first >= w.mesh.vertices.len() {
         return true;
     }
-    let topo = Topology::new(&w.mesh);
-    let unknown = |v: usize| v >= first;
-    let m = n - first;
+    // The hole's neighbourhood as a small mesh: local index → vertex of `w`.
+    let mut local: HashMap<u32, u32> = HashMap::new();
+    let mut global: Vec<u32> = Vec::new();
+    let faces: Vec<[u32; 3]> = fill
+        .iter()
+        .map(|&(f, _)| f)
+        .chain(ring.iter().copied())
+        .map(|f| {
+            w.mesh.faces[f].map(|v| {
+                *local.entry(v).or_insert_with(|| {
+                    global.push(v);
+                    global.len() as u32 - 1
+                })
+            })
+        })
+        .collect();
+    let part = Mesh {
+        vertices: global.iter().map(|&v| w.mesh.vertices[v as usize]).collect(),
+        faces,
+    };
+    let topo = Topology::new(&part);
+    // Unknowns: the new vertices, numbered in vertex order.
+    let mut row = vec![usize::MAX; global.len()];
+    let mut unknowns: Vec<usize> = (0..global.len())
+        .filter(|&l| global[l] as usize >= first)
+        .collect();
+    unknowns.sort_by_key(|&l| global[l]);
+    for (i, &l) in unknowns.iter().enumerate() {
+        row[l] = i;
+    }
+    let m = unknowns.len();
     let neighbors = |v: usize| topo.vertex_neighbors(v).map(|x| x as usize);
     let deg = |v: usize| topo.vertex_edges(v).len() as f64;
     let mut trip: Vec<Triplet<usize, usize, f64>> = Vec::new();
@@ -365,12 +405,12 @@ fn fair(w: &mut Work, first: usize) -> bool {
     // Row u of L² with L = D − A: deg(u)·L_u· − Σ_{v ~ u} L_v·.
     let add_row = |u: usize, v: usize, scale: f64, trip: &mut Vec<_>, rhs: &mut Mat<f64>| {
         let mut put = |col: usize, c: f64| {
-            if unknown(col) {
-                trip.push(Triplet::new(u - first, col - first, c));
+            if row[col] != usize::MAX {
+                trip.push(Triplet::new(row[u], row[col], c));
             } else {
-                let x = w.mesh.vertices[col];
+                let x = part.vertices[col];
                 for k in 0..3 {
-                    rhs[(u - first, k)] -= c * x[k];
+                    rhs[(row[u], k)] -= c * x[k];
                 }
             }
         };
@@ -379,7 +419,7 @@ fn fair(w: &mut Work, first: usize) -> bool {
             put(nb, -scale);
         }
     };
-    for u in first..n {
+    for &u in &unknowns {
         add_row(u, u, deg(u), &mut trip, &mut rhs);
         for v in neighbors(u) {
             add_row(u, v, -1.0, &mut trip, &mut rhs);
@@ -395,10 +435,57 @@ fn fair(w: &mut Work, first: usize) -> bool {
     if (0..m).any(|i| (0..3).any(|k| !x[(i, k)].is_finite())) {
         return false;
     }
-    for i in 0..m {
-        w.mesh.vertices[first + i] = [x[(i, 0)], x[(i, 1)], x[(i, 2)]];
+    for (i, &l) in unknowns.iter().enumerate() {
+        w.mesh.vertices[global[l] as usize] = [x[(i, 0)], x[(i, 1)], x[(i, 2)]];
     }
     true
+}
+
+/// How far one hole's fill got.
+#[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Closed {
+    Faired,
+    Flat,
+    Unrefined,
+}
+
+/// Refine and fair the fill `fill` of one hole (its faces from `first_face`, its new vertices from
+/// `first_new`), each step kept only while the fill stays usable (and, for the second flip-and-fair
+/// pass, where the worst triangle gets better); else the step before it. `None` when not even the
+/// starting triangulation is usable.
+fn close(
+    w: &mut Work,
+    fill: &mut Vec<(usize, f64)>,
+    (first_face, first_new): (usize, usize),
+    fixed: &HashSet<(u32, u32)>,
+    ring: &[usize],
+    usable: &dyn Fn(&Work, &[(usize, f64)]) -> bool,
+) -> Option<Closed> {
+    let clipped = Snapshot::take(w, first_face, first_new, fill);
+    refine(w, fill, fixed);
+    let flat = Snapshot::take(w, first_face, first_new, fill);
+    // Fair, flip once more on the faired shape (fairing can thin triangles the flat fill had not),
+    // and fair the new connectivity.
+    if fair(w, first_new, fill, ring) && usable(w, fill) {
+        let faired = Snapshot::take(w, first_face, first_new, fill);
+        let worst = |w: &Work, fill: &[(usize, f64)]| {
+            fill.iter()
+                .map(|&(f, _)| aspect(&w.mesh.vertices, w.mesh.faces[f]))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let before = worst(w, fill);
+        flips(w, fill, fixed);
+        if !fair(w, first_new, fill, ring) || worst(w, fill) <= before || !usable(w, fill) {
+            faired.restore(w, fill);
+        }
+        return Some(Closed::Faired);
+    }
+    flat.restore(w, fill);
+    if usable(w, fill) {
+        return Some(Closed::Flat);
+    }
+    clipped.restore(w, fill);
+    usable(w, fill).then_some(Closed::Unrefined)
 }
 
 /// Close every hole of `w` (see the module), or refuse when the fills would add more than
@@ -464,15 +551,7 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
             },
         });
     }
-    let first_new = w.mesh.vertices.len();
-    let first_face = w.mesh.faces.len();
-    let mut fill: Vec<(usize, f64)> = Vec::new();
-    for (t, target) in tris {
-        for f in t {
-            fill.push((w.mesh.faces.len(), target));
-            w.push_face(f, FILL, [0, 1, 2]);
-        }
-    }
+    let first_new_all = w.mesh.vertices.len();
     let min_area = 1e-12
         * w.mesh
             .bounds()
@@ -489,36 +568,90 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
                     && aspect(&w.mesh.vertices, w.mesh.faces[f]) > 1e-4
             })
     };
-    let clipped = Snapshot::take(w, first_face, first_new, &fill);
-    refine(w, &mut fill, &fixed);
-    let flat = Snapshot::take(w, first_face, first_new, &fill);
-    // Fair, flip once more on the faired shape (fairing can thin triangles the flat fill had not),
-    // and fair the new connectivity; each step kept only where the fill stays usable (and, for the
-    // second pass, where the worst triangle gets better); else the step before it.
-    let mut how = "faired";
-    if fair(w, first_new) && usable(w, &fill) {
-        let faired = Snapshot::take(w, first_face, first_new, &fill);
-        let worst = |w: &Work| {
-            fill.iter()
-                .map(|&(f, _)| aspect(&w.mesh.vertices, w.mesh.faces[f]))
-                .fold(f64::INFINITY, f64::min)
+    // The mesh's faces around each loop, for fairing each hole on its own.
+    let mut ring: Vec<Vec<usize>> = vec![Vec::new(); loops.len()];
+    {
+        let mut loop_of: HashMap<u32, usize> = HashMap::new();
+        for (i, lp) in loops.iter().enumerate() {
+            loop_of.extend(lp.iter().map(|&v| (v, i)));
+        }
+        for (f, face) in w.mesh.faces.iter().enumerate() {
+            let mut ls: Vec<usize> = face.iter().filter_map(|v| loop_of.get(v).copied()).collect();
+            ls.dedup();
+            for l in ls {
+                if ring[l].last() != Some(&f) {
+                    ring[l].push(f);
+                }
+            }
+        }
+    }
+    // Each hole on its own: the ear clipping refined and faired; where even the ear clipping has a
+    // degenerate triangle (a loop with nearly collinear runs), a fan about the loop's centroid,
+    // refined and faired.
+    let mut fill: Vec<(usize, f64)> = Vec::new();
+    let mut closed: Vec<Closed> = Vec::with_capacity(loops.len());
+    for ((t, target), (lp, ring)) in tris.into_iter().zip(loops.iter().zip(&ring)) {
+        let start = (w.mesh.faces.len(), w.mesh.vertices.len());
+        let mut one: Vec<(usize, f64)> = Vec::with_capacity(4 * t.len());
+        for f in t {
+            one.push((w.mesh.faces.len(), target));
+            w.push_face(f, FILL, [0, 1, 2]);
+        }
+        let mut how = close(w, &mut one, start, &fixed, ring, &usable);
+        if how != Some(Closed::Faired) {
+            let clipped = Snapshot::take(w, start.0, start.1, &one);
+            Snapshot::before(start.0, start.1).restore(w, &mut one);
+            let c = scale3(
+                lp.iter()
+                    .fold([0.0; 3], |s, &v| add(s, w.mesh.vertices[v as usize])),
+                1.0 / lp.len() as f64,
+            );
+            let m = w.mesh.vertices.len() as u32;
+            w.mesh.vertices.push(c);
+            w.v_origin.push(FILL);
+            for i in 0..lp.len() {
+                one.push((w.mesh.faces.len(), target));
+                w.push_face([lp[i], lp[(i + 1) % lp.len()], m], FILL, [0, 1, 2]);
+            }
+            let fan = close(w, &mut one, start, &fixed, ring, &usable);
+            // `None` ranks last: keep the fan only where it got further.
+            let rank = |c: Option<Closed>| c.map_or(3, |c| c as u8);
+            if rank(fan) < rank(how) {
+                how = fan;
+            } else {
+                clipped.restore(w, &mut one);
+            }
+        }
+        let Some(how) = how else {
+            return Err(Refusal::Remaining(format!(
+                "the hole at vertex {} of the file ({} boundary edges) could not be closed without degenerate triangles; fill it in a mesh editor",
+                w.v_origin[lp[0] as usize],
+                lp.len()
+            )));
         };
-        let before = worst(w);
-        flips(w, &fill, &fixed);
-        if !fair(w, first_new) || worst(w) <= before || !usable(w, &fill) {
-            faired.restore(w, &mut fill);
-        }
-    } else {
-        flat.restore(w, &mut fill);
-        how = "left flat";
-        if !usable(w, &fill) {
-            clipped.restore(w, &mut fill);
-            how = "left flat and unrefined";
-        }
+        closed.push(how);
+        fill.extend(one);
     }
-    if how != "faired" {
-        tracing::warn!("repair: a hole fill could not be faired; it is {how}");
-    }
+    let first_new = first_new_all;
+    let count = |c: Closed| closed.iter().filter(|&&x| x == c).count();
+    let how = match (count(Closed::Flat), count(Closed::Unrefined)) {
+        (0, 0) => "faired".to_string(),
+        (flat, unrefined) => {
+            let mut parts = Vec::new();
+            if flat > 0 {
+                parts.push(format!("{flat} left flat"));
+            }
+            if unrefined > 0 {
+                parts.push(format!("{unrefined} left flat and unrefined"));
+            }
+            tracing::warn!(
+                "repair: {} hole fill(s) could not be faired ({})",
+                flat + unrefined,
+                parts.join(", ")
+            );
+            format!("{} faired, {}", count(Closed::Faired), parts.join(", "))
+        }
+    };
     let new_vertices = w.mesh.vertices.len() - first_new;
     let at: Vec<usize> = loops
         .iter()

@@ -64,21 +64,7 @@ pub fn distil(
         cdf.push(acc);
     }
     let corners = uv_tensor(&CORNERS, dev);
-    // Pseudo-inverses (JᵀJ)⁻¹Jᵀ of A's constant per-triangle Jacobians, once.
-    // A triangle degenerate in single precision would make JᵀJ singular: an error, not a panic.
-    let pinv_a = {
-        let jt = p.jac_a.transpose(1, 2);
-        jt.matmul(&p.jac_a)
-            .f_inverse()
-            .map_err(|e| {
-                let e = e.to_string();
-                ModelError::Shape(format!(
-                    "a triangle of A is degenerate in single precision (its Jacobian cannot be inverted): {}",
-                    e.lines().next().unwrap_or_default()
-                ))
-            })?
-            .matmul(&jt)
-    };
+    let pinv_a = &p.pinv_a;
     let centre_a = Tensor::from_slice(&CORNERS[1]).to_device(dev);
     let centre_c = Tensor::from_slice(&CORNERS[3]).to_device(dev);
     let seam_top: Vec<[f32; 2]> = p.seam_a.iter().filter(|x| x.1 == 1).map(|x| x.0).collect();
@@ -143,13 +129,13 @@ pub fn distil(
             &mut rng,
             dev,
         );
-        let (jp, det) = psi_jacobian(&h, p, &pinv_a, &u, &tri_a, s.jacobian_by_differences)?;
+        let (jp, det) = psi_jacobian(&h, p, pinv_a, &u, &tri_a, s.jacobian_by_differences)?;
         let l_fold = (-det.sign() * (-&det).exp())
             .clamp_min(0.0)
             .mean(Kind::Float);
         let mut loss = &l_match * w_match + &l_fold * s.w_fold;
         if s.w_smooth > 0.0 {
-            let (jq, _) = psi_jacobian(&h, p, &pinv_a, &u_nb, &tri_a, s.jacobian_by_differences)?;
+            let (jq, _) = psi_jacobian(&h, p, pinv_a, &u_nb, &tri_a, s.jacobian_by_differences)?;
             let l_smooth = (jp - jq)
                 .square()
                 .sum_dim_intlist([1i64, 2].as_slice(), false, Kind::Float)
@@ -310,7 +296,7 @@ mod fit_tests {
         let problem = MapProblem {
             surface_b: &surf,
             locate_b: &locate,
-            jac_a: surf.all_jacobians(),
+            pinv_a: surf.all_jacobian_pinvs(),
             tri_uv_a: faces
                 .iter()
                 .map(|f| f.map(|v| [uv[v as usize][0] as f32, uv[v as usize][1] as f32]))

@@ -74,10 +74,11 @@ pub struct MapProblem<'a> {
     /// B's surface over its square, and its point location: UV → triangle (clamped into the square).
     pub surface_b: &'a dyn Surface,
     pub locate_b: &'a (dyn Fn(&[[f32; 2]]) -> Vec<i64> + Sync),
-    /// A's surface Jacobians per A triangle `[F_A, 3, 2]` (for Ψ's Jacobian), and A's UV triangles
+    /// The pseudo-inverses (JᵀJ)⁻¹Jᵀ of A's surface Jacobians per A triangle `[F_A, 2, 3]` (for Ψ's
+    /// Jacobian; `PlSurface::all_jacobian_pinvs`, in double precision), and A's UV triangles
     /// (corner UVs) with their 3D areas inside the square, for sampling (triangles may reach past the
     /// square: points are drawn inside only).
-    pub jac_a: Tensor,
+    pub pinv_a: Tensor,
     pub tri_uv_a: Vec<[[f32; 2]; 3]>,
     pub tri_area_a: Vec<f64>,
     /// Matches: UV on A, 3D point on B.

@@ -55,6 +55,11 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
         paint.set_color(
             Color::from_rgba(1.0, 1.0 - 0.8 * t, 1.0 - 0.8 * t, 1.0).unwrap_or(Color::WHITE),
         );
+        // A triangle under a hundredth of a pixel does not show (and tiny-skia warns on each).
+        let [a, b, c] = face.map(|v| to_px(p.cover.uv[v as usize], size, x0));
+        if ((b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1)).abs() < 0.02 {
+            continue;
+        }
         if let Some(path) = polyline(face.map(|v| p.cover.uv[v as usize]), true, size, x0) {
             pix.fill_path(
                 &path,

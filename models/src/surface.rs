@@ -124,7 +124,7 @@ fn pseudo_inverse(a: &[[f64; 2]; 3]) -> [f64; 6] {
     let eps = 1e-8 * (g00 + g11);
     let (g00, g11) = (g00 + eps, g11 + eps);
     let det = g00 * g11 - g01 * g01;
-    if !(det > 0.0) || !det.is_finite() {
+    if !det.is_finite() || det <= 0.0 {
         return [0.0; 6];
     }
     let inv = [[g11 / det, -g01 / det], [-g01 / det, g00 / det]];

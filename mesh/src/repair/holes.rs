@@ -441,6 +441,9 @@ fn fair(w: &mut Work, first: usize, fill: &[(usize, f64)], ring: &[usize]) -> bo
     true
 }
 
+/// Whether a fill (its faces with their target edge lengths) is good enough to keep.
+type Usable<'a> = dyn Fn(&Work, &[(usize, f64)]) -> bool + 'a;
+
 /// How far one hole's fill got.
 #[derive(Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 enum Closed {
@@ -459,7 +462,7 @@ fn close(
     (first_face, first_new): (usize, usize),
     fixed: &HashSet<(u32, u32)>,
     ring: &[usize],
-    usable: &dyn Fn(&Work, &[(usize, f64)]) -> bool,
+    usable: &Usable<'_>,
 ) -> Option<Closed> {
     let clipped = Snapshot::take(w, first_face, first_new, fill);
     refine(w, fill, fixed);

@@ -337,6 +337,10 @@ pub(crate) enum Bench {
         /// Only these pair lines (0-based, comma-separated).
         #[arg(long, value_delimiter = ',')]
         only: Vec<usize>,
+        /// Also map each clean pair with `semmap A B`'s defaults, in the same run, and report its Acc
+        /// and the ratio (the goal: the scan within 1.2× of the clean pair).
+        #[arg(long)]
+        clean: bool,
     },
     /// Fuzzy-match quality against ground truth on a dataset's pairs, for several settings:
     /// median / mean geodesic error (×100 / √area) of the lifted matches, counts and times.

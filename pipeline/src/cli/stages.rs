@@ -627,14 +627,7 @@ pub(crate) fn map_cmd(
     } = semmap::pair::map_stage(a, b, &ms, &s, None, (&cache, &key), &mut |e| bars.event(e))?;
     let tables = semmap::pair::FileTables::new(&r, &ra, &rb);
     let acc = match &gt {
-        Some((ga, gb)) => Some(semmap::metrics::accuracy(
-            &rb.file,
-            &tables.a_to_b,
-            ga,
-            gb,
-            1000,
-            0,
-        )?),
+        Some((ga, gb)) => Some(tables.accuracy(&rb.file, ga, gb)?),
         None => None,
     };
     std::fs::create_dir_all(out)

@@ -408,6 +408,17 @@ impl FileTables {
             b_to_a_in_hole,
         }
     }
+
+    /// Acc of the A → B table against ground-truth landmarks of the files (`gt_a[i]` on A's file
+    /// corresponds to `gt_b[i]` on `b_file`), by FORMATS' measure on 1,000 sampled landmarks.
+    pub fn accuracy(
+        &self,
+        b_file: &Mesh,
+        gt_a: &[u32],
+        gt_b: &[u32],
+    ) -> Result<crate::eval::ErrorStats, crate::geodesic::GeodesicError> {
+        crate::metrics::accuracy(b_file, &self.a_to_b, gt_a, gt_b, 1000, 0)
+    }
 }
 
 /// Cone choices tried, in rank order, until both layouts are bijective (each failure costs ~50 ms).
@@ -696,14 +707,7 @@ pub fn run_loaded(
     t = Instant::now();
     let tables = FileTables::new(&stage.map, &ra, &rb);
     let acc = match &gt {
-        Some((ga, gb)) => Some(crate::metrics::accuracy(
-            &rb.file,
-            &tables.a_to_b,
-            ga,
-            gb,
-            1000,
-            0,
-        )?),
+        Some((ga, gb)) => Some(tables.accuracy(&rb.file, ga, gb)?),
         None => None,
     };
     if acc.is_some() {

@@ -32,7 +32,8 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             out,
             pairs,
             only,
-        } => bench_register(&dataset, &out, pairs, &only),
+            clean,
+        } => bench_register(&dataset, &out, pairs, &only, clean),
         Bench::Vit { sizes, repeat } => {
             let sizes: Vec<usize> = sizes
                 .split(',')

@@ -14,13 +14,14 @@ pub(crate) fn bench_register(
     out: &Path,
     pairs: Option<usize>,
     only: &[usize],
+    clean: bool,
 ) -> Result<ExitCode> {
     let ds = semmap::bench::Dataset::open(dataset)?;
     let mut rows = Vec::new();
     println!(
-        "| pair | holes | fill % | Acc all | Acc real | Inv % | template vertices in holes | s |"
+        "| pair | holes | fill % | Acc all | Acc real | clean Acc | ratio | Inv % | template vertices in holes | s |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for (i, (na, nb)) in ds.first(pairs).iter().enumerate() {
         if !only.is_empty() && !only.contains(&i) {
             continue;
@@ -47,7 +48,7 @@ pub(crate) fn bench_register(
         let mut map = match semmap::register::run(&scan_path, &template, &s, &cache, &mut |_| {}) {
             Ok(m) => m,
             Err(e) => {
-                println!("| {na} → {nb} | {} | failed: {e} | | | | | |", damage.holes);
+                println!("| {na} → {nb} | {} | failed: {e} | | | | | | | |", damage.holes);
                 rows.push(
                     serde_json::json!({ "line": i, "a": na, "b": nb, "error": e.to_string() }),
                 );
@@ -59,25 +60,42 @@ pub(crate) fn bench_register(
         let [ra, rb] = &map.repaired;
         let va = semmap::eval::load_vts(&ds.corres(na), a.vertices.len())?;
         let vb = semmap::eval::load_vts(&ds.corres(nb), rb.file.vertices.len())?;
-        let acc_all = semmap::metrics::accuracy(&rb.file, &map.tables.a_to_b, &va, &vb, 1000, 0)?;
+        let acc_all = map.tables.accuracy(&rb.file, &va, &vb)?;
         let (ra_ids, rb_ids): (Vec<u32>, Vec<u32>) = va
             .iter()
             .zip(&vb)
             .filter(|(x, _)| ra.kept[**x as usize])
             .map(|(x, y)| (*x, *y))
             .unzip();
-        let acc_real =
-            semmap::metrics::accuracy(&rb.file, &map.tables.a_to_b, &ra_ids, &rb_ids, 1000, 0)?;
+        let acc_real = map.tables.accuracy(&rb.file, &ra_ids, &rb_ids)?;
         let fill = 100.0 * (ra.mesh.area() - ra.file.area()).max(0.0) / a.area();
         let in_holes = map.tables.b_to_a_in_hole.iter().filter(|&&h| h).count();
+        // The clean pair, mapped as `semmap A B` maps it.
+        let clean_acc = if clean {
+            let inputs = semmap::pair::PairInputs::new(ds.shape(na), &template);
+            let cs = semmap::pair::PairSettings::for_files(&ds.shape(na), &template);
+            let cache = semmap::cache::StageCache::new(&dir.join("clean"), true);
+            match semmap::pair::run(&inputs, &cs, &cache, &mut |_| {}) {
+                Ok(m) => Some(m.tables.accuracy(&m.repaired[1].file, &va, &vb)?),
+                Err(e) => {
+                    println!("| {na} → {nb} (clean) | failed: {e} | | | | | | | | |");
+                    None
+                }
+            }
+        } else {
+            None
+        };
+        let (clean_s, ratio_s) = clean_acc.as_ref().map_or((String::new(), String::new()), |c| {
+            (format!("{:.1}", c.mean), format!("{:.2}", acc_all.mean / c.mean))
+        });
         println!(
-            "| {na} → {nb} | {} | {fill:.2} | {:.1} | {:.1} | {:.2} | {in_holes} | {secs:.0} |",
+            "| {na} → {nb} | {} | {fill:.2} | {:.1} | {:.1} | {clean_s} | {ratio_s} | {:.2} | {in_holes} | {secs:.0} |",
             damage.holes, acc_all.mean, acc_real.mean, map.map.inv_percent
         );
         rows.push(serde_json::json!({
             "line": i, "a": na, "b": nb, "holes": damage.holes, "fill_percent": fill,
             "acc_all": acc_all, "acc_real": acc_real, "inv_percent": map.map.inv_percent,
-            "template_vertices_in_holes": in_holes, "seconds": secs,
+            "template_vertices_in_holes": in_holes, "seconds": secs, "clean_acc": clean_acc,
             "repairs": ra.log,
         }));
         mesh::write_atomic(
@@ -96,8 +114,9 @@ pub(crate) fn bench_register(
     };
     let (am, amed) = mean("acc_all");
     let (rm, rmed) = mean("acc_real");
+    let (cm, cmed) = mean("clean_acc");
     println!(
-        "| **mean / median of pair means** | | | {am:.1} / {amed:.1} | {rm:.1} / {rmed:.1} | | | |"
+        "| **mean / median of pair means** | | | {am:.1} / {amed:.1} | {rm:.1} / {rmed:.1} | {cm:.1} / {cmed:.1} | | | | |"
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -10,6 +10,7 @@ pub mod geodesic;
 pub mod graph;
 pub mod io;
 pub mod repair;
+pub mod smooth;
 pub mod surface_point;
 pub mod topology;
 pub mod up;

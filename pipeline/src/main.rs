@@ -126,7 +126,11 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 threads,
             )
         }
-        Command::Register { pair, max_faces } => register_cmd(&pair, max_faces),
+        Command::Register {
+            pair,
+            max_faces,
+            smooth_renders,
+        } => register_cmd(&pair, max_faces, smooth_renders),
         Command::Doctor => doctor(),
         Command::Apply { dir, points, out } => apply_cmd(&dir, &points, out.as_deref()),
         Command::Eval {

@@ -39,6 +39,17 @@ pub fn fuzzy_matches(
 ) -> Result<MatchSet, MatchError> {
     vit.check_size(s.render.size as usize)?;
     vit.check_size(s.align_size as usize)?;
+    // The copies that are oriented and rendered: same faces, so what is lifted names the shapes'
+    // own surfaces.
+    fn smoothed(m: &Mesh, steps: usize) -> std::borrow::Cow<'_, Mesh> {
+        if steps == 0 {
+            std::borrow::Cow::Borrowed(m)
+        } else {
+            std::borrow::Cow::Owned(crate::mesh::smooth::taubin(m, steps))
+        }
+    }
+    let (a, b) = (smoothed(a, s.smooth[0]), smoothed(b, s.smooth[1]));
+    let (a, b) = (a.as_ref(), b.as_ref());
     let (alignment, orientation, rot_a, rot_b) = if s.skip_alignment {
         let (up, _) = up.resolve(a, b);
         (None, None, fixed_up(&up.a)?, fixed_up(&up.b)?)

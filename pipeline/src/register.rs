@@ -25,7 +25,11 @@ use crate::cache::StageCache;
 use crate::mesh::{ClosestPoint, FacePoint, RepairSettings, SurfacePoint, Vec3};
 use crate::pair::{self, Event, Level, PairError, PairInputs, PairMap, PairSettings, Progress};
 
-/// What registration runs with: the pair settings, with the scan's repair for scans.
+/// Taubin steps of the scan's rendered copy ([`crate::matching::MatchSettings::smooth`]).
+pub const SMOOTH_SCAN: usize = 5;
+
+/// What registration runs with: the pair settings, with the scan's repair for scans and its
+/// rendered copy smoothed.
 #[derive(Clone, Debug)]
 pub struct RegisterSettings {
     pub pair: PairSettings,
@@ -41,6 +45,7 @@ impl RegisterSettings {
             Some(RepairSettings::for_scans()),
             Some(RepairSettings::default()),
         ];
+        pair.matching.smooth = [SMOOTH_SCAN, 0];
         RegisterSettings {
             pair,
             max_faces: Some(20_000),

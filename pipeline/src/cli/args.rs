@@ -168,6 +168,10 @@ pub(crate) enum Command {
         /// the tables are still written for every scan vertex); 0: never.
         #[arg(long, default_value_t = 20_000)]
         max_faces: usize,
+        /// Taubin smoothing steps of the scan's copy that is oriented and rendered for the ViT
+        /// (noise shows as speckled shading); the matches land on the scan itself. 0: as it is.
+        #[arg(long, default_value_t = semmap::register::SMOOTH_SCAN)]
+        smooth_renders: usize,
     },
     /// Fuzzy matches between two shapes: align about the up axis, render both, match ViT patch
     /// descriptors, lift to the surfaces. Writes DIR/matches.bin and DIR/matches.json.

@@ -129,7 +129,7 @@ pub(crate) fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
 }
 
 /// `semmap register SCAN TEMPLATE`: the pair command with the scan repaired as a scan.
-pub(crate) fn register_cmd(p: &PairArgs, max_faces: usize) -> Result<ExitCode> {
+pub(crate) fn register_cmd(p: &PairArgs, max_faces: usize, smooth: usize) -> Result<ExitCode> {
     let (Some(scan), Some(template)) = (&p.a, &p.b) else {
         bail!("semmap register SCAN TEMPLATE: two mesh files are needed");
     };
@@ -148,6 +148,7 @@ pub(crate) fn register_cmd(p: &PairArgs, max_faces: usize) -> Result<ExitCode> {
         },
         ..given
     };
+    s.pair.matching.smooth = [smooth, 0];
     set_threads(p.matching.threads);
     p.surface.apply_device()?;
     let cache = semmap::cache::StageCache::new(&p.out, !p.no_cache);

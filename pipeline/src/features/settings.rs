@@ -41,6 +41,10 @@ pub struct MatchSettings {
     /// Views per ONNX run (alignment: images per run; matching: this many views of both shapes).
     /// 2 (4 images of 224²) runs about 20% faster per image than 1 (`semmap bench vit`).
     pub batch: usize,
+    /// Taubin smoothing steps of the copy of A and of B that is oriented and rendered (0: the shape
+    /// as it is). The matches are lifted onto the same faces of the shape itself. `semmap register`
+    /// smooths the scan: its noise shows as speckled shading that the ViT sees (docs/BENCHMARKS.md).
+    pub smooth: [usize; 2],
 }
 
 impl Default for MatchSettings {
@@ -64,6 +68,7 @@ impl Default for MatchSettings {
             orient_verify_views: (4, 3),
             skip_alignment: false,
             batch: 2,
+            smooth: [0, 0],
         }
     }
 }

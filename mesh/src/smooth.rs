@@ -2,8 +2,8 @@
 //! that removes noise without the shrinking of plain Laplacian smoothing. The connectivity is kept,
 //! so a point given by face and barycentrics names the same place on both meshes.
 //!
-//! Scans are rendered smoothed for the ViT (`MatchSettings::smooth`): measurement noise shows as
-//! speckled shading in the renders, which moved the alignment's heading on noisy scans.
+//! A scan can be rendered smoothed for the ViT (`semmap register --smooth-renders`): measurement
+//! noise shows as speckled shading in the renders.
 
 use rayon::prelude::*;
 

@@ -25,11 +25,13 @@ use crate::cache::StageCache;
 use crate::mesh::{ClosestPoint, FacePoint, RepairSettings, SurfacePoint, Vec3};
 use crate::pair::{self, Event, Level, PairError, PairInputs, PairMap, PairSettings, Progress};
 
-/// Taubin steps of the scan's rendered copy ([`crate::matching::MatchSettings::smooth`]).
-pub const SMOOTH_SCAN: usize = 5;
+/// Taubin steps of the scan's rendered copy ([`crate::matching::MatchSettings::smooth`]) by
+/// default: none. Five steps were measured no better on SMAL_r's generated scans (noise 0.2 % of
+/// the diagonal; Acc mean of the first 5 pairs 29.8 smoothed against 29.6 as scanned,
+/// docs/BENCHMARKS.md); `--smooth-renders` is there for noisier scans.
+pub const SMOOTH_SCAN: usize = 0;
 
-/// What registration runs with: the pair settings, with the scan's repair for scans and its
-/// rendered copy smoothed.
+/// What registration runs with: the pair settings, with the scan's repair for scans.
 #[derive(Clone, Debug)]
 pub struct RegisterSettings {
     pub pair: PairSettings,

@@ -42,8 +42,9 @@ pub struct MatchSettings {
     /// 2 (4 images of 224²) runs about 20% faster per image than 1 (`semmap bench vit`).
     pub batch: usize,
     /// Taubin smoothing steps of the copy of A and of B that is oriented and rendered (0: the shape
-    /// as it is). The matches are lifted onto the same faces of the shape itself. `semmap register`
-    /// smooths the scan: its noise shows as speckled shading that the ViT sees (docs/BENCHMARKS.md).
+    /// as it is). The matches are lifted onto the same faces of the shape itself. For noisy scans,
+    /// whose noise shows as speckled shading (`semmap register --smooth-renders`; measured no better
+    /// at 0.2 % noise, docs/BENCHMARKS.md).
     pub smooth: [usize; 2],
 }
 

@@ -115,8 +115,13 @@ pub(crate) fn bench_register(
     let (am, amed) = mean("acc_all");
     let (rm, rmed) = mean("acc_real");
     let (cm, cmed) = mean("clean_acc");
+    let clean_cell = if clean {
+        format!("{cm:.1} / {cmed:.1}")
+    } else {
+        String::new()
+    };
     println!(
-        "| **mean / median of pair means** | | | {am:.1} / {amed:.1} | {rm:.1} / {rmed:.1} | {cm:.1} / {cmed:.1} | | | | |"
+        "| **mean / median of pair means** | | | {am:.1} / {amed:.1} | {rm:.1} / {rmed:.1} | {clean_cell} | | | | |"
     );
     Ok(ExitCode::SUCCESS)
 }

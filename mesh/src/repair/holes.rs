@@ -171,15 +171,20 @@ impl Snapshot {
         }
     }
 
+    /// Back to this state, from a shorter or a longer one (a hole's fan may have fewer faces and
+    /// vertices than the ear clipping it gives way to): every fill face and vertex is `FILL`.
     fn restore(&self, w: &mut Work, fill: &mut Vec<(usize, f64)>) {
         let nf = self.first_face + self.faces.len();
         w.mesh.faces.truncate(self.first_face);
         w.mesh.faces.extend_from_slice(&self.faces);
-        w.f_origin.truncate(nf);
-        w.f_corner.truncate(nf);
+        w.f_origin.truncate(self.first_face);
+        w.f_origin.resize(nf, FILL);
+        w.f_corner.truncate(self.first_face);
+        w.f_corner.resize(nf, [0, 1, 2]);
         w.mesh.vertices.truncate(self.first_new);
         w.mesh.vertices.extend_from_slice(&self.vertices);
-        w.v_origin.truncate(self.first_new + self.vertices.len());
+        w.v_origin.truncate(self.first_new);
+        w.v_origin.resize(self.first_new + self.vertices.len(), FILL);
         *fill = self.fill.clone();
     }
 }
@@ -554,7 +559,7 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
             },
         });
     }
-    let first_new_all = w.mesh.vertices.len();
+    let first_new = w.mesh.vertices.len();
     let min_area = 1e-12
         * w.mesh
             .bounds()
@@ -635,7 +640,6 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
         closed.push(how);
         fill.extend(one);
     }
-    let first_new = first_new_all;
     let count = |c: Closed| closed.iter().filter(|&&x| x == c).count();
     let how = match (count(Closed::Flat), count(Closed::Unrefined)) {
         (0, 0) => "faired".to_string(),

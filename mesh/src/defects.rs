@@ -127,7 +127,10 @@ pub fn scan(m: &Mesh, d: &ScanDamage) -> Mesh {
                 faces: kept,
             };
             let rep = crate::validate(&trial);
-            if rep.components == 1 && rep.boundary_loops == cut + 1 && rep.non_manifold_vertices == 0 {
+            if rep.components == 1
+                && rep.boundary_loops == cut + 1
+                && rep.non_manifold_vertices == 0
+            {
                 out = trial;
                 cut += 1;
                 break;

@@ -258,6 +258,9 @@ mod tests {
         // direction back as the identity does.
         let pj = p.narrow(0, 1, 1).matmul(&j.narrow(0, 1, 1));
         let pj: Vec<f32> = Vec::<f32>::try_from(pj.reshape([-1])).expect("vec");
-        assert!(pj.iter().all(|x| x.abs() <= 1.0 + 1e-3), "sliver P J = {pj:?}");
+        assert!(
+            pj.iter().all(|x| x.abs() <= 1.0 + 1e-3),
+            "sliver P J = {pj:?}"
+        );
     }
 }

@@ -184,7 +184,8 @@ impl Snapshot {
         w.mesh.vertices.truncate(self.first_new);
         w.mesh.vertices.extend_from_slice(&self.vertices);
         w.v_origin.truncate(self.first_new);
-        w.v_origin.resize(self.first_new + self.vertices.len(), FILL);
+        w.v_origin
+            .resize(self.first_new + self.vertices.len(), FILL);
         *fill = self.fill.clone();
     }
 }
@@ -389,7 +390,10 @@ fn fair(w: &mut Work, first: usize, fill: &[(usize, f64)], ring: &[usize]) -> bo
         })
         .collect();
     let part = Mesh {
-        vertices: global.iter().map(|&v| w.mesh.vertices[v as usize]).collect(),
+        vertices: global
+            .iter()
+            .map(|&v| w.mesh.vertices[v as usize])
+            .collect(),
         faces,
     };
     let topo = Topology::new(&part);
@@ -584,7 +588,10 @@ pub(crate) fn fill(w: &mut Work, s: &RepairSettings) -> Result<(), Refusal> {
             loop_of.extend(lp.iter().map(|&v| (v, i)));
         }
         for (f, face) in w.mesh.faces.iter().enumerate() {
-            let mut ls: Vec<usize> = face.iter().filter_map(|v| loop_of.get(v).copied()).collect();
+            let mut ls: Vec<usize> = face
+                .iter()
+                .filter_map(|v| loop_of.get(v).copied())
+                .collect();
             ls.dedup();
             for l in ls {
                 if ring[l].last() != Some(&f) {

@@ -37,17 +37,22 @@ pub enum OnnxError {
     NoDefaultModel,
 }
 
+/// A path from the environment; a variable set to the empty string counts as unset (as a shell's
+/// `VAR= cmd` or an unexpanded `$X` leaves it).
+fn env_path(name: &str) -> Option<PathBuf> {
+    std::env::var_os(name)
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from)
+}
+
 /// Path of the ONNX Runtime shared library, if one is configured.
 pub fn runtime_library() -> Option<PathBuf> {
-    std::env::var_os("ORT_DYLIB_PATH")
-        .map(PathBuf::from)
-        .or_else(|| option_env!("SEMMAP_ORT_DYLIB").map(PathBuf::from))
+    env_path("ORT_DYLIB_PATH").or_else(|| option_env!("SEMMAP_ORT_DYLIB").map(PathBuf::from))
 }
 
 /// Path of the default ViT (the DinoV2-S/14 backbone prepared by `scripts/setup.sh`), if configured.
 pub fn default_model_path() -> Result<PathBuf, OnnxError> {
-    std::env::var_os("SEMMAP_MODEL")
-        .map(PathBuf::from)
+    env_path("SEMMAP_MODEL")
         .or_else(|| option_env!("SEMMAP_DEFAULT_MODEL").map(PathBuf::from))
         .ok_or(OnnxError::NoDefaultModel)
 }

@@ -141,7 +141,11 @@ fn benchmark_shapes_made_scans_close_and_fair_every_hole() {
             ];
             let l = e(a, b).max(e(b, c)).max(e(c, a));
             let aspect = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() / (l * l);
-            assert!(aspect > 1e-4, "{}: fill face {f} aspect {aspect}", p.display());
+            assert!(
+                aspect > 1e-4,
+                "{}: fill face {f} aspect {aspect}",
+                p.display()
+            );
         }
         // The shape's vertices that the damage left on the surface are all kept.
         let kept = (0..clean.vertices.len()).filter(|&v| r.kept[v]).count();

@@ -48,7 +48,10 @@ pub(crate) fn bench_register(
         let mut map = match semmap::register::run(&scan_path, &template, &s, &cache, &mut |_| {}) {
             Ok(m) => m,
             Err(e) => {
-                println!("| {na} → {nb} | {} | failed: {e} | | | | | | | |", damage.holes);
+                println!(
+                    "| {na} → {nb} | {} | failed: {e} | | | | | | | |",
+                    damage.holes
+                );
                 rows.push(
                     serde_json::json!({ "line": i, "a": na, "b": nb, "error": e.to_string() }),
                 );
@@ -85,9 +88,14 @@ pub(crate) fn bench_register(
         } else {
             None
         };
-        let (clean_s, ratio_s) = clean_acc.as_ref().map_or((String::new(), String::new()), |c| {
-            (format!("{:.1}", c.mean), format!("{:.2}", acc_all.mean / c.mean))
-        });
+        let (clean_s, ratio_s) = clean_acc
+            .as_ref()
+            .map_or((String::new(), String::new()), |c| {
+                (
+                    format!("{:.1}", c.mean),
+                    format!("{:.2}", acc_all.mean / c.mean),
+                )
+            });
         println!(
             "| {na} → {nb} | {} | {fill:.2} | {:.1} | {:.1} | {clean_s} | {ratio_s} | {:.2} | {in_holes} | {secs:.0} |",
             damage.holes, acc_all.mean, acc_real.mean, map.map.inv_percent
@@ -103,25 +111,29 @@ pub(crate) fn bench_register(
             serde_json::to_string_pretty(&rows)?.as_bytes(),
         )?;
     }
+    // Over the pairs that mapped ("–" where none did).
     let mean = |k: &str| {
-        let v: Vec<f64> = rows.iter().filter_map(|r| r[k]["mean"].as_f64()).collect();
-        let mut s = v.clone();
-        s.sort_by(f64::total_cmp);
-        (
-            v.iter().sum::<f64>() / v.len().max(1) as f64,
-            s.get(s.len() / 2).copied().unwrap_or(f64::NAN),
-        )
+        let mut v: Vec<f64> = rows.iter().filter_map(|r| r[k]["mean"].as_f64()).collect();
+        if v.is_empty() {
+            return "–".to_string();
+        }
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        format!("{m:.1} / {:.1}", semmap::eval::median(&mut v))
     };
-    let (am, amed) = mean("acc_all");
-    let (rm, rmed) = mean("acc_real");
-    let (cm, cmed) = mean("clean_acc");
+    let mapped = rows
+        .iter()
+        .filter(|r| r["acc_all"]["mean"].is_f64())
+        .count();
     let clean_cell = if clean {
-        format!("{cm:.1} / {cmed:.1}")
+        mean("clean_acc")
     } else {
         String::new()
     };
     println!(
-        "| **mean / median of pair means** | | | {am:.1} / {amed:.1} | {rm:.1} / {rmed:.1} | {clean_cell} | | | | |"
+        "| **mean / median of pair means** ({mapped} of {} pairs mapped) | | | {} | {} | {clean_cell} | | | | |",
+        rows.len(),
+        mean("acc_all"),
+        mean("acc_real")
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -62,10 +62,34 @@ pub fn fuzzy_matches(
             o.rotation_b,
         )
     };
+    let (matches, foreground_iou) = matches_oriented(vit, a, b, s, &rot_a, &rot_b, &mut progress)?;
+    Ok(MatchSet {
+        matches,
+        alignment,
+        orientation,
+        foreground_iou,
+        views: semmap_render::matching_views(s.views.0, s.views.1).len(),
+    })
+}
+
+/// Render both shapes turned by `rot_a` and `rot_b` (row-major rotations applied before the
+/// matching views) from the matching views of `s`, match every view pair and lift the matches onto
+/// the meshes; also the mean IoU of the PCA foreground against the G-buffer coverage. What
+/// [`fuzzy_matches`] runs after the orientation, and what a heading hypothesis is tested with.
+pub fn matches_oriented(
+    vit: &mut Vit,
+    a: &Mesh,
+    b: &Mesh,
+    s: &MatchSettings,
+    rot_a: &semmap_render::Mat3,
+    rot_b: &semmap_render::Mat3,
+    mut progress: impl FnMut(&str, usize, usize),
+) -> Result<(Vec<Correspondence>, f64), MatchError> {
+    vit.check_size(s.render.size as usize)?;
     let rs = pair_settings(a, b, s.render)?;
     let (ra, rb) = (
-        renderer_rotated(a, &rot_a, rs)?,
-        renderer_rotated(b, &rot_b, rs)?,
+        renderer_rotated(a, rot_a, rs)?,
+        renderer_rotated(b, rot_b, rs)?,
     );
     let views: Vec<View> = semmap_render::matching_views(s.views.0, s.views.1);
     let n = views.len();
@@ -116,11 +140,5 @@ pub fn fuzzy_matches(
             progress("match", k + 1, n);
         }
     }
-    Ok(MatchSet {
-        matches,
-        alignment,
-        orientation,
-        foreground_iou: iou_sum / n as f64,
-        views: n,
-    })
+    Ok((matches, iou_sum / n as f64))
 }

@@ -234,6 +234,15 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
     );
     assert_eq!(rep["inputs"]["a"]["vertices"].as_u64(), Some(nv as u64));
     assert!(rep["fuzzy_matches"].as_u64().unwrap_or(0) > 50, "{rep}");
+    // The confidence and what it is made of; the summary line repeats it.
+    let conf = rep["confidence"].as_f64().expect("confidence");
+    assert!((0.0..=1.0).contains(&conf), "{rep}");
+    assert!(rep["match_consistency"]["coherence"].is_f64(), "{rep}");
+    assert!(
+        String::from_utf8_lossy(&r.stdout).contains(&format!("confidence {conf:.2}")),
+        "{}",
+        String::from_utf8_lossy(&r.stdout)
+    );
     for f in [
         "a.ply",
         "b.ply",

@@ -136,6 +136,34 @@ fn self_matches_land_near_the_truth() {
         err.len()
     );
     assert!(median < 5.0, "median {median}");
+    // Right self-matches are consistent with one orientation-preserving map, and confident.
+    let c = semmap::orient::consistency(&spot, &b, &set.matches);
+    let conf = semmap::pair::report::confidence(&c);
+    eprintln!("self-matches: {c:?}, confidence {conf:.2}");
+    assert!(conf > 0.9 && c.handedness > 0.3, "{c:?} confidence {conf}");
+    // The same matches with B's ends dealt out at random (matches at chance) are not.
+    let mut dealt = set.matches.clone();
+    let mut s = 7u64;
+    for i in (1..dealt.len()).rev() {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let j = (s >> 33) as usize % (i + 1);
+        let (bi, bj) = (dealt[i].b, dealt[j].b);
+        dealt[i].b = bj;
+        dealt[j].b = bi;
+    }
+    let cd = semmap::orient::consistency(&spot, &b, &dealt);
+    let conf_d = semmap::pair::report::confidence(&cd);
+    assert!(conf_d < 0.1, "{cd:?} confidence {conf_d}");
+    // Onto B's mirror image (x negated: the same faces, now inward, which the measure turns
+    // outward by the enclosed volume), the map reverses orientation.
+    let mut mirror = b.clone();
+    for v in &mut mirror.vertices {
+        v[0] = -v[0];
+    }
+    let cm = semmap::orient::consistency(&spot, &mirror, &set.matches);
+    assert!(cm.handedness < -0.3 && cm.global_handedness < 0.0, "{cm:?}");
     // The match file round-trips.
     let dir = tempfile::tempdir().expect("tmp");
     let p = dir.path().join("m.bin");

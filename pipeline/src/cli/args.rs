@@ -406,6 +406,32 @@ pub(crate) enum Bench {
         #[arg(long, default_value = "both")]
         search: String,
     },
+    /// The heading hypotheses of the alignment against the ground truth: the ring's pick, its
+    /// half-turn and the best other heading (≥ 60° from both), each tested with a cheap set of
+    /// fuzzy matches (their handedness: positive for an orientation-preserving map, negative for a
+    /// mirror; and their error ×100/√area). Both shapes turned by the dataset's up axis.
+    Heading {
+        /// Dataset folder (pairs.txt, shapes/, corres/).
+        dataset: PathBuf,
+        /// The dataset's up axis.
+        #[arg(long, allow_hyphen_values = true, default_value = "+y")]
+        up: semmap::mesh::UpAxis,
+        /// Only the first N pairs.
+        #[arg(long)]
+        pairs: Option<usize>,
+        /// Matching views (headings x tilts) of each hypothesis' cheap match set.
+        #[arg(long, default_value = "8x4")]
+        views: String,
+        #[arg(long, default_value_t = 1000)]
+        sample: usize,
+        /// Also write OUT/heading.json (every hypothesis' numbers) and keep each hypothesis'
+        /// matches there (OUT/<pair>_<kind>.bin, reused by a later run with the same OUT).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Only the alignment's pick (its matches' consistency, for the confidence).
+        #[arg(long)]
+        pick_only: bool,
+    },
     /// Up-axis estimates (`--up-a auto`, `--up auto`): every shape of the datasets, the estimated
     /// up axis against the dataset's; then, over each dataset's pairs, the estimate both shapes
     /// share (pooled).

@@ -169,12 +169,18 @@ pub(crate) fn register_cmd(p: &PairArgs, max_faces: usize, smooth: usize) -> Res
 fn summary_line(map: &pair::PairMap, out: &std::path::Path) -> String {
     let (r, rep) = (&map.map, &map.report);
     format!(
-        "{} → {}: {}{} fuzzy matches, {} kept; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}; {:.0} s (matches {:.0} s, map {:.0} s); wrote {}",
+        "{} → {}: {}{} fuzzy matches, {} kept; confidence {:.2}{}; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}; {:.0} s (matches {:.0} s, map {:.0} s); wrote {}",
         map.inputs.a.display(),
         map.inputs.b.display(),
         map.matches.orientation.as_ref().map_or(String::new(), |o| format!("up A {} / B {}, B turned {:.0}°; ", o.up_a, o.up_b, o.alignment.degrees)),
         map.matches.matches.len(),
         r.training.matches_kept,
+        rep.confidence,
+        if rep.confidence < semmap::pair::report::LOW_CONFIDENCE {
+            " (likely wrong: see the warning)"
+        } else {
+            ""
+        },
         r.inv_percent,
         r.inv_jacobian_percent,
         r.bij,

@@ -3,10 +3,12 @@
 //! axes are fixed, estimated or searched is the policy ([`UpChoice`]). Built on [`crate::features`];
 //! [`crate::matching`] runs it first.
 
+mod consistency;
 pub mod estimate;
 mod policy;
 mod search;
 
+pub use consistency::{consistency, Consistency};
 pub use estimate::UpEstimate;
 pub use policy::{Up, UpChoice};
 pub(crate) use search::fixed_up;

@@ -670,6 +670,11 @@ pub fn run_loaded(
     let mut set = set;
     let in_fills = drop_matches_in_fills(&mut set.matches, &ra, &rb);
     let mut said = report::orientation_messages(&set, &s.up);
+    let consistency = crate::orient::consistency(&a, &b, &set.matches);
+    let confidence = report::confidence(&consistency);
+    if let Some(text) = report::low_confidence_message(confidence, &set) {
+        said.push((Level::Warning, text));
+    }
     if in_fills > 0 {
         said.push((
             Level::Note,
@@ -721,6 +726,8 @@ pub fn run_loaded(
         s,
         set: &set,
         stage: &stage,
+        consistency,
+        confidence,
         times,
         cache: report::CacheReport {
             matches: matches_cache,

@@ -13,7 +13,7 @@ use crate::eval::ErrorStats;
 use crate::matching::MatchSet;
 use crate::mesh::{RepairAction, Repaired, UpAxis};
 use crate::orient::estimate::Decided;
-use crate::orient::{Alignment, Orientation, UpChoice};
+use crate::orient::{Alignment, Consistency, Orientation, UpChoice};
 use crate::param::{ConeSettings, Cones, LayoutSettings};
 
 /// Seconds per stage, by name (sorted, as report.json lists them).
@@ -29,6 +29,12 @@ pub(crate) fn lap(times: &mut Seconds, name: &str, t: &mut Instant) {
 /// the notes and warnings the run printed.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct PairReport {
+    /// How likely the map is right, in [0, 1] ([`confidence`]); under [`LOW_CONFIDENCE`] the run
+    /// warns that the map is likely wrong and says what to try.
+    pub confidence: f64,
+    /// What the confidence is computed from: how consistent the fuzzy matches are with one smooth,
+    /// orientation-preserving map.
+    pub match_consistency: Consistency,
     pub inputs: InputsReport,
     pub settings: SettingsReport,
     /// B's neural surface fit, when one was used.
@@ -192,6 +198,8 @@ pub(crate) struct Parts<'a> {
     pub s: &'a PairSettings,
     pub set: &'a MatchSet,
     pub stage: &'a MapStage,
+    pub consistency: Consistency,
+    pub confidence: f64,
     pub times: Seconds,
     pub cache: CacheReport,
     pub acc: Option<ErrorStats>,
@@ -219,6 +227,8 @@ impl PairReport {
                 .collect()
         };
         PairReport {
+            confidence: p.confidence,
+            match_consistency: p.consistency,
             inputs: InputsReport {
                 a: input(&p.inputs.a, ra, &p.tables.b_to_a_in_hole),
                 b: input(&p.inputs.b, rb, &p.tables.a_to_b_in_hole),
@@ -327,4 +337,36 @@ pub fn orientation_messages(set: &MatchSet, up: &UpChoice) -> Vec<(Level, String
         )));
     }
     out
+}
+
+/// Under this confidence the map is reported as likely wrong.
+pub const LOW_CONFIDENCE: f64 = 0.5;
+
+/// The confidence of a pair from its fuzzy matches' consistency: a logistic function of their
+/// coherence (the share of a match's neighbours on A whose partners stay neighbours on B), 0.5 at
+/// [`COHERENCE_AT_HALF`]. Of the single measures tried it separates the pairs mapped at chance
+/// best (AUROC 0.93 over the 54 benchmark pairs; docs/BENCHMARKS.md, "Confidence").
+pub fn confidence(c: &Consistency) -> f64 {
+    1.0 / (1.0 + (-(c.coherence - COHERENCE_AT_HALF) / COHERENCE_SCALE).exp())
+}
+
+/// The coherence at which [`confidence`] is 0.5: the threshold chosen with SMAL_r held out and with
+/// FAUST_5k held out (on the other two datasets each time; with TOSCA held out it is 0.215).
+pub const COHERENCE_AT_HALF: f64 = 0.16;
+/// How fast [`confidence`] rises with the coherence.
+pub const COHERENCE_SCALE: f64 = 0.02;
+
+/// The warning for a likely wrong map, with what to try.
+pub fn low_confidence_message(confidence: f64, set: &MatchSet) -> Option<String> {
+    (confidence < LOW_CONFIDENCE).then(|| {
+        let turned = set.orientation.as_ref().map_or(String::new(), |o| {
+            format!(
+                " (B was turned {:.0}° about its up axis {}, A's up {})",
+                o.alignment.degrees, o.up_b, o.up_a
+            )
+        });
+        format!(
+            "the map is likely wrong (confidence {confidence:.2} < {LOW_CONFIDENCE}): the fuzzy matches do not agree on one map{turned}; try giving the up axes (--up-a, --up-b) or checking the heading in summary.png"
+        )
+    })
 }

@@ -1,5 +1,6 @@
 //! `semmap bench …`: benchmarks and measurements against the benchmark datasets (docs/BENCHMARKS.md).
 
+mod heading;
 mod matches;
 mod orient;
 mod param;
@@ -11,6 +12,7 @@ use anyhow::Result;
 use semmap::mesh::{self, shapes};
 
 use super::*;
+use heading::bench_heading;
 use matches::{bench_cones, bench_matches};
 use orient::{bench_align, bench_orient, bench_up};
 use param::bench_param;
@@ -66,6 +68,23 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             sample,
             search,
         } => bench_orient(&dataset, up, pairs, &views, sample, &search),
+        Bench::Heading {
+            dataset,
+            up,
+            pairs,
+            views,
+            sample,
+            out,
+            pick_only,
+        } => bench_heading(
+            &dataset,
+            up,
+            pairs,
+            &views,
+            sample,
+            out.as_deref(),
+            pick_only,
+        ),
         Bench::Up {
             datasets,
             up,

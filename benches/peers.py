@@ -153,6 +153,7 @@ def main():
                 r["stage_seconds"] = rep["seconds"]
                 o = rep.get("orientation") or {}
                 r["up"] = [o.get("up_a"), o.get("up_b")]
+                r["confidence"] = rep.get("confidence")
             row[m] = r
             print(f"{row['pair']:<44} {m:<8} " + (f"Acc {r['acc']:6.1f}  Inv {r['inv']:5.2f}%  Bij {r['bij']:.4f}  {wall:6.1f} s  {rss:6.0f} MiB" if "acc" in r else f"failed: {r.get('error', '')[-120:]!r}"), flush=True)
         rows.append(row)
@@ -172,6 +173,14 @@ def main():
     secs = statistics.median([o["seconds"] for o in ours]) if ours else float("nan")
     rss = max([o["peak_rss_mib"] for o in ours], default=float("nan"))
     print(f"| {len(rows)} pairs | " + " | ".join(cell) + f" | {secs:.0f} | {rss:.0f} |")
+    # How well `confidence` separates the pairs mapped at chance (Acc > 30) from the others.
+    scored = [(o["confidence"], o["acc"] > 30) for o in ours if o.get("confidence") is not None and "acc" in o]
+    bad = [c for c, at_chance in scored if at_chance]
+    good = [c for c, at_chance in scored if not at_chance]
+    if scored:
+        auroc = (sum((g > b) + 0.5 * (g == b) for g in good for b in bad) / (len(good) * len(bad))) if bad and good else float("nan")
+        print(f"confidence: at chance (Acc > 30) flagged (< 0.5) {sum(c < 0.5 for c in bad)}/{len(bad)}, "
+              f"others flagged {sum(c < 0.5 for c in good)}/{len(good)}, AUROC {auroc:.3f}")
 
 
 if __name__ == "__main__":

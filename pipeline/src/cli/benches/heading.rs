@@ -50,6 +50,9 @@ pub(crate) fn bench_heading(
 ) -> Result<ExitCode> {
     let ds = semmap::bench::Dataset::open(dir)?;
     let grid = parse_grid(views)?;
+    if let Some(o) = out {
+        std::fs::create_dir_all(o)?;
+    }
     let mut vit = default_vit()?;
     let align = semmap::matching::MatchSettings::default();
     let cheap = semmap::matching::MatchSettings {
@@ -110,7 +113,6 @@ pub(crate) fn bench_heading(
                         |_, _, _| {},
                     )?;
                     if let Some(p) = &saved {
-                        std::fs::create_dir_all(out.unwrap_or(Path::new(".")))?;
                         semmap::mesh::correspondence::save(p, &m)?;
                     }
                     m

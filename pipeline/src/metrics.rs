@@ -203,33 +203,29 @@ mod tests {
     use super::*;
     use crate::mesh::shapes;
 
-    fn vertex_image(m: &Mesh, v: usize) -> FacePoint {
-        let (f, k) = m
-            .faces
-            .iter()
-            .enumerate()
-            .find_map(|(f, t)| t.iter().position(|&x| x as usize == v).map(|k| (f, k)))
-            .expect("used vertex");
-        let mut bary = [0.0; 3];
-        bary[k] = 1.0;
-        FacePoint {
-            face: f as u32,
-            bary,
-        }
+    /// Every vertex of `m` as a point of one of its faces (the identity table).
+    fn vertex_images(m: &Mesh) -> Vec<FacePoint> {
+        let topo = crate::mesh::Topology::new(m);
+        (0..m.vertices.len() as u32)
+            .map(|v| {
+                let (face, bary) = crate::mesh::SurfacePoint::Vertex(v)
+                    .in_face(m, &topo)
+                    .expect("used vertex");
+                FacePoint { face, bary }
+            })
+            .collect()
     }
 
     #[test]
     fn identity_tables_have_no_inversions_and_no_round_trip_error() {
         let m = shapes::blob(3);
-        let id: Vec<FacePoint> = (0..m.vertices.len()).map(|v| vertex_image(&m, v)).collect();
+        let id = vertex_images(&m);
         assert_eq!(inv(&m, &m, &id), (0.0, 0.0));
         assert!(bij(&m, &m, &id, &id) < 1e-12);
         // Onto the same surface with every face turned over, every mapped triangle faces against it.
         let mut flipped = m.clone();
         flipped.faces.iter_mut().for_each(|f| f.swap(1, 2));
-        let id_flipped: Vec<FacePoint> = (0..m.vertices.len())
-            .map(|v| vertex_image(&flipped, v))
-            .collect();
+        let id_flipped = vertex_images(&flipped);
         assert!(inv(&m, &flipped, &id_flipped).0 > 99.0);
     }
 

@@ -174,54 +174,31 @@ fn global_handedness(ends: &[(Vec3, Vec3, Vec3, Vec3)]) -> f64 {
             mb[d] += e.2[d] / n;
         }
     }
-    let (mut c, mut sigma) = ([[0.0f64; 3]; 3], [[0.0f64; 3]; 3]);
+    let (mut c, mut sigma) = (faer::Mat::<f64>::zeros(3, 3), faer::Mat::<f64>::zeros(3, 3));
     for e in ends {
         let (x, u) = (sub(e.0, ma), sub(e.2, mb));
         for i in 0..3 {
             for j in 0..3 {
-                c[i][j] += u[i] * x[j] / n;
-                sigma[i][j] += x[i] * x[j] / n;
+                c[(i, j)] += u[i] * x[j] / n;
+                sigma[(i, j)] += x[i] * x[j] / n;
             }
         }
     }
-    let Some(inv) = inverse3(&sigma) else {
+    if sigma.determinant().abs() < 1e-300 {
         return 0.0;
-    };
-    let m = faer::Mat::<f64>::from_fn(3, 3, |i, j| (0..3).map(|k| c[i][k] * inv[k][j]).sum());
-    let det = det3(&[0, 1, 2].map(|i| [0, 1, 2].map(|j| m[(i, j)])));
-    let Ok(sv) = m.singular_values() else {
+    }
+    use faer::linalg::solvers::Solve;
+    // Mᵀ = Σ⁻¹·Cᵀ (Σ symmetric): the same determinant and singular values as M.
+    let mt = sigma.partial_piv_lu().solve(c.transpose());
+    let Ok(sv) = mt.singular_values() else {
         return 0.0;
     };
     let (hi, lo) = (sv[0].max(sv[2]), sv[0].min(sv[2]));
     if hi > 0.0 {
-        det.signum() * lo / hi
+        mt.determinant().signum() * lo / hi
     } else {
         0.0
     }
-}
-
-fn det3(m: &[[f64; 3]; 3]) -> f64 {
-    m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-}
-
-/// The inverse of a 3×3 matrix by cofactors (`None` when singular).
-fn inverse3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
-    let d = det3(m);
-    if d.abs() < 1e-300 {
-        return None;
-    }
-    let mut inv = [[0.0; 3]; 3];
-    for (i, row) in inv.iter_mut().enumerate() {
-        for (j, x) in row.iter_mut().enumerate() {
-            // Cofactor of m[j][i].
-            let (r0, r1) = ((j + 1) % 3, (j + 2) % 3);
-            let (c0, c1) = ((i + 1) % 3, (i + 2) % 3);
-            *x = (m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0]) / d;
-        }
-    }
-    Some(inv)
 }
 
 #[cfg(test)]
@@ -238,16 +215,12 @@ mod tests {
                 .map(|(i, &v)| GeomWithData::new(v, i))
                 .collect(),
         );
+        let topo = crate::mesh::Topology::new(m);
         let corner = |v: usize| {
-            let (f, k) = m
-                .faces
-                .iter()
-                .enumerate()
-                .find_map(|(f, face)| face.iter().position(|&x| x as usize == v).map(|k| (f, k)))
+            let (f, bary) = crate::mesh::SurfacePoint::Vertex(v as u32)
+                .in_face(m, &topo)
                 .expect("every vertex is in a face");
-            let mut bary = [0.0; 3];
-            bary[k] = 1.0;
-            FacePoint::new(f as u32, bary)
+            FacePoint::new(f, bary)
         };
         (0..m.vertices.len())
             .map(|v| {

@@ -727,7 +727,6 @@ pub fn run_loaded(
         set: &set,
         stage: &stage,
         consistency,
-        confidence,
         times,
         cache: report::CacheReport {
             matches: matches_cache,

@@ -199,7 +199,6 @@ pub(crate) struct Parts<'a> {
     pub set: &'a MatchSet,
     pub stage: &'a MapStage,
     pub consistency: Consistency,
-    pub confidence: f64,
     pub times: Seconds,
     pub cache: CacheReport,
     pub acc: Option<ErrorStats>,
@@ -227,7 +226,7 @@ impl PairReport {
                 .collect()
         };
         PairReport {
-            confidence: p.confidence,
+            confidence: confidence(&p.consistency),
             match_consistency: p.consistency,
             inputs: InputsReport {
                 a: input(&p.inputs.a, ra, &p.tables.b_to_a_in_hole),

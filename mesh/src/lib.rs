@@ -11,6 +11,7 @@ pub mod graph;
 pub mod io;
 pub mod repair;
 pub mod smooth;
+pub mod spectral;
 pub mod surface_point;
 pub mod topology;
 pub mod up;

@@ -7,7 +7,7 @@
 //!   with `k`; see the tests for the measured error against exact (MMP, `gdist`) distances.
 
 mod heat;
-mod laplacian;
+pub(crate) mod laplacian;
 mod steiner;
 
 pub use heat::HeatSolver;

@@ -17,6 +17,7 @@ pub mod pair;
 pub mod param;
 pub mod peers;
 pub mod picture;
+pub mod refine;
 pub mod register;
 pub mod renders;
 pub mod surfaces;

@@ -5,7 +5,7 @@
 use rayon::prelude::*;
 use rstar::primitives::GeomWithData;
 use rstar::RTree;
-use semmap_models::distil::{distil, DistilReport, DistilSettings, MapH, MapProblem};
+use semmap_models::distil::{distil_from, DistilReport, DistilSettings, MapH, MapProblem};
 use semmap_models::neural::NeuralSurface;
 use semmap_models::surface::{PlSurface, Surface};
 
@@ -96,7 +96,8 @@ fn locate32(p: &SquareParam, u: &[f32; 2]) -> FacePoint {
 /// Distil the map from A to B and evaluate it. `a` and `b` are the meshes as parametrized (any
 /// scale: B is normalized to the unit box inside, as the reference does). B's surface in the match
 /// term is the exact piecewise-linear map, or `neural_b` (fitted to B in the unit box:
-/// [`crate::surfaces::fit_for_map`]); the tables are located on B's layout either way.
+/// [`crate::surfaces::fit_for_map`]); the tables are located on B's layout either way. `start`: a map
+/// to start the distillation from (the refinement's second pass), else the identity.
 #[allow(clippy::too_many_arguments)]
 pub fn map_pair(
     a: &Mesh,
@@ -106,6 +107,7 @@ pub fn map_pair(
     matches: &[Correspondence],
     s: &DistilSettings,
     neural_b: Option<&NeuralSurface>,
+    start: Option<&MapH>,
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<(MapH, MapResult), MapError> {
     let dev = semmap_models::device();
@@ -181,7 +183,7 @@ pub fn map_pair(
         match_q_b,
         seam_a,
     };
-    let (h, training) = distil(&problem, s, progress)?;
+    let (h, training) = distil_from(&problem, s, start, progress)?;
 
     // A → B: every vertex of A.
     let uv_a: Vec<[f32; 2]> = vertex_uvs(a, pa).into_iter().map(f32uv).collect();

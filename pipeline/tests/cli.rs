@@ -192,6 +192,10 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
             "2x1",
             "--iterations",
             its,
+            "--refine-iterations",
+            "40",
+            "--refine-k",
+            "30",
             "--threads",
             "1",
             "--up=+y",
@@ -238,6 +242,19 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
     let conf = rep["confidence"].as_f64().expect("confidence");
     assert!((0.0..=1.0).contains(&conf), "{rep}");
     assert!(rep["match_consistency"]["coherence"].is_f64(), "{rep}");
+    // The geometric refinement ran (ZoomOut's vertex pairs both ways: one per vertex of each
+    // shape) and kept the semantic map's metrics beside its own.
+    assert_eq!(
+        rep["refine"]["matches"].as_u64(),
+        Some(2 * nv as u64),
+        "{rep}"
+    );
+    assert!(rep["refine"]["before"]["inv_percent"].is_f64(), "{rep}");
+    assert_eq!(
+        rep["refine"]["settings"]["k_end"].as_u64(),
+        Some(30),
+        "{rep}"
+    );
     assert!(
         String::from_utf8_lossy(&r.stdout).contains(&format!("confidence {conf:.2}")),
         "{}",
@@ -483,6 +500,7 @@ fn defective_files_are_repaired_and_listed() {
         "2x1",
         "--iterations",
         "60",
+        "--no-refine",
         "--threads",
         "1",
         "--up=+y",
@@ -608,6 +626,10 @@ fn check_registration(
         "4x2",
         "--iterations",
         "300",
+        "--refine-iterations",
+        "150",
+        "--refine-k",
+        "60",
         "--up=+y",
         "--max-faces",
         max_faces,

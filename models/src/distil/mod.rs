@@ -32,6 +32,17 @@ pub fn distil(
     s: &DistilSettings,
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<(MapH, DistilReport), ModelError> {
+    distil_from(p, s, None, progress)
+}
+
+/// [`distil`] started from the weights of `start` (a map of the same width and depth) instead of the
+/// identity: a second, shorter distillation from new matches (the geometric refinement).
+pub fn distil_from(
+    p: &MapProblem,
+    s: &DistilSettings,
+    start: Option<&MapH>,
+    progress: &mut dyn FnMut(usize, f64),
+) -> Result<(MapH, DistilReport), ModelError> {
     let t0 = std::time::Instant::now();
     let dev = crate::device();
     // libtorch's generator is global: seed and initialise under a lock, so that maps trained side by
@@ -43,6 +54,11 @@ pub fn distil(
         crate::seed(s.seed);
         MapH::new(s, dev)
     };
+    let mut h = h;
+    if let Some(h0) = start {
+        h.vs.copy(&h0.vs)?;
+    }
+    let h = h;
     let mut opt = nn::Adam::default().build(&h.vs, s.lr)?;
     let n_matches = p.match_uv_a.len();
     if n_matches == 0 {

@@ -52,7 +52,37 @@ pub(crate) struct PairArgs {
     #[command(flatten)]
     pub(crate) surface: SurfaceOpts,
     #[command(flatten)]
+    pub(crate) refine: RefineOpts,
+    #[command(flatten)]
     pub(crate) repair: RepairOpts,
+}
+
+/// The geometric refinement after the semantic map (ZoomOut both ways, then h distilled again from
+/// its matches; docs/ARCHITECTURE.md).
+#[derive(clap::Args, Clone, Debug)]
+pub(crate) struct RefineOpts {
+    /// Skip the geometric refinement: the semantic map as distilled from the fuzzy matches.
+    #[arg(long)]
+    pub(crate) no_refine: bool,
+    /// Training iterations of the second distillation.
+    #[arg(long, default_value_t = semmap::refine::RefineSettings::default().distil.iterations)]
+    pub(crate) refine_iterations: usize,
+    /// Eigenfunctions ZoomOut ends with.
+    #[arg(long, default_value_t = semmap::refine::RefineSettings::default().k_end)]
+    pub(crate) refine_k: usize,
+}
+
+impl RefineOpts {
+    pub(crate) fn settings(&self, seed: u64) -> Option<semmap::refine::RefineSettings> {
+        if self.no_refine {
+            return None;
+        }
+        let mut r = semmap::refine::RefineSettings::default();
+        r.distil.iterations = self.refine_iterations;
+        r.distil.seed = seed;
+        r.k_end = self.refine_k.max(r.k_start);
+        Some(r)
+    }
 }
 
 /// Repair on load (FORMATS.md): what every command that needs a closed genus-0 surface does with
@@ -215,6 +245,8 @@ pub(crate) enum Command {
         cut: CutOpts,
         #[command(flatten)]
         surface: SurfaceOpts,
+        #[command(flatten)]
+        refine: RefineOpts,
         #[command(flatten)]
         repair: RepairOpts,
         /// Training iterations of h.

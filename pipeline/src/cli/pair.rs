@@ -20,6 +20,7 @@ pub(crate) fn pair_settings(p: &PairArgs, inputs: &PairInputs) -> Result<PairSet
             ..Default::default()
         },
         neural_b: p.surface.settings()?,
+        refine: p.refine.settings(p.seed),
         repair: p.repair.pair(),
         ..matching_part(&p.matching, &inputs.a, &inputs.b)?
     })
@@ -74,6 +75,7 @@ impl Bars {
                         "orienting, then matching",
                     ),
                     Stage::SurfaceB => (step_template("B's neural surface"), ""),
+                    Stage::Refine => (step_template("refine"), ""),
                     _ => (step_template("map"), ""),
                 };
                 let bar = progress_bar(self.quiet, steps, &template);
@@ -169,12 +171,12 @@ pub(crate) fn register_cmd(p: &PairArgs, max_faces: usize, smooth: usize) -> Res
 fn summary_line(map: &pair::PairMap, out: &std::path::Path) -> String {
     let (r, rep) = (&map.map, &map.report);
     format!(
-        "{} → {}: {}{} fuzzy matches, {} kept; confidence {:.2}{}; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}; {:.0} s (matches {:.0} s, map {:.0} s); wrote {}",
+        "{} → {}: {}{} fuzzy matches, {} kept; confidence {:.2}{}; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}{}; {:.0} s (matches {:.0} s, map {:.0} s{}); wrote {}",
         map.inputs.a.display(),
         map.inputs.b.display(),
         map.matches.orientation.as_ref().map_or(String::new(), |o| format!("up A {} / B {}, B turned {:.0}°; ", o.up_a, o.up_b, o.alignment.degrees)),
         map.matches.matches.len(),
-        r.training.matches_kept,
+        rep.kept_matches,
         rep.confidence,
         if rep.confidence < semmap::pair::report::LOW_CONFIDENCE {
             " (likely wrong: see the warning)"
@@ -185,9 +187,11 @@ fn summary_line(map: &pair::PairMap, out: &std::path::Path) -> String {
         r.inv_jacobian_percent,
         r.bij,
         rep.metrics.acc_x100.as_ref().map_or(String::new(), |x| format!("; Acc mean {:.1} (×100/√area)", x.mean)),
+        rep.refine.as_ref().and_then(|f| f.before.acc_x100.as_ref()).map_or(String::new(), |x| format!(", {:.1} before refinement", x.mean)),
         rep.seconds_total,
         rep.secs("matches"),
         rep.secs("map"),
+        if rep.refine.is_some() { format!(", refine {:.0} s", rep.secs("refine")) } else { String::new() },
         out.display()
     )
 }

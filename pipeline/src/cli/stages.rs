@@ -569,7 +569,12 @@ pub(crate) fn map_cmd(
     b_path: &Path,
     matches: &Path,
     out: &Path,
-    (o, so, repair): (&CutOpts, &SurfaceOpts, Option<&mesh::RepairSettings>),
+    (o, so, refine, repair): (
+        &CutOpts,
+        &SurfaceOpts,
+        &RefineOpts,
+        Option<&mesh::RepairSettings>,
+    ),
     iterations: usize,
     (no_filter, autograd_jacobian, w_smooth, w_seam): (bool, bool, Option<f64>, Option<f64>),
     seed: u64,
@@ -597,6 +602,7 @@ pub(crate) fn map_cmd(
     let mut s = semmap::pair::PairSettings::for_files(a_path, b_path);
     (s.cones, s.layout) = o.settings();
     s.neural_b = so.settings()?;
+    s.refine = refine.settings(seed);
     s.distil = semmap_models::distil::DistilSettings {
         iterations,
         seed,
@@ -622,7 +628,7 @@ pub(crate) fn map_cmd(
         pb,
         map: r,
         surface,
-        seconds: [t_cones, t_param, t_surface, t_map],
+        seconds: [t_cones, t_param, t_surface, t_map, t_refine],
         ..
     } = semmap::pair::map_stage(a, b, &ms, &s, None, (&cache, &key), &mut |e| bars.event(e))?;
     let tables = semmap::pair::FileTables::new(&r, &ra, &rb);
@@ -641,14 +647,14 @@ pub(crate) fn map_cmd(
         "inverse_failures": r.inverse_failures,
         "acc_x100": acc, "training": r.training, "settings": s.distil,
         "surface_b": surface.as_ref().map(|(rep, hit)| serde_json::json!({ "fit": rep, "cached": hit })),
-        "seconds": { "cones": t_cones, "cut_and_layout": t_param, "surface": t_surface, "map": t_map, "total": t0.elapsed().as_secs_f64() },
+        "seconds": { "cones": t_cones, "cut_and_layout": t_param, "surface": t_surface, "map": t_map, "refine": t_refine, "total": t0.elapsed().as_secs_f64() },
     });
     mesh::write_atomic(
         &out.join("map.json"),
         serde_json::to_string_pretty(&j)?.as_bytes(),
     )?;
     println!(
-        "matches {} → kept {}; Inv {:.2}% (continuous map: {:.2}%); Bij {:.4}; inverse residual max {:.1e} ({} over 1e-4){}; cones {t_cones:.1} s, layouts {t_param:.1} s, map {t_map:.1} s",
+        "matches {} → kept {}; Inv {:.2}% (continuous map: {:.2}%); Bij {:.4}; inverse residual max {:.1e} ({} over 1e-4){}; cones {t_cones:.1} s, layouts {t_param:.1} s, map {t_map:.1} s, refine {t_refine:.1} s",
         r.training.matches_in,
         r.training.matches_kept,
         r.inv_percent,

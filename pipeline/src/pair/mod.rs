@@ -101,6 +101,9 @@ pub struct PairSettings {
     /// B's surface in the map's match term: `None` for the exact piecewise-linear map, or a neural
     /// surface fitted to B's layout first (cached).
     pub neural_b: Option<NeuralSettings>,
+    /// The geometric refinement after the semantic map (ZoomOut both ways, then a second, short
+    /// distillation from its matches): `None` skips it ([`crate::refine`]).
+    pub refine: Option<crate::refine::RefineSettings>,
     /// Threads for ONNX Runtime (0: all cores). Rayon's and libtorch's pools are the caller's.
     pub threads: usize,
     /// How A's and B's ordinary defects are repaired on load ([`mesh::repair`]); `None` refuses
@@ -123,6 +126,7 @@ impl PairSettings {
             layout: LayoutSettings::default(),
             distil: DistilSettings::default(),
             neural_b: None,
+            refine: Some(crate::refine::RefineSettings::default()),
             threads: 0,
             repair: [
                 Some(RepairSettings::default()),
@@ -145,6 +149,9 @@ pub enum Stage {
     SurfaceB,
     /// The distillation of h (steps: training iterations), then the tables both ways.
     Map,
+    /// The geometric refinement: ZoomOut both ways, then h distilled again from its matches
+    /// (steps: training iterations).
+    Refine,
 }
 
 /// How loud a message is.
@@ -433,8 +440,16 @@ pub struct MapStage {
     pub map: crate::map::MapResult,
     /// B's neural surface fit, when one was used, and whether it came from the cache.
     pub surface: Option<(FitReport, bool)>,
-    /// Seconds for cones, cut + layouts, surface fit, map.
-    pub seconds: [f64; 4],
+    /// The refinement, when it ran: the semantic map before it and what it did.
+    pub refined: Option<Refined>,
+    /// Seconds for cones, cut + layouts, surface fit, map, refinement.
+    pub seconds: [f64; 5],
+}
+
+/// The geometric refinement's record: the map it started from, and the refinement.
+pub struct Refined {
+    pub before: crate::map::MapResult,
+    pub refinement: crate::refine::Refinement,
 }
 
 /// Where B's neural surface is cached: the stage cache and the key of what it depends on upstream.
@@ -497,6 +512,7 @@ pub fn map_stage(
         stage: Stage::Map,
         steps: s.distil.iterations,
     });
+    let neural = surface.as_ref().map(|x| &x.0);
     let (h, map) = crate::map::map_pair(
         a,
         b,
@@ -504,7 +520,8 @@ pub fn map_stage(
         &pb,
         ms,
         &s.distil,
-        surface.as_ref().map(|x| &x.0),
+        neural,
+        None,
         &mut |it, loss| {
             progress(Event::Step {
                 stage: Stage::Map,
@@ -514,6 +531,46 @@ pub fn map_stage(
         },
     )?;
     progress(Event::Finish { stage: Stage::Map });
+    let t_map = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let (h, map, refined) = match &s.refine {
+        None => (h, map, None),
+        Some(rs) => {
+            progress(Event::Start {
+                stage: Stage::Refine,
+                steps: rs.distil.iterations,
+            });
+            let r = crate::refine::refine_matches(a, b, &map.a_to_b, &map.b_to_a, rs)?;
+            let (h2, map2) = crate::map::map_pair(
+                a,
+                b,
+                &pa,
+                &pb,
+                &r.matches,
+                &rs.distil,
+                neural,
+                Some(&h),
+                &mut |it, loss| {
+                    progress(Event::Step {
+                        stage: Stage::Refine,
+                        done: it,
+                        loss: Some(loss),
+                    })
+                },
+            )?;
+            progress(Event::Finish {
+                stage: Stage::Refine,
+            });
+            (
+                h2,
+                map2,
+                Some(Refined {
+                    before: map,
+                    refinement: r,
+                }),
+            )
+        }
+    };
     Ok(MapStage {
         pick,
         pa,
@@ -521,7 +578,14 @@ pub fn map_stage(
         h,
         map,
         surface: surface.map(|(_, rep, hit)| (rep, hit)),
-        seconds: [t_cones, t_param, t_surface, t.elapsed().as_secs_f64()],
+        refined,
+        seconds: [
+            t_cones,
+            t_param,
+            t_surface,
+            t_map,
+            t.elapsed().as_secs_f64(),
+        ],
     })
 }
 
@@ -703,7 +767,7 @@ pub fn run_loaded(
     if cones_cache == Outcome::Miss {
         cache.put_json("cones", &ckey, &stage.pick)?;
     }
-    for (name, secs) in ["cones", "cut_and_layout", "surface", "map"]
+    for (name, secs) in ["cones", "cut_and_layout", "surface", "map", "refine"]
         .into_iter()
         .zip(stage.seconds)
     {
@@ -714,6 +778,13 @@ pub fn run_loaded(
     let acc = match &gt {
         Some((ga, gb)) => Some(tables.accuracy(&rb.file, ga, gb)?),
         None => None,
+    };
+    // Acc of the semantic map before the refinement, to show what the refinement did.
+    let acc_before = match (&gt, &stage.refined) {
+        (Some((ga, gb)), Some(r)) => {
+            Some(FileTables::new(&r.before, &ra, &rb).accuracy(&rb.file, ga, gb)?)
+        }
+        _ => None,
     };
     if acc.is_some() {
         // Scoring against ground truth (Steiner geodesics on B) is not part of making the map.
@@ -734,6 +805,7 @@ pub fn run_loaded(
             key: mkey.hex(),
         },
         acc,
+        acc_before,
         messages,
     });
     let MapStage {

@@ -49,6 +49,8 @@ pub struct PairReport {
     pub orientation: Option<Orientation>,
     pub cones: ConesReport,
     pub metrics: MetricsReport,
+    /// The geometric refinement, when it ran: what it did and the semantic map's metrics before it.
+    pub refine: Option<RefineReport>,
     pub notes: Vec<String>,
     pub warnings: Vec<String>,
 }
@@ -190,6 +192,31 @@ pub struct MetricsReport {
     pub acc_x100: Option<ErrorStats>,
 }
 
+/// The geometric refinement ([`crate::refine`]) in the report.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RefineReport {
+    pub settings: crate::refine::RefineSettings,
+    /// Matches the second distillation was given (ZoomOut's vertex pairs, both ways) and kept.
+    pub matches: usize,
+    pub kept_matches: usize,
+    /// Share of A's (B's) vertices whose image vertex ZoomOut moved.
+    pub moved: [f64; 2],
+    /// Seconds for the two Laplace bases, the two ZoomOuts, the second distillation.
+    pub seconds_basis: f64,
+    pub seconds_zoomout: f64,
+    pub seconds_distil: f64,
+    /// The semantic map's metrics before the refinement (Acc with ground truth).
+    pub before: BeforeReport,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BeforeReport {
+    pub inv_percent: f64,
+    pub bij: f64,
+    pub kept_matches: usize,
+    pub acc_x100: Option<ErrorStats>,
+}
+
 /// What [`PairReport::new`] is built from.
 pub(crate) struct Parts<'a> {
     pub inputs: &'a PairInputs,
@@ -202,6 +229,7 @@ pub(crate) struct Parts<'a> {
     pub times: Seconds,
     pub cache: CacheReport,
     pub acc: Option<ErrorStats>,
+    pub acc_before: Option<ErrorStats>,
     pub messages: Vec<(Level, String)>,
 }
 
@@ -261,7 +289,12 @@ impl PairReport {
             seconds_total: 0.0,
             cache: p.cache,
             fuzzy_matches: p.set.matches.len(),
-            kept_matches: r.training.matches_kept,
+            // The fuzzy matches the semantic map kept (before any refinement).
+            kept_matches: p
+                .stage
+                .refined
+                .as_ref()
+                .map_or(r.training.matches_kept, |x| x.before.training.matches_kept),
             alignment: p.set.alignment.clone(),
             orientation: p.set.orientation.clone(),
             cones: ConesReport {
@@ -280,6 +313,21 @@ impl PairReport {
                 layout_sd_mean: [p.stage.pa.report.sd_mean, p.stage.pb.report.sd_mean],
                 acc_x100: p.acc,
             },
+            refine: p.stage.refined.as_ref().map(|x| RefineReport {
+                settings: p.s.refine.clone().unwrap_or_default(),
+                matches: x.refinement.matches.len(),
+                kept_matches: r.training.matches_kept,
+                moved: x.refinement.moved,
+                seconds_basis: x.refinement.seconds[0],
+                seconds_zoomout: x.refinement.seconds[1],
+                seconds_distil: r.training.seconds,
+                before: BeforeReport {
+                    inv_percent: x.before.inv_percent,
+                    bij: x.before.bij,
+                    kept_matches: x.before.training.matches_kept,
+                    acc_x100: p.acc_before,
+                },
+            }),
             notes: said(Level::Note),
             warnings: said(Level::Warning),
         }

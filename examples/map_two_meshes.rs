@@ -24,6 +24,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if quick {
         settings.matching.views = (4, 2);
         settings.distil.iterations = 300;
+        if let Some(r) = settings.refine.as_mut() {
+            r.k_end = 40;
+            r.distil.iterations = 100;
+        }
     }
     let out = PathBuf::from(out);
     let cache = StageCache::new(&out, true);

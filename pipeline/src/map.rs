@@ -97,7 +97,8 @@ fn locate32(p: &SquareParam, u: &[f32; 2]) -> FacePoint {
 /// scale: B is normalized to the unit box inside, as the reference does). B's surface in the match
 /// term is the exact piecewise-linear map, or `neural_b` (fitted to B in the unit box:
 /// [`crate::surfaces::fit_for_map`]); the tables are located on B's layout either way. `start`: a map
-/// to start the distillation from (the refinement's second pass), else the identity.
+/// to start the distillation from (the refinement's second pass), else the identity. `keypoints`:
+/// user landmarks, held every step and never filtered ([`crate::landmarks`]).
 #[allow(clippy::too_many_arguments)]
 pub fn map_pair(
     a: &Mesh,
@@ -105,6 +106,7 @@ pub fn map_pair(
     pa: &SquareParam,
     pb: &SquareParam,
     matches: &[Correspondence],
+    keypoints: &[Correspondence],
     s: &DistilSettings,
     neural_b: Option<&NeuralSurface>,
     start: Option<&MapH>,
@@ -148,14 +150,18 @@ pub fn map_pair(
         .zip(&pa.cover.inside)
         .map(|(&f, &inside)| areas_a[f as usize] * inside)
         .collect();
-    let match_uv_a: Vec<[f32; 2]> = matches
-        .iter()
-        .map(|m| f32uv(pa.uv_in_face(m.a.face, m.a.bary)))
-        .collect();
-    let match_q_b: Vec<[f32; 3]> = matches
-        .iter()
-        .map(|m| m.b.position(&bn).map(|x| x as f32))
-        .collect();
+    let uv_a = |ms: &[Correspondence]| -> Vec<[f32; 2]> {
+        ms.iter()
+            .map(|m| f32uv(pa.uv_in_face(m.a.face, m.a.bary)))
+            .collect()
+    };
+    let q_b = |ms: &[Correspondence]| -> Vec<[f32; 3]> {
+        ms.iter()
+            .map(|m| m.b.position(&bn).map(|x| x as f32))
+            .collect()
+    };
+    let (match_uv_a, match_q_b) = (uv_a(matches), q_b(matches));
+    let (keypoint_uv_a, keypoint_q_b) = (uv_a(keypoints), q_b(keypoints));
     let b_ = &pa.cut.boundary;
     let [_, ia, ir, ic] = pa.cut.corners;
     let seam_a: Vec<([f32; 2], u8)> = if pa.orbifold {
@@ -181,6 +187,8 @@ pub fn map_pair(
         tri_area_a,
         match_uv_a,
         match_q_b,
+        keypoint_uv_a,
+        keypoint_q_b,
         seam_a,
     };
     let (h, training) = distil_from(&problem, s, start, progress)?;

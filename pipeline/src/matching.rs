@@ -27,6 +27,15 @@ pub struct MatchSet {
     pub views: usize,
 }
 
+/// The copy of a shape that is oriented and rendered (Taubin-smoothed by `steps`; the same faces).
+fn smoothed(m: &Mesh, steps: usize) -> std::borrow::Cow<'_, Mesh> {
+    if steps == 0 {
+        std::borrow::Cow::Borrowed(m)
+    } else {
+        std::borrow::Cow::Owned(crate::mesh::smooth::taubin(m, steps))
+    }
+}
+
 /// The matching stage: align (unless skipped), render the matching views of both shapes, extract
 /// features, match every view pair, lift the matches onto the input meshes.
 pub fn fuzzy_matches(
@@ -41,13 +50,6 @@ pub fn fuzzy_matches(
     vit.check_size(s.align_size as usize)?;
     // The copies that are oriented and rendered: same faces, so what is lifted names the shapes'
     // own surfaces.
-    fn smoothed(m: &Mesh, steps: usize) -> std::borrow::Cow<'_, Mesh> {
-        if steps == 0 {
-            std::borrow::Cow::Borrowed(m)
-        } else {
-            std::borrow::Cow::Owned(crate::mesh::smooth::taubin(m, steps))
-        }
-    }
     let (a, b) = (smoothed(a, s.smooth[0]), smoothed(b, s.smooth[1]));
     let (a, b) = (a.as_ref(), b.as_ref());
     let (alignment, orientation, rot_a, rot_b) = if s.skip_alignment {
@@ -67,6 +69,42 @@ pub fn fuzzy_matches(
         matches,
         alignment,
         orientation,
+        foreground_iou,
+        views: semmap_render::matching_views(s.views.0, s.views.1).len(),
+    })
+}
+
+/// [`fuzzy_matches`] with B turned against A by `turn_b` (row-major, applied as `turn_b · p`: B's
+/// coordinates onto A's, e.g. from landmarks) instead of the orientation search: A's up as `up`
+/// resolves it (identity where A's up is searched), B turned with A. No alignment or orientation is
+/// recorded.
+pub fn fuzzy_matches_turned(
+    vit: &mut Vit,
+    a: &Mesh,
+    b: &Mesh,
+    s: &MatchSettings,
+    up: &UpChoice,
+    turn_b: &[[f64; 3]; 3],
+    mut progress: impl FnMut(&str, usize, usize),
+) -> Result<MatchSet, MatchError> {
+    vit.check_size(s.render.size as usize)?;
+    let (resolved, _) = up.resolve(a, b);
+    let rot_a = fixed_up(&resolved.a)?;
+    let mut rot_b = [[0.0f32; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            rot_b[i][j] = (0..3)
+                .map(|k| rot_a[i][k] as f64 * turn_b[k][j])
+                .sum::<f64>() as f32;
+        }
+    }
+    let (a, b) = (smoothed(a, s.smooth[0]), smoothed(b, s.smooth[1]));
+    let (matches, foreground_iou) =
+        matches_oriented(vit, &a, &b, s, &rot_a, &rot_b, &mut progress)?;
+    Ok(MatchSet {
+        matches,
+        alignment: None,
+        orientation: None,
         foreground_iou,
         views: semmap_render::matching_views(s.views.0, s.views.1).len(),
     })

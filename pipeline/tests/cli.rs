@@ -721,3 +721,111 @@ fn check_registration(
         .expect("holes repaired");
     assert_eq!(holes["count"].as_u64(), Some(damage.holes as u64));
 }
+
+/// `--landmarks`: spot against a copy turned by a rotation no up-axis search can find (about a
+/// tilted axis): five landmark pairs turn B back (Kabsch), the orientation search is skipped, the
+/// map holds the landmarks and is accurate against the identity; a bad landmark file fails first,
+/// naming the file and the line, and writes nothing.
+#[test]
+fn landmarks_turn_b_and_hold_in_the_map() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let spot = repo().join("examples/spot.obj");
+    let mut m = semmap::mesh::load_mesh(&spot).expect("spot").0;
+    let nv = m.vertices.len();
+    // 100° about the unit axis (1, 2, 2)/3 (Rodrigues).
+    let (k, t) = ([1.0 / 3.0, 2.0 / 3.0, 2.0 / 3.0], 100f64.to_radians());
+    let (c, s) = (t.cos(), t.sin());
+    let rot = |p: [f64; 3]| {
+        let kxp = [
+            k[1] * p[2] - k[2] * p[1],
+            k[2] * p[0] - k[0] * p[2],
+            k[0] * p[1] - k[1] * p[0],
+        ];
+        let kdp = k[0] * p[0] + k[1] * p[1] + k[2] * p[2];
+        [0, 1, 2].map(|i| p[i] * c + kxp[i] * s + k[i] * kdp * (1.0 - c))
+    };
+    for v in &mut m.vertices {
+        *v = rot(*v);
+    }
+    let turned = dir.path().join("spot_turned.obj");
+    let mut obj = String::new();
+    for v in &m.vertices {
+        obj += &format!("v {} {} {}\n", v[0], v[1], v[2]);
+    }
+    for f in &m.faces {
+        obj += &format!("f {} {} {}\n", f[0] + 1, f[1] + 1, f[2] + 1);
+    }
+    std::fs::write(&turned, obj).expect("obj");
+    // Ground truth: the identity, every vertex.
+    let vts = dir.path().join("id.vts");
+    let ids: String = (1..=nv).map(|i| format!("{i}\n")).collect();
+    std::fs::write(&vts, ids).expect("vts");
+    let lm = dir.path().join("landmarks.txt");
+    std::fs::write(
+        &lm,
+        "# spot: five vertices\n12 12\n700 700\n1500 1500\n2200 2200\n2900 2900\n",
+    )
+    .expect("landmarks");
+    let out = dir.path().join("map");
+    let p = |x: &Path| x.to_str().expect("path").to_string();
+    let (s, t, v, l, o) = (p(&spot), p(&turned), p(&vts), p(&lm), p(&out));
+    let args = |landmarks: &str| {
+        vec![
+            s.clone(),
+            t.clone(),
+            "--landmarks".into(),
+            landmarks.to_string(),
+            "--views".into(),
+            "2x1".into(),
+            "--iterations".into(),
+            "300".into(),
+            "--no-refine".into(),
+            "--threads".into(),
+            "1".into(),
+            "--up=+y".into(),
+            "--gt-a".into(),
+            v.clone(),
+            "--gt-b".into(),
+            v.clone(),
+            "--quiet".into(),
+            "--out".into(),
+            o.clone(),
+        ]
+    };
+    let r = semmap().args(args(&l)).output().expect("run");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json");
+    let lr = &rep["landmarks"];
+    assert_eq!(lr["count"].as_u64(), Some(5), "{lr}");
+    assert_eq!(lr["oriented"].as_bool(), Some(true), "{lr}");
+    assert!(lr["rigid_rms_x100"].as_f64().unwrap_or(1.0) < 1e-3, "{lr}");
+    assert!(
+        rep["orientation"].is_null(),
+        "the search ran: {}",
+        rep["orientation"]
+    );
+    assert!(lr["error_x100_max"].as_f64().unwrap_or(100.0) < 3.0, "{lr}");
+    let acc = rep["metrics"]["acc_x100"]["mean"].as_f64().unwrap_or(100.0);
+    assert!(acc < 6.0, "Acc {acc}: {}", rep["metrics"]);
+    assert!(
+        String::from_utf8_lossy(&r.stdout).contains("5 landmarks (B turned by them)"),
+        "{}",
+        String::from_utf8_lossy(&r.stdout)
+    );
+    // A landmark past B's last vertex: refused with the file and line before any work.
+    let bad = dir.path().join("bad.txt");
+    std::fs::write(&bad, format!("0 0\n1 {nv}\n")).expect("bad");
+    let out2 = dir.path().join("bad_out");
+    let mut a2 = args(&p(&bad));
+    let last = a2.len() - 1;
+    a2[last] = p(&out2);
+    let r = semmap().args(a2).output().expect("run");
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("bad.txt, line 2") && err.contains("out of range"),
+        "{err}"
+    );
+    assert!(!out2.exists());
+}

@@ -77,7 +77,7 @@ fn run(
     // slow everything down when the cores are oversubscribed (measured: 10× on 2 cores).
     semmap_models::set_threads(1);
     let (pa, pb) = layouts(a, b, ms);
-    let (h, r) = map_pair(a, b, &pa, &pb, ms, s, None, None, &mut |_, _| {}).expect("map");
+    let (h, r) = map_pair(a, b, &pa, &pb, ms, &[], s, None, None, &mut |_, _| {}).expect("map");
     (pa, pb, h, r)
 }
 

@@ -211,14 +211,16 @@ fn upright_animals_get_a_sensible_front() {
     }
 }
 
-/// The 24 axis-aligned rotations of B (each up axis × four quarter turns about it), each with a 7°
+/// Axis-aligned rotations of B (an up axis, then quarter turns about it), each with a 7°
 /// heading offset, on shuffled copies: the search recovers B's rotation against A (upright, fixed),
 /// with the default's preference for B's up equal to A's.
-/// All 24 on spot; on a FAUST human one rotation per up axis (the suite's time).
+/// On spot every up axis with two headings half a turn apart (12 rotations; each quarter turn of the
+/// heading three times); on a FAUST human one rotation per up axis (the suite's time: all 24 on spot
+/// took 7 of the suite's minutes).
 /// Judged by the mean distance between corresponding vertices after the found rotation (unit box):
 /// a wrong up axis or a heading off by ≥ 30° moves them by ≥ 0.2; the true rotation leaves ~0.04.
 #[test]
-fn orientation_search_recovers_all_24_rotations() {
+fn orientation_search_recovers_every_up_axis_and_heading() {
     use semmap::orient::{orient, UpChoice};
     let mut vit = vit();
     let s = MatchSettings {
@@ -230,7 +232,7 @@ fn orientation_search_recovers_all_24_rotations() {
         load_mesh(&repo_root().join("examples/spot.obj"))
             .expect("spot")
             .0,
-        4,
+        2,
     )];
     if let Some(sh) = shared() {
         shapes.push((
@@ -255,7 +257,7 @@ fn orientation_search_recovers_all_24_rotations() {
         a.normalize_unit_box();
         let mut wrong = Vec::new();
         for (k, axis) in UpAxis::ALL.iter().enumerate() {
-            for quarter in (0..4).filter(|q| *turns == 4 || *q == k % 4) {
+            for quarter in (0..4).filter(|q| *q == k % 4 || (*turns == 2 && *q == (k + 2) % 4)) {
                 let deg = 90.0 * quarter as f32 + 7.0;
                 let tip = semmap_render::transpose(&axis.rotation());
                 let mut b = rotated(&a, deg);

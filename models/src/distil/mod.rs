@@ -71,6 +71,15 @@ pub fn distil_from(
     let all_q = Tensor::from_slice(&q_flat)
         .reshape([n_matches as i64, 3])
         .to_device(dev);
+    let keypoints = (!p.keypoint_uv_a.is_empty()).then(|| {
+        let q: Vec<f32> = p.keypoint_q_b.iter().flatten().copied().collect();
+        (
+            uv_tensor(&p.keypoint_uv_a, dev),
+            Tensor::from_slice(&q)
+                .reshape([p.keypoint_q_b.len() as i64, 3])
+                .to_device(dev),
+        )
+    });
     let mut active: Vec<i64> = (0..n_matches as i64).collect();
     let mut w_match = s.w_match;
     let mut cdf = Vec::with_capacity(p.tri_area_a.len());
@@ -158,6 +167,14 @@ pub fn distil_from(
                 .mean(Kind::Float);
             loss = loss + l_smooth * s.w_smooth;
         }
+        // Keypoints: all of them, every step (eq. 3.7, as L1 like the matches).
+        if let Some((ku, kq)) = &keypoints {
+            let l_key = (f_b_of_h(&h, p, ku)? - kq)
+                .abs()
+                .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+                .mean(Kind::Float);
+            loss = loss + l_key * s.w_keypoint;
+        }
         // Cones: corners stay corners.
         let l_cone = (h.raw(&corners) - &corners).square().sum(Kind::Float);
         loss = loss + l_cone * s.w_cone;
@@ -200,6 +217,13 @@ pub fn distil_from(
             .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
             .mean(Kind::Float)
             .double_value(&[]);
+        if let Some((ku, kq)) = &keypoints {
+            report.final_keypoint_error = (f_b_of_h(&h, p, ku)? - kq)
+                .abs()
+                .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+                .mean(Kind::Float)
+                .double_value(&[]);
+        }
     }
     report.iterations = s.iterations;
     report.matches_kept = active.len();
@@ -320,6 +344,8 @@ mod fit_tests {
             tri_area_a: vec![2.0, 2.0],
             match_uv_a: pts.clone(),
             match_q_b: pts.iter().map(|&p| target(p)).collect(),
+            keypoint_uv_a: vec![],
+            keypoint_q_b: vec![],
             seam_a: vec![],
         };
         let s = DistilSettings {

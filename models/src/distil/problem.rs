@@ -25,6 +25,9 @@ pub struct DistilSettings {
     pub w_cone: f64,
     pub w_seam: f64,
     pub w_smooth: f64,
+    /// Weight of the keypoint term (user landmarks: every keypoint every step, never filtered).
+    #[serde(default = "default_w_keypoint")]
+    pub w_keypoint: f64,
     /// J_h for the fold and smoothness terms by central differences (one backward pass) instead of
     /// autograd with `create_graph` (a double backward).
     pub jacobian_by_differences: bool,
@@ -59,6 +62,7 @@ impl Default for DistilSettings {
             // B's triangles and the term is noise: on SMAL_r pairs (500 steps) Acc 9.1 → 6.9, 17.1 → 12.5,
             // 36.6 → 23.0 with it off.
             w_smooth: 0.0,
+            w_keypoint: default_w_keypoint(),
             jacobian_by_differences: true,
             smooth_eps: 0.1,
             filter_at: vec![0.2, 0.4, 0.6, 0.8],
@@ -67,6 +71,12 @@ impl Default for DistilSettings {
             seed: 0,
         }
     }
+}
+
+/// Ten times the match term's starting weight: a landmark outweighs the fuzzy matches near it even
+/// after the filter has raised their weight four times (×1.42 at each of four filters).
+fn default_w_keypoint() -> f64 {
+    1e5
 }
 
 /// What the map is fitted to, as plain arrays. All UVs in [−1, 1]²; 3D in B's units.
@@ -84,6 +94,9 @@ pub struct MapProblem<'a> {
     /// Matches: UV on A, 3D point on B.
     pub match_uv_a: Vec<[f32; 2]>,
     pub match_q_b: Vec<[f32; 3]>,
+    /// Keypoints (user landmarks): UV on A, 3D point on B; in the loss every step, never dropped.
+    pub keypoint_uv_a: Vec<[f32; 2]>,
+    pub keypoint_q_b: Vec<[f32; 3]>,
     /// Boundary points of A on the top side (paired with the left side by the clockwise quarter turn
     /// about a) and on the bottom side (paired with the right side about c): (UV, corner index 1 or 3).
     pub seam_a: Vec<([f32; 2], u8)>,
@@ -98,6 +111,8 @@ pub struct DistilReport {
     pub matches_kept: usize,
     /// Mean L1 match error (3D) over the kept matches at the end.
     pub final_match_error: f64,
+    /// Mean L1 keypoint error (3D, B's units in the map) at the end; 0 without keypoints.
+    pub final_keypoint_error: f64,
     /// (iteration, total loss) every 100 iterations.
     pub losses: Vec<(usize, f64)>,
 }

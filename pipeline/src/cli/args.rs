@@ -45,6 +45,11 @@ pub(crate) struct PairArgs {
     /// cached under a hash of the input files, the model and the settings they depend on).
     #[arg(long)]
     pub(crate) no_cache: bool,
+    /// Corresponding points, one pair a line: `va vb` (0-based vertex indices of the files) or
+    /// `fa a0 a1 a2 fb b0 b1 b2` (face + barycentrics). Three or more turn B against A instead of
+    /// the orientation search; all hold in the map (docs/FILES.md).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) landmarks: Option<PathBuf>,
     #[command(flatten)]
     pub(crate) matching: MatchOpts,
     #[command(flatten)]

@@ -119,6 +119,7 @@ pub(crate) fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
         (None, None) => None,
         _ => bail!("--gt-a and --gt-b go together"),
     };
+    inputs.landmarks = p.landmarks.clone();
     let settings = pair_settings(p, &inputs)?;
     set_threads(p.matching.threads);
     p.surface.apply_device()?;
@@ -140,7 +141,8 @@ pub(crate) fn register_cmd(p: &PairArgs, max_faces: usize, smooth: usize) -> Res
     }
     let mut s = semmap::register::RegisterSettings::for_files(scan, template);
     s.max_faces = (max_faces > 0).then_some(max_faces);
-    let inputs = PairInputs::new(scan, template);
+    let mut inputs = PairInputs::new(scan, template);
+    inputs.landmarks = p.landmarks.clone();
     let given = pair_settings(p, &inputs)?;
     s.pair = PairSettings {
         repair: if p.repair.no_repair {
@@ -171,10 +173,17 @@ pub(crate) fn register_cmd(p: &PairArgs, max_faces: usize, smooth: usize) -> Res
 fn summary_line(map: &pair::PairMap, out: &std::path::Path) -> String {
     let (r, rep) = (&map.map, &map.report);
     format!(
-        "{} → {}: {}{} fuzzy matches, {} kept; confidence {:.2}{}; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}{}; {:.0} s (matches {:.0} s, map {:.0} s{}); wrote {}",
+        "{} → {}: {}{}{} fuzzy matches, {} kept; confidence {:.2}{}; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}{}; {:.0} s (matches {:.0} s, map {:.0} s{}); wrote {}",
         map.inputs.a.display(),
         map.inputs.b.display(),
         map.matches.orientation.as_ref().map_or(String::new(), |o| format!("up A {} / B {}, B turned {:.0}°; ", o.up_a, o.up_b, o.alignment.degrees)),
+        rep.landmarks.as_ref().map_or(String::new(), |l| format!(
+            "{} landmarks{}, held to {:.1} mean / {:.1} max (×100/√area); ",
+            l.count,
+            if l.oriented { " (B turned by them)" } else { "" },
+            l.error_x100_mean,
+            l.error_x100_max
+        )),
         map.matches.matches.len(),
         rep.kept_matches,
         rep.confidence,

@@ -630,7 +630,9 @@ pub(crate) fn map_cmd(
         surface,
         seconds: [t_cones, t_param, t_surface, t_map, t_refine],
         ..
-    } = semmap::pair::map_stage(a, b, &ms, &s, None, (&cache, &key), &mut |e| bars.event(e))?;
+    } = semmap::pair::map_stage(a, b, &ms, &[], &s, None, (&cache, &key), &mut |e| {
+        bars.event(e)
+    })?;
     let tables = semmap::pair::FileTables::new(&r, &ra, &rb);
     let acc = match &gt {
         Some((ga, gb)) => Some(tables.accuracy(&rb.file, ga, gb)?),

@@ -59,15 +59,19 @@ pub enum PairError {
     },
     #[error("JSON: {0}")]
     Json(#[from] serde_json::Error),
+    #[error(transparent)]
+    Landmarks(#[from] crate::landmarks::LandmarkError),
 }
 
 /// The two meshes (closed genus-0 surfaces; .obj, .ply, .off) and, optionally, ground-truth
-/// correspondences (`.vts`, 1-based, one list per shape) to score the map with.
+/// correspondences (`.vts`, 1-based, one list per shape) to score the map with, and landmarks
+/// (corresponding points the user gives: [`crate::landmarks`]).
 #[derive(Clone, Debug)]
 pub struct PairInputs {
     pub a: PathBuf,
     pub b: PathBuf,
     pub gt: Option<(PathBuf, PathBuf)>,
+    pub landmarks: Option<PathBuf>,
 }
 
 impl PairInputs {
@@ -76,6 +80,7 @@ impl PairInputs {
             a: a.into(),
             b: b.into(),
             gt: None,
+            landmarks: None,
         }
     }
 }
@@ -240,20 +245,44 @@ impl MatchPlan {
         threads: usize,
         progress: Progress,
     ) -> Result<MatchSet, PairError> {
+        self.run_turned(a, b, None, threads, progress)
+    }
+
+    /// [`MatchPlan::run`], with B turned against A by `turn_b` (from landmarks) instead of the
+    /// orientation search where it is given.
+    pub fn run_turned(
+        self,
+        a: &Mesh,
+        b: &Mesh,
+        turn_b: Option<&[[f64; 3]; 3]>,
+        threads: usize,
+        progress: Progress,
+    ) -> Result<MatchSet, PairError> {
         let (p, t) = self.settings.views;
         let mut vit = semmap_onnx::Vit::load(&self.model_path, self.spec, threads)?;
         progress(Event::Start {
             stage: Stage::Matches,
             steps: p * t,
         });
-        let set =
-            crate::matching::fuzzy_matches(&mut vit, a, b, &self.settings, &self.up, |_, k, _| {
-                progress(Event::Step {
-                    stage: Stage::Matches,
-                    done: k,
-                    loss: None,
-                })
-            })?;
+        let step = |_: &str, k: usize, _: usize| {
+            progress(Event::Step {
+                stage: Stage::Matches,
+                done: k,
+                loss: None,
+            })
+        };
+        let set = match turn_b {
+            None => crate::matching::fuzzy_matches(&mut vit, a, b, &self.settings, &self.up, step)?,
+            Some(t) => crate::matching::fuzzy_matches_turned(
+                &mut vit,
+                a,
+                b,
+                &self.settings,
+                &self.up,
+                t,
+                step,
+            )?,
+        };
         progress(Event::Finish {
             stage: Stage::Matches,
         });
@@ -456,12 +485,13 @@ pub struct Refined {
 pub type NeuralCache<'a> = (&'a StageCache, &'a Key);
 
 /// Cones (unless `cached_cones`), cut, layouts, B's neural surface (with `neural`), then h and the
-/// tables both ways.
+/// tables both ways; `keypoints` (user landmarks) hold in both distillations.
 #[allow(clippy::too_many_arguments)]
 pub fn map_stage(
     a: &Mesh,
     b: &Mesh,
     ms: &[Correspondence],
+    keypoints: &[Correspondence],
     s: &PairSettings,
     cached_cones: Option<ConePick>,
     neural_cache: NeuralCache,
@@ -519,6 +549,7 @@ pub fn map_stage(
         &pa,
         &pb,
         ms,
+        keypoints,
         &s.distil,
         neural,
         None,
@@ -547,6 +578,7 @@ pub fn map_stage(
                 &pa,
                 &pb,
                 &r.matches,
+                keypoints,
                 &rs.distil,
                 neural,
                 Some(&h),
@@ -675,6 +707,10 @@ pub fn run_loaded(
         Some((ga, gb)) => Some(load_gt(ga, gb, &ra.file, &rb.file)?),
         None => None,
     };
+    let landmarks = match &inputs.landmarks {
+        Some(p) => Some(crate::landmarks::load(p, &ra, &rb)?),
+        None => None,
+    };
     let mut messages = repair_messages("A", &inputs.a, &ra);
     messages.extend(repair_messages("B", &inputs.b, &rb));
     for (level, text) in &messages {
@@ -697,10 +733,27 @@ pub fn run_loaded(
             .add(serde_json::to_string(&r.log)?.as_bytes());
         Ok(k.hex())
     };
-    let mkey = plan.key(
+    // Three or more landmarks off one line turn B against A instead of the orientation search.
+    let turn = landmarks
+        .as_ref()
+        .and_then(|l| crate::landmarks::rotation_b_onto_a(&ra.mesh, &rb.mesh, &l.pairs));
+    if let (Some(l), None) = (&landmarks, &turn) {
+        messages.push((
+            Level::Note,
+            format!(
+                "{} landmark(s) from {} do not fix a rotation (three or more, not on one line, are needed): the orientation is searched; they still hold in the map",
+                l.pairs.len(),
+                l.path.display()
+            ),
+        ));
+    }
+    let mut mkey = plan.key(
         &shape_key(&input_hashes[0], &ra, &s.repair[0])?,
         &shape_key(&input_hashes[1], &rb, &s.repair[1])?,
     )?;
+    if let Some((r, _)) = &turn {
+        mkey.add(format!("turned by landmarks {r:?}").as_bytes());
+    }
     let mut ckey = Key::new("cones");
     ckey.add(mkey.hex().as_bytes())
         .add(format!("{:?}{:?}", s.cones, s.layout).as_bytes());
@@ -726,7 +779,7 @@ pub fn run_loaded(
             (set, Outcome::Hit)
         }
         None => {
-            let set = plan.run(&a, &b, s.threads, progress)?;
+            let set = plan.run_turned(&a, &b, turn.as_ref().map(|t| &t.0), s.threads, progress)?;
             cache.put_matches(&mkey, &set)?;
             (set, outcome(false))
         }
@@ -755,10 +808,12 @@ pub fn run_loaded(
     report::lap(&mut times, "matches", &mut t);
     let cached_cones: Option<ConePick> = cache.get_json("cones", &ckey);
     let cones_cache = outcome(cached_cones.is_some());
+    let keypoints: &[Correspondence] = landmarks.as_ref().map_or(&[], |l| &l.pairs);
     let stage = map_stage(
         &a,
         &b,
         &set.matches,
+        keypoints,
         s,
         cached_cones,
         (cache, &mkey),
@@ -775,6 +830,10 @@ pub fn run_loaded(
     }
     t = Instant::now();
     let tables = FileTables::new(&stage.map, &ra, &rb);
+    let landmarks_report = match &landmarks {
+        Some(l) => Some(report::LandmarksReport::new(l, turn.as_ref(), &stage, &b)?),
+        None => None,
+    };
     let acc = match &gt {
         Some((ga, gb)) => Some(tables.accuracy(&rb.file, ga, gb)?),
         None => None,
@@ -806,6 +865,7 @@ pub fn run_loaded(
         },
         acc,
         acc_before,
+        landmarks: landmarks_report,
         messages,
     });
     let MapStage {

@@ -51,6 +51,8 @@ pub struct PairReport {
     pub metrics: MetricsReport,
     /// The geometric refinement, when it ran: what it did and the semantic map's metrics before it.
     pub refine: Option<RefineReport>,
+    /// The user's landmarks (`--landmarks`), when given.
+    pub landmarks: Option<LandmarksReport>,
     pub notes: Vec<String>,
     pub warnings: Vec<String>,
 }
@@ -217,6 +219,51 @@ pub struct BeforeReport {
     pub acc_x100: Option<ErrorStats>,
 }
 
+/// The landmarks in the report: how many, whether they turned B, and how closely the map holds them.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct LandmarksReport {
+    pub path: String,
+    pub count: usize,
+    /// B was turned against A by the landmarks (Kabsch) instead of the orientation search.
+    pub oriented: bool,
+    /// RMS distance of A's landmarks to B's after the best rotation and scale, ÷ √area(A) ×100
+    /// (how far the pair is from one rigid pose; large for different poses).
+    pub rigid_rms_x100: Option<f64>,
+    /// Distance on B (3D) from h's image of each A landmark to its B landmark, ÷ √area(B) ×100.
+    pub error_x100_mean: f64,
+    pub error_x100_max: f64,
+}
+
+impl LandmarksReport {
+    pub(crate) fn new(
+        l: &crate::landmarks::Landmarks,
+        turn: Option<&([[f64; 3]; 3], f64)>,
+        stage: &MapStage,
+        b: &crate::mesh::Mesh,
+    ) -> Result<Self, super::PairError> {
+        let pts: Vec<_> = l.pairs.iter().map(|c| c.a).collect();
+        let img = crate::map::apply(&stage.h, &stage.pa, &stage.pb, &pts)?;
+        let area: f64 = b.face_areas().iter().sum();
+        let err: Vec<f64> = img
+            .iter()
+            .zip(&l.pairs)
+            .map(|(p, c)| {
+                let (x, y) = (p.position(b), c.b.position(b));
+                100.0 * ((0..3).map(|k| (x[k] - y[k]).powi(2)).sum::<f64>()).sqrt()
+                    / area.sqrt().max(1e-300)
+            })
+            .collect();
+        Ok(LandmarksReport {
+            path: l.path.display().to_string(),
+            count: l.pairs.len(),
+            oriented: turn.is_some(),
+            rigid_rms_x100: turn.map(|t| 100.0 * t.1),
+            error_x100_mean: err.iter().sum::<f64>() / err.len().max(1) as f64,
+            error_x100_max: err.iter().copied().fold(0.0, f64::max),
+        })
+    }
+}
+
 /// What [`PairReport::new`] is built from.
 pub(crate) struct Parts<'a> {
     pub inputs: &'a PairInputs,
@@ -230,6 +277,7 @@ pub(crate) struct Parts<'a> {
     pub cache: CacheReport,
     pub acc: Option<ErrorStats>,
     pub acc_before: Option<ErrorStats>,
+    pub landmarks: Option<LandmarksReport>,
     pub messages: Vec<(Level, String)>,
 }
 
@@ -328,6 +376,7 @@ impl PairReport {
                     acc_x100: p.acc_before,
                 },
             }),
+            landmarks: p.landmarks,
             notes: said(Level::Note),
             warnings: said(Level::Warning),
         }
@@ -413,7 +462,7 @@ pub fn low_confidence_message(confidence: f64, set: &MatchSet) -> Option<String>
             )
         });
         format!(
-            "the map is likely wrong (confidence {confidence:.2} < {LOW_CONFIDENCE}): the fuzzy matches do not agree on one map{turned}; try giving the up axes (--up-a, --up-b) or checking the heading in summary.png"
+            "the map is likely wrong (confidence {confidence:.2} < {LOW_CONFIDENCE}): the fuzzy matches do not agree on one map{turned}; try --landmarks with four or five corresponding points (they fix the orientation and hold in the map), or the up axes (--up-a, --up-b), and check the heading in summary.png"
         )
     })
 }

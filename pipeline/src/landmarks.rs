@@ -1,0 +1,278 @@
+//! Landmarks: corresponding points a user gives (`semmap A B --landmarks L.txt`). They decide how
+//! B is turned against A before matching (three or more, not on one line: the best rotation of B's
+//! landmarks onto A's, by Kabsch's method) and enter h as keypoint terms beside the fuzzy matches,
+//! never dropped by the match filter (thesis eq. 3.7).
+//!
+//! File format (docs/FILES.md): one pair a line, either two 0-based vertex indices of the files
+//! (`va vb`, as the tables index them) or two surface points as face + barycentrics
+//! (`fa a0 a1 a2 fb b0 b1 b2`); blank lines and `#` comments are skipped.
+
+use std::path::{Path, PathBuf};
+
+use crate::mesh::{Correspondence, FacePoint, Mesh, Repaired, SurfacePoint, Topology};
+
+/// Errors reading a landmark file, each naming the file (and the line).
+#[derive(Debug, thiserror::Error)]
+pub enum LandmarkError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}, line {line}: {msg}")]
+    Parse {
+        path: PathBuf,
+        line: usize,
+        msg: String,
+    },
+    #[error("{path}: no landmark pairs in the file")]
+    Empty { path: PathBuf },
+}
+
+/// Landmark pairs on the files' own faces (as given) and on the surfaces the stages work on.
+#[derive(Clone, Debug)]
+pub struct Landmarks {
+    pub path: PathBuf,
+    /// On the files' faces.
+    pub file: Vec<Correspondence>,
+    /// On the repaired surfaces (what the stages index).
+    pub pairs: Vec<Correspondence>,
+}
+
+/// A surface point of `m` at vertex `v` (a face that uses it, barycentric 1 there).
+fn at_vertex(m: &Mesh, t: &Topology, v: u32) -> Option<FacePoint> {
+    SurfacePoint::Vertex(v)
+        .in_face(m, t)
+        .map(|(f, bary)| FacePoint::new(f, bary))
+}
+
+/// Read a landmark file against the two files' meshes (`ra.file`, `rb.file`) and carry each pair
+/// onto the repaired surfaces.
+pub fn load(path: &Path, ra: &Repaired, rb: &Repaired) -> Result<Landmarks, LandmarkError> {
+    let text = std::fs::read_to_string(path).map_err(|source| LandmarkError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let file = parse(path, &text, &ra.file, &rb.file)?;
+    let pairs = file
+        .iter()
+        .map(|c| Correspondence {
+            a: ra.from_file(c.a),
+            b: rb.from_file(c.b),
+            ..*c
+        })
+        .collect();
+    Ok(Landmarks {
+        path: path.to_path_buf(),
+        file,
+        pairs,
+    })
+}
+
+/// Parse landmark pairs on meshes `a` and `b` (see the module's format).
+pub fn parse(
+    path: &Path,
+    text: &str,
+    a: &Mesh,
+    b: &Mesh,
+) -> Result<Vec<Correspondence>, LandmarkError> {
+    let bad = |line: usize, msg: String| LandmarkError::Parse {
+        path: path.to_path_buf(),
+        line,
+        msg,
+    };
+    let (ta, tb) = (Topology::new(a), Topology::new(b));
+    let mut out = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let l = raw.split('#').next().unwrap_or("").trim();
+        if l.is_empty() {
+            continue;
+        }
+        let line = i + 1;
+        let t: Vec<&str> = l.split_whitespace().collect();
+        let index = |s: &str, what: &str, n: usize| -> Result<u32, LandmarkError> {
+            let v: u64 = s
+                .parse()
+                .map_err(|_| bad(line, format!("{what} {s:?} is not a non-negative integer")))?;
+            if v as usize >= n {
+                return Err(bad(
+                    line,
+                    format!("{what} {v} out of range (the mesh has {n})"),
+                ));
+            }
+            Ok(v as u32)
+        };
+        let vertex = |s: &str, m: &Mesh, t: &Topology, side: &str| {
+            let v = index(s, &format!("{side}'s vertex"), m.vertices.len())?;
+            at_vertex(m, t, v)
+                .ok_or_else(|| bad(line, format!("{side}'s vertex {v} is on no face")))
+        };
+        let face_point = |f: &[&str], m: &Mesh, side: &str| -> Result<FacePoint, LandmarkError> {
+            let face = index(f[0], &format!("{side}'s face"), m.faces.len())?;
+            let mut bary = [0.0f64; 3];
+            for k in 0..3 {
+                bary[k] = f[k + 1].parse().map_err(|_| {
+                    bad(line, format!("barycentric {:?} is not a number", f[k + 1]))
+                })?;
+            }
+            if bary.iter().any(|x| !x.is_finite() || *x < -1e-6)
+                || (bary.iter().sum::<f64>() - 1.0).abs() > 1e-4
+            {
+                return Err(bad(
+                    line,
+                    format!("{side}'s barycentrics {bary:?} must be ≥ 0 and sum to 1"),
+                ));
+            }
+            Ok(FacePoint::new(face, bary))
+        };
+        let (pa, pb) = match t.len() {
+            2 => (vertex(t[0], a, &ta, "A")?, vertex(t[1], b, &tb, "B")?),
+            8 => (face_point(&t[..4], a, "A")?, face_point(&t[4..], b, "B")?),
+            n => {
+                return Err(bad(
+                    line,
+                    format!(
+                        "expected `va vb` (two vertex indices) or `fa a0 a1 a2 fb b0 b1 b2`, found {n} fields"
+                    ),
+                ))
+            }
+        };
+        out.push(Correspondence {
+            a: pa,
+            b: pb,
+            view: 0,
+            similarity: 1.0,
+        });
+    }
+    if out.is_empty() {
+        return Err(LandmarkError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(out)
+}
+
+/// The rotation that turns B's landmarks onto A's (row-major, applied as `R · p` about the points'
+/// centroids), by Kabsch's method, with the RMS residual after the best uniform scale, ÷ √area(A).
+/// `None` with fewer than three landmarks or landmarks too close to one line to fix a rotation.
+pub fn rotation_b_onto_a(
+    a: &Mesh,
+    b: &Mesh,
+    pairs: &[Correspondence],
+) -> Option<([[f64; 3]; 3], f64)> {
+    if pairs.len() < 3 {
+        return None;
+    }
+    let pa: Vec<[f64; 3]> = pairs.iter().map(|c| c.a.position(a)).collect();
+    let pb: Vec<[f64; 3]> = pairs.iter().map(|c| c.b.position(b)).collect();
+    let mean = |p: &[[f64; 3]]| {
+        let mut m = [0.0; 3];
+        for x in p {
+            for k in 0..3 {
+                m[k] += x[k] / p.len() as f64;
+            }
+        }
+        m
+    };
+    let (ma, mb) = (mean(&pa), mean(&pb));
+    // Cross-covariance H = Σ (b − b̄)(a − ā)ᵀ; R = V diag(1, 1, det) Uᵀ for H = U Σ Vᵀ.
+    let mut h = faer::Mat::<f64>::zeros(3, 3);
+    let (mut ss_a, mut ss_b) = (0.0, 0.0);
+    for (x, y) in pa.iter().zip(&pb) {
+        for i in 0..3 {
+            for j in 0..3 {
+                h[(i, j)] += (y[i] - mb[i]) * (x[j] - ma[j]);
+            }
+            ss_a += (x[i] - ma[i]).powi(2);
+            ss_b += (y[i] - mb[i]).powi(2);
+        }
+    }
+    let svd = h.svd().ok()?;
+    let (u, v, s) = (svd.U(), svd.V(), svd.S().column_vector());
+    // Collinear (or coincident) landmarks: the second direction is not fixed.
+    if s[0] <= 0.0 || s[1] < 1e-3 * s[0] {
+        return None;
+    }
+    let det = {
+        let m = v * u.transpose();
+        m[(0, 0)] * (m[(1, 1)] * m[(2, 2)] - m[(1, 2)] * m[(2, 1)])
+            - m[(0, 1)] * (m[(1, 0)] * m[(2, 2)] - m[(1, 2)] * m[(2, 0)])
+            + m[(0, 2)] * (m[(1, 0)] * m[(2, 1)] - m[(1, 1)] * m[(2, 0)])
+    };
+    let d = [1.0, 1.0, det.signum()];
+    let mut r = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            r[i][j] = (0..3).map(|k| v[(i, k)] * d[k] * u[(j, k)]).sum();
+        }
+    }
+    // Residual after the best scale c = Σσ·d / Σ|b − b̄|²: Σ|a − ā|² − c²Σ|b − b̄|².
+    let trace: f64 = (0..3).map(|k| s[k] * d[k]).sum();
+    let c = if ss_b > 0.0 { trace / ss_b } else { 0.0 };
+    let rss = (ss_a - c * c * ss_b).max(0.0);
+    let area: f64 = a.face_areas().iter().sum();
+    Some((
+        r,
+        (rss / pairs.len() as f64).sqrt() / area.sqrt().max(1e-300),
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mesh(text: &str) -> Mesh {
+        let dir = tempfile::tempdir().expect("dir");
+        let p = dir.path().join("m.obj");
+        std::fs::write(&p, text).expect("write");
+        crate::mesh::load_mesh(&p).expect("load").0
+    }
+
+    fn tetra() -> Mesh {
+        mesh("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    }
+
+    /// A rotated copy's landmarks give back the rotation; bad lines are refused with the line.
+    #[test]
+    fn kabsch_recovers_a_rotation_and_bad_lines_name_the_line() {
+        let a = tetra();
+        // B: A turned a half turn about y then a quarter turn about x, scaled 2.
+        let rot = |p: [f64; 3]| {
+            let q = [-p[0], p[1], -p[2]];
+            [2.0 * q[0], -2.0 * q[2], 2.0 * q[1]]
+        };
+        let mut b = a.clone();
+        for v in &mut b.vertices {
+            *v = rot(*v);
+        }
+        let path = Path::new("l.txt");
+        let pairs = parse(path, "0 0\n1 1 # a comment\n\n2 2\n3 3\n", &a, &b).expect("parse");
+        assert_eq!(pairs.len(), 4);
+        let (r, rms) = rotation_b_onto_a(&a, &b, &pairs).expect("rotation");
+        // (The residual comes from a difference of sums of squares: ~1e-8 of round-off.)
+        assert!(rms < 1e-6, "rms {rms}");
+        for p in &a.vertices {
+            let q = rot(*p);
+            let back: Vec<f64> = (0..3)
+                .map(|i| (0..3).map(|j| r[i][j] * q[j]).sum::<f64>() / 2.0)
+                .collect();
+            for k in 0..3 {
+                assert!((back[k] - p[k]).abs() < 1e-9, "{p:?} → {back:?}");
+            }
+        }
+        // Face + barycentrics lines, and two landmarks fix no rotation.
+        let fb = parse(path, "0 1 0 0 0 0 1 0\n1 0.2 0.3 0.5 2 0 0 1\n", &a, &b).expect("parse");
+        assert_eq!(fb[1].a.bary, [0.2, 0.3, 0.5]);
+        assert!(rotation_b_onto_a(&a, &b, &fb).is_none());
+        for (text, want) in [
+            ("0 0\n0 9\n", "line 2: B's vertex 9 out of range"),
+            ("0 x\n", "line 1: B's vertex \"x\" is not"),
+            ("0 0 0\n", "line 1: expected `va vb`"),
+            ("0 0.5 0.5 0.5 0 1 0 0\n", "line 1: A's barycentrics"),
+            ("# nothing\n", "no landmark pairs"),
+        ] {
+            let e = parse(path, text, &a, &b).expect_err(text).to_string();
+            assert!(e.starts_with("l.txt") && e.contains(want), "{text:?}: {e}");
+        }
+    }
+}

@@ -15,6 +15,7 @@ automatic map's Acc from --baseline (a peers.py JSON of the same dataset) beside
 import argparse
 import json
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -59,8 +60,10 @@ def main():
     ap.add_argument("--only", default="", help="1-based pair lines, comma-separated")
     ap.add_argument("--semmap", default=str(ROOT / "target/release/semmap"))
     ap.add_argument("--baseline", type=Path, help="peers.py JSON of the same dataset")
-    ap.add_argument("rest", nargs="*")
-    a = ap.parse_args()
+    argv = sys.argv[1:]
+    rest = argv[argv.index("--") + 1:] if "--" in argv else []
+    a = ap.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
+    a.rest = rest
     ds = a.dataset
     pairs = [l.split() for l in (ds / "pairs.txt").read_text().splitlines() if l.strip()]
     only = [int(x) for x in a.only.split(",") if x] or list(range(1, len(pairs) + 1))

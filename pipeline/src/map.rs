@@ -187,6 +187,7 @@ pub fn map_pair(
         tri_area_a,
         match_uv_a,
         match_q_b,
+        jacobian_scale: (a.area() / bn.area()).sqrt(),
         keypoint_uv_a,
         keypoint_q_b,
         seam_a,

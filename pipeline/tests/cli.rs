@@ -814,6 +814,38 @@ fn landmarks_turn_b_and_hold_in_the_map() {
         "{}",
         String::from_utf8_lossy(&r.stdout)
     );
+    // The cones are three of the landmarks (spread far enough apart).
+    assert_eq!(
+        rep["cones"]["from_landmarks"].as_bool(),
+        Some(true),
+        "{}",
+        rep["cones"]
+    );
+    // The landmark map (--no-vit): no model, no matches; the landmarks give the cones and the map,
+    // and the confidence is the share of them held.
+    let mut no_vit = args(&l);
+    no_vit.push("--no-vit".into());
+    no_vit.extend(["--model".into(), "/nonexistent/model.onnx".into()]);
+    let r = semmap().args(&no_vit).output().expect("run");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json");
+    assert_eq!(rep["fuzzy_matches"].as_u64(), Some(0), "{rep}");
+    assert_eq!(rep["cones"]["from_landmarks"].as_bool(), Some(true));
+    let lm_ids = [12u64, 700, 1500, 2200, 2900];
+    for k in ["root", "a", "c"] {
+        let v = rep["cones"]["a"][k].as_u64().expect("cone");
+        assert!(lm_ids.contains(&v), "cone {k} = {v} is not a landmark");
+        assert_eq!(rep["cones"]["b"][k], rep["cones"]["a"][k]);
+    }
+    assert_eq!(
+        rep["confidence"].as_f64(),
+        rep["landmarks"]["held_share"].as_f64(),
+        "{rep}"
+    );
+    let acc = rep["metrics"]["acc_x100"]["mean"].as_f64().unwrap_or(100.0);
+    assert!(acc < 3.0, "landmark map Acc {acc}");
     // A landmark past B's last vertex: refused with the file and line before any work.
     let bad = dir.path().join("bad.txt");
     std::fs::write(&bad, format!("0 0\n1 {nv}\n")).expect("bad");

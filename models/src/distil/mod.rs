@@ -61,9 +61,9 @@ pub fn distil_from(
     let h = h;
     let mut opt = nn::Adam::default().build(&h.vs, s.lr)?;
     let n_matches = p.match_uv_a.len();
-    if n_matches == 0 {
+    if n_matches == 0 && p.keypoint_uv_a.is_empty() {
         return Err(ModelError::Shape(
-            "no matches to distil the map from".into(),
+            "no matches or keypoints to distil the map from".into(),
         ));
     }
     let all_uv = uv_tensor(&p.match_uv_a, dev);
@@ -111,7 +111,7 @@ pub fn distil_from(
             .collect()
     };
     for it in 0..s.iterations {
-        if filter_steps.first() == Some(&it) {
+        if filter_steps.first() == Some(&it) && n_matches > 0 {
             filter_steps.remove(0);
             let _g = tch::no_grad_guard();
             let idx = Tensor::from_slice(&active).to_device(dev);
@@ -135,16 +135,20 @@ pub fn distil_from(
             s.lr * 0.5 * (1.0 + (std::f64::consts::PI * it as f64 / s.iterations as f64).cos());
         opt.set_lr(lr);
         // Matches.
-        let sel: Vec<i64> = pick(s.batch_matches as usize, active.len(), &mut rng)
-            .into_iter()
-            .map(|i| active[i as usize])
-            .collect();
-        let idx = Tensor::from_slice(&sel).to_device(dev);
-        let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
-        let l_match = (fb - all_q.index_select(0, &idx))
-            .abs()
-            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
-            .mean(Kind::Float);
+        let l_match = if n_matches > 0 {
+            let sel: Vec<i64> = pick(s.batch_matches as usize, active.len(), &mut rng)
+                .into_iter()
+                .map(|i| active[i as usize])
+                .collect();
+            let idx = Tensor::from_slice(&sel).to_device(dev);
+            let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
+            (fb - all_q.index_select(0, &idx))
+                .abs()
+                .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+                .mean(Kind::Float)
+        } else {
+            Tensor::zeros([], (Kind::Float, dev))
+        };
         // Fold and smoothness on area-sampled points of A.
         let (u, u_nb, tri_a) = sample_a(
             p,
@@ -159,6 +163,10 @@ pub fn distil_from(
             .clamp_min(0.0)
             .mean(Kind::Float);
         let mut loss = &l_match * w_match + &l_fold * s.w_fold;
+        if s.w_dirichlet > 0.0 {
+            let e = symmetric_dirichlet(&(&jp * p.jacobian_scale));
+            loss = loss + e.mean(Kind::Float) * s.w_dirichlet;
+        }
         if s.w_smooth > 0.0 {
             let (jq, _) = psi_jacobian(&h, p, pinv_a, &u_nb, &tri_a, s.jacobian_by_differences)?;
             let l_smooth = (jp - jq)
@@ -208,7 +216,7 @@ pub fn distil_from(
             progress(it, l);
         }
     }
-    {
+    if n_matches > 0 {
         let _g = tch::no_grad_guard();
         let idx = Tensor::from_slice(&active).to_device(dev);
         let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
@@ -217,6 +225,9 @@ pub fn distil_from(
             .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
             .mean(Kind::Float)
             .double_value(&[]);
+    }
+    {
+        let _g = tch::no_grad_guard();
         if let Some((ku, kq)) = &keypoints {
             report.final_keypoint_error = (f_b_of_h(&h, p, ku)? - kq)
                 .abs()
@@ -259,6 +270,26 @@ mod tests {
                 (got[0] - q[0]).abs() < 1e-6 && (got[1] - q[1]).abs() < 1e-6,
                 "{p:?} → {got:?}, expected {q:?}"
             );
+        }
+    }
+
+    /// The symmetric Dirichlet energy: 0 for a rotation between tangent planes, 4.5 for a uniform
+    /// scale by 2 (σ² = 4, 4, ¼, ¼), 0.25·(…) by the closed form for a stretch.
+    #[test]
+    fn symmetric_dirichlet_of_known_maps() {
+        let (c, s) = (0.6f32, 0.8f32);
+        let maps: [[f32; 9]; 3] = [
+            // Rotation by θ in the xy plane (the normal z maps to 0).
+            [c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0],
+            // Stretch: σ = 3, 1 → 9 + 1 + 1/9 + 1 − 4.
+            [0.0, 3.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0],
+        ];
+        let want = [0.0, 4.5, 9.0 + 1.0 + 1.0 / 9.0 + 1.0 - 4.0];
+        for (m, w) in maps.iter().zip(want) {
+            let t = Tensor::from_slice(m).reshape([1, 3, 3]);
+            let e = v(&symmetric_dirichlet(&t))[0];
+            assert!((e - w as f32).abs() < 1e-5, "{m:?}: {e} vs {w}");
         }
     }
 
@@ -344,6 +375,7 @@ mod fit_tests {
             tri_area_a: vec![2.0, 2.0],
             match_uv_a: pts.clone(),
             match_q_b: pts.iter().map(|&p| target(p)).collect(),
+            jacobian_scale: 1.0,
             keypoint_uv_a: vec![],
             keypoint_q_b: vec![],
             seam_a: vec![],

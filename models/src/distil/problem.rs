@@ -25,6 +25,12 @@ pub struct DistilSettings {
     pub w_cone: f64,
     pub w_seam: f64,
     pub w_smooth: f64,
+    /// Weight of the symmetric Dirichlet energy of Ψ (isometric distortion, thesis eq. 3.2: σ₁² + σ₂²
+    /// + σ₁⁻² + σ₂⁻² − 4 over area-sampled points, with B scaled to A's area, each capped at 10).
+    /// Off by default: on the landmark map of a FAUST pair weights 1 and 10 changed nothing
+    /// (docs/BENCHMARKS.md, "Landmarks").
+    #[serde(default)]
+    pub w_dirichlet: f64,
     /// Weight of the keypoint term (user landmarks: every keypoint every step, never filtered).
     #[serde(default = "default_w_keypoint")]
     pub w_keypoint: f64,
@@ -62,6 +68,7 @@ impl Default for DistilSettings {
             // B's triangles and the term is noise: on SMAL_r pairs (500 steps) Acc 9.1 → 6.9, 17.1 → 12.5,
             // 36.6 → 23.0 with it off.
             w_smooth: 0.0,
+            w_dirichlet: 0.0,
             w_keypoint: default_w_keypoint(),
             jacobian_by_differences: true,
             smooth_eps: 0.1,
@@ -94,6 +101,9 @@ pub struct MapProblem<'a> {
     /// Matches: UV on A, 3D point on B.
     pub match_uv_a: Vec<[f32; 2]>,
     pub match_q_b: Vec<[f32; 3]>,
+    /// √(area(A) / area(B)) in the units of `pinv_a` and `surface_b`: Ψ's Jacobian times this is
+    /// an isometry's where Ψ preserves distances up to the two shapes' overall scale.
+    pub jacobian_scale: f64,
     /// Keypoints (user landmarks): UV on A, 3D point on B; in the loss every step, never dropped.
     pub keypoint_uv_a: Vec<[f32; 2]>,
     pub keypoint_q_b: Vec<[f32; 3]>,

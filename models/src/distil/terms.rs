@@ -131,3 +131,28 @@ pub(super) fn psi_jacobian(
     let jb = p.surface_b.jacobians(&y, &tri_b).matmul(&rot); // [N, 3, 2]
     Ok((jb.matmul(&jh).matmul(&pinv_a.index_select(0, tri_a)), det))
 }
+
+/// The symmetric Dirichlet energy σ₁² + σ₂² + σ₁⁻² + σ₂⁻² − 4 (0 for an isometry) of maps `m`
+/// `[N, 3, 3]` of rank ≤ 2 between tangent planes (Ψ's Jacobian): σ₁² + σ₂² = ‖m‖²_F and
+/// σ₁²σ₂² = ‖cof m‖²_F (the sum of squared 2×2 minors), so σ₁⁻² + σ₂⁻² = ‖m‖²_F / ‖cof m‖²_F.
+/// `[N]`; the product is floored at 1e-8, and each energy capped at [`DIRICHLET_CAP`].
+pub(super) fn symmetric_dirichlet(m: &Tensor) -> Tensor {
+    let fro = m
+        .square()
+        .sum_dim_intlist([1i64, 2].as_slice(), false, Kind::Float);
+    let r = |i: i64| m.select(1, i);
+    let sq = |t: Tensor| {
+        t.square()
+            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+    };
+    let cof = sq(r(1).linalg_cross(&r(2), 1))
+        + sq(r(2).linalg_cross(&r(0), 1))
+        + sq(r(0).linalg_cross(&r(1), 1));
+    (&fro + &fro / cof.clamp_min(1e-8) - 4.0).clamp_max(DIRICHLET_CAP)
+}
+
+/// Per-sample cap of the symmetric Dirichlet energy: past it a sample adds no gradient (the fold
+/// term handles folds). Uncapped, the few samples where Ψ nearly collapses (energies of 10⁵ and
+/// more) drive Adam off even the exact identity of a shape onto itself (measured on spot: Acc 0.0
+/// → 45.6 in 1,000 steps at weight 10; capped at 10 it stays 0.0).
+pub(super) const DIRICHLET_CAP: f64 = 10.0;

@@ -50,6 +50,14 @@ pub(crate) struct PairArgs {
     /// the orientation search; all hold in the map (docs/FILES.md).
     #[arg(long, value_name = "FILE")]
     pub(crate) landmarks: Option<PathBuf>,
+    /// The landmark map: no renders and no ViT; the map from the landmarks alone (three or more,
+    /// which also give the cones), then the refinement.
+    #[arg(long, requires = "landmarks")]
+    pub(crate) no_vit: bool,
+    /// Weight of h's isometric distortion term (symmetric Dirichlet of the composed map, each
+    /// sample capped at 10; default 0).
+    #[arg(long, value_name = "W")]
+    pub(crate) distortion: Option<f64>,
     #[command(flatten)]
     pub(crate) matching: MatchOpts,
     #[command(flatten)]

@@ -17,11 +17,13 @@ pub(crate) fn pair_settings(p: &PairArgs, inputs: &PairInputs) -> Result<PairSet
         distil: semmap_models::distil::DistilSettings {
             iterations: p.iterations,
             seed: p.seed,
+            w_dirichlet: p.distortion.unwrap_or(0.0),
             ..Default::default()
         },
         neural_b: p.surface.settings()?,
         refine: p.refine.settings(p.seed),
         repair: p.repair.pair(),
+        landmarks_only: p.no_vit,
         ..matching_part(&p.matching, &inputs.a, &inputs.b)?
     })
 }

@@ -61,6 +61,9 @@ pub enum PairError {
     Json(#[from] serde_json::Error),
     #[error(transparent)]
     Landmarks(#[from] crate::landmarks::LandmarkError),
+    /// Settings that cannot go together or miss an input.
+    #[error("{0}")]
+    Usage(String),
 }
 
 /// The two meshes (closed genus-0 surfaces; .obj, .ply, .off) and, optionally, ground-truth
@@ -109,6 +112,10 @@ pub struct PairSettings {
     /// The geometric refinement after the semantic map (ZoomOut both ways, then a second, short
     /// distillation from its matches): `None` skips it ([`crate::refine`]).
     pub refine: Option<crate::refine::RefineSettings>,
+    /// The landmark map (thesis §3.2.5): no renders and no ViT; h from the landmarks alone (three
+    /// or more, which also give the cones, so h starts as the map the two cone-aligned layouts
+    /// make), then the refinement as usual.
+    pub landmarks_only: bool,
     /// Threads for ONNX Runtime (0: all cores). Rayon's and libtorch's pools are the caller's.
     pub threads: usize,
     /// How A's and B's ordinary defects are repaired on load ([`mesh::repair`]); `None` refuses
@@ -132,6 +139,7 @@ impl PairSettings {
             distil: DistilSettings::default(),
             neural_b: None,
             refine: Some(crate::refine::RefineSettings::default()),
+            landmarks_only: false,
             threads: 0,
             repair: [
                 Some(RepairSettings::default()),
@@ -504,8 +512,7 @@ pub fn map_stage(
     });
     let options = match cached_cones {
         Some(pick) => vec![pick],
-        None => crate::param::pick_cone_options(a, b, ms, &s.cones, CONE_OPTIONS)
-            .map_err(PairError::Cones)?,
+        None => cone_options(a, b, ms, keypoints, s)?,
     };
     progress(Event::Finish {
         stage: Stage::Cones,
@@ -621,6 +628,34 @@ pub fn map_stage(
     })
 }
 
+/// The cone choices to try: three of the landmarks where they are spread at least as far apart as
+/// the cone setting's τ asks (exact correspondences, where the fuzzy matches' cones are estimates),
+/// or where there are no fuzzy matches (the landmark map); else the fuzzy matches' choices.
+fn cone_options(
+    a: &Mesh,
+    b: &Mesh,
+    ms: &[Correspondence],
+    keypoints: &[Correspondence],
+    s: &PairSettings,
+) -> Result<Vec<ConePick>, PairError> {
+    let from_landmarks = crate::param::landmark_cone_options(a, b, keypoints, CONE_OPTIONS)
+        .map_err(PairError::Cones)?;
+    if ms.is_empty() {
+        if from_landmarks.is_empty() {
+            return Err(PairError::Cones(ParamError::NoMatches));
+        }
+        return Ok(from_landmarks);
+    }
+    let spread: Vec<ConePick> = from_landmarks
+        .into_iter()
+        .filter(|p| p.tau >= s.cones.tau)
+        .collect();
+    if !spread.is_empty() {
+        return Ok(spread);
+    }
+    crate::param::pick_cone_options(a, b, ms, &s.cones, CONE_OPTIONS).map_err(PairError::Cones)
+}
+
 /// B's neural surface, from the cache or fitted (and stored).
 fn neural_surface(
     b: &Mesh,
@@ -720,7 +755,13 @@ pub fn run_loaded(
         });
     }
     let (a, b) = (ra.mesh.clone(), rb.mesh.clone());
-    let plan = MatchPlan::new(s)?;
+    if s.landmarks_only && landmarks.as_ref().is_none_or(|l| l.pairs.len() < 3) {
+        return Err(PairError::Usage(
+            "the landmark map (--no-vit) needs --landmarks with three or more pairs".into(),
+        ));
+    }
+    // The landmark map opens no model.
+    let plan = (!s.landmarks_only).then(|| MatchPlan::new(s)).transpose()?;
     let input_hashes = [file_hash(&inputs.a)?, file_hash(&inputs.b)?];
     // A repaired shape's renders depend on the repair too.
     let shape_key = |hash: &str, r: &Repaired, rs: &Option<RepairSettings>| {
@@ -747,24 +788,46 @@ pub fn run_loaded(
             ),
         ));
     }
-    let mut mkey = plan.key(
-        &shape_key(&input_hashes[0], &ra, &s.repair[0])?,
-        &shape_key(&input_hashes[1], &rb, &s.repair[1])?,
-    )?;
+    let (ka, kb) = (
+        shape_key(&input_hashes[0], &ra, &s.repair[0])?,
+        shape_key(&input_hashes[1], &rb, &s.repair[1])?,
+    );
+    let mut mkey = match &plan {
+        Some(plan) => plan.key(&ka, &kb)?,
+        None => {
+            let mut k = Key::new("landmarks-only");
+            k.add(ka.as_bytes()).add(kb.as_bytes());
+            k
+        }
+    };
     if let Some((r, _)) = &turn {
         mkey.add(format!("turned by landmarks {r:?}").as_bytes());
     }
     let mut ckey = Key::new("cones");
     ckey.add(mkey.hex().as_bytes())
         .add(format!("{:?}{:?}", s.cones, s.layout).as_bytes());
+    if let Some(l) = &landmarks {
+        // Landmarks spread far enough apart are the cones.
+        ckey.add(format!("landmarks {:?}", l.pairs).as_bytes());
+    }
     report::lap(&mut times, "load", &mut t);
     let outcome = |hit: bool| match (cache.enabled(), hit) {
         (false, _) => Outcome::Off,
         (true, true) => Outcome::Hit,
         (true, false) => Outcome::Miss,
     };
-    let (set, matches_cache) = match cache.get_matches(&mkey) {
-        Some(set) => {
+    let (set, matches_cache) = match (plan, cache.get_matches(&mkey)) {
+        (None, _) => (
+            MatchSet {
+                matches: Vec::new(),
+                alignment: None,
+                orientation: None,
+                foreground_iou: 0.0,
+                views: 0,
+            },
+            Outcome::Off,
+        ),
+        (Some(_), Some(set)) => {
             let text = format!(
                 "fuzzy matches: reused from {} ({} matches)",
                 cache
@@ -778,7 +841,7 @@ pub fn run_loaded(
             });
             (set, Outcome::Hit)
         }
-        None => {
+        (Some(plan), None) => {
             let set = plan.run_turned(&a, &b, turn.as_ref().map(|t| &t.0), s.threads, progress)?;
             cache.put_matches(&mkey, &set)?;
             (set, outcome(false))
@@ -789,7 +852,13 @@ pub fn run_loaded(
     let mut said = report::orientation_messages(&set, &s.up);
     let consistency = crate::orient::consistency(&a, &b, &set.matches);
     let confidence = report::confidence(&consistency);
-    if let Some(text) = report::low_confidence_message(confidence, &set) {
+    if s.landmarks_only {
+        said.push((
+            Level::Note,
+            "the landmark map: no renders, no ViT; the confidence is the share of landmarks the map holds".into(),
+        ));
+    } else if let Some(text) = report::low_confidence_message(confidence, &set, landmarks.is_some())
+    {
         said.push((Level::Warning, text));
     }
     if in_fills > 0 {
@@ -831,7 +900,13 @@ pub fn run_loaded(
     t = Instant::now();
     let tables = FileTables::new(&stage.map, &ra, &rb);
     let landmarks_report = match &landmarks {
-        Some(l) => Some(report::LandmarksReport::new(l, turn.as_ref(), &stage, &b)?),
+        Some(l) => Some(report::LandmarksReport::new(
+            l,
+            // The landmark map renders nothing: no shape is turned.
+            turn.as_ref().filter(|_| !s.landmarks_only),
+            &stage,
+            &b,
+        )?),
         None => None,
     };
     let acc = match &gt {
@@ -849,7 +924,7 @@ pub fn run_loaded(
         // Scoring against ground truth (Steiner geodesics on B) is not part of making the map.
         report::lap(&mut times, "evaluate", &mut t);
     }
-    let report = PairReport::new(report::Parts {
+    let mut report = PairReport::new(report::Parts {
         inputs,
         repaired: [&ra, &rb],
         tables: &tables,
@@ -868,6 +943,25 @@ pub fn run_loaded(
         landmarks: landmarks_report,
         messages,
     });
+    if s.landmarks_only {
+        // No fuzzy matches to judge: the share of landmarks the map holds within
+        // LANDMARK_HELD ×100/√area.
+        if let Some(l) = &report.landmarks {
+            report.confidence = l.held_share;
+            if l.held_share < report::LOW_CONFIDENCE {
+                let text = format!(
+                    "the landmark map holds only {:.0} % of the landmarks within {} (×100/√area): the landmarks may not correspond, or too few for the shapes' differences",
+                    100.0 * l.held_share,
+                    report::LANDMARK_HELD
+                );
+                progress(Event::Message {
+                    level: Level::Warning,
+                    text: &text,
+                });
+                report.warnings.push(text);
+            }
+        }
+    }
     let MapStage {
         pick,
         pa,

@@ -178,6 +178,8 @@ pub struct ConesReport {
     pub match_counts: [u32; 3],
     pub distances: [f64; 3],
     pub tau: f64,
+    /// The cones are three of the user's landmarks (spread at least τ apart, or the landmark map).
+    pub from_landmarks: bool,
 }
 
 /// The metrics of FORMATS.md that need no ground truth, computed on the tables written
@@ -232,7 +234,12 @@ pub struct LandmarksReport {
     /// Distance on B (3D) from h's image of each A landmark to its B landmark, ÷ √area(B) ×100.
     pub error_x100_mean: f64,
     pub error_x100_max: f64,
+    /// Share of landmarks held within [`LANDMARK_HELD`] (the landmark map's confidence).
+    pub held_share: f64,
 }
+
+/// A landmark is held when h's image lies within this distance (×100/√area(B)) of its partner.
+pub const LANDMARK_HELD: f64 = 5.0;
 
 impl LandmarksReport {
     pub(crate) fn new(
@@ -260,6 +267,8 @@ impl LandmarksReport {
             rigid_rms_x100: turn.map(|t| 100.0 * t.1),
             error_x100_mean: err.iter().sum::<f64>() / err.len().max(1) as f64,
             error_x100_max: err.iter().copied().fold(0.0, f64::max),
+            held_share: err.iter().filter(|&&e| e <= LANDMARK_HELD).count() as f64
+                / err.len().max(1) as f64,
         })
     }
 }
@@ -351,6 +360,7 @@ impl PairReport {
                 match_counts: pick.counts,
                 distances: pick.distances,
                 tau: pick.tau,
+                from_landmarks: pick.landmarks,
             },
             metrics: MetricsReport {
                 inv_percent: r.inv_percent,
@@ -453,7 +463,11 @@ pub const COHERENCE_AT_HALF: f64 = 0.16;
 pub const COHERENCE_SCALE: f64 = 0.02;
 
 /// The warning for a likely wrong map, with what to try.
-pub fn low_confidence_message(confidence: f64, set: &MatchSet) -> Option<String> {
+pub fn low_confidence_message(
+    confidence: f64,
+    set: &MatchSet,
+    landmarks_given: bool,
+) -> Option<String> {
     (confidence < LOW_CONFIDENCE).then(|| {
         let turned = set.orientation.as_ref().map_or(String::new(), |o| {
             format!(
@@ -461,6 +475,11 @@ pub fn low_confidence_message(confidence: f64, set: &MatchSet) -> Option<String>
                 o.alignment.degrees, o.up_b, o.up_a
             )
         });
+        if landmarks_given {
+            return format!(
+                "the map may be wrong (confidence {confidence:.2} < {LOW_CONFIDENCE}): the fuzzy matches do not agree on one map{turned}; report.json's landmarks say how closely the map holds yours: where it does not, more landmarks (or --no-vit, the landmark map alone) may help"
+            );
+        }
         format!(
             "the map is likely wrong (confidence {confidence:.2} < {LOW_CONFIDENCE}): the fuzzy matches do not agree on one map{turned}; try --landmarks with four or five corresponding points (they fix the orientation and hold in the map), or the up axes (--up-a, --up-b), and check the heading in summary.png"
         )

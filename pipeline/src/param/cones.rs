@@ -50,8 +50,11 @@ pub struct ConePick {
     pub distances: [f64; 3],
     /// τ used (lowered from the setting, with a warning, when too few pairs were far enough apart).
     pub tau: f64,
-    /// Assigned (region, region) pairs that were ranked.
+    /// Assigned (region, region) pairs that were ranked (landmark triples, for landmark cones).
     pub ranked: usize,
+    /// The cones are three of the user's landmarks ([`landmark_cone_options`]).
+    #[serde(default)]
+    pub landmarks: bool,
 }
 
 /// Region label per face: farthest-point Voronoi patches (`n` of them), or the face itself.
@@ -273,6 +276,7 @@ pub fn pick_cone_options(
             distances: [pd(root, o[0]), pd(root, o[1]), pd(o[0], o[1])],
             tau,
             ranked: cands.len(),
+            landmarks: false,
         }))
     };
     let mut tau = s.tau;
@@ -362,4 +366,80 @@ fn used_vertices(mesh: &Mesh) -> Vec<bool> {
         }
     }
     used
+}
+
+/// Cone choices from landmark pairs (user correspondences, exact where the fuzzy matches are not):
+/// every triple of landmarks, ranked by its smallest pairwise distance (the mean of both shapes'
+/// Steiner geodesics ÷ √area), most spread first, each cone the landmark's nearest vertex; the root
+/// of each triple its most central point. At most `n`; empty with fewer than three landmarks on
+/// distinct vertices. `tau` of each pick is its smallest distance (compare with
+/// [`ConeSettings::tau`] to judge whether the landmarks are spread enough to serve as cones).
+pub fn landmark_cone_options(
+    a: &Mesh,
+    b: &Mesh,
+    landmarks: &[Correspondence],
+    n: usize,
+) -> Result<Vec<ConePick>, ParamError> {
+    let corner = |m: &Mesh, p: &FacePoint| m.faces[p.face as usize][p.nearest_corner()];
+    let mut verts: Vec<(u32, u32)> = Vec::new();
+    for l in landmarks {
+        let v = (corner(a, &l.a), corner(b, &l.b));
+        if !verts.iter().any(|w| w.0 == v.0 || w.1 == v.1) {
+            verts.push(v);
+        }
+    }
+    // The cost is one distance field per landmark and shape: a dozen spread ones are plenty.
+    verts.truncate(12);
+    if verts.len() < 3 {
+        return Ok(Vec::new());
+    }
+    let (ha, hb) = (SteinerGeodesics::new(a, 2)?, SteinerGeodesics::new(b, 2)?);
+    let (sa, sb) = (a.area().sqrt(), b.area().sqrt());
+    let mut fields = Vec::with_capacity(verts.len());
+    for &(va, vb) in &verts {
+        fields.push((
+            ha.distance(&SurfacePoint::Vertex(va))?,
+            hb.distance(&SurfacePoint::Vertex(vb))?,
+        ));
+    }
+    let dm = |i: usize, j: usize| {
+        let (va, vb) = verts[j];
+        0.5 * (fields[i].0[va as usize] / sa + fields[i].1[vb as usize] / sb)
+    };
+    let mut triples = Vec::new();
+    for i in 0..verts.len() {
+        for j in i + 1..verts.len() {
+            for k in j + 1..verts.len() {
+                let d = [dm(i, j), dm(i, k), dm(j, k)];
+                triples.push(([i, j, k], d));
+            }
+        }
+    }
+    triples.sort_by(|x, y| {
+        let m = |d: &[f64; 3]| d.iter().copied().fold(f64::INFINITY, f64::min);
+        m(&y.1).total_cmp(&m(&x.1)).then(x.0.cmp(&y.0))
+    });
+    let ranked = triples.len();
+    Ok(triples
+        .into_iter()
+        .take(n)
+        .map(|(t, d)| {
+            let root = most_central(d);
+            let pd = |x: usize, y: usize| match (x.min(y), x.max(y)) {
+                (0, 1) => d[0],
+                (0, 2) => d[1],
+                _ => d[2],
+            };
+            let o: Vec<usize> = (0..3).filter(|&i| i != root).collect();
+            ConePick {
+                a: order(t.map(|i| verts[i].0), root),
+                b: order(t.map(|i| verts[i].1), root),
+                counts: [1, 1, 1],
+                distances: [pd(root, o[0]), pd(root, o[1]), pd(o[0], o[1])],
+                tau: d.iter().copied().fold(f64::INFINITY, f64::min),
+                ranked,
+                landmarks: true,
+            }
+        })
+        .collect())
 }

@@ -13,7 +13,7 @@ pub mod locate;
 pub mod square;
 pub mod tiles;
 
-pub use cones::{pick_cone_options, pick_cones, ConePick, ConeSettings};
+pub use cones::{landmark_cone_options, pick_cone_options, pick_cones, ConePick, ConeSettings};
 pub use cut::{cut_through, Cones, CutMesh};
 pub use locate::UvLocator;
 pub use square::{Layout, LayoutReport, LayoutSettings, SeamPair, Uv, CORNERS};

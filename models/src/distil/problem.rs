@@ -25,8 +25,9 @@ pub struct DistilSettings {
     pub w_cone: f64,
     pub w_seam: f64,
     pub w_smooth: f64,
-    /// Weight of the symmetric Dirichlet energy of Ψ (isometric distortion, thesis eq. 3.2: σ₁² + σ₂²
-    /// + σ₁⁻² + σ₂⁻² − 4 over area-sampled points, with B scaled to A's area, each capped at 10).
+    /// Weight of the symmetric Dirichlet energy of Ψ (isometric distortion, thesis eq. 3.2:
+    /// σ₁² + σ₂² + σ₁⁻² + σ₂⁻² − 4 over area-sampled points, with B scaled to A's area, each capped
+    /// at 10).
     /// Off by default: on the landmark map of a FAUST pair weights 1 and 10 changed nothing
     /// (docs/BENCHMARKS.md, "Landmarks").
     #[serde(default)]

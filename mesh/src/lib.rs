@@ -6,6 +6,7 @@
 pub mod closest;
 pub mod correspondence;
 pub mod defects;
+pub mod fit;
 pub mod geodesic;
 pub mod graph;
 pub mod io;

@@ -153,7 +153,8 @@ pub fn parse(
 }
 
 /// The rotation that turns B's landmarks onto A's (row-major, applied as `R · p` about the points'
-/// centroids), by Kabsch's method, with the RMS residual after the best uniform scale, ÷ √area(A).
+/// centroids), by Kabsch's method (Umeyama's fit, [`crate::mesh::fit`]), with the RMS residual
+/// after the best uniform scale and translation, ÷ √area(A).
 /// `None` with fewer than three landmarks or landmarks too close to one line to fix a rotation.
 pub fn rotation_b_onto_a(
     a: &Mesh,
@@ -165,54 +166,20 @@ pub fn rotation_b_onto_a(
     }
     let pa: Vec<[f64; 3]> = pairs.iter().map(|c| c.a.position(a)).collect();
     let pb: Vec<[f64; 3]> = pairs.iter().map(|c| c.b.position(b)).collect();
-    let mean = |p: &[[f64; 3]]| {
-        let mut m = [0.0; 3];
-        for x in p {
-            for k in 0..3 {
-                m[k] += x[k] / p.len() as f64;
-            }
-        }
-        m
-    };
-    let (ma, mb) = (mean(&pa), mean(&pb));
-    // Cross-covariance H = Σ (b − b̄)(a − ā)ᵀ; R = V diag(1, 1, det) Uᵀ for H = U Σ Vᵀ.
-    let mut h = faer::Mat::<f64>::zeros(3, 3);
-    let (mut ss_a, mut ss_b) = (0.0, 0.0);
-    for (x, y) in pa.iter().zip(&pb) {
-        for i in 0..3 {
-            for j in 0..3 {
-                h[(i, j)] += (y[i] - mb[i]) * (x[j] - ma[j]);
-            }
-            ss_a += (x[i] - ma[i]).powi(2);
-            ss_b += (y[i] - mb[i]).powi(2);
-        }
-    }
-    let svd = h.svd().ok()?;
-    let (u, v, s) = (svd.U(), svd.V(), svd.S().column_vector());
-    // Collinear (or coincident) landmarks: the second direction is not fixed.
+    let fit = crate::mesh::fit::similarity(&pb, &pa);
+    // Collinear (or coincident) landmarks: the rotation about their line is not fixed.
+    let s = fit.singular_values;
     if s[0] <= 0.0 || s[1] < 1e-3 * s[0] {
         return None;
     }
-    let det = {
-        let m = v * u.transpose();
-        m[(0, 0)] * (m[(1, 1)] * m[(2, 2)] - m[(1, 2)] * m[(2, 1)])
-            - m[(0, 1)] * (m[(1, 0)] * m[(2, 2)] - m[(1, 2)] * m[(2, 0)])
-            + m[(0, 2)] * (m[(1, 0)] * m[(2, 1)] - m[(1, 1)] * m[(2, 0)])
-    };
-    let d = [1.0, 1.0, det.signum()];
-    let mut r = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            r[i][j] = (0..3).map(|k| v[(i, k)] * d[k] * u[(j, k)]).sum();
-        }
-    }
-    // Residual after the best scale c = Σσ·d / Σ|b − b̄|²: Σ|a − ā|² − c²Σ|b − b̄|².
-    let trace: f64 = (0..3).map(|k| s[k] * d[k]).sum();
-    let c = if ss_b > 0.0 { trace / ss_b } else { 0.0 };
-    let rss = (ss_a - c * c * ss_b).max(0.0);
+    let rss: f64 = pa
+        .iter()
+        .zip(&pb)
+        .map(|(x, y)| crate::mesh::dist(fit.apply(*y), *x).powi(2))
+        .sum();
     let area: f64 = a.face_areas().iter().sum();
     Some((
-        r,
+        fit.rotation,
         (rss / pairs.len() as f64).sqrt() / area.sqrt().max(1e-300),
     ))
 }
@@ -249,7 +216,6 @@ mod tests {
         let pairs = parse(path, "0 0\n1 1 # a comment\n\n2 2\n3 3\n", &a, &b).expect("parse");
         assert_eq!(pairs.len(), 4);
         let (r, rms) = rotation_b_onto_a(&a, &b, &pairs).expect("rotation");
-        // (The residual comes from a difference of sums of squares: ~1e-8 of round-off.)
         assert!(rms < 1e-6, "rms {rms}");
         for p in &a.vertices {
             let q = rot(*p);

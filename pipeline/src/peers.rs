@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use crate::mesh::closest::ClosestPoint;
 use crate::mesh::FacePoint;
-use crate::mesh::{dot, sub, Mesh, SurfacePoint, Vec3};
+use crate::mesh::{Mesh, SurfacePoint, Vec3};
 
 /// A copy of `m` normalized to the unit box and turned by `r` (the orientation stage's rotation).
 fn placed(m: &Mesh, r: &semmap_render::Mat3) -> Mesh {
@@ -14,55 +14,6 @@ fn placed(m: &Mesh, r: &semmap_render::Mat3) -> Mesh {
     c.normalize_unit_box();
     crate::rotate_mesh(&mut c, r);
     c
-}
-
-/// Rigid-with-scale fit (Umeyama) of points `p` onto `q`: (s, R, t) minimizing Σ |s R p + t − q|².
-fn umeyama(p: &[Vec3], q: &[Vec3]) -> (f64, [[f64; 3]; 3], Vec3) {
-    let n = p.len().max(1) as f64;
-    let mean = |x: &[Vec3]| {
-        x.iter()
-            .fold([0.0; 3], |a, v| crate::mesh::add(a, *v))
-            .map(|c| c / n)
-    };
-    let (mp, mq) = (mean(p), mean(q));
-    let mut cov = faer::Mat::<f64>::zeros(3, 3);
-    let mut var = 0.0;
-    for (x, y) in p.iter().zip(q) {
-        let (dx, dy) = (sub(*x, mp), sub(*y, mq));
-        var += dot(dx, dx);
-        for i in 0..3 {
-            for j in 0..3 {
-                cov[(i, j)] += dy[i] * dx[j] / n;
-            }
-        }
-    }
-    var /= n;
-    let Ok(svd) = cov.svd() else {
-        return (
-            1.0,
-            [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
-            sub(mq, mp),
-        );
-    };
-    let (u, v) = (svd.U(), svd.V());
-    let sdiag = svd.S().column_vector();
-    let det = |m: faer::MatRef<f64>| {
-        m[(0, 0)] * (m[(1, 1)] * m[(2, 2)] - m[(1, 2)] * m[(2, 1)])
-            - m[(0, 1)] * (m[(1, 0)] * m[(2, 2)] - m[(1, 2)] * m[(2, 0)])
-            + m[(0, 2)] * (m[(1, 0)] * m[(2, 1)] - m[(1, 1)] * m[(2, 0)])
-    };
-    let d = if det(u) * det(v) < 0.0 { -1.0 } else { 1.0 };
-    let e = [1.0, 1.0, d];
-    let mut r = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            r[i][j] = (0..3).map(|k| u[(i, k)] * e[k] * v[(j, k)]).sum();
-        }
-    }
-    let trace: f64 = (0..3).map(|k| sdiag[k] * e[k]).sum();
-    let s = if var > 0.0 { trace / var } else { 1.0 };
-    let rp = [0, 1, 2].map(|i| (0..3).map(|j| r[i][j] * mp[j]).sum::<f64>());
-    (s, r, sub(mq, crate::mesh::scale3(rp, s)))
 }
 
 /// The ICP baseline: both shapes in the unit box, turned by the orientation stage's rotations, then
@@ -87,10 +38,9 @@ pub fn icp_baseline(
             .par_iter()
             .map(|&x| cp_b.query(x).map_or(x, |(sp, _)| sp.position(&pb)))
             .collect();
-        let (s, r, t) = umeyama(&p, &q);
+        let fit = crate::mesh::fit::similarity(&p, &q);
         for v in &mut pa.vertices {
-            let rv = [0, 1, 2].map(|i| (0..3).map(|j| r[i][j] * v[j]).sum::<f64>());
-            *v = crate::mesh::add(crate::mesh::scale3(rv, s), t);
+            *v = fit.apply(*v);
         }
     }
     // `ClosestPoint::query` answers with a face point on any non-empty mesh.

@@ -255,9 +255,7 @@ impl LandmarksReport {
             .iter()
             .zip(&l.pairs)
             .map(|(p, c)| {
-                let (x, y) = (p.position(b), c.b.position(b));
-                100.0 * ((0..3).map(|k| (x[k] - y[k]).powi(2)).sum::<f64>()).sqrt()
-                    / area.sqrt().max(1e-300)
+                100.0 * crate::mesh::dist(p.position(b), c.b.position(b)) / area.sqrt().max(1e-300)
             })
             .collect();
         Ok(LandmarksReport {

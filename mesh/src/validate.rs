@@ -51,10 +51,9 @@ impl ValidationReport {
         self.require_genus0(Path::new("")).is_ok()
     }
 
-    /// The first defect that keeps the method from running, as the error to show (naming `path`).
-    /// Unreferenced and coincident vertices are not defects (unreferenced vertices are mapped to
-    /// their nearest point on the surface).
-    pub fn require_genus0(&self, path: &Path) -> Result<(), MeshError> {
+    /// The first defect of a surface whatever its topology: degenerate or duplicate faces, non-manifold
+    /// edges or vertices, inconsistent orientation (what every layout needs, open or closed).
+    pub fn require_manifold(&self, path: &Path) -> Result<(), MeshError> {
         let path = path.to_path_buf();
         if let Some(face) = self.first_degenerate_face {
             return Err(MeshError::DegenerateFace {
@@ -97,14 +96,12 @@ impl ValidationReport {
                 total: self.inconsistent_edges,
             });
         }
-        if self.boundary_edges > 0 {
-            return Err(MeshError::OpenBoundary {
-                path,
-                loops: self.boundary_loops,
-                edges: self.boundary_edges,
-                vertex: self.first_boundary_vertex.unwrap_or(0),
-            });
-        }
+        Ok(())
+    }
+
+    /// One connected component.
+    pub fn require_connected(&self, path: &Path) -> Result<(), MeshError> {
+        let path = path.to_path_buf();
         if self.components != 1 {
             let sizes: Vec<String> = self
                 .component_sizes
@@ -123,6 +120,24 @@ impl ValidationReport {
                 sizes: sizes.join(", ") + more,
             });
         }
+        Ok(())
+    }
+
+    /// The first defect that keeps the method from running, as the error to show (naming `path`).
+    /// Unreferenced and coincident vertices are not defects (unreferenced vertices are mapped to
+    /// their nearest point on the surface).
+    pub fn require_genus0(&self, path: &Path) -> Result<(), MeshError> {
+        self.require_manifold(path)?;
+        let path = path.to_path_buf();
+        if self.boundary_edges > 0 {
+            return Err(MeshError::OpenBoundary {
+                path,
+                loops: self.boundary_loops,
+                edges: self.boundary_edges,
+                vertex: self.first_boundary_vertex.unwrap_or(0),
+            });
+        }
+        self.require_connected(&path)?;
         match self.genus {
             Some(0) => Ok(()),
             Some(genus) => Err(MeshError::Genus { path, genus }),

@@ -7,7 +7,9 @@
 // which autograd can refuse where a term needs its input again (the fold term differentiates twice).
 #![allow(clippy::assign_op_pattern)]
 
+pub mod analytic;
 pub mod distil;
+pub mod flat;
 pub mod neural;
 pub mod surface;
 

@@ -9,6 +9,7 @@ pub mod bench;
 pub mod cache;
 pub mod eval;
 pub mod features;
+pub mod flatten;
 pub mod landmarks;
 pub mod map;
 pub mod matching;

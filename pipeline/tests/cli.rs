@@ -124,6 +124,53 @@ fn cut_one_shape_writes_uvs_cones_and_picture() {
 }
 
 #[test]
+fn param_lays_spot_flat_and_refuses_a_torus() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("param");
+    let spot = repo().join("examples/spot.obj");
+    let r = run(&[
+        "param",
+        spot.to_str().expect("path"),
+        "--energy",
+        "conformal",
+        "--out",
+        out.to_str().expect("path"),
+    ]);
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(
+        text.contains("cut to a disk") && text.contains("0 flipped, 0 boundary overlaps"),
+        "{text}"
+    );
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("param.json")).expect("json"))
+            .expect("parse");
+    assert_eq!(j["settings"]["energy"], "conformal");
+    let mips = j["report"]["conformal_mean"].as_f64().expect("mips");
+    assert!((1.0..1.02).contains(&mips), "conformal distortion {mips}");
+    assert_eq!(
+        &std::fs::read(out.join("param.png")).expect("png")[1..4],
+        b"PNG"
+    );
+
+    let torus = repo().join("tests/data/malformed/torus_genus1.obj");
+    let bad = dir.path().join("torus");
+    let r = run(&[
+        "param",
+        torus.to_str().expect("path"),
+        "--out",
+        bad.to_str().expect("path"),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("torus_genus1.obj") && err.contains("genus 1"),
+        "{err}"
+    );
+    assert!(!bad.exists(), "nothing is written for a refused mesh");
+}
+
+#[test]
 fn cut_rejects_matches_of_other_shapes_and_writes_nothing() {
     let dir = tempfile::tempdir().expect("tmp");
     // A match file naming face 1,000,000: not of these meshes.

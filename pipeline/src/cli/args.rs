@@ -244,6 +244,38 @@ pub(crate) enum Command {
         #[command(flatten)]
         repair: RepairOpts,
     },
+    /// A free-boundary parametrization of one surface (a disk as given, or a closed genus-0 mesh cut
+    /// to a disk through three spread cones): Tutte on a circle, then SLIM with only one vertex
+    /// held, flip-free. Writes DIR/param.obj (the disk with UVs, in the surface's units),
+    /// DIR/param.json (distortion, flips, boundary overlaps, time) and DIR/param.png. With
+    /// --analytic, an analytic surface of the thesis (App. A.2) meshed over its square, laid out by
+    /// SLIM or (--method neural) by the neural map h trained on the surface itself.
+    Param {
+        /// Mesh file (.obj, .ply, .off): one boundary loop, or closed genus 0.
+        #[arg(required_unless_present = "analytic", conflicts_with = "analytic")]
+        mesh: Option<PathBuf>,
+        /// An analytic surface instead of a file: figure8, enneper, catenoid, mobius.
+        #[arg(long)]
+        analytic: Option<semmap_models::analytic::Analytic>,
+        /// Cells per side of the analytic surface's mesh.
+        #[arg(long, default_value_t = 64, requires = "analytic")]
+        resolution: usize,
+        /// slim, or neural (the thesis' map h; analytic surfaces only).
+        #[arg(long, value_enum, default_value_t = ParamMethod::Slim)]
+        method: ParamMethod,
+        /// Training steps of the neural map.
+        #[arg(long, default_value_t = semmap_models::flat::FlatSettings::default().steps)]
+        steps: usize,
+        /// Energy: iso (symmetric Dirichlet) or conformal (MIPS for SLIM; the thesis' eq. 3.3 for
+        /// the neural map).
+        #[arg(long, value_enum, default_value_t = EnergyArg::Iso)]
+        energy: EnergyArg,
+        /// SLIM iterations at most.
+        #[arg(long, default_value_t = semmap::param::DiskSettings::default().iterations)]
+        iterations: usize,
+        #[arg(long, default_value = "out/param")]
+        out: PathBuf,
+    },
     /// The map from fuzzy matches: cones, cut, square layouts, then h distilled (libtorch) and the
     /// vertex tables both ways. Writes DIR/a_to_b.txt, DIR/b_to_a.txt and DIR/map.json (Inv, Bij,
     /// times; Acc with --gt-a/--gt-b).
@@ -675,6 +707,18 @@ pub(crate) enum Lights {
 pub(crate) enum DamageKind {
     Scan,
     Ordinary,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum ParamMethod {
+    Slim,
+    Neural,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum EnergyArg {
+    Iso,
+    Conformal,
 }
 
 #[derive(Clone, Copy, ValueEnum)]

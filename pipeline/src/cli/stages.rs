@@ -442,6 +442,88 @@ pub(crate) fn icp_cmd(
     Ok(ExitCode::SUCCESS)
 }
 
+/// `semmap param`: lay one surface (a file, or an analytic surface) flat with a free boundary.
+pub(crate) fn param_cmd(
+    path: Option<&Path>,
+    analytic: Option<(semmap_models::analytic::Analytic, usize)>,
+    method: ParamMethod,
+    steps: usize,
+    energy: EnergyArg,
+    iterations: usize,
+    out: &Path,
+) -> Result<ExitCode> {
+    use semmap::flatten::{self, AnalyticMethod};
+    use semmap::param::{DiskEnergy, DiskSettings};
+    let s = DiskSettings {
+        energy: match energy {
+            EnergyArg::Iso => DiskEnergy::Iso,
+            EnergyArg::Conformal => DiskEnergy::Conformal,
+        },
+        iterations,
+        ..Default::default()
+    };
+    let (len, template) = match method {
+        ParamMethod::Slim => (
+            iterations,
+            "SLIM {bar:40} {pos}/{len} iterations, energy {msg} (stops when it levels off)",
+        ),
+        ParamMethod::Neural => (
+            steps,
+            "h {bar:40} {pos}/{len} steps, distortion {msg} (eta {eta})",
+        ),
+    };
+    let bar = progress_bar(false, len, template);
+    let tick = |i: usize, e: f64| {
+        bar.set_position(i as u64);
+        bar.set_message(format!("{e:.4}"));
+    };
+    let f = match (path, analytic) {
+        (Some(p), _) => {
+            if method == ParamMethod::Neural {
+                bail!("--method neural is for analytic surfaces (--analytic NAME); a mesh is laid out by SLIM");
+            }
+            flatten::run(p, &s, tick)?
+        }
+        (None, Some((kind, resolution))) => {
+            let m = match method {
+                ParamMethod::Slim => AnalyticMethod::Slim,
+                ParamMethod::Neural => AnalyticMethod::Neural(semmap_models::flat::FlatSettings {
+                    steps,
+                    ..Default::default()
+                }),
+            };
+            flatten::run_analytic(kind, resolution, &m, &s, tick)?
+        }
+        (None, None) => bail!("semmap param needs a MESH or --analytic NAME"),
+    };
+    bar.finish_and_clear();
+    flatten::write(&f, out)?;
+    for w in &f.warnings {
+        eprintln!("warning: {w}");
+    }
+    let r = &f.param.report;
+    println!(
+        "{}: {} faces{}; symmetric Dirichlet mean {:.3} max {:.1}{}, conformal mean {:.4} max {:.2}; {}; {} flipped, {} boundary overlaps; {:.2} s; wrote {}",
+        f.path.display(),
+        r.faces,
+        if r.cut { ", closed: cut to a disk through three spread cones" } else { "" },
+        r.sd_mean,
+        r.sd_max,
+        if r.sd_tutte_mean > 0.0 { format!(" (Tutte start {:.2})", r.sd_tutte_mean) } else { String::new() },
+        r.conformal_mean,
+        r.conformal_max,
+        match &f.neural {
+            Some((_, t)) => format!("neural h, {} steps", t.steps),
+            None => format!("{} SLIM iterations", r.slim_iterations),
+        },
+        r.flipped,
+        r.boundary_overlaps,
+        r.seconds,
+        out.join("param.obj").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 pub(crate) fn cut_cmd(
     a_path: &Path,
     b_path: Option<&Path>,

@@ -163,3 +163,71 @@ pub fn layouts_png(items: &[(&Mesh, &SquareParam)], size: u32) -> Result<Vec<u8>
     pix.encode_png()
         .map_err(|e| PictureError::Encode(Box::new(e)))
 }
+
+/// A free-boundary layout (`semmap param`) as a PNG, fitted to `size`²: triangles shaded by the
+/// distortion the layout minimised (its least value white, ten times that full red), the boundary
+/// in black.
+pub fn disk_png(mesh: &Mesh, p: &super::DiskParam, size: u32) -> Result<Vec<u8>, PictureError> {
+    let mut pix = Pixmap::new(size, size).ok_or(PictureError::Size(size, size))?;
+    pix.fill(Color::from_rgba8(245, 245, 245, 255));
+    let (lo, hi) = p.uv.iter().fold(
+        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+        |(lo, hi), q| {
+            (
+                [lo[0].min(q[0]), lo[1].min(q[1])],
+                [hi[0].max(q[0]), hi[1].max(q[1])],
+            )
+        },
+    );
+    let span = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-300);
+    let centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
+    // Into the [−1, 1]² frame `to_px` draws.
+    let fit = |q: Uv| {
+        [
+            2.0 * (q[0] - centre[0]) / span,
+            2.0 * (q[1] - centre[1]) / span,
+        ]
+    };
+    let (energies, least) = p.triangle_distortion(mesh);
+    let size_f = size as f32;
+    let mut paint = Paint {
+        anti_alias: true,
+        ..Default::default()
+    };
+    for (f, face) in p.cut.faces.iter().enumerate() {
+        let t = ((energies[f] / least).ln() / 10f64.ln()).clamp(0.0, 1.0) as f32;
+        paint.set_color(
+            Color::from_rgba(1.0, 1.0 - 0.8 * t, 1.0 - 0.8 * t, 1.0).unwrap_or(Color::WHITE),
+        );
+        let [a, b, c] = face.map(|v| to_px(fit(p.uv[v as usize]), size_f, 0.0));
+        if ((b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1)).abs() < 0.02 {
+            continue;
+        }
+        if let Some(path) = polyline(face.map(|v| fit(p.uv[v as usize])), true, size_f, 0.0) {
+            pix.fill_path(
+                &path,
+                &paint,
+                FillRule::Winding,
+                Transform::identity(),
+                None,
+            );
+            paint.set_color_rgba8(90, 90, 90, 60);
+            let thin = Stroke {
+                width: 0.4,
+                ..Default::default()
+            };
+            pix.stroke_path(&path, &paint, &thin, Transform::identity(), None);
+        }
+    }
+    paint.set_color_rgba8(20, 20, 20, 255);
+    let boundary = p.cut.boundary.iter().map(|&v| fit(p.uv[v as usize]));
+    if let Some(path) = polyline(boundary, true, size_f, 0.0) {
+        let thick = Stroke {
+            width: 1.5,
+            ..Default::default()
+        };
+        pix.stroke_path(&path, &paint, &thick, Transform::identity(), None);
+    }
+    pix.encode_png()
+        .map_err(|e| PictureError::Encode(Box::new(e)))
+}

@@ -16,6 +16,7 @@ pub mod tiles;
 pub use cones::{landmark_cone_options, pick_cone_options, pick_cones, ConePick, ConeSettings};
 pub use cut::{cut_through, Cones, CutMesh};
 pub use locate::UvLocator;
+pub use square::disk::{parametrize_disk, DiskEnergy, DiskParam, DiskReport, DiskSettings};
 pub use square::{Layout, LayoutReport, LayoutSettings, SeamPair, Uv, CORNERS};
 
 use crate::mesh::{Mesh, SurfacePoint, Topology, Vec3};
@@ -48,6 +49,8 @@ pub enum ParamError {
         /// The solver's own message.
         detail: String,
     },
+    #[error("not a disk: {0}")]
+    NotDisk(String),
     #[error("the layout is not bijective: {flipped} flipped or degenerate UV triangles")]
     NotBijective { flipped: usize },
     #[error(transparent)]

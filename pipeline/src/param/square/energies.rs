@@ -56,6 +56,78 @@ pub(super) fn sym_dirichlet(j: &[[f64; 2]; 2]) -> f64 {
     f2 + f2 / (det * det)
 }
 
+/// The MIPS conformal distortion ‖J‖² / (2 det J) = (σ₁/σ₂ + σ₂/σ₁) / 2: 1 for a similarity,
+/// independent of scale (infinite for a flipped or degenerate triangle). libigl's SLIM calls this
+/// energy CONFORMAL.
+#[inline]
+pub(super) fn conformal(j: &[[f64; 2]; 2]) -> f64 {
+    let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+    if det <= 0.0 {
+        return f64::INFINITY;
+    }
+    let f2 = j[0][0] * j[0][0] + j[0][1] * j[0][1] + j[1][0] * j[1][0] + j[1][1] * j[1][1];
+    0.5 * f2 / det
+}
+
+/// A distortion energy a SLIM iteration can lower: its value on a Jacobian and its SLIM proxy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Distortion {
+    /// ‖J‖² + ‖J⁻¹‖² (4 at an isometry).
+    SymmetricDirichlet,
+    /// (σ₁/σ₂ + σ₂/σ₁) / 2 (1 at a similarity).
+    Conformal,
+}
+
+impl Distortion {
+    #[inline]
+    pub(super) fn of(self, j: &[[f64; 2]; 2]) -> f64 {
+        match self {
+            Distortion::SymmetricDirichlet => sym_dirichlet(j),
+            Distortion::Conformal => conformal(j),
+        }
+    }
+
+    /// Its least value (where the relative-decrease stopping rule measures from).
+    pub(super) fn least(self) -> f64 {
+        match self {
+            Distortion::SymmetricDirichlet => 4.0,
+            Distortion::Conformal => 1.0,
+        }
+    }
+
+    /// SLIM's proxy at singular values s1 ≥ s2 > 0: per singular direction the weight w and the
+    /// target t of the reweighted term w²(σ − t)², chosen so that the proxy's gradient is the
+    /// energy's (w² = f′(σ) / (2(σ − t))). Symmetric Dirichlet: t = 1 (the closest rotation);
+    /// conformal: t = (s1 + s2)/2 (the closest similarity), which gives w² = (s1 + s2)/(2 s1² s2)
+    /// and (s1 + s2)/(2 s1 s2²) in closed form, finite at s1 = s2.
+    #[inline]
+    pub(super) fn slim_proxy(self, s1: f64, s2: f64) -> ([f64; 2], [f64; 2]) {
+        match self {
+            Distortion::SymmetricDirichlet => {
+                let w = |s: f64| {
+                    if (s - 1.0).abs() < 1e-8 {
+                        2.0
+                    } else {
+                        ((s - s.powi(-3)) / (s - 1.0)).sqrt()
+                    }
+                };
+                ([w(s1), w(s2)], [1.0, 1.0])
+            }
+            Distortion::Conformal => {
+                let t = 0.5 * (s1 + s2);
+                (
+                    [
+                        ((s1 + s2) / (2.0 * s1 * s1 * s2)).sqrt(),
+                        ((s1 + s2) / (2.0 * s1 * s2 * s2)).sqrt(),
+                    ],
+                    [t, t],
+                )
+            }
+        }
+    }
+}
+
 /// 2×2 SVD J = Rot(φ) · diag(s1, s2) · Rot(θ) in closed form; returns (φ, s1, s2, θ).
 pub(super) fn svd2(j: &[[f64; 2]; 2]) -> (f64, f64, f64, f64) {
     let (a, b, c, d) = (j[0][0], j[0][1], j[1][0], j[1][1]);
@@ -86,12 +158,31 @@ pub fn triangle_energies(mesh: &Mesh, cut: &CutMesh, uv: &[Uv]) -> Vec<f64> {
 
 /// Area-weighted mean and max symmetric Dirichlet energy.
 pub(super) fn energy(cut: &CutMesh, frames: &[Frame], uv: &[Uv]) -> (f64, f64) {
+    energy_of(Distortion::SymmetricDirichlet, cut, frames, uv)
+}
+
+/// Area-weighted mean and max of a distortion energy.
+pub(super) fn energy_of(
+    kind: Distortion,
+    cut: &CutMesh,
+    frames: &[Frame],
+    uv: &[Uv],
+) -> (f64, f64) {
     let (sum, area, max) = cut
         .faces
         .par_iter()
         .zip(frames)
         .map(|(f, (inv, a))| {
-            let e = sym_dirichlet(&jacobian(f.map(|v| uv[v as usize]), inv));
+            let u = f.map(|v| uv[v as usize]);
+            // A triangle whose area rounds to zero or below counts as flipped even where its
+            // Jacobian's determinant (a different rounding) stays positive: the line search then
+            // never accepts what the final flip check would refuse (conformal layouts shrink limbs
+            // to the edge of f64's resolution).
+            let e = if signed_area(u) > 0.0 {
+                kind.of(&jacobian(u, inv))
+            } else {
+                f64::INFINITY
+            };
             (a * e, *a, e)
         })
         .reduce(

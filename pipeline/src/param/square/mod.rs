@@ -13,6 +13,7 @@
 //! Hand-written: no Rust crate does Tutte/SLIM; the sparse solves are faer's.
 
 mod boundary;
+pub mod disk;
 mod energies;
 mod orbifold;
 mod slim;
@@ -21,7 +22,7 @@ mod tutte;
 mod types;
 
 use boundary::boundary_layout;
-use energies::{energy, rest_frames, signed_area};
+use energies::{energy, rest_frames, signed_area, Distortion};
 use orbifold::orbifold_tutte;
 use slim::{reference_frames, slim_step};
 use solver::Dofs;
@@ -71,7 +72,17 @@ pub fn layout(
         for _ in 0..s.slim_iterations {
             let (refs, progressive) = reference_frames(cut, &frames, &uv, &mut scales);
             let (e_ref, _) = energy(cut, &refs, &uv);
-            if slim_step(cut, &refs, &dofs, &mut uv, e_ref, &mut system)?.is_none() {
+            if slim_step(
+                Distortion::SymmetricDirichlet,
+                cut,
+                &refs,
+                &dofs,
+                &mut uv,
+                e_ref,
+                &mut system,
+            )?
+            .is_none()
+            {
                 break;
             }
             report.slim_iterations += 1;

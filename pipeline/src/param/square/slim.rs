@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use super::energies::{energy, jacobian, svd2, Frame};
+use super::energies::{energy_of, jacobian, svd2, Distortion, Frame};
 use super::solver::{solve_quadratic, Dofs, SlimSystem};
 use super::types::Uv;
 use crate::param::cut::CutMesh;
@@ -66,6 +66,7 @@ pub(super) fn reference_frames(
 /// One SLIM step on the energy measured against `frames`: the proxy (reweighted) global solve, then
 /// a flip-free backtracking line search. Returns the new energy, or `None` when no step lowers it.
 pub(super) fn slim_step(
+    kind: Distortion,
     cut: &CutMesh,
     frames: &[Frame],
     dofs: &Dofs,
@@ -80,27 +81,26 @@ pub(super) fn slim_step(
         .map(|(f, (inv, area))| {
             let j = jacobian(f.map(|v| uv[v as usize]), inv);
             let (phi, s1, s2, theta) = svd2(&j);
-            // SLIM weights for the symmetric Dirichlet energy: w = sqrt(f'(s) / (2 (s − 1))).
-            let w = |s: f64| {
-                if (s - 1.0).abs() < 1e-8 {
-                    2.0
-                } else {
-                    ((s - s.powi(-3)) / (s - 1.0)).sqrt()
-                }
-            };
-            let (w1, w2) = (w(s1), w(s2));
+            let ([w1, w2], [t1, t2]) = kind.slim_proxy(s1, s2);
             let (cp, sp) = (phi.cos(), phi.sin());
-            // W = U diag(w) Uᵀ, U = Rot(φ); R = U Vᵀ = Rot(φ + θ).
+            // W = U diag(w) Uᵀ, U = Rot(φ); the target T = U diag(t) Vᵀ, Vᵀ = Rot(θ).
             let wm = [
                 [w1 * cp * cp + w2 * sp * sp, (w1 - w2) * cp * sp],
                 [(w1 - w2) * cp * sp, w1 * sp * sp + w2 * cp * cp],
             ];
-            let (cr, sr) = ((phi + theta).cos(), (phi + theta).sin());
-            let rot = [[cr, -sr], [sr, cr]];
+            let (ct, st) = (theta.cos(), theta.sin());
+            let ut = [[cp * t1, -sp * t2], [sp * t1, cp * t2]];
+            let vt = [[ct, -st], [st, ct]];
+            let mut target = [[0.0; 2]; 2];
+            for r in 0..2 {
+                for c in 0..2 {
+                    target[r][c] = ut[r][0] * vt[0][c] + ut[r][1] * vt[1][c];
+                }
+            }
             let mut wr = [[0.0; 2]; 2];
             for r in 0..2 {
                 for c in 0..2 {
-                    wr[r][c] = wm[r][0] * rot[0][c] + wm[r][1] * rot[1][c];
+                    wr[r][c] = wm[r][0] * target[0][c] + wm[r][1] * target[1][c];
                 }
             }
             // Basis gradients: J = Σ_k u_k g_kᵀ, g1 = row 0 of D⁻¹, g2 = row 1, g0 = −g1 − g2.
@@ -167,7 +167,7 @@ pub(super) fn slim_step(
                 start[v][1] + step * dir[v][1],
             ];
         }
-        let (e, _) = energy(cut, frames, uv);
+        let (e, _) = energy_of(kind, cut, frames, uv);
         if e < e0 {
             return Ok(Some(e));
         }

@@ -1,0 +1,490 @@
+//! Free-boundary parametrization of a disk (`semmap param`, thesis §3.3.2): a mesh with one boundary
+//! loop — or a closed genus-0 mesh cut to one through three spread cones — laid flat with nothing but
+//! one vertex held (the translation), minimising the symmetric Dirichlet (isometric) or the MIPS
+//! conformal energy.
+//!
+//! The same machinery as the square layout: Tutte's embedding onto a circle by arc length (a
+//! bijection, Floater 2003) as the start, then SLIM iterations whose line search never lets a
+//! triangle flip. A locally injective map of a disk is globally injective exactly when its boundary
+//! stays a simple curve; free-boundary SLIM does not enforce that (libigl's does not either), so the
+//! report counts boundary self-intersections (and `semmap param` warns about any).
+
+use rayon::prelude::*;
+use rstar::{primitives::GeomWithData, primitives::Rectangle, RTree, AABB};
+
+use super::energies::{energy_of, rest_frames, signed_area, Distortion, Frame};
+use super::slim::{reference_frames, slim_step};
+use super::solver::Dofs;
+use super::tutte::{start_with_fallbacks, tutte};
+use super::types::Uv;
+use crate::mesh::topology::NONE;
+use crate::mesh::{dist, Mesh, Topology};
+use crate::param::cut::{cut_through, Cones, CutMesh};
+use crate::param::ParamError;
+
+/// The energy `semmap param` minimises.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DiskEnergy {
+    /// Symmetric Dirichlet ‖J‖² + ‖J⁻¹‖²: as close to an isometry as the surface allows.
+    Iso,
+    /// MIPS (σ₁/σ₂ + σ₂/σ₁)/2: angles kept, areas free.
+    Conformal,
+}
+
+impl DiskEnergy {
+    fn distortion(self) -> Distortion {
+        match self {
+            DiskEnergy::Iso => Distortion::SymmetricDirichlet,
+            DiskEnergy::Conformal => Distortion::Conformal,
+        }
+    }
+}
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct DiskSettings {
+    pub energy: DiskEnergy,
+    /// SLIM iterations at most.
+    pub iterations: usize,
+    /// Stop when an iteration lowers the energy's excess over its least value by less than this
+    /// fraction.
+    pub tolerance: f64,
+}
+
+impl Default for DiskSettings {
+    fn default() -> Self {
+        DiskSettings {
+            energy: DiskEnergy::Iso,
+            iterations: 1000,
+            tolerance: 1e-4,
+        }
+    }
+}
+
+/// What `semmap param` reports (param.json).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct DiskReport {
+    pub vertices: usize,
+    pub faces: usize,
+    /// Whether the input was closed and cut to a disk through `cones` (input vertices).
+    pub cut: bool,
+    pub cones: Option<[u32; 3]>,
+    /// Vertices of the disk's boundary loop.
+    pub boundary_vertices: usize,
+    pub energy: Option<DiskEnergy>,
+    pub slim_iterations: usize,
+    /// Symmetric Dirichlet ‖J‖² + ‖J⁻¹‖² of the layout (area-weighted mean and max; 4 = isometric),
+    /// with the layout scaled to the surface's area (so that a conformal layout is measured at its
+    /// best scale too).
+    pub sd_mean: f64,
+    pub sd_max: f64,
+    /// MIPS conformal distortion (σ₁/σ₂ + σ₂/σ₁)/2 (mean and max; 1 = conformal).
+    pub conformal_mean: f64,
+    pub conformal_max: f64,
+    /// The Tutte start's symmetric Dirichlet mean (same scaling).
+    pub sd_tutte_mean: f64,
+    /// UV area over surface area (1 for a layout at scale).
+    pub area_ratio: f64,
+    /// Triangles with non-positive UV area (always 0 on success).
+    pub flipped: usize,
+    /// Pairs of boundary edges that cross in the layout (0: the layout is injective).
+    pub boundary_overlaps: usize,
+    pub seconds: f64,
+}
+
+/// A disk laid flat: UVs per cut-mesh vertex, in the surface's own units.
+#[derive(Clone, Debug)]
+pub struct DiskParam {
+    pub cut: CutMesh,
+    pub uv: Vec<Uv>,
+    pub report: DiskReport,
+}
+
+/// The input as a disk: itself when it has one boundary loop (unreferenced vertices left out), or
+/// cut through three cones spread by farthest points when it is closed.
+fn as_disk(mesh: &Mesh) -> Result<(CutMesh, bool), ParamError> {
+    let topo = Topology::new(mesh);
+    let mut next = vec![NONE; mesh.vertices.len()];
+    let mut boundary_edges = 0usize;
+    for (f, face) in mesh.faces.iter().enumerate() {
+        for k in 0..3 {
+            let e = topo.face_edges[f][k] as usize;
+            match topo.edge_faces(e).len() {
+                1 => {
+                    let (a, b) = (face[k], face[(k + 1) % 3]);
+                    if next[a as usize] != NONE {
+                        return Err(ParamError::NotDisk(format!(
+                            "vertex {a} is on the boundary twice (a pinched boundary)"
+                        )));
+                    }
+                    next[a as usize] = b;
+                    boundary_edges += 1;
+                }
+                2 => {}
+                n => {
+                    let [a, b] = topo.edges[e];
+                    return Err(ParamError::NotDisk(format!(
+                        "edge {a}–{b} has {n} faces (not manifold)"
+                    )));
+                }
+            }
+        }
+    }
+    if boundary_edges == 0 {
+        let cones = crate::param::cones::farthest_cones(mesh)?;
+        return Ok((cut_through(mesh, &topo, cones)?, true));
+    }
+    let start = next.iter().position(|&x| x != NONE).unwrap_or(0) as u32;
+    let mut loop_ = vec![start];
+    let mut x = next[start as usize];
+    while x != start && loop_.len() <= boundary_edges {
+        loop_.push(x);
+        x = next[x as usize];
+    }
+    if loop_.len() != boundary_edges {
+        let loops = count_loops(&next);
+        return Err(ParamError::NotDisk(format!(
+            "it has {loops} boundary loops; one (a disk) or none (closed genus 0, cut to a disk) is needed"
+        )));
+    }
+    // Compact numbering over the referenced vertices.
+    let mut from_input = vec![NONE; mesh.vertices.len()];
+    let mut to_input = Vec::with_capacity(mesh.vertices.len());
+    for face in &mesh.faces {
+        for &v in face {
+            if from_input[v as usize] == NONE {
+                from_input[v as usize] = to_input.len() as u32;
+                to_input.push(v);
+            }
+        }
+    }
+    let faces = mesh
+        .faces
+        .iter()
+        .map(|f| f.map(|v| from_input[v as usize]))
+        .collect();
+    let boundary: Vec<u32> = loop_.iter().map(|&v| from_input[v as usize]).collect();
+    let cut = CutMesh {
+        cones: Cones {
+            root: start,
+            a: start,
+            c: start,
+        },
+        to_input,
+        from_input,
+        faces,
+        boundary,
+        corners: [0; 4],
+        path_a: Vec::new(),
+        path_c: Vec::new(),
+    };
+    let chi = cut.euler_characteristic();
+    if chi != 1 {
+        return Err(ParamError::NotDisk(format!(
+            "one boundary loop but Euler characteristic {chi} (a disk has 1): {} handle(s) or several components",
+            if chi < 1 { (1 - chi) / 2 } else { 0 }
+        )));
+    }
+    Ok((cut, false))
+}
+
+fn count_loops(next: &[u32]) -> usize {
+    let mut seen = vec![false; next.len()];
+    let mut loops = 0;
+    for s in 0..next.len() {
+        if next[s] == NONE || seen[s] {
+            continue;
+        }
+        loops += 1;
+        let mut x = s;
+        while !seen[x] && next[x] != NONE {
+            seen[x] = true;
+            x = next[x] as usize;
+        }
+    }
+    loops
+}
+
+/// Pairs of non-adjacent boundary edges of the layout that intersect (R-tree over their boxes, then
+/// exact orientation tests).
+pub fn boundary_overlaps(boundary: &[u32], uv: &[Uv]) -> usize {
+    let nb = boundary.len();
+    let seg = |i: usize| {
+        (
+            uv[boundary[i] as usize],
+            uv[boundary[(i + 1) % nb] as usize],
+        )
+    };
+    let boxes: Vec<GeomWithData<Rectangle<[f64; 2]>, usize>> = (0..nb)
+        .map(|i| {
+            let (p, q) = seg(i);
+            GeomWithData::new(Rectangle::from_corners(p, q), i)
+        })
+        .collect();
+    let tree = RTree::bulk_load(boxes);
+    let orient = |a: Uv, b: Uv, c: Uv| {
+        let d = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+        if d > 0.0 {
+            1
+        } else if d < 0.0 {
+            -1
+        } else {
+            0
+        }
+    };
+    (0..nb)
+        .into_par_iter()
+        .map(|i| {
+            let (p, q) = seg(i);
+            let env = AABB::from_corners(
+                [p[0].min(q[0]), p[1].min(q[1])],
+                [p[0].max(q[0]), p[1].max(q[1])],
+            );
+            tree.locate_in_envelope_intersecting(env)
+                .filter(|o| {
+                    let j = o.data;
+                    // Each pair once; neighbours share a vertex.
+                    if j <= i || j == i + 1 || (i == 0 && j == nb - 1) {
+                        return false;
+                    }
+                    let (r, s) = seg(j);
+                    let (o1, o2) = (orient(p, q, r), orient(p, q, s));
+                    let (o3, o4) = (orient(r, s, p), orient(r, s, q));
+                    o1 != o2 && o3 != o4 && o1 * o2 <= 0 && o3 * o4 <= 0
+                })
+                .count()
+        })
+        .sum()
+}
+
+/// The disk of `mesh` (itself, or a closed genus-0 mesh cut through three spread cones), whether it
+/// was cut, and Tutte's embedding of it onto the circle of area 4 (the surface scaled to area 4, as
+/// the rest frames have it): bijective, the start of every free-boundary layout.
+pub fn disk_start(mesh: &Mesh) -> Result<(CutMesh, bool, Vec<Uv>), ParamError> {
+    let (cut, was_closed) = as_disk(mesh)?;
+    let n = cut.n_vertices();
+    let radius = 2.0 / std::f64::consts::PI.sqrt();
+    let b = &cut.boundary;
+    let nb = b.len();
+    let pos = |i: usize| mesh.vertices[cut.to_input[b[i % nb] as usize] as usize];
+    let lens: Vec<f64> = (0..nb).map(|i| dist(pos(i), pos(i + 1))).collect();
+    let total: f64 = lens.iter().sum();
+    let mut fixed = vec![None; n];
+    let mut acc = 0.0;
+    for (i, &v) in b.iter().enumerate() {
+        let a = std::f64::consts::TAU * acc / total;
+        fixed[v as usize] = Some([radius * a.cos(), radius * a.sin()]);
+        acc += lens[i];
+    }
+    let uv = start_with_fallbacks(mesh, &cut, "Tutte layout on the circle", |w| {
+        tutte(mesh, &cut, &fixed, w)
+    })?;
+    Ok((cut, was_closed, uv))
+}
+
+/// Lay a disk (or a closed genus-0 mesh, cut to one) flat with a free boundary; `progress` sees each
+/// SLIM iteration and its energy. Errors: not a disk or closed genus 0, a failed solve. The mesh is
+/// expected valid apart from its boundary (no degenerate faces, manifold, oriented:
+/// [`crate::mesh::ValidationReport::require_manifold`]).
+pub fn parametrize_disk(
+    mesh: &Mesh,
+    s: &DiskSettings,
+    mut progress: impl FnMut(usize, f64),
+) -> Result<DiskParam, ParamError> {
+    let t0 = std::time::Instant::now();
+    let (cut, was_closed, mut uv) = disk_start(mesh)?;
+    let n = cut.n_vertices();
+    let kind = s.energy.distortion();
+    let b = &cut.boundary;
+    // Only the first boundary vertex stays: SLIM's targets fix rotation and scale.
+    let mut hold = vec![None; n];
+    hold[b[0] as usize] = Some(uv[b[0] as usize]);
+    let dofs = Dofs::fixed(&hold);
+    let frames = rest_frames(mesh);
+    let sd_tutte_mean = scaled_measures(&cut, &frames, &uv).0;
+    let mut iterations = 0;
+    let mut system = None;
+    let mut scales = vec![f64::NAN; cut.faces.len()];
+    let (mut e, _) = energy_of(kind, &cut, &frames, &uv);
+    for it in 0..s.iterations {
+        // Progressive reference frames (a Tutte start squeezes far triangles by 1e-20 and more, whose
+        // exact SLIM weights make the system numerically indefinite). The conformal energy does
+        // not see their isotropic rescaling, so for it they only condition the proxy.
+        let (refs, progressive) = reference_frames(&cut, &frames, &uv, &mut scales);
+        let (e_ref, _) = energy_of(kind, &cut, &refs, &uv);
+        if slim_step(kind, &cut, &refs, &dofs, &mut uv, e_ref, &mut system)?.is_none() {
+            break;
+        }
+        iterations += 1;
+        let (e1, _) = energy_of(kind, &cut, &frames, &uv);
+        // Stop once the energy levels off — for the symmetric Dirichlet energy only after the
+        // references are the rest shape again (until then the energy lowered is a proxy's).
+        let exact = !progressive || kind == Distortion::Conformal;
+        let done = exact && (e - e1) < s.tolerance * (e - kind.least()).max(1e-12);
+        e = e1;
+        progress(it + 1, e);
+        if done {
+            break;
+        }
+    }
+    // Back to the surface's units (the frames had it at area 4).
+    let back = (mesh.area() / 4.0).sqrt();
+    for p in &mut uv {
+        *p = [p[0] * back, p[1] * back];
+    }
+    let mut report = measure(mesh, &cut, &uv);
+    report.cut = was_closed;
+    report.cones = was_closed.then(|| cut.cones.as_array());
+    report.energy = Some(s.energy);
+    report.slim_iterations = iterations;
+    report.sd_tutte_mean = sd_tutte_mean;
+    report.seconds = t0.elapsed().as_secs_f64();
+    if report.flipped > 0 {
+        return Err(ParamError::NotBijective {
+            flipped: report.flipped,
+        });
+    }
+    Ok(DiskParam { cut, uv, report })
+}
+
+/// The measures of any layout `uv` of `cut` (a disk of `mesh`, UVs in the surface's units or any
+/// scale): distortion at the layout's best scale, flips, boundary overlaps, the area ratio. The
+/// fields about how it was made are left at their defaults.
+pub fn measure(mesh: &Mesh, cut: &CutMesh, uv: &[Uv]) -> DiskReport {
+    let frames = rest_frames(mesh);
+    let k = (4.0 / mesh.area()).sqrt();
+    let normalized: Vec<Uv> = uv.iter().map(|p| [p[0] * k, p[1] * k]).collect();
+    let (sd_mean, sd_max, conformal_mean, conformal_max, area_ratio) =
+        scaled_measures(cut, &frames, &normalized);
+    DiskReport {
+        vertices: cut.n_vertices(),
+        faces: cut.faces.len(),
+        boundary_vertices: cut.boundary.len(),
+        sd_mean,
+        sd_max,
+        conformal_mean,
+        conformal_max,
+        area_ratio,
+        flipped: cut
+            .faces
+            .iter()
+            .filter(|f| signed_area(f.map(|v| uv[v as usize])) <= 0.0)
+            .count(),
+        boundary_overlaps: boundary_overlaps(&cut.boundary, uv),
+        ..Default::default()
+    }
+}
+
+/// Symmetric Dirichlet (mean, max) of the layout scaled to the surface's area, MIPS (mean, max), and
+/// the UV-to-surface area ratio before scaling.
+fn scaled_measures(cut: &CutMesh, frames: &[Frame], uv: &[Uv]) -> (f64, f64, f64, f64, f64) {
+    let uv_area: f64 = cut
+        .faces
+        .iter()
+        .map(|f| signed_area(f.map(|v| uv[v as usize])))
+        .sum();
+    let area: f64 = frames.iter().map(|f| f.1).sum();
+    let k = (area / uv_area.max(1e-300)).sqrt();
+    let scaled: Vec<Uv> = uv.iter().map(|p| [p[0] * k, p[1] * k]).collect();
+    let (sd_mean, sd_max) = energy_of(Distortion::SymmetricDirichlet, cut, frames, &scaled);
+    let (c_mean, c_max) = energy_of(Distortion::Conformal, cut, frames, uv);
+    (sd_mean, sd_max, c_mean, c_max, uv_area / area)
+}
+
+impl DiskParam {
+    /// The disk as OBJ text: one `v` and one `vt` per disk vertex (a closed input's cut vertices
+    /// appear once per side), faces in input order.
+    pub fn obj(&self, mesh: &Mesh) -> String {
+        use std::fmt::Write;
+        let mut s = String::with_capacity(64 * (2 * self.uv.len() + self.cut.faces.len()));
+        let _ = writeln!(
+            s,
+            "# semmap param: free-boundary {} parametrization, UVs in the surface's units{}",
+            match self.report.energy {
+                Some(DiskEnergy::Conformal) => "conformal",
+                _ => "isometric",
+            },
+            if self.report.cut {
+                "; the closed input cut to a disk (cut vertices once per side)"
+            } else {
+                ""
+            }
+        );
+        for &v in &self.cut.to_input {
+            let p = mesh.vertices[v as usize];
+            let _ = writeln!(s, "v {} {} {}", p[0], p[1], p[2]);
+        }
+        for t in &self.uv {
+            let _ = writeln!(s, "vt {} {}", t[0], t[1]);
+        }
+        for c in &self.cut.faces {
+            let _ = writeln!(
+                s,
+                "f {}/{} {}/{} {}/{}",
+                c[0] + 1,
+                c[0] + 1,
+                c[1] + 1,
+                c[1] + 1,
+                c[2] + 1,
+                c[2] + 1
+            );
+        }
+        s
+    }
+}
+
+impl DiskParam {
+    /// Per triangle, the distortion the layout minimised — symmetric Dirichlet at the layout's best
+    /// scale (UV area = surface area) for `iso`, MIPS for `conformal` — and that energy's least value.
+    pub fn triangle_distortion(&self, mesh: &Mesh) -> (Vec<f64>, f64) {
+        let frames = rest_frames(mesh);
+        let uv_area: f64 = self
+            .cut
+            .faces
+            .iter()
+            .map(|f| signed_area(f.map(|v| self.uv[v as usize])))
+            .sum();
+        let k = (4.0 / uv_area.max(1e-300)).sqrt();
+        let kind = self.report.energy.unwrap_or(DiskEnergy::Iso).distortion();
+        let e = self
+            .cut
+            .faces
+            .par_iter()
+            .zip(&frames)
+            .map(|(f, (inv, _))| {
+                let u = f.map(|v| [self.uv[v as usize][0] * k, self.uv[v as usize][1] * k]);
+                kind.of(&super::energies::jacobian(u, inv))
+            })
+            .collect();
+        (e, kind.least())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn boundary_overlaps_finds_a_crossing_and_only_that() {
+        // A square's boundary (four edges, eight vertices along it): simple.
+        let square: Vec<Uv> = vec![
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 1.0],
+            [2.0, 2.0],
+            [1.0, 2.0],
+            [0.0, 2.0],
+            [0.0, 1.0],
+        ];
+        let loop_: Vec<u32> = (0..square.len() as u32).collect();
+        assert_eq!(boundary_overlaps(&loop_, &square), 0);
+        // A figure eight: its two lobes cross once.
+        let eight: Vec<Uv> = vec![[0.0, 0.0], [2.0, 2.0], [2.0, 0.0], [0.0, 2.0]];
+        assert_eq!(boundary_overlaps(&[0, 1, 2, 3], &eight), 1);
+        // A corner pulled out through the opposite side: its two edges each cross one.
+        let mut folded = square.clone();
+        folded[2] = [-1.0, 1.5];
+        assert_eq!(boundary_overlaps(&loop_, &folded), 2);
+    }
+}

@@ -7,6 +7,7 @@
 
 pub mod bench;
 pub mod cache;
+pub mod collection;
 pub mod eval;
 pub mod features;
 pub mod flatten;

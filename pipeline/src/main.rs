@@ -150,6 +150,13 @@ fn run(cmd: Command) -> Result<ExitCode> {
             iterations,
             &out,
         ),
+        Command::Collection {
+            meshes,
+            landmarks,
+            out,
+            iterations,
+            w_pairs,
+        } => collection_cmd(&meshes, &landmarks, &out, iterations, w_pairs),
         Command::Doctor => doctor(),
         Command::Apply { dir, points, out } => apply_cmd(&dir, &points, out.as_deref()),
         Command::Eval {

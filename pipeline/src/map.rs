@@ -93,6 +93,123 @@ fn locate32(p: &SquareParam, u: &[f32; 2]) -> FacePoint {
     locate_clamped(p, [u[0] as f64, u[1] as f64])
 }
 
+/// A's side of a map problem: its surface over the square cover, the pseudo-inverses of its
+/// Jacobians, its UV triangles with their 3D areas inside the square, and its seam points.
+pub(crate) struct SideA {
+    pub(crate) surface: PlSurface,
+    tri_uv: Vec<[[f32; 2]; 3]>,
+    tri_area: Vec<f64>,
+    seam: Vec<([f32; 2], u8)>,
+}
+
+/// The positions of a layout's cover vertices on `m`.
+fn cover_positions(p: &SquareParam, m: &Mesh) -> Vec<[f64; 3]> {
+    p.cover
+        .vertex
+        .iter()
+        .map(|&c| m.vertices[p.cut.to_input[c as usize] as usize])
+        .collect()
+}
+
+impl SideA {
+    pub(crate) fn new(a: &Mesh, pa: &SquareParam) -> Result<Self, MapError> {
+        let dev = semmap_models::device();
+        let surface = PlSurface::new(&pa.cover.uv, &cover_positions(pa, a), &pa.cover.faces, dev)?;
+        let tri_uv = pa
+            .cover
+            .faces
+            .iter()
+            .map(|f| f.map(|v| f32uv(pa.cover.uv[v as usize])))
+            .collect();
+        let areas_a = a.face_areas();
+        let tri_area = pa
+            .cover
+            .face
+            .iter()
+            .zip(&pa.cover.inside)
+            .map(|(&f, &inside)| areas_a[f as usize] * inside)
+            .collect();
+        let b_ = &pa.cut.boundary;
+        let [_, ia, ir, ic] = pa.cut.corners;
+        let seam = if pa.orbifold {
+            crate::param::tiles::side_points(ia, ic - ir)
+                .into_iter()
+                .map(|(u, cone)| (f32uv(u), cone))
+                .collect()
+        } else {
+            (0..ia)
+                .map(|i| (f32uv(pa.uv[b_[i] as usize]), 1u8))
+                .chain((ir..ic).map(|i| (f32uv(pa.uv[b_[i] as usize]), 3u8)))
+                .collect()
+        };
+        Ok(SideA {
+            surface,
+            tri_uv,
+            tri_area,
+            seam,
+        })
+    }
+
+    /// The map problem from A to a B (`surface_b` with its locator), given matches and keypoints as
+    /// (UVs on A, points on B).
+    pub(crate) fn problem<'a>(
+        &self,
+        surface_b: &'a dyn Surface,
+        locate_b: &'a (dyn Fn(&[[f32; 2]]) -> Vec<i64> + Sync),
+        jacobian_scale: f64,
+        matches: (Vec<[f32; 2]>, Vec<[f32; 3]>),
+        keypoints: (Vec<[f32; 2]>, Vec<[f32; 3]>),
+    ) -> MapProblem<'a> {
+        MapProblem {
+            surface_b,
+            locate_b,
+            pinv_a: self.surface.all_jacobian_pinvs(),
+            tri_uv_a: self.tri_uv.clone(),
+            tri_area_a: self.tri_area.clone(),
+            match_uv_a: matches.0,
+            match_q_b: matches.1,
+            jacobian_scale,
+            keypoint_uv_a: keypoints.0,
+            keypoint_q_b: keypoints.1,
+            seam_a: self.seam.clone(),
+        }
+    }
+}
+
+/// B's side: the mesh normalized to the unit box (as the reference does) and its exact surface over
+/// the square cover.
+pub(crate) struct SideB {
+    pub(crate) normalized: Mesh,
+    pub(crate) surface: PlSurface,
+}
+
+impl SideB {
+    pub(crate) fn new(b: &Mesh, pb: &SquareParam) -> Result<Self, MapError> {
+        let mut normalized = b.clone();
+        normalized.normalize_unit_box();
+        let surface = PlSurface::new(
+            &pb.cover.uv,
+            &cover_positions(pb, &normalized),
+            &pb.cover.faces,
+            semmap_models::device(),
+        )?;
+        Ok(SideB {
+            normalized,
+            surface,
+        })
+    }
+
+}
+
+/// UV → cover triangle on a layout (the locator a map problem's B needs).
+pub(crate) fn locator(pb: &SquareParam) -> impl Fn(&[[f32; 2]]) -> Vec<i64> + Sync + '_ {
+    move |uv: &[[f32; 2]]| -> Vec<i64> {
+        uv.par_iter()
+            .map(|u| locate_in_square(pb, [u[0] as f64, u[1] as f64]).map_or(0, |x| x.0) as i64)
+            .collect()
+    }
+}
+
 /// Distil the map from A to B and evaluate it. `a` and `b` are the meshes as parametrized (any
 /// scale: B is normalized to the unit box inside, as the reference does). B's surface in the match
 /// term is the exact piecewise-linear map, or `neural_b` (fitted to B in the unit box:
@@ -112,44 +229,9 @@ pub fn map_pair(
     start: Option<&MapH>,
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<(MapH, MapResult), MapError> {
-    let dev = semmap_models::device();
-    let mut bn = b.clone();
-    bn.normalize_unit_box();
-    // Both surfaces over their square covers (the layouts themselves unless orbifold).
-    let cover_positions = |p: &SquareParam, m: &Mesh| -> Vec<[f64; 3]> {
-        p.cover
-            .vertex
-            .iter()
-            .map(|&c| m.vertices[p.cut.to_input[c as usize] as usize])
-            .collect()
-    };
-    let surface_b = PlSurface::new(
-        &pb.cover.uv,
-        &cover_positions(pb, &bn),
-        &pb.cover.faces,
-        dev,
-    )?;
-    let surface_a = PlSurface::new(&pa.cover.uv, &cover_positions(pa, a), &pa.cover.faces, dev)?;
-    let pinv_a = surface_a.all_jacobian_pinvs();
-    let locate_b = |uv: &[[f32; 2]]| -> Vec<i64> {
-        uv.par_iter()
-            .map(|u| locate_in_square(pb, [u[0] as f64, u[1] as f64]).map_or(0, |x| x.0) as i64)
-            .collect()
-    };
-    let tri_uv_a: Vec<[[f32; 2]; 3]> = pa
-        .cover
-        .faces
-        .iter()
-        .map(|f| f.map(|v| f32uv(pa.cover.uv[v as usize])))
-        .collect();
-    let areas_a = a.face_areas();
-    let tri_area_a: Vec<f64> = pa
-        .cover
-        .face
-        .iter()
-        .zip(&pa.cover.inside)
-        .map(|(&f, &inside)| areas_a[f as usize] * inside)
-        .collect();
+    let side_a = SideA::new(a, pa)?;
+    let side_b = SideB::new(b, pb)?;
+    let locate_b = locator(pb);
     let uv_a = |ms: &[Correspondence]| -> Vec<[f32; 2]> {
         ms.iter()
             .map(|m| f32uv(pa.uv_in_face(m.a.face, m.a.bary)))
@@ -157,41 +239,20 @@ pub fn map_pair(
     };
     let q_b = |ms: &[Correspondence]| -> Vec<[f32; 3]> {
         ms.iter()
-            .map(|m| m.b.position(&bn).map(|x| x as f32))
-            .collect()
-    };
-    let (match_uv_a, match_q_b) = (uv_a(matches), q_b(matches));
-    let (keypoint_uv_a, keypoint_q_b) = (uv_a(keypoints), q_b(keypoints));
-    let b_ = &pa.cut.boundary;
-    let [_, ia, ir, ic] = pa.cut.corners;
-    let seam_a: Vec<([f32; 2], u8)> = if pa.orbifold {
-        crate::param::tiles::side_points(ia, ic - ir)
-            .into_iter()
-            .map(|(u, cone)| (f32uv(u), cone))
-            .collect()
-    } else {
-        (0..ia)
-            .map(|i| (f32uv(pa.uv[b_[i] as usize]), 1u8))
-            .chain((ir..ic).map(|i| (f32uv(pa.uv[b_[i] as usize]), 3u8)))
+            .map(|m| m.b.position(&side_b.normalized).map(|x| x as f32))
             .collect()
     };
     let surface: &dyn Surface = match neural_b {
         Some(n) => n,
-        None => &surface_b,
+        None => &side_b.surface,
     };
-    let problem = MapProblem {
-        surface_b: surface,
-        locate_b: &locate_b,
-        pinv_a,
-        tri_uv_a,
-        tri_area_a,
-        match_uv_a,
-        match_q_b,
-        jacobian_scale: (a.area() / bn.area()).sqrt(),
-        keypoint_uv_a,
-        keypoint_q_b,
-        seam_a,
-    };
+    let problem = side_a.problem(
+        surface,
+        &locate_b,
+        (a.area() / side_b.normalized.area()).sqrt(),
+        (uv_a(matches), q_b(matches)),
+        (uv_a(keypoints), q_b(keypoints)),
+    );
     let (h, training) = distil_from(&problem, s, start, progress)?;
 
     // A → B: every vertex of A.

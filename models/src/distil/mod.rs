@@ -11,6 +11,7 @@
 //! At fixed fractions of training the worst 20% of the remaining matches are dropped and the match
 //! weight raised (×1.42).
 
+mod collection;
 mod map_h;
 mod problem;
 mod terms;
@@ -21,7 +22,7 @@ use tch::{nn, Device, Kind, Tensor};
 use crate::surface::uv_tensor;
 use crate::ModelError;
 
-use map_h::rotate_cw;
+pub use collection::{distil_collection, CollectionReport};
 pub use map_h::{fold, MapH};
 pub use problem::{DistilReport, DistilSettings, MapProblem, CORNERS};
 use terms::*;
@@ -90,10 +91,7 @@ pub fn distil_from(
     }
     let corners = uv_tensor(&CORNERS, dev);
     let pinv_a = &p.pinv_a;
-    let centre_a = Tensor::from_slice(&CORNERS[1]).to_device(dev);
-    let centre_c = Tensor::from_slice(&CORNERS[3]).to_device(dev);
-    let seam_top: Vec<[f32; 2]> = p.seam_a.iter().filter(|x| x.1 == 1).map(|x| x.0).collect();
-    let seam_bottom: Vec<[f32; 2]> = p.seam_a.iter().filter(|x| x.1 == 3).map(|x| x.0).collect();
+    let seam = Seam::new(p, dev);
     let mut filter_steps: Vec<usize> = s
         .filter_at
         .iter()
@@ -104,11 +102,6 @@ pub fn distil_from(
     let mut report = DistilReport {
         matches_in: n_matches,
         ..Default::default()
-    };
-    let pick = |n: usize, len: usize, rng: &mut u64| -> Vec<i64> {
-        (0..n)
-            .map(|_| ((lcg_next(rng) >> 33) as usize % len.max(1)) as i64)
-            .collect()
     };
     for it in 0..s.iterations {
         if filter_steps.first() == Some(&it) && n_matches > 0 {
@@ -136,7 +129,7 @@ pub fn distil_from(
         opt.set_lr(lr);
         // Matches.
         let l_match = if n_matches > 0 {
-            let sel: Vec<i64> = pick(s.batch_matches as usize, active.len(), &mut rng)
+            let sel: Vec<i64> = pick_indices(s.batch_matches as usize, active.len(), &mut rng)
                 .into_iter()
                 .map(|i| active[i as usize])
                 .collect();
@@ -159,9 +152,7 @@ pub fn distil_from(
             dev,
         );
         let (jp, det) = psi_jacobian(&h, p, pinv_a, &u, &tri_a, s.jacobian_by_differences)?;
-        let l_fold = (-det.sign() * (-&det).exp())
-            .clamp_min(0.0)
-            .mean(Kind::Float);
+        let l_fold = fold_term(&det);
         let mut loss = &l_match * w_match + &l_fold * s.w_fold;
         if s.w_dirichlet > 0.0 {
             let e = symmetric_dirichlet(&(&jp * p.jacobian_scale));
@@ -177,34 +168,13 @@ pub fn distil_from(
         }
         // Keypoints: all of them, every step (eq. 3.7, as L1 like the matches).
         if let Some((ku, kq)) = &keypoints {
-            let l_key = (f_b_of_h(&h, p, ku)? - kq)
-                .abs()
-                .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
-                .mean(Kind::Float);
-            loss = loss + l_key * s.w_keypoint;
+            loss = loss + keypoint_error(&h, p, ku, kq)? * s.w_keypoint;
         }
         // Cones: corners stay corners.
         let l_cone = (h.raw(&corners) - &corners).square().sum(Kind::Float);
         loss = loss + l_cone * s.w_cone;
         // Seam equivariance: h(R p) = R h(p) for the quarter turns about a and c.
-        for (pts, centre) in [(&seam_top, &centre_a), (&seam_bottom, &centre_c)] {
-            if pts.is_empty() {
-                continue;
-            }
-            let sel: Vec<[f32; 2]> = pick(s.batch_seam as usize, pts.len(), &mut rng)
-                .into_iter()
-                .map(|i| pts[i as usize])
-                .collect();
-            let x = uv_tensor(&sel, dev);
-            let lhs = h.raw(&rotate_cw(&x, centre));
-            let rhs = rotate_cw(&h.raw(&x), centre);
-            loss = loss
-                + (lhs - rhs)
-                    .square()
-                    .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
-                    .mean(Kind::Float)
-                    * s.w_seam;
-        }
+        loss = loss + seam_term(&h, &seam, s.batch_seam as usize, &mut rng) * s.w_seam;
         opt.zero_grad();
         loss.backward();
         opt.step();
@@ -229,11 +199,7 @@ pub fn distil_from(
     {
         let _g = tch::no_grad_guard();
         if let Some((ku, kq)) = &keypoints {
-            report.final_keypoint_error = (f_b_of_h(&h, p, ku)? - kq)
-                .abs()
-                .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
-                .mean(Kind::Float)
-                .double_value(&[]);
+            report.final_keypoint_error = keypoint_error(&h, p, ku, kq)?.double_value(&[]);
         }
     }
     report.iterations = s.iterations;

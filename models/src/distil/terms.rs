@@ -9,6 +9,79 @@ use crate::{batch_jacobian, ModelError};
 use super::map_h::*;
 use super::problem::*;
 
+/// `n` seeded indices below `len`.
+pub(super) fn pick_indices(n: usize, len: usize, rng: &mut u64) -> Vec<i64> {
+    (0..n)
+        .map(|_| ((lcg_next(rng) >> 33) as usize % len.max(1)) as i64)
+        .collect()
+}
+
+/// Mean L1 distance between B at h(keypoints of A) and B's keypoints (eq. 3.7, as L1 like the
+/// matches) `[]`.
+pub(super) fn keypoint_error(
+    h: &MapH,
+    p: &MapProblem,
+    ku: &Tensor,
+    kq: &Tensor,
+) -> Result<Tensor, ModelError> {
+    Ok((f_b_of_h(h, p, ku)? - kq)
+        .abs()
+        .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+        .mean(Kind::Float))
+}
+
+/// The fold term (eq. 3.6): exp(−det J_h) where det J_h < 0, mean over the samples `[]`.
+pub(super) fn fold_term(det: &Tensor) -> Tensor {
+    (-det.sign() * (-det).exp())
+        .clamp_min(0.0)
+        .mean(Kind::Float)
+}
+
+/// A's boundary points on the top side (paired about a) and the bottom side (about c), as tensors.
+pub(super) struct Seam {
+    top: Vec<[f32; 2]>,
+    bottom: Vec<[f32; 2]>,
+    centre_a: Tensor,
+    centre_c: Tensor,
+    dev: Device,
+}
+
+impl Seam {
+    pub(super) fn new(p: &MapProblem, dev: Device) -> Self {
+        Seam {
+            top: p.seam_a.iter().filter(|x| x.1 == 1).map(|x| x.0).collect(),
+            bottom: p.seam_a.iter().filter(|x| x.1 == 3).map(|x| x.0).collect(),
+            centre_a: Tensor::from_slice(&CORNERS[1]).to_device(dev),
+            centre_c: Tensor::from_slice(&CORNERS[3]).to_device(dev),
+            dev,
+        }
+    }
+}
+
+/// Seam equivariance ‖h(R p) − R h(p)‖² for the quarter turns about a and c, over `n` seeded seam
+/// points of each side `[]`.
+pub(super) fn seam_term(h: &MapH, seam: &Seam, n: usize, rng: &mut u64) -> Tensor {
+    let mut loss = Tensor::zeros([], (Kind::Float, seam.dev));
+    for (pts, centre) in [(&seam.top, &seam.centre_a), (&seam.bottom, &seam.centre_c)] {
+        if pts.is_empty() {
+            continue;
+        }
+        let sel: Vec<[f32; 2]> = pick_indices(n, pts.len(), rng)
+            .into_iter()
+            .map(|i| pts[i as usize])
+            .collect();
+        let x = uv_tensor(&sel, seam.dev);
+        let lhs = h.raw(&rotate_cw(&x, centre));
+        let rhs = rotate_cw(&h.raw(&x), centre);
+        loss = loss
+            + (lhs - rhs)
+                .square()
+                .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+                .mean(Kind::Float);
+    }
+    loss
+}
+
 /// Map a batch through h, fold, and evaluate B there: points `[N, 3]`.
 pub(super) fn f_b_of_h(h: &MapH, p: &MapProblem, u: &Tensor) -> Result<Tensor, ModelError> {
     let y = fold(&h.raw(u));
@@ -99,6 +172,18 @@ pub(super) fn psi_jacobian(
     tri_a: &Tensor,
     fd: bool,
 ) -> Result<(Tensor, Tensor), ModelError> {
+    let (jb, det) = composed_jacobian(h, p, u, fd)?;
+    Ok((jb.matmul(&pinv_a.index_select(0, tri_a)), det))
+}
+
+/// The Jacobian of f_B ∘ fold ∘ h on A's square, J_{f_B}(h(u)) · R · J_h(u) `[N, 3, 2]`, and
+/// det J_h `[N]`.
+pub(super) fn composed_jacobian(
+    h: &MapH,
+    p: &MapProblem,
+    u: &Tensor,
+    fd: bool,
+) -> Result<(Tensor, Tensor), ModelError> {
     let jh = if fd {
         jacobian_fd(h, u)
     } else {
@@ -129,7 +214,22 @@ pub(super) fn psi_jacobian(
     };
     let tri_b = triangles_b(p, &y, h.device())?;
     let jb = p.surface_b.jacobians(&y, &tri_b).matmul(&rot); // [N, 3, 2]
-    Ok((jb.matmul(&jh).matmul(&pinv_a.index_select(0, tri_a)), det))
+    Ok((jb.matmul(&jh), det))
+}
+
+/// The pseudo-inverses (AᵀA)⁻¹Aᵀ `[N, 2, 3]` of rank-2 maps `a` `[N, 3, 2]` (closed-form 2×2
+/// inverse; the determinant floored at 1e-12).
+pub(super) fn pinv32(a: &Tensor) -> Tensor {
+    let g = a.transpose(1, 2).matmul(a); // [N, 2, 2]
+    let (g00, g01, g11) = (
+        g.select(1, 0).select(1, 0),
+        g.select(1, 0).select(1, 1),
+        g.select(1, 1).select(1, 1),
+    );
+    let det = (&g00 * &g11 - &g01 * &g01).clamp_min(1e-12);
+    let inv = Tensor::stack(&[&g11 / &det, -&g01 / &det, -&g01 / &det, &g00 / &det], 1)
+        .reshape([-1, 2, 2]);
+    inv.matmul(&a.transpose(1, 2))
 }
 
 /// The symmetric Dirichlet energy σ₁² + σ₂² + σ₁⁻² + σ₂⁻² − 4 (0 for an isometry) of maps `m`

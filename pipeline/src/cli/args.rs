@@ -276,6 +276,27 @@ pub(crate) enum Command {
         #[arg(long, default_value = "out/param")]
         out: PathBuf,
     },
+    /// Cycle-consistent maps of a collection (thesis §3.2.5.5): one map from the first member (the
+    /// hub) to every other, trained together with every pair's distortion; the map between any two
+    /// members is a composition through the hub. Landmarks: DIR/<file stem>.txt per member, a
+    /// vertex index (or `face b0 b1 b2`) a line, line k the same landmark on every member. Writes
+    /// OUT/<i>_to_<j>.txt for every ordered pair and OUT/collection.json.
+    Collection {
+        /// Member meshes (closed genus 0); the first is the hub.
+        #[arg(required = true, num_args = 2..)]
+        meshes: Vec<PathBuf>,
+        /// Folder with one landmark file per member.
+        #[arg(long)]
+        landmarks: PathBuf,
+        #[arg(long, default_value = "out/collection")]
+        out: PathBuf,
+        /// Training iterations.
+        #[arg(long, default_value_t = 2000)]
+        iterations: usize,
+        /// Weight of the all-pairs symmetric Dirichlet energy (0: independent maps from the hub).
+        #[arg(long, default_value_t = 1.0)]
+        w_pairs: f64,
+    },
     /// The map from fuzzy matches: cones, cut, square layouts, then h distilled (libtorch) and the
     /// vertex tables both ways. Writes DIR/a_to_b.txt, DIR/b_to_a.txt and DIR/map.json (Inv, Bij,
     /// times; Acc with --gt-a/--gt-b).

@@ -524,6 +524,42 @@ pub(crate) fn param_cmd(
     Ok(ExitCode::SUCCESS)
 }
 
+/// `semmap collection`: every member onto every other through the hub.
+pub(crate) fn collection_cmd(
+    meshes: &[PathBuf],
+    landmarks: &Path,
+    out: &Path,
+    iterations: usize,
+    w_pairs: f64,
+) -> Result<ExitCode> {
+    let mut s = semmap::collection::CollectionSettings {
+        w_pairs,
+        ..Default::default()
+    };
+    s.distil.iterations = iterations;
+    let bar = progress_bar(false, iterations, &step_template("maps"));
+    let c = semmap::collection::run(meshes, landmarks, &s, &mut |i, l| {
+        bar.set_position(i as u64);
+        bar.set_message(format!("{l:.4}"));
+    })?;
+    bar.finish_and_clear();
+    semmap::collection::write(&c, out)?;
+    let r = &c.report;
+    let worst = |v: &[(usize, usize, f64)]| v.iter().map(|x| x.2).fold(0.0, f64::max);
+    println!(
+        "{} members, {} landmarks (cones: landmarks {:?}); landmark error max {:.4} (÷ √area), Inv max {:.2} %, cycle error max {:.1e}; {:.1} s; wrote {}",
+        c.members.len(),
+        r.landmarks,
+        r.cone_landmarks,
+        worst(&r.landmark_error),
+        worst(&r.inv_percent),
+        r.cycle_error_max,
+        r.seconds,
+        out.join("collection.json").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 pub(crate) fn cut_cmd(
     a_path: &Path,
     b_path: Option<&Path>,

@@ -1,5 +1,6 @@
 //! semmap's integration tests: one binary, a module per area.
 
+mod collection;
 mod flatten;
 mod geodesics;
 mod malformed;

@@ -112,26 +112,7 @@ fn read_points(path: &Path, m: &Mesh) -> Result<Vec<FacePoint>, LandmarkError> {
         path: path.to_path_buf(),
         source,
     })?;
-    // The pair format's parser, with this file's points on both sides.
-    let doubled: String = text
-        .lines()
-        .map(|l| {
-            let body = l.split('#').next().unwrap_or("").trim();
-            if body.is_empty() {
-                String::new()
-            } else {
-                format!("{body} {body}")
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n");
-    let pairs = crate::landmarks::parse(path, &doubled, m, m)?;
-    if pairs.is_empty() {
-        return Err(LandmarkError::Empty {
-            path: path.to_path_buf(),
-        });
-    }
-    Ok(pairs.into_iter().map(|c| c.a).collect())
+    crate::landmarks::parse_points(path, &text, m)
 }
 
 /// The vertex nearest to a face point.
@@ -156,8 +137,8 @@ fn pick_cone_landmarks(
             similarity: 1.0,
         })
         .collect();
-    let options = crate::param::landmark_cone_options(a, b, &pairs, 20)
-        .map_err(CollectionError::Cones)?;
+    let options =
+        crate::param::landmark_cone_options(a, b, &pairs, 20).map_err(CollectionError::Cones)?;
     let topos: Vec<Topology> = members.iter().map(|r| Topology::new(&r.mesh)).collect();
     for o in &options {
         // Back from the hub's cone vertices to landmark indices.
@@ -227,7 +208,12 @@ pub fn run(
     for (p, r) in paths.iter().zip(&members) {
         let f = landmarks.join(format!("{}.txt", stem(p)));
         let on_file = read_points(&f, &r.file)?;
-        lm.push(on_file.into_iter().map(|q| r.from_file(q)).collect::<Vec<_>>());
+        lm.push(
+            on_file
+                .into_iter()
+                .map(|q| r.from_file(q))
+                .collect::<Vec<_>>(),
+        );
     }
     let n = lm[0].len();
     if let Some(i) = lm.iter().position(|l| l.len() != n) {
@@ -285,9 +271,7 @@ pub fn run(
         .map(|((side, loc), l)| {
             let q: Vec<[f32; 3]> = l
                 .iter()
-                .map(|p| {
-                    p.position(&side.normalized).map(|x| x as f32)
-                })
+                .map(|p| p.position(&side.normalized).map(|x| x as f32))
                 .collect();
             side_a.problem(
                 &side.surface as &dyn Surface,
@@ -340,7 +324,11 @@ pub fn run(
     }
     // From the hub to member j.
     let to_member = |j: usize, u: &[[f32; 2]]| -> Result<Vec<[f32; 2]>, CollectionError> {
-        Ok(if j == 0 { u.to_vec() } else { maps[j - 1].map(u)? })
+        Ok(if j == 0 {
+            u.to_vec()
+        } else {
+            maps[j - 1].map(u)?
+        })
     };
     let locate = |j: usize, u: &[f32; 2]| -> FacePoint {
         let q = [
@@ -431,9 +419,7 @@ pub fn run(
             let err: f64 = img
                 .iter()
                 .zip(&lm[j])
-                .map(|(u, q)| {
-                    crate::mesh::dist(locate(j, u).position(m), q.position(m))
-                })
+                .map(|(u, q)| crate::mesh::dist(locate(j, u).position(m), q.position(m)))
                 .sum::<f64>()
                 / n as f64
                 / m.area().sqrt();
@@ -475,7 +461,11 @@ pub fn write(c: &Collection, out: &Path) -> Result<(), CollectionError> {
             }
             let (t, _) = c.members[i].file_table(&c.tables[i][j], &c.members[j]);
             crate::metrics::write_table(
-                &out.join(format!("{}_to_{}.txt", stem(&c.paths[i]), stem(&c.paths[j]))),
+                &out.join(format!(
+                    "{}_to_{}.txt",
+                    stem(&c.paths[i]),
+                    stem(&c.paths[j])
+                )),
                 &t,
             )?;
         }

@@ -69,6 +69,53 @@ pub fn load(path: &Path, ra: &Repaired, rb: &Repaired) -> Result<Landmarks, Land
     })
 }
 
+/// One surface point of `m` from its fields: a vertex index, or face + three barycentrics. `side`
+/// names the shape in errors ("A", "B", or "the mesh").
+fn point(
+    f: &[&str],
+    m: &Mesh,
+    t: &Topology,
+    side: &str,
+    bad: &dyn Fn(String) -> LandmarkError,
+) -> Result<FacePoint, LandmarkError> {
+    let index = |s: &str, what: &str, n: usize| -> Result<u32, LandmarkError> {
+        let v: u64 = s
+            .parse()
+            .map_err(|_| bad(format!("{what} {s:?} is not a non-negative integer")))?;
+        if v as usize >= n {
+            return Err(bad(format!("{what} {v} out of range (the mesh has {n})")));
+        }
+        Ok(v as u32)
+    };
+    if f.len() == 1 {
+        let v = index(f[0], &format!("{side}'s vertex"), m.vertices.len())?;
+        return at_vertex(m, t, v).ok_or_else(|| bad(format!("{side}'s vertex {v} is on no face")));
+    }
+    let face = index(f[0], &format!("{side}'s face"), m.faces.len())?;
+    let mut bary = [0.0f64; 3];
+    for k in 0..3 {
+        bary[k] = f[k + 1]
+            .parse()
+            .map_err(|_| bad(format!("barycentric {:?} is not a number", f[k + 1])))?;
+    }
+    if bary.iter().any(|x| !x.is_finite() || *x < -1e-6)
+        || (bary.iter().sum::<f64>() - 1.0).abs() > 1e-4
+    {
+        return Err(bad(format!(
+            "{side}'s barycentrics {bary:?} must be ≥ 0 and sum to 1"
+        )));
+    }
+    Ok(FacePoint::new(face, bary))
+}
+
+/// The non-empty lines of a landmark file without comments: (1-based line number, fields).
+fn fields(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
+    text.lines().enumerate().filter_map(|(i, raw)| {
+        let l = raw.split('#').next().unwrap_or("").trim();
+        (!l.is_empty()).then(|| (i + 1, l.split_whitespace().collect()))
+    })
+}
+
 /// Parse landmark pairs on meshes `a` and `b` (see the module's format).
 pub fn parse(
     path: &Path,
@@ -76,65 +123,27 @@ pub fn parse(
     a: &Mesh,
     b: &Mesh,
 ) -> Result<Vec<Correspondence>, LandmarkError> {
-    let bad = |line: usize, msg: String| LandmarkError::Parse {
-        path: path.to_path_buf(),
-        line,
-        msg,
-    };
     let (ta, tb) = (Topology::new(a), Topology::new(b));
     let mut out = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
-        let l = raw.split('#').next().unwrap_or("").trim();
-        if l.is_empty() {
-            continue;
-        }
-        let line = i + 1;
-        let t: Vec<&str> = l.split_whitespace().collect();
-        let index = |s: &str, what: &str, n: usize| -> Result<u32, LandmarkError> {
-            let v: u64 = s
-                .parse()
-                .map_err(|_| bad(line, format!("{what} {s:?} is not a non-negative integer")))?;
-            if v as usize >= n {
-                return Err(bad(
-                    line,
-                    format!("{what} {v} out of range (the mesh has {n})"),
-                ));
-            }
-            Ok(v as u32)
-        };
-        let vertex = |s: &str, m: &Mesh, t: &Topology, side: &str| {
-            let v = index(s, &format!("{side}'s vertex"), m.vertices.len())?;
-            at_vertex(m, t, v)
-                .ok_or_else(|| bad(line, format!("{side}'s vertex {v} is on no face")))
-        };
-        let face_point = |f: &[&str], m: &Mesh, side: &str| -> Result<FacePoint, LandmarkError> {
-            let face = index(f[0], &format!("{side}'s face"), m.faces.len())?;
-            let mut bary = [0.0f64; 3];
-            for k in 0..3 {
-                bary[k] = f[k + 1].parse().map_err(|_| {
-                    bad(line, format!("barycentric {:?} is not a number", f[k + 1]))
-                })?;
-            }
-            if bary.iter().any(|x| !x.is_finite() || *x < -1e-6)
-                || (bary.iter().sum::<f64>() - 1.0).abs() > 1e-4
-            {
-                return Err(bad(
-                    line,
-                    format!("{side}'s barycentrics {bary:?} must be ≥ 0 and sum to 1"),
-                ));
-            }
-            Ok(FacePoint::new(face, bary))
+    for (line, t) in fields(text) {
+        let bad = |msg: String| LandmarkError::Parse {
+            path: path.to_path_buf(),
+            line,
+            msg,
         };
         let (pa, pb) = match t.len() {
-            2 => (vertex(t[0], a, &ta, "A")?, vertex(t[1], b, &tb, "B")?),
-            8 => (face_point(&t[..4], a, "A")?, face_point(&t[4..], b, "B")?),
+            2 => (
+                point(&t[..1], a, &ta, "A", &bad)?,
+                point(&t[1..], b, &tb, "B", &bad)?,
+            ),
+            8 => (
+                point(&t[..4], a, &ta, "A", &bad)?,
+                point(&t[4..], b, &tb, "B", &bad)?,
+            ),
             n => {
-                return Err(bad(
-                    line,
-                    format!(
-                        "expected `va vb` (two vertex indices) or `fa a0 a1 a2 fb b0 b1 b2`, found {n} fields"
-                    ),
-                ))
+                return Err(bad(format!(
+                    "expected `va vb` (two vertex indices) or `fa a0 a1 a2 fb b0 b1 b2`, found {n} fields"
+                )))
             }
         };
         out.push(Correspondence {
@@ -143,6 +152,33 @@ pub fn parse(
             view: 0,
             similarity: 1.0,
         });
+    }
+    if out.is_empty() {
+        return Err(LandmarkError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(out)
+}
+
+/// Parse a list of points on one mesh (a collection member's landmarks): a vertex index, or
+/// `face b0 b1 b2`, a line.
+pub fn parse_points(path: &Path, text: &str, m: &Mesh) -> Result<Vec<FacePoint>, LandmarkError> {
+    let t = Topology::new(m);
+    let mut out = Vec::new();
+    for (line, f) in fields(text) {
+        let bad = |msg: String| LandmarkError::Parse {
+            path: path.to_path_buf(),
+            line,
+            msg,
+        };
+        if f.len() != 1 && f.len() != 4 {
+            return Err(bad(format!(
+                "expected a vertex index or `face b0 b1 b2`, found {} fields",
+                f.len()
+            )));
+        }
+        out.push(point(&f, m, &t, "the mesh", &bad)?);
     }
     if out.is_empty() {
         return Err(LandmarkError::Empty {
@@ -238,6 +274,22 @@ mod tests {
             ("# nothing\n", "no landmark pairs"),
         ] {
             let e = parse(path, text, &a, &b).expect_err(text).to_string();
+            assert!(e.starts_with("l.txt") && e.contains(want), "{text:?}: {e}");
+        }
+        // One mesh's points (a collection member's file): the same fields, one point a line.
+        let pts = parse_points(path, "2\n# skip\n1 0.2 0.3 0.5\n", &a).expect("points");
+        assert_eq!(pts.len(), 2);
+        assert_eq!(pts[1], FacePoint::new(1, [0.2, 0.3, 0.5]));
+        assert!((pts[0].position(&a)[0] - a.vertices[2][0]).abs() < 1e-12);
+        for (text, want) in [
+            ("0\n7\n", "line 2: the mesh's vertex 7 out of range"),
+            (
+                "0 1\n",
+                "line 1: expected a vertex index or `face b0 b1 b2`",
+            ),
+            ("\n", "no landmark"),
+        ] {
+            let e = parse_points(path, text, &a).expect_err(text).to_string();
             assert!(e.starts_with("l.txt") && e.contains(want), "{text:?}: {e}");
         }
     }

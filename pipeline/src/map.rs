@@ -198,7 +198,6 @@ impl SideB {
             surface,
         })
     }
-
 }
 
 /// UV → cover triangle on a layout (the locator a map problem's B needs).

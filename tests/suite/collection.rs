@@ -33,7 +33,11 @@ fn a_collection_finds_the_shared_vertex_order_and_closes_every_cycle() {
     for v in &mut turned.vertices {
         // 40° about z, then twice the size.
         let (c, s) = (40f64.to_radians().cos(), 40f64.to_radians().sin());
-        *v = [2.0 * (c * v[0] - s * v[1]), 2.0 * (s * v[0] + c * v[1]), 2.0 * v[2]];
+        *v = [
+            2.0 * (c * v[0] - s * v[1]),
+            2.0 * (s * v[0] + c * v[1]),
+            2.0 * v[2],
+        ];
     }
     let mut bent = spot.clone();
     for v in &mut bent.vertices {
@@ -54,7 +58,11 @@ fn a_collection_finds_the_shared_vertex_order_and_closes_every_cycle() {
     s.distil.iterations = 300;
     let c = collection::run(&paths, &lm_dir, &s, &mut |_, _| {}).expect("collection");
     let r = &c.report;
-    assert!(r.cycle_error_max < 1e-4, "cycles do not close: {}", r.cycle_error_max);
+    assert!(
+        r.cycle_error_max < 1e-4,
+        "cycles do not close: {}",
+        r.cycle_error_max
+    );
     for &(i, j, e) in &r.landmark_error {
         assert!(e < 0.01, "landmarks {i} → {j} off by {e}");
     }
@@ -90,7 +98,10 @@ fn a_collection_finds_the_shared_vertex_order_and_closes_every_cycle() {
     std::fs::write(lm_dir.join("bent.txt"), "0\n1\n2\n").expect("write");
     match collection::run(&paths, &lm_dir, &s, &mut |_, _| {}) {
         Err(CollectionError::Usage(msg)) => {
-            assert!(msg.contains("bent.txt") && msg.contains("spot.txt"), "{msg}")
+            assert!(
+                msg.contains("bent.txt") && msg.contains("spot.txt"),
+                "{msg}"
+            )
         }
         Err(e) => panic!("wrong error: {e}"),
         Ok(_) => panic!("mismatched landmark files must fail"),

@@ -98,7 +98,8 @@ pub fn distil_collection(
         let mut loss = Tensor::zeros([], (Kind::Float, dev));
         // Every member's A (the hub's is its own surface Jacobian, scale 1).
         let mut jac = vec![(hub.jacobians(&u, &tri), 1.0)];
-        for ((h, p), ((ku, kq), &scale)) in maps.iter().zip(members).zip(keypoints.iter().zip(scales))
+        for ((h, p), ((ku, kq), &scale)) in
+            maps.iter().zip(members).zip(keypoints.iter().zip(scales))
         {
             let (a, det) = composed_jacobian(h, p, &u, s.jacobian_by_differences)?;
             loss = loss + fold_term(&det) * s.w_fold;
@@ -142,11 +143,13 @@ pub fn distil_collection(
     {
         let _g = tch::no_grad_guard();
         for ((h, p), (ku, kq)) in maps.iter().zip(members).zip(&keypoints) {
-            report.final_keypoint_error.push(if p.keypoint_uv_a.is_empty() {
-                0.0
-            } else {
-                keypoint_error(h, p, ku, kq)?.double_value(&[])
-            });
+            report
+                .final_keypoint_error
+                .push(if p.keypoint_uv_a.is_empty() {
+                    0.0
+                } else {
+                    keypoint_error(h, p, ku, kq)?.double_value(&[])
+                });
         }
     }
     report.iterations = s.iterations;

@@ -39,6 +39,36 @@ fn polyline(
     pb.finish()
 }
 
+/// One UV triangle filled by its distortion `ratio` (its energy over the least: 1 → white, ≥ 10 →
+/// full red) and outlined thinly; a triangle under a hundredth of a pixel is skipped (it does not
+/// show, and tiny-skia warns on each).
+fn shaded_triangle(
+    pix: &mut Pixmap,
+    paint: &mut Paint,
+    ratio: f64,
+    uv: [Uv; 3],
+    size: f32,
+    x0: f32,
+) {
+    let t = (ratio.ln() / 10f64.ln()).clamp(0.0, 1.0) as f32;
+    paint.set_color(
+        Color::from_rgba(1.0, 1.0 - 0.8 * t, 1.0 - 0.8 * t, 1.0).unwrap_or(Color::WHITE),
+    );
+    let [a, b, c] = uv.map(|q| to_px(q, size, x0));
+    if ((b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1)).abs() < 0.02 {
+        return;
+    }
+    if let Some(path) = polyline(uv, true, size, x0) {
+        pix.fill_path(&path, paint, FillRule::Winding, Transform::identity(), None);
+        paint.set_color_rgba8(90, 90, 90, 60);
+        let thin = Stroke {
+            width: 0.4,
+            ..Default::default()
+        };
+        pix.stroke_path(&path, paint, &thin, Transform::identity(), None);
+    }
+}
+
 /// Draw one layout into `pix` at horizontal offset `x0`, in a `size`² square.
 /// An orbifold layout is drawn through its cover of the square (turned copies of its triangles) and
 /// its boundary under each of the cover's turns, with the square outlined.
@@ -51,35 +81,14 @@ fn draw_layout(pix: &mut Pixmap, mesh: &Mesh, p: &SquareParam, size: f32, x0: f3
     for (t, face) in p.cover.faces.iter().enumerate() {
         // Symmetric Dirichlet 4 (isometric) → white; ≥ 40 → full red.
         let f = p.cover.face[t] as usize;
-        let t = ((energies[f] / 4.0).ln() / 10f64.ln()).clamp(0.0, 1.0) as f32;
-        paint.set_color(
-            Color::from_rgba(1.0, 1.0 - 0.8 * t, 1.0 - 0.8 * t, 1.0).unwrap_or(Color::WHITE),
+        shaded_triangle(
+            pix,
+            &mut paint,
+            energies[f] / 4.0,
+            face.map(|v| p.cover.uv[v as usize]),
+            size,
+            x0,
         );
-        // A triangle under a hundredth of a pixel does not show (and tiny-skia warns on each).
-        let [a, b, c] = face.map(|v| to_px(p.cover.uv[v as usize], size, x0));
-        if ((b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1)).abs() < 0.02 {
-            continue;
-        }
-        if let Some(path) = polyline(face.map(|v| p.cover.uv[v as usize]), true, size, x0) {
-            pix.fill_path(
-                &path,
-                &paint,
-                FillRule::Winding,
-                Transform::identity(),
-                None,
-            );
-            paint.set_color_rgba8(90, 90, 90, 60);
-            pix.stroke_path(
-                &path,
-                &paint,
-                &Stroke {
-                    width: 0.4,
-                    ..Default::default()
-                },
-                Transform::identity(),
-                None,
-            );
-        }
     }
     let b = &p.cut.boundary;
     let side_colour = [(200, 30, 30), (200, 30, 30), (30, 60, 200), (30, 60, 200)];
@@ -195,29 +204,15 @@ pub fn disk_png(mesh: &Mesh, p: &super::DiskParam, size: u32) -> Result<Vec<u8>,
         ..Default::default()
     };
     for (f, face) in p.cut.faces.iter().enumerate() {
-        let t = ((energies[f] / least).ln() / 10f64.ln()).clamp(0.0, 1.0) as f32;
-        paint.set_color(
-            Color::from_rgba(1.0, 1.0 - 0.8 * t, 1.0 - 0.8 * t, 1.0).unwrap_or(Color::WHITE),
+        let corners = face.map(|v| fit(p.uv[v as usize]));
+        shaded_triangle(
+            &mut pix,
+            &mut paint,
+            energies[f] / least,
+            corners,
+            size_f,
+            0.0,
         );
-        let [a, b, c] = face.map(|v| to_px(fit(p.uv[v as usize]), size_f, 0.0));
-        if ((b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1)).abs() < 0.02 {
-            continue;
-        }
-        if let Some(path) = polyline(face.map(|v| fit(p.uv[v as usize])), true, size_f, 0.0) {
-            pix.fill_path(
-                &path,
-                &paint,
-                FillRule::Winding,
-                Transform::identity(),
-                None,
-            );
-            paint.set_color_rgba8(90, 90, 90, 60);
-            let thin = Stroke {
-                width: 0.4,
-                ..Default::default()
-            };
-            pix.stroke_path(&path, &paint, &thin, Transform::identity(), None);
-        }
     }
     paint.set_color_rgba8(20, 20, 20, 255);
     let boundary = p.cut.boundary.iter().map(|&v| fit(p.uv[v as usize]));

@@ -123,11 +123,35 @@ def boundary_overlaps(F, UV):
     return count
 
 
+def uniform_tutte(V, F, bnd, bnd_uv):
+    """Tutte's embedding with uniform weights (a bijection for the convex circle boundary)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as sla
+    n = len(V)
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    E = np.unique(np.sort(E, axis=1), axis=0)
+    A = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+    A = ((A + A.T) > 0).astype(float).tocsr()
+    L = sp.diags(np.asarray(A.sum(1)).ravel()) - A
+    free = np.setdiff1d(np.arange(n), bnd)
+    uv = np.zeros((n, 2))
+    uv[bnd] = bnd_uv
+    rhs = -L[free][:, bnd] @ bnd_uv
+    lu = sla.splu(L[free][:, free].tocsc())
+    uv[free] = np.column_stack([lu.solve(rhs[:, 0]), lu.solve(rhs[:, 1])])
+    return uv
+
+
 def libigl_slim(V, F, kind, max_iter=1000, tol=1e-4):
+    """libigl's SLIM from the tutorial's harmonic (cotangent) start; where that start has flipped
+    triangles (obtuse meshes: SLIM cannot recover from a flipped start) from a uniform Tutte start
+    instead, so that libigl is compared from a bijective start like semmap's."""
     bnd = igl.boundary_loop(F)
     bnd_uv = igl.map_vertices_to_circle(np.asfortranarray(V), bnd.astype(np.int32))
     uv0 = igl.harmonic(V, F, bnd, bnd_uv, 1)
     start_flips = measures(V, F, uv0)["flipped"]
+    if start_flips > 0:
+        uv0 = uniform_tutte(V, F, bnd, bnd_uv)
     e_type = igl.MappingEnergyType.SYMMETRIC_DIRICHLET if kind == "iso" else igl.MappingEnergyType.CONFORMAL
     least = 4.0 if kind == "iso" else 1.0
     b = np.array([bnd[0]], dtype=np.int32)

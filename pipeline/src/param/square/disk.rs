@@ -12,7 +12,7 @@
 use rayon::prelude::*;
 use rstar::{primitives::GeomWithData, primitives::Rectangle, RTree, AABB};
 
-use super::energies::{energy_of, rest_frames, signed_area, Distortion, Frame};
+use super::energies::{energy_of, rest_frames, rest_frames_scaled, signed_area, Distortion, Frame};
 use super::slim::{reference_frames, slim_step};
 use super::solver::Dofs;
 use super::tutte::{start_with_fallbacks, tutte};
@@ -258,12 +258,12 @@ pub fn boundary_overlaps(boundary: &[u32], uv: &[Uv]) -> usize {
 }
 
 /// The disk of `mesh` (itself, or a closed genus-0 mesh cut through three spread cones), whether it
-/// was cut, and Tutte's embedding of it onto the circle of area 4 (the surface scaled to area 4, as
-/// the rest frames have it): bijective, the start of every free-boundary layout.
+/// was cut, and Tutte's embedding of it onto the circle of the surface's area (in the surface's
+/// units): bijective, the start of every free-boundary layout.
 pub fn disk_start(mesh: &Mesh) -> Result<(CutMesh, bool, Vec<Uv>), ParamError> {
     let (cut, was_closed) = as_disk(mesh)?;
     let n = cut.n_vertices();
-    let radius = 2.0 / std::f64::consts::PI.sqrt();
+    let radius = (mesh.area() / std::f64::consts::PI).sqrt();
     let b = &cut.boundary;
     let nb = b.len();
     let pos = |i: usize| mesh.vertices[cut.to_input[b[i % nb] as usize] as usize];
@@ -300,7 +300,9 @@ pub fn parametrize_disk(
     let mut hold = vec![None; n];
     hold[b[0] as usize] = Some(uv[b[0] as usize]);
     let dofs = Dofs::fixed(&hold);
-    let frames = rest_frames(mesh);
+    // In the surface's own units throughout: the layout is never rescaled after the line search
+    // (rescaling can turn the sign of a conformal layout's 1e-30 triangles).
+    let frames = rest_frames_scaled(mesh, 1.0);
     let sd_tutte_mean = scaled_measures(&cut, &frames, &uv).0;
     let mut iterations = 0;
     let mut system = None;
@@ -326,11 +328,6 @@ pub fn parametrize_disk(
         if done {
             break;
         }
-    }
-    // Back to the surface's units (the frames had it at area 4).
-    let back = (mesh.area() / 4.0).sqrt();
-    for p in &mut uv {
-        *p = [p[0] * back, p[1] * back];
     }
     let mut report = measure(mesh, &cut, &uv);
     report.cut = was_closed;

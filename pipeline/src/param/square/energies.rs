@@ -11,7 +11,11 @@ pub(super) type Frame = ([[f64; 2]; 2], f64);
 
 /// The 2D rest frame of every triangle (3D scaled to total area 4) as the inverse edge matrix and area.
 pub(super) fn rest_frames(mesh: &Mesh) -> Vec<Frame> {
-    let s = (4.0 / mesh.area()).sqrt();
+    rest_frames_scaled(mesh, (4.0 / mesh.area()).sqrt())
+}
+
+/// The rest frames with the 3D surface scaled by `s`.
+pub(super) fn rest_frames_scaled(mesh: &Mesh, s: f64) -> Vec<Frame> {
     mesh.faces
         .iter()
         .map(|f| {

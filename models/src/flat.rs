@@ -157,10 +157,7 @@ pub fn fit_flat(
         )));
     }
     let dev = crate::device();
-    let h = {
-        static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
-        let _lock = INIT.lock().unwrap_or_else(|e| e.into_inner());
-        crate::seed(s.seed);
+    let h = crate::seeded_init(s.seed, || {
         let vs = nn::VarStore::new(dev);
         let mlp = ResMlp::new(
             &vs.root(),
@@ -173,7 +170,7 @@ pub fn fit_flat(
             },
         );
         FlatH { vs, mlp }
-    };
+    });
     let mut opt = nn::Adam::default().build(&h.vs, s.lr)?;
     let all_uv = uv_tensor(pool.uv, dev);
     let all_tri = Tensor::from_slice(pool.tri).to_device(dev);
@@ -183,19 +180,14 @@ pub fn fit_flat(
     let mut idx = vec![0i64; s.batch];
     for step in 0..s.steps {
         for i in idx.iter_mut() {
-            rng = rng
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            *i = ((rng >> 11) % n) as i64;
+            *i = ((crate::lcg_next(&mut rng) >> 11) % n) as i64;
         }
         let pick = Tensor::from_slice(&idx).to_device(dev);
         let u = all_uv.index_select(0, &pick);
         let tri = all_tri.index_select(0, &pick);
         let (energy, det) = distortion(&h, f, &u, &tri, s);
-        // eq. 3.6: exp(−det) where det < 0, nothing elsewhere.
-        let fold = det.neg().exp() * det.lt(0.0).to_kind(Kind::Float);
         let d = energy.mean(Kind::Float);
-        let loss = &d + fold.mean(Kind::Float) * s.w_fold;
+        let loss = &d + crate::fold_term(&det) * s.w_fold;
         opt.zero_grad();
         loss.backward();
         opt.step();

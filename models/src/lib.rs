@@ -31,6 +31,33 @@ pub fn seed(seed: u64) {
     tch::manual_seed(seed as i64);
 }
 
+/// Seed libtorch's generator and build a model's weights under one lock: the generator is global,
+/// so models initialised side by side (tests, a collection, a surface fitted beside a map) each get
+/// exactly the weights their seed gives. Training then draws from its own seeded generator.
+pub(crate) fn seeded_init<T>(seed_value: u64, init: impl FnOnce() -> T) -> T {
+    static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _lock = INIT.lock().unwrap_or_else(|e| e.into_inner());
+    seed(seed_value);
+    init()
+}
+
+/// One step of the seeded 64-bit LCG (Knuth's MMIX constants) that drives sampling; returns the new
+/// state. Sampling does not touch libtorch's global generator, so training is reproducible per seed.
+pub(crate) fn lcg_next(state: &mut u64) -> u64 {
+    *state = state
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    *state
+}
+
+/// The fold term (thesis eq. 3.6): exp(−det J_h) where det J_h < 0, nothing elsewhere; the mean
+/// over the samples `[]`.
+pub(crate) fn fold_term(det: &Tensor) -> Tensor {
+    (-det.sign() * (-det).exp())
+        .clamp_min(0.0)
+        .mean(Kind::Float)
+}
+
 /// Use `threads` intra-op threads (0 = all cores); the environment variable `SEMMAP_TORCH_THREADS`
 /// overrides it (for measuring).
 pub fn set_threads(threads: usize) {

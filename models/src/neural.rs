@@ -260,13 +260,7 @@ impl NeuralSurface {
                 data.tri_pos.len()
             )));
         }
-        let mut f = {
-            // libtorch's generator is global: seed and initialise under a lock (see `distil`).
-            static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
-            let _lock = INIT.lock().unwrap_or_else(|e| e.into_inner());
-            crate::seed(s.seed);
-            NeuralSurface::new(s, device)
-        };
+        let mut f = crate::seeded_init(s.seed, || NeuralSurface::new(s, device));
         let mut opt = match s.optimizer {
             FitOptimizer::Adam => nn::Adam::default().build(&f.vs, s.lr)?,
             FitOptimizer::RmsProp => nn::RmsProp::default().build(&f.vs, s.lr)?,

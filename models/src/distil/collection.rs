@@ -57,12 +57,9 @@ pub fn distil_collection(
         )));
     }
     let dev = crate::device();
-    let maps: Vec<MapH> = {
-        static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
-        let _lock = INIT.lock().unwrap_or_else(|e| e.into_inner());
-        crate::seed(s.seed);
+    let maps: Vec<MapH> = crate::seeded_init(s.seed, || {
         members.iter().map(|_| MapH::new(s, dev)).collect()
-    };
+    });
     let mut opts = maps
         .iter()
         .map(|h| nn::Adam::default().build(&h.vs, s.lr))

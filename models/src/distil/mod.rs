@@ -46,16 +46,7 @@ pub fn distil_from(
 ) -> Result<(MapH, DistilReport), ModelError> {
     let t0 = std::time::Instant::now();
     let dev = crate::device();
-    // libtorch's generator is global: seed and initialise under a lock, so that maps trained side by
-    // side (tests, a collection) each get exactly the weights their seed gives. Training itself draws
-    // from its own seeded generator.
-    let h = {
-        static INIT: std::sync::Mutex<()> = std::sync::Mutex::new(());
-        let _lock = INIT.lock().unwrap_or_else(|e| e.into_inner());
-        crate::seed(s.seed);
-        MapH::new(s, dev)
-    };
-    let mut h = h;
+    let mut h = crate::seeded_init(s.seed, || MapH::new(s, dev));
     if let Some(h0) = start {
         h.vs.copy(&h0.vs)?;
     }

@@ -5,6 +5,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::surface::{uv_tensor, uv_vec};
 use crate::{batch_jacobian, ModelError};
+pub(super) use crate::{fold_term, lcg_next};
 
 use super::map_h::*;
 use super::problem::*;
@@ -28,13 +29,6 @@ pub(super) fn keypoint_error(
         .abs()
         .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
         .mean(Kind::Float))
-}
-
-/// The fold term (eq. 3.6): exp(−det J_h) where det J_h < 0, mean over the samples `[]`.
-pub(super) fn fold_term(det: &Tensor) -> Tensor {
-    (-det.sign() * (-det).exp())
-        .clamp_min(0.0)
-        .mean(Kind::Float)
 }
 
 /// A's boundary points on the top side (paired about a) and the bottom side (about c), as tensors.
@@ -96,15 +90,6 @@ pub(super) fn triangles_b(p: &MapProblem, y: &Tensor, dev: Device) -> Result<Ten
     }
     let tri: Vec<i64> = (p.locate_b)(&uv_vec(y)?);
     Ok(Tensor::from_slice(&tri).to_device(dev))
-}
-
-/// One step of the seeded 64-bit LCG (Knuth's MMIX constants) that drives sampling; returns the new
-/// state. Sampling does not touch libtorch's global generator, so training is reproducible per seed.
-pub(super) fn lcg_next(state: &mut u64) -> u64 {
-    *state = state
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
-    *state
 }
 
 /// Area-weighted random points on A's UV triangles: (UV `[N, 2]`, A triangle `[N]`, and a neighbour

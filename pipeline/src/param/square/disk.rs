@@ -12,8 +12,8 @@
 use rayon::prelude::*;
 use rstar::{primitives::GeomWithData, primitives::Rectangle, RTree, AABB};
 
-use super::energies::{energy_of, rest_frames, rest_frames_scaled, signed_area, Distortion, Frame};
-use super::slim::{reference_frames, slim_step};
+use super::energies::{energy_of, jacobian, rest_frames_scaled, signed_area, Distortion, Frame};
+use super::slim::slim_iterations;
 use super::solver::Dofs;
 use super::tutte::{start_with_fallbacks, tutte};
 use super::types::Uv;
@@ -142,7 +142,7 @@ fn as_disk(mesh: &Mesh) -> Result<(CutMesh, bool), ParamError> {
         x = next[x as usize];
     }
     if loop_.len() != boundary_edges {
-        let loops = count_loops(&next);
+        let loops = crate::mesh::validate(mesh).boundary_loops;
         return Err(ParamError::NotDisk(format!(
             "it has {loops} boundary loops; one (a disk) or none (closed genus 0, cut to a disk) is needed"
         )));
@@ -186,23 +186,6 @@ fn as_disk(mesh: &Mesh) -> Result<(CutMesh, bool), ParamError> {
         )));
     }
     Ok((cut, false))
-}
-
-fn count_loops(next: &[u32]) -> usize {
-    let mut seen = vec![false; next.len()];
-    let mut loops = 0;
-    for s in 0..next.len() {
-        if next[s] == NONE || seen[s] {
-            continue;
-        }
-        loops += 1;
-        let mut x = s;
-        while !seen[x] && next[x] != NONE {
-            seen[x] = true;
-            x = next[x] as usize;
-        }
-    }
-    loops
 }
 
 /// Pairs of non-adjacent boundary edges of the layout that intersect (R-tree over their boxes, then
@@ -304,31 +287,17 @@ pub fn parametrize_disk(
     // (rescaling can turn the sign of a conformal layout's 1e-30 triangles).
     let frames = rest_frames_scaled(mesh, 1.0);
     let sd_tutte_mean = scaled_measures(&cut, &frames, &uv).0;
-    let mut iterations = 0;
-    let mut system = None;
-    let mut scales = vec![f64::NAN; cut.faces.len()];
-    let (mut e, _) = energy_of(kind, &cut, &frames, &uv);
-    for it in 0..s.iterations {
-        // Progressive reference frames (a Tutte start squeezes far triangles by 1e-20 and more, whose
-        // exact SLIM weights make the system numerically indefinite). The conformal energy does
-        // not see their isotropic rescaling, so for it they only condition the proxy.
-        let (refs, progressive) = reference_frames(&cut, &frames, &uv, &mut scales);
-        let (e_ref, _) = energy_of(kind, &cut, &refs, &uv);
-        if slim_step(kind, &cut, &refs, &dofs, &mut uv, e_ref, &mut system)?.is_none() {
-            break;
-        }
-        iterations += 1;
-        let (e1, _) = energy_of(kind, &cut, &frames, &uv);
-        // Stop once the energy levels off — for the symmetric Dirichlet energy only after the
-        // references are the rest shape again (until then the energy lowered is a proxy's).
-        let exact = !progressive || kind == Distortion::Conformal;
-        let done = exact && (e - e1) < s.tolerance * (e - kind.least()).max(1e-12);
-        e = e1;
-        progress(it + 1, e);
-        if done {
-            break;
-        }
-    }
+    let iterations = slim_iterations(
+        kind,
+        &cut,
+        &frames,
+        &dofs,
+        &mut uv,
+        s.iterations,
+        s.tolerance,
+        &mut None,
+        &mut progress,
+    )?;
     let mut report = measure(mesh, &cut, &uv);
     report.cut = was_closed;
     report.cones = was_closed.then(|| cut.cones.as_array());
@@ -348,11 +317,9 @@ pub fn parametrize_disk(
 /// scale): distortion at the layout's best scale, flips, boundary overlaps, the area ratio. The
 /// fields about how it was made are left at their defaults.
 pub fn measure(mesh: &Mesh, cut: &CutMesh, uv: &[Uv]) -> DiskReport {
-    let frames = rest_frames(mesh);
-    let k = (4.0 / mesh.area()).sqrt();
-    let normalized: Vec<Uv> = uv.iter().map(|p| [p[0] * k, p[1] * k]).collect();
+    let frames = rest_frames_scaled(mesh, 1.0);
     let (sd_mean, sd_max, conformal_mean, conformal_max, area_ratio) =
-        scaled_measures(cut, &frames, &normalized);
+        scaled_measures(cut, &frames, uv);
     DiskReport {
         vertices: cut.n_vertices(),
         faces: cut.faces.len(),
@@ -375,6 +342,15 @@ pub fn measure(mesh: &Mesh, cut: &CutMesh, uv: &[Uv]) -> DiskReport {
 /// Symmetric Dirichlet (mean, max) of the layout scaled to the surface's area, MIPS (mean, max), and
 /// the UV-to-surface area ratio before scaling.
 fn scaled_measures(cut: &CutMesh, frames: &[Frame], uv: &[Uv]) -> (f64, f64, f64, f64, f64) {
+    let (scaled, area_ratio) = at_surface_area(cut, frames, uv);
+    let (sd_mean, sd_max) = energy_of(Distortion::SymmetricDirichlet, cut, frames, &scaled);
+    let (c_mean, c_max) = energy_of(Distortion::Conformal, cut, frames, uv);
+    (sd_mean, sd_max, c_mean, c_max, area_ratio)
+}
+
+/// The layout scaled to the area of the surface `frames` describe (its best scale for the
+/// symmetric Dirichlet energy), and its UV area over that area before scaling.
+fn at_surface_area(cut: &CutMesh, frames: &[Frame], uv: &[Uv]) -> (Vec<Uv>, f64) {
     let uv_area: f64 = cut
         .faces
         .iter()
@@ -382,10 +358,10 @@ fn scaled_measures(cut: &CutMesh, frames: &[Frame], uv: &[Uv]) -> (f64, f64, f64
         .sum();
     let area: f64 = frames.iter().map(|f| f.1).sum();
     let k = (area / uv_area.max(1e-300)).sqrt();
-    let scaled: Vec<Uv> = uv.iter().map(|p| [p[0] * k, p[1] * k]).collect();
-    let (sd_mean, sd_max) = energy_of(Distortion::SymmetricDirichlet, cut, frames, &scaled);
-    let (c_mean, c_max) = energy_of(Distortion::Conformal, cut, frames, uv);
-    (sd_mean, sd_max, c_mean, c_max, uv_area / area)
+    (
+        uv.iter().map(|p| [p[0] * k, p[1] * k]).collect(),
+        uv_area / area,
+    )
 }
 
 impl DiskParam {
@@ -428,30 +404,19 @@ impl DiskParam {
         }
         s
     }
-}
 
-impl DiskParam {
     /// Per triangle, the distortion the layout minimised — symmetric Dirichlet at the layout's best
     /// scale (UV area = surface area) for `iso`, MIPS for `conformal` — and that energy's least value.
     pub fn triangle_distortion(&self, mesh: &Mesh) -> (Vec<f64>, f64) {
-        let frames = rest_frames(mesh);
-        let uv_area: f64 = self
-            .cut
-            .faces
-            .iter()
-            .map(|f| signed_area(f.map(|v| self.uv[v as usize])))
-            .sum();
-        let k = (4.0 / uv_area.max(1e-300)).sqrt();
+        let frames = rest_frames_scaled(mesh, 1.0);
+        let (scaled, _) = at_surface_area(&self.cut, &frames, &self.uv);
         let kind = self.report.energy.unwrap_or(DiskEnergy::Iso).distortion();
         let e = self
             .cut
             .faces
             .par_iter()
             .zip(&frames)
-            .map(|(f, (inv, _))| {
-                let u = f.map(|v| [self.uv[v as usize][0] * k, self.uv[v as usize][1] * k]);
-                kind.of(&super::energies::jacobian(u, inv))
-            })
+            .map(|(f, (inv, _))| kind.of(&jacobian(f.map(|v| scaled[v as usize]), inv)))
             .collect();
         (e, kind.least())
     }

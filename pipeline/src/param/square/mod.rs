@@ -24,7 +24,7 @@ mod types;
 use boundary::boundary_layout;
 use energies::{energy, rest_frames, signed_area, Distortion};
 use orbifold::orbifold_tutte;
-use slim::{reference_frames, slim_step};
+use slim::slim_iterations;
 use solver::Dofs;
 use tutte::{start_with_fallbacks, tutte};
 
@@ -62,37 +62,23 @@ pub fn layout(
         (Dofs::fixed(&fixed), uv)
     };
     let frames = rest_frames(mesh);
-    let (mut e, _) = energy(cut, &frames, &uv);
+    let (e, _) = energy(cut, &frames, &uv);
     let mut report = LayoutReport {
         sd_tutte_mean: e,
         ..Default::default()
     };
     if matches!(s.layout, Layout::Slim | Layout::Orbifold) && e.is_finite() {
-        let mut scales = vec![f64::NAN; cut.faces.len()];
-        for _ in 0..s.slim_iterations {
-            let (refs, progressive) = reference_frames(cut, &frames, &uv, &mut scales);
-            let (e_ref, _) = energy(cut, &refs, &uv);
-            if slim_step(
-                Distortion::SymmetricDirichlet,
-                cut,
-                &refs,
-                &dofs,
-                &mut uv,
-                e_ref,
-                &mut system,
-            )?
-            .is_none()
-            {
-                break;
-            }
-            report.slim_iterations += 1;
-            let (e1, _) = energy(cut, &frames, &uv);
-            let done = !progressive && (e - e1) < s.slim_tolerance * (e - 4.0).max(1e-12);
-            e = e1;
-            if done {
-                break;
-            }
-        }
+        report.slim_iterations = slim_iterations(
+            Distortion::SymmetricDirichlet,
+            cut,
+            &frames,
+            &dofs,
+            &mut uv,
+            s.slim_iterations,
+            s.slim_tolerance,
+            &mut system,
+            |_, _| {},
+        )?;
     }
     let (mean, max) = energy(cut, &frames, &uv);
     report.sd_mean = mean;

@@ -177,6 +177,46 @@ pub(super) fn slim_step(
     Ok(None)
 }
 
+/// SLIM iterations from `uv` (at most `max`), each on progressive reference frames: stop when no
+/// step lowers the energy, or when an iteration lowers its excess over the least value by less than
+/// `tolerance` — for the symmetric Dirichlet energy only once the references are the rest shape
+/// again (until then the energy lowered is a proxy's); the conformal energy does not see their
+/// isotropic rescaling, so for it they only condition the proxy. `progress` sees each iteration
+/// and the energy. Returns the iterations run.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn slim_iterations(
+    kind: Distortion,
+    cut: &CutMesh,
+    frames: &[Frame],
+    dofs: &Dofs,
+    uv: &mut [Uv],
+    max: usize,
+    tolerance: f64,
+    system: &mut Option<SlimSystem>,
+    mut progress: impl FnMut(usize, f64),
+) -> Result<usize, ParamError> {
+    let mut scales = vec![f64::NAN; cut.faces.len()];
+    let (mut e, _) = energy_of(kind, cut, frames, uv);
+    let mut done = 0;
+    for it in 0..max {
+        let (refs, progressive) = reference_frames(cut, frames, uv, &mut scales);
+        let (e_ref, _) = energy_of(kind, cut, &refs, uv);
+        if slim_step(kind, cut, &refs, dofs, uv, e_ref, system)?.is_none() {
+            break;
+        }
+        done = it + 1;
+        let (e1, _) = energy_of(kind, cut, frames, uv);
+        let exact = !progressive || kind == Distortion::Conformal;
+        let level = exact && (e - e1) < tolerance * (e - kind.least()).max(1e-12);
+        e = e1;
+        progress(done, e);
+        if level {
+            break;
+        }
+    }
+    Ok(done)
+}
+
 pub(super) fn smallest_positive_root(a: f64, b: f64, c: f64) -> f64 {
     let eps = 1e-14;
     if a.abs() < eps * (b.abs() + c.abs()).max(1e-300) {

@@ -372,19 +372,20 @@ pub fn run(
             pre
         };
         let via = to_member(l, &back)?;
-        let direct: Vec<FacePoint> = if i == l {
-            (0..members[i].mesh.vertices.len())
-                .map(|v| {
-                    let u = on_hub[i][v];
-                    locate(l, &to_member(l, &[u]).map(|x| x[0]).unwrap_or(u))
-                })
-                .collect()
+        // Ψ_{i→i} is x itself, through the hub like the rest.
+        let own: Vec<FacePoint>;
+        let direct: &[FacePoint] = if i == l {
+            own = to_member(l, &on_hub[i])?
+                .par_iter()
+                .map(|u| locate(l, u))
+                .collect();
+            &own
         } else {
-            tables[i][l].clone()
+            &tables[i][l]
         };
         let m = &members[l].mesh;
         let scale = m.area().sqrt();
-        for (u, d) in via.iter().zip(&direct) {
+        for (u, d) in via.iter().zip(direct) {
             let p = locate(l, u).position(m);
             let q = d.position(m);
             cycle_max = cycle_max.max(crate::mesh::dist(p, q) / scale);
@@ -393,27 +394,27 @@ pub fn run(
     let mut landmark_error = Vec::new();
     let mut inv_percent = Vec::new();
     for i in 0..k {
+        // i's landmarks on the hub, like its vertices.
+        let u: Vec<[f32; 2]> = lm[i]
+            .iter()
+            .map(|p| {
+                let q = params[i].uv_in_face(p.face, p.bary);
+                [q[0] as f32, q[1] as f32]
+            })
+            .collect();
+        let hub_pts = if i == 0 {
+            u
+        } else {
+            let start: Vec<[f32; 2]> = lm[i]
+                .iter()
+                .map(|p| on_hub[i][corner(&members[i].mesh, p) as usize])
+                .collect();
+            maps[i - 1].invert(&u, &start, 12)?.0
+        };
         for j in 0..k {
             if i == j {
                 continue;
             }
-            // The images of i's landmarks: through the hub like the vertices.
-            let u: Vec<[f32; 2]> = lm[i]
-                .iter()
-                .map(|p| {
-                    let q = params[i].uv_in_face(p.face, p.bary);
-                    [q[0] as f32, q[1] as f32]
-                })
-                .collect();
-            let hub_pts = if i == 0 {
-                u
-            } else {
-                let start: Vec<[f32; 2]> = lm[i]
-                    .iter()
-                    .map(|p| on_hub[i][corner(&members[i].mesh, p) as usize])
-                    .collect();
-                maps[i - 1].invert(&u, &start, 12)?.0
-            };
             let img = to_member(j, &hub_pts)?;
             let m = &members[j].mesh;
             let err: f64 = img

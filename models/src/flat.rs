@@ -15,21 +15,11 @@ use tch::nn::{Module, OptimizerConfig};
 use tch::{nn, Kind, Tensor};
 
 use crate::surface::{uv_tensor, uv_vec, Surface};
-use crate::{central_jacobian, ModelError, ResMlp, ResMlpConfig};
-
-/// The distortion h is trained on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FlatEnergy {
-    /// Symmetric Dirichlet with the thesis' ε (eq. 3.2).
-    Iso,
-    /// The thesis' conformal distortion (eq. 3.3).
-    Conformal,
-}
+use crate::{central_jacobian, Energy, ModelError, ResMlp, ResMlpConfig};
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct FlatSettings {
-    pub energy: FlatEnergy,
+    pub energy: Energy,
     pub steps: usize,
     pub lr: f64,
     /// Domain samples per step.
@@ -46,7 +36,7 @@ pub struct FlatSettings {
 impl Default for FlatSettings {
     fn default() -> Self {
         FlatSettings {
-            energy: FlatEnergy::Iso,
+            energy: Energy::Iso,
             // Measured on Enneper (64² mesh, 2 cores): 300 steps reach symmetric Dirichlet 4.158,
             // 800 4.143, 2000 4.140, against SLIM's 4.138 on the same mesh.
             steps: 800,
@@ -131,11 +121,12 @@ fn distortion(
     let p = det_h.square() / &det_g;
     let e = s.epsilon;
     let energy = match s.energy {
-        FlatEnergy::Iso => &t + (&t + 2.0 * e) / (&p + &t * e + e * e),
-        FlatEnergy::Conformal => {
+        Energy::Iso => &t + (&t + 2.0 * e) / (&p + &t * e + e * e),
+        Energy::Conformal => {
             let t2 = t.square();
             (t2.shallow_clone() / (t2 - &p * 2.0).clamp_min(1e-12)).neg() + 2.0
         }
+        Energy::Mips => (&t / (p.clamp_min(1e-12).sqrt() * 2.0) - 1.0).clamp_max(10.0),
     };
     (energy, det_h)
 }

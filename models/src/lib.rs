@@ -101,6 +101,23 @@ pub fn set_device(d: Option<Device>) -> Result<(), ModelError> {
     Ok(())
 }
 
+/// The distortion a map is trained on (a flat map's, a pair map's or a map onto an analytic surface).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Energy {
+    /// Symmetric Dirichlet (isometric distortion, thesis eq. 3.2).
+    #[default]
+    Iso,
+    /// The thesis' conformal distortion (eq. 3.3): ‖tr M / ‖M‖² · M − I‖² = 2 − T² / (T² − 2P) with
+    /// T = σ₁² + σ₂², P = σ₁²σ₂² (0 exactly when the map is conformal, at most 1, blind to scale).
+    /// Bounded: a triangle stretched far enough stops pulling (it saturates at 1).
+    Conformal,
+    /// MIPS, (σ₁/σ₂ + σ₂/σ₁)/2 − 1 = T / (2√P) − 1 (0 when conformal; unbounded, so the worst
+    /// stretched places pull hardest; capped at 10 a sample): the measure SLIM's conformal energy
+    /// and `semmap param` report.
+    Mips,
+}
+
 /// A residual Softplus MLP `in → width → (blocks × residual) → out`, the building block of both the
 /// neural surfaces (2 → 3) and the map h (2 → 2).
 #[derive(Debug)]

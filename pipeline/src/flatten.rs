@@ -20,7 +20,8 @@
 use std::path::{Path, PathBuf};
 
 use semmap_models::analytic::{Analytic, AnalyticSurface};
-use semmap_models::flat::{fit_flat, FlatEnergy, FlatReport, FlatSamples, FlatSettings};
+use semmap_models::flat::{fit_flat, FlatReport, FlatSamples, FlatSettings};
+use semmap_models::Energy;
 
 use crate::mesh::{io::write_atomic, validate::validate, Mesh, MeshError};
 use crate::param::square::disk::{disk_start, measure};
@@ -63,6 +64,18 @@ pub fn run(
     s: &DiskSettings,
     progress: impl FnMut(usize, f64),
 ) -> Result<Flattened, FlattenError> {
+    let mesh = load_surface(path)?;
+    let param = parametrize_disk(&mesh, s, progress).map_err(|source| FlattenError::Param {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(finish(path.to_path_buf(), mesh, param, s, None))
+}
+
+/// Load `path` and check it is a clean surface (one component; no degenerate, duplicate,
+/// non-manifold or inconsistently oriented faces — each refused with the first offender; genus 0
+/// where it is closed).
+pub(crate) fn load_surface(path: &Path) -> Result<Mesh, MeshError> {
     let (mesh, _) = crate::mesh::io::load_mesh(path)?;
     let v = validate(&mesh);
     v.require_manifold(path)?;
@@ -72,15 +85,10 @@ pub fn run(
             return Err(MeshError::Genus {
                 path: path.to_path_buf(),
                 genus: g,
-            }
-            .into());
+            });
         }
     }
-    let param = parametrize_disk(&mesh, s, progress).map_err(|source| FlattenError::Param {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    Ok(finish(path.to_path_buf(), mesh, param, s, None))
+    Ok(mesh)
 }
 
 fn finish(
@@ -169,9 +177,11 @@ pub fn run_analytic(
         }
         AnalyticMethod::Neural(fs) => {
             let mut fs = fs.clone();
-            fs.energy = match s.energy {
-                DiskEnergy::Iso => FlatEnergy::Iso,
-                DiskEnergy::Conformal => FlatEnergy::Conformal,
+            // The layout's energy, unless the neural map was asked for MIPS (SLIM's conformal).
+            fs.energy = match (s.energy, fs.energy) {
+                (_, Energy::Mips) => Energy::Mips,
+                (DiskEnergy::Iso, _) => Energy::Iso,
+                (DiskEnergy::Conformal, _) => Energy::Conformal,
             };
             // The domain is the square itself; samples spread by surface area (so that the loss is
             // the surface's mean distortion, as SLIM's energy is), seeded.

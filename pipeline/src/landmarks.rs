@@ -188,6 +188,51 @@ pub fn parse_points(path: &Path, text: &str, m: &Mesh) -> Result<Vec<FacePoint>,
     Ok(out)
 }
 
+/// Parse landmarks from a mesh to an analytic surface: a point of the mesh (a vertex index, or
+/// `face b0 b1 b2`) and a point (u, v) of the surface's square [−1, 1]², a line.
+pub fn parse_domain_points(
+    path: &Path,
+    text: &str,
+    m: &Mesh,
+) -> Result<Vec<(FacePoint, [f64; 2])>, LandmarkError> {
+    let t = Topology::new(m);
+    let mut out = Vec::new();
+    for (line, f) in fields(text) {
+        let bad = |msg: String| LandmarkError::Parse {
+            path: path.to_path_buf(),
+            line,
+            msg,
+        };
+        if f.len() != 3 && f.len() != 6 {
+            return Err(bad(format!(
+                "expected `va u v` or `fa a0 a1 a2 u v` (a point of the mesh, then one of the \
+                 analytic surface's square), found {} fields",
+                f.len()
+            )));
+        }
+        let p = point(&f[..f.len() - 2], m, &t, "the mesh", &bad)?;
+        let mut q = [0.0; 2];
+        for (k, s) in f[f.len() - 2..].iter().enumerate() {
+            q[k] = s
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite() && x.abs() <= 1.0)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "{s:?} is not a number in [-1, 1] (the square's u, v)"
+                    ))
+                })?;
+        }
+        out.push((p, q));
+    }
+    if out.is_empty() {
+        return Err(LandmarkError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(out)
+}
+
 /// The rotation that turns B's landmarks onto A's (row-major, applied as `R · p` about the points'
 /// centroids), by Kabsch's method (Umeyama's fit, [`crate::mesh::fit`]), with the RMS residual
 /// after the best uniform scale and translation, ÷ √area(A).

@@ -76,12 +76,7 @@ pub fn distil_collection(
             )
         })
         .collect();
-    let mut cdf = Vec::with_capacity(first.tri_area_a.len());
-    let mut acc = 0.0;
-    for &a in &first.tri_area_a {
-        acc += a;
-        cdf.push(acc);
-    }
+    let cdf = area_cdf(&first.tri_area_a);
     let seam = Seam::new(first, dev);
     let mut rng = s.seed.wrapping_add(0x9E3779B97F4A7C15);
     let mut report = CollectionReport::default();
@@ -91,7 +86,14 @@ pub fn distil_collection(
         for o in &mut opts {
             o.set_lr(lr);
         }
-        let (u, _, tri) = sample_a(first, &cdf, s.batch_samples as usize, 0.0, &mut rng, dev);
+        let (u, _, tri) = sample_a(
+            &first.tri_uv_a,
+            &cdf,
+            s.batch_samples as usize,
+            0.0,
+            &mut rng,
+            dev,
+        );
         let mut loss = Tensor::zeros([], (Kind::Float, dev));
         // Every member's A (the hub's is its own surface Jacobian, scale 1).
         let mut jac = vec![(hub.jacobians(&u, &tri), 1.0)];
@@ -114,7 +116,8 @@ pub fn distil_collection(
                 for j in i + 1..jac.len() {
                     // Ψ_{i→j} = A_j A_i⁺, with both members brought to the hub's area.
                     let m = jac[j].0.matmul(&inv) * (jac[j].1 / jac[i].1);
-                    pair_mean = pair_mean + symmetric_dirichlet(&m).mean(Kind::Float);
+                    pair_mean =
+                        pair_mean + distortion_of(s.distortion_energy, &m).mean(Kind::Float);
                     n += 1;
                 }
             }

@@ -13,6 +13,7 @@
 
 mod collection;
 mod map_h;
+mod onto;
 mod problem;
 mod terms;
 
@@ -24,6 +25,7 @@ use crate::ModelError;
 
 pub use collection::{distil_collection, CollectionReport};
 pub use map_h::{fold, MapH};
+pub use onto::{fit_onto, OntoH, OntoProblem, OntoReport, OntoSettings};
 pub use problem::{DistilReport, DistilSettings, MapProblem, CORNERS};
 use terms::*;
 
@@ -74,12 +76,7 @@ pub fn distil_from(
     });
     let mut active: Vec<i64> = (0..n_matches as i64).collect();
     let mut w_match = s.w_match;
-    let mut cdf = Vec::with_capacity(p.tri_area_a.len());
-    let mut acc = 0.0;
-    for &a in &p.tri_area_a {
-        acc += a;
-        cdf.push(acc);
-    }
+    let cdf = area_cdf(&p.tri_area_a);
     let corners = uv_tensor(&CORNERS, dev);
     let pinv_a = &p.pinv_a;
     let seam = Seam::new(p, dev);
@@ -135,7 +132,7 @@ pub fn distil_from(
         };
         // Fold and smoothness on area-sampled points of A.
         let (u, u_nb, tri_a) = sample_a(
-            p,
+            &p.tri_uv_a,
             &cdf,
             s.batch_samples as usize,
             s.smooth_eps,
@@ -146,7 +143,7 @@ pub fn distil_from(
         let l_fold = fold_term(&det);
         let mut loss = &l_match * w_match + &l_fold * s.w_fold;
         if s.w_dirichlet > 0.0 {
-            let e = symmetric_dirichlet(&(&jp * p.jacobian_scale));
+            let e = distortion_of(s.distortion_energy, &(&jp * p.jacobian_scale));
             loss = loss + e.mean(Kind::Float) * s.w_dirichlet;
         }
         if s.w_smooth > 0.0 {
@@ -247,6 +244,24 @@ mod tests {
             let t = Tensor::from_slice(m).reshape([1, 3, 3]);
             let e = v(&symmetric_dirichlet(&t))[0];
             assert!((e - w as f32).abs() < 1e-5, "{m:?}: {e} vs {w}");
+            // Conformal: 0 for the rotation and the uniform scale; the stretch 2 − 10²/(10² − 2·9).
+            let c = v(&conformal_distortion(&t))[0];
+            let want_c = if w < 5.0 { 0.0 } else { 2.0 - 100.0 / 82.0 };
+            assert!(
+                (c - want_c as f32).abs() < 1e-5,
+                "{m:?}: conformal {c} vs {want_c}"
+            );
+            // MIPS: the same zeros; the stretch (3 + 1/3)/2 − 1.
+            let mi = v(&mips_distortion(&t))[0];
+            let want_m = if w < 5.0 {
+                0.0
+            } else {
+                (3.0 + 1.0 / 3.0) / 2.0 - 1.0
+            };
+            assert!(
+                (mi - want_m as f32).abs() < 1e-5,
+                "{m:?}: MIPS {mi} vs {want_m}"
+            );
         }
     }
 

@@ -32,6 +32,9 @@ pub struct DistilSettings {
     /// (docs/BENCHMARKS.md, "Landmarks").
     #[serde(default)]
     pub w_dirichlet: f64,
+    /// Which distortion `w_dirichlet` weighs: symmetric Dirichlet (capped) or conformal (eq. 3.3).
+    #[serde(default)]
+    pub distortion_energy: crate::Energy,
     /// Weight of the keypoint term (user landmarks: every keypoint every step, never filtered).
     #[serde(default = "default_w_keypoint")]
     pub w_keypoint: f64,
@@ -70,6 +73,7 @@ impl Default for DistilSettings {
             // 36.6 → 23.0 with it off.
             w_smooth: 0.0,
             w_dirichlet: 0.0,
+            distortion_energy: crate::Energy::Iso,
             w_keypoint: default_w_keypoint(),
             jacobian_by_differences: true,
             smooth_eps: 0.1,

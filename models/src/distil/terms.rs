@@ -92,10 +92,21 @@ pub(super) fn triangles_b(p: &MapProblem, y: &Tensor, dev: Device) -> Result<Ten
     Ok(Tensor::from_slice(&tri).to_device(dev))
 }
 
+/// The running sum of triangle weights (areas) that [`sample_a`] draws from.
+pub(super) fn area_cdf(areas: &[f64]) -> Vec<f64> {
+    areas
+        .iter()
+        .scan(0.0, |acc, &a| {
+            *acc += a;
+            Some(*acc)
+        })
+        .collect()
+}
+
 /// Area-weighted random points on A's UV triangles: (UV `[N, 2]`, A triangle `[N]`, and a neighbour
 /// in the same triangle moved by `eps` in barycentric coordinates).
 pub(super) fn sample_a(
-    p: &MapProblem,
+    tri_uv_a: &[[[f32; 2]; 3]],
     cdf: &[f64],
     n: usize,
     eps: f64,
@@ -109,7 +120,7 @@ pub(super) fn sample_a(
     for _ in 0..n {
         let r = next() * cdf[cdf.len() - 1];
         let t = cdf.partition_point(|&c| c < r).min(cdf.len() - 1);
-        let c = p.tri_uv_a[t];
+        let c = tri_uv_a[t];
         let at = |x: f64, y: f64| {
             let b = [1.0 - x - y, x, y];
             [0, 1].map(|i| {
@@ -222,6 +233,37 @@ pub(super) fn pinv32(a: &Tensor) -> Tensor {
 /// σ₁²σ₂² = ‖cof m‖²_F (the sum of squared 2×2 minors), so σ₁⁻² + σ₂⁻² = ‖m‖²_F / ‖cof m‖²_F.
 /// `[N]`; the product is floored at 1e-8, and each energy capped at [`DIRICHLET_CAP`].
 pub(super) fn symmetric_dirichlet(m: &Tensor) -> Tensor {
+    let (fro, cof) = invariants(m);
+    (&fro + &fro / cof.clamp_min(1e-8) - 4.0).clamp_max(DIRICHLET_CAP)
+}
+
+/// The conformal distortion (eq. 3.3) 2 − T² / (T² − 2P) of maps `m` `[N, 3, 3]` of rank ≤ 2 between
+/// tangent planes, T = σ₁² + σ₂², P = σ₁²σ₂² `[N]`: in [0, 1], 0 for a similarity, 1 for a collapse,
+/// so it needs no cap.
+pub(super) fn conformal_distortion(m: &Tensor) -> Tensor {
+    let (t, p) = invariants(m);
+    let t2 = t.square();
+    (&t2 / (&t2 - p * 2.0).clamp_min(1e-12)).neg() + 2.0
+}
+
+/// MIPS T / (2√P) − 1 of maps `m` `[N, 3, 3]` of rank ≤ 2 `[N]` (P floored at 1e-12, capped at
+/// [`DIRICHLET_CAP`]).
+pub(super) fn mips_distortion(m: &Tensor) -> Tensor {
+    let (t, p) = invariants(m);
+    (t / (p.clamp_min(1e-12).sqrt() * 2.0) - 1.0).clamp_max(DIRICHLET_CAP)
+}
+
+/// `energy` of the maps `m` `[N, 3, 3]` (Ψ's Jacobians) `[N]`.
+pub(super) fn distortion_of(energy: crate::Energy, m: &Tensor) -> Tensor {
+    match energy {
+        crate::Energy::Iso => symmetric_dirichlet(m),
+        crate::Energy::Conformal => conformal_distortion(m),
+        crate::Energy::Mips => mips_distortion(m),
+    }
+}
+
+/// ‖m‖²_F = σ₁² + σ₂² and ‖cof m‖²_F = σ₁²σ₂² of maps `m` `[N, 3, 3]` of rank ≤ 2 `([N], [N])`.
+fn invariants(m: &Tensor) -> (Tensor, Tensor) {
     let fro = m
         .square()
         .sum_dim_intlist([1i64, 2].as_slice(), false, Kind::Float);
@@ -233,7 +275,7 @@ pub(super) fn symmetric_dirichlet(m: &Tensor) -> Tensor {
     let cof = sq(r(1).linalg_cross(&r(2), 1))
         + sq(r(2).linalg_cross(&r(0), 1))
         + sq(r(0).linalg_cross(&r(1), 1));
-    (&fro + &fro / cof.clamp_min(1e-8) - 4.0).clamp_max(DIRICHLET_CAP)
+    (fro, cof)
 }
 
 /// Per-sample cap of the symmetric Dirichlet energy: past it a sample adds no gradient (the fold

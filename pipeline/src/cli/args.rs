@@ -58,6 +58,10 @@ pub(crate) struct PairArgs {
     /// sample capped at 10; default 0).
     #[arg(long, value_name = "W")]
     pub(crate) distortion: Option<f64>,
+    /// Which distortion --distortion weighs: iso (symmetric Dirichlet, eq. 3.2) or conformal
+    /// (eq. 3.3).
+    #[arg(long, value_enum, default_value_t = EnergyArg::Iso, requires = "distortion")]
+    pub(crate) distortion_energy: EnergyArg,
     #[command(flatten)]
     pub(crate) matching: MatchOpts,
     #[command(flatten)]
@@ -267,13 +271,43 @@ pub(crate) enum Command {
         #[arg(long, default_value_t = semmap_models::flat::FlatSettings::default().steps)]
         steps: usize,
         /// Energy: iso (symmetric Dirichlet) or conformal (MIPS for SLIM; the thesis' eq. 3.3 for
-        /// the neural map).
+        /// the neural map), or mips (MIPS for both).
         #[arg(long, value_enum, default_value_t = EnergyArg::Iso)]
         energy: EnergyArg,
         /// SLIM iterations at most.
         #[arg(long, default_value_t = semmap::param::DiskSettings::default().iterations)]
         iterations: usize,
         #[arg(long, default_value = "out/param")]
+        out: PathBuf,
+    },
+    /// A map from a surface onto an analytic surface of the thesis (App. A.2, §3.3.4): MESH (a
+    /// disk, or closed genus 0 cut to one) on the square by Tutte, then the map h of the square onto
+    /// the analytic surface's square trained for least distortion of the composed map, corners fixed,
+    /// the boundary sliding along the sides, no folds, landmarks held. Landmarks: `va u v` (or
+    /// `fa a0 a1 a2 u v`) a line, a point of MESH and a point of the analytic surface's square
+    /// [-1,1]². Writes DIR/a_to_b.txt, DIR/b_to_a.txt (tables onto and from DIR/target.obj, the
+    /// analytic surface meshed), DIR/a_on_target.obj, DIR/target.ply (coloured by MESH's normals)
+    /// and DIR/onto.json.
+    Onto {
+        mesh: PathBuf,
+        /// figure8, enneper, catenoid, mobius.
+        #[arg(long)]
+        analytic: semmap_models::analytic::Analytic,
+        #[arg(long, value_name = "FILE")]
+        landmarks: Option<PathBuf>,
+        /// Energy of the composed map: mips (conformal, (σ₁/σ₂ + σ₂/σ₁)/2), conformal (the thesis'
+        /// eq. 3.3, bounded, which gives up on badly stretched triangles) or iso (symmetric
+        /// Dirichlet, eq. 3.2, the analytic surface scaled to MESH's area).
+        #[arg(long, value_enum, default_value_t = EnergyArg::Mips)]
+        energy: EnergyArg,
+        #[arg(long, default_value_t = semmap_models::distil::OntoSettings::default().iterations)]
+        iterations: usize,
+        /// Cells per side of target.obj.
+        #[arg(long, default_value_t = 64)]
+        resolution: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value = "out/onto")]
         out: PathBuf,
     },
     /// Cycle-consistent maps of a collection (thesis §3.2.5.5): one map from the first member (the
@@ -740,6 +774,17 @@ pub(crate) enum ParamMethod {
 pub(crate) enum EnergyArg {
     Iso,
     Conformal,
+    Mips,
+}
+
+impl EnergyArg {
+    pub(crate) fn energy(self) -> semmap_models::Energy {
+        match self {
+            EnergyArg::Iso => semmap_models::Energy::Iso,
+            EnergyArg::Conformal => semmap_models::Energy::Conformal,
+            EnergyArg::Mips => semmap_models::Energy::Mips,
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]

@@ -18,6 +18,7 @@ pub(crate) fn pair_settings(p: &PairArgs, inputs: &PairInputs) -> Result<PairSet
             iterations: p.iterations,
             seed: p.seed,
             w_dirichlet: p.distortion.unwrap_or(0.0),
+            distortion_energy: p.distortion_energy.energy(),
             ..Default::default()
         },
         neural_b: p.surface.settings()?,

@@ -457,7 +457,8 @@ pub(crate) fn param_cmd(
     let s = DiskSettings {
         energy: match energy {
             EnergyArg::Iso => DiskEnergy::Iso,
-            EnergyArg::Conformal => DiskEnergy::Conformal,
+            // SLIM's conformal energy is MIPS.
+            EnergyArg::Conformal | EnergyArg::Mips => DiskEnergy::Conformal,
         },
         iterations,
         ..Default::default()
@@ -489,6 +490,7 @@ pub(crate) fn param_cmd(
                 ParamMethod::Slim => AnalyticMethod::Slim,
                 ParamMethod::Neural => AnalyticMethod::Neural(semmap_models::flat::FlatSettings {
                     steps,
+                    energy: energy.energy(),
                     ..Default::default()
                 }),
             };
@@ -520,6 +522,59 @@ pub(crate) fn param_cmd(
         r.boundary_overlaps,
         r.seconds,
         out.join("param.obj").display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `semmap onto`: a surface mapped onto an analytic surface.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn onto_cmd(
+    mesh: &Path,
+    target: semmap_models::analytic::Analytic,
+    landmarks: Option<&Path>,
+    energy: EnergyArg,
+    iterations: usize,
+    resolution: usize,
+    seed: u64,
+    out: &Path,
+) -> Result<ExitCode> {
+    let mut s = semmap::onto::OntoSettings {
+        resolution,
+        ..Default::default()
+    };
+    s.fit.energy = energy.energy();
+    s.fit.iterations = iterations;
+    s.fit.seed = seed;
+    let bar = progress_bar(false, iterations, &step_template("h"));
+    let m = semmap::onto::run(mesh, target, landmarks, &s, |i, l| {
+        bar.set_position(i as u64);
+        bar.set_message(format!("{l:.4}"));
+    })?;
+    bar.finish_and_clear();
+    semmap::onto::write(&m, out)?;
+    let r = &m.report;
+    if r.flipped > 0 || r.unlocated > 0 {
+        eprintln!(
+            "warning: the map folds: {} of MESH's triangles flipped in the analytic square, {} target vertices without a preimage",
+            r.flipped, r.unlocated
+        );
+    }
+    println!(
+        "{} → {}: {} faces{}; conformal (MIPS) mean {:.3} max {:.1} (identity start {:.3}), symmetric Dirichlet mean {:.2} (start {:.2}); {} flipped; {} landmarks, error max {:.4}; {:.1} s; wrote {}",
+        m.path.display(),
+        semmap_models::analytic::Analytic::NAMES[target as usize],
+        r.faces,
+        if r.cut { ", closed: cut to a disk through three spread cones" } else { "" },
+        r.conformal_mean,
+        r.conformal_max,
+        r.start_conformal_mean,
+        r.sd_mean,
+        r.start_sd_mean,
+        r.flipped,
+        r.landmarks,
+        r.landmark_error_max,
+        r.seconds,
+        out.join("onto.json").display()
     );
     Ok(ExitCode::SUCCESS)
 }

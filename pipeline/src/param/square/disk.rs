@@ -15,7 +15,7 @@ use rstar::{primitives::GeomWithData, primitives::Rectangle, RTree, AABB};
 use super::energies::{energy_of, jacobian, rest_frames_scaled, signed_area, Distortion, Frame};
 use super::slim::slim_iterations;
 use super::solver::Dofs;
-use super::tutte::{start_with_fallbacks, tutte};
+use super::tutte::{start_with_fallbacks, tutte, Weights};
 use super::types::Uv;
 use crate::mesh::topology::NONE;
 use crate::mesh::{dist, Mesh, Topology};
@@ -247,22 +247,109 @@ pub fn disk_start(mesh: &Mesh) -> Result<(CutMesh, bool, Vec<Uv>), ParamError> {
     let (cut, was_closed) = as_disk(mesh)?;
     let n = cut.n_vertices();
     let radius = (mesh.area() / std::f64::consts::PI).sqrt();
-    let b = &cut.boundary;
-    let nb = b.len();
-    let pos = |i: usize| mesh.vertices[cut.to_input[b[i % nb] as usize] as usize];
-    let lens: Vec<f64> = (0..nb).map(|i| dist(pos(i), pos(i + 1))).collect();
-    let total: f64 = lens.iter().sum();
     let mut fixed = vec![None; n];
-    let mut acc = 0.0;
-    for (i, &v) in b.iter().enumerate() {
-        let a = std::f64::consts::TAU * acc / total;
+    for (&v, t) in cut.boundary.iter().zip(boundary_arclength(mesh, &cut)) {
+        let a = std::f64::consts::TAU * t;
         fixed[v as usize] = Some([radius * a.cos(), radius * a.sin()]);
-        acc += lens[i];
     }
     let uv = start_with_fallbacks(mesh, &cut, "Tutte layout on the circle", |w| {
         tutte(mesh, &cut, &fixed, w)
     })?;
     Ok((cut, was_closed, uv))
+}
+
+/// The boundary loop's arc length from its first vertex, per boundary vertex, as a share of the
+/// loop's length (0 first, below 1 last).
+fn boundary_arclength(mesh: &Mesh, cut: &CutMesh) -> Vec<f64> {
+    let b = &cut.boundary;
+    let nb = b.len();
+    let pos = |i: usize| mesh.vertices[cut.to_input[b[i % nb] as usize] as usize];
+    let lens: Vec<f64> = (0..nb).map(|i| dist(pos(i), pos(i + 1))).collect();
+    let total: f64 = lens.iter().sum::<f64>().max(1e-300);
+    let mut acc = 0.0;
+    lens.iter()
+        .map(|l| {
+            let t = acc / total;
+            acc += l;
+            t
+        })
+        .collect()
+}
+
+/// A disk of `mesh` on the square [−1, 1]²: the disk as given, or a closed genus-0 mesh cut through
+/// three farthest-point cones; the boundary on the square's sides by arc length, with the four
+/// corners at the boundary vertices nearest to each quarter of the loop (`cut.corners`, in
+/// `cut.boundary`: at (−1, −1), (1, −1), (1, 1), (−1, 1), counter-clockwise), and the inside by
+/// Tutte's embedding (mean-value weights, else uniform): bijective apart from the triangles whose
+/// three corners lie on one side of the square, which have no area (returned as `ears`, the
+/// number of them). Errors: not a disk, fewer than four boundary vertices, a failed solve, a
+/// triangle with an inside vertex that is degenerate in floating point.
+pub fn square_start(mesh: &Mesh) -> Result<(CutMesh, bool, Vec<Uv>, usize), ParamError> {
+    let (mut cut, was_closed) = as_disk(mesh)?;
+    let nb = cut.boundary.len();
+    if nb < 4 {
+        return Err(ParamError::NotDisk(format!(
+            "its boundary has {nb} vertices; four are needed for the square's corners"
+        )));
+    }
+    let t = boundary_arclength(mesh, &cut);
+    let mut corners = [0usize; 4];
+    for c in 1..4 {
+        let want = c as f64 / 4.0;
+        let near = (0..nb)
+            .min_by(|&i, &j| (t[i] - want).abs().total_cmp(&(t[j] - want).abs()))
+            .unwrap_or(0);
+        corners[c] = near.max(corners[c - 1] + 1).min(nb - (4 - c));
+    }
+    const SQUARE: [Uv; 5] = [
+        [-1.0, -1.0],
+        [1.0, -1.0],
+        [1.0, 1.0],
+        [-1.0, 1.0],
+        [-1.0, -1.0],
+    ];
+    let mut fixed = vec![None; cut.n_vertices()];
+    for c in 0..4 {
+        let (i0, i1) = (corners[c], if c == 3 { nb } else { corners[c + 1] });
+        let (t0, t1) = (t[i0], if c == 3 { 1.0 } else { t[i1] });
+        for i in i0..i1 {
+            let s = ((t[i] - t0) / (t1 - t0).max(1e-300)).clamp(0.0, 1.0);
+            let (p, q) = (SQUARE[c], SQUARE[c + 1]);
+            fixed[cut.boundary[i] as usize] =
+                Some([p[0] + s * (q[0] - p[0]), p[1] + s * (q[1] - p[1])]);
+        }
+    }
+    cut.corners = corners;
+    let on_boundary: Vec<bool> = fixed.iter().map(Option::is_some).collect();
+    let ear = |f: &[u32; 3]| f.iter().all(|&v| on_boundary[v as usize]);
+    let mut last = None;
+    for w in [Weights::MeanValue, Weights::Uniform] {
+        let uv = tutte(mesh, &cut, &fixed, &w)?;
+        let bad = cut
+            .faces
+            .iter()
+            .filter(|f| {
+                let a = signed_area(f.map(|v| uv[v as usize]));
+                a < 0.0 || (a <= 0.0 && !ear(f))
+            })
+            .count();
+        if bad == 0 {
+            let ears = cut
+                .faces
+                .iter()
+                .filter(|f| ear(f) && signed_area(f.map(|v| uv[v as usize])) <= 0.0)
+                .count();
+            return Ok((cut, was_closed, uv, ears));
+        }
+        tracing::debug!(
+            "Tutte layout on the square ({}): {bad} degenerate triangles",
+            w.name()
+        );
+        last = Some(bad);
+    }
+    Err(ParamError::NotBijective {
+        flipped: last.unwrap_or(0),
+    })
 }
 
 /// Lay a disk (or a closed genus-0 mesh, cut to one) flat with a free boundary; `progress` sees each

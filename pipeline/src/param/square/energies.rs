@@ -33,6 +33,41 @@ pub(super) fn rest_frames_scaled(mesh: &Mesh, s: f64) -> Vec<Frame> {
         .collect()
 }
 
+/// Per face of `a`: the symmetric Dirichlet energy (A scaled to the image's area) and the MIPS
+/// energy of the piecewise-linear map that sends each triangle of `a` to the triangle of the same
+/// vertices at `image` (one position per vertex of `a`) — a map between two surfaces, measured in
+/// each triangle's own plane (orientation is not seen; a degenerate triangle gives infinity).
+pub fn pl_map_energies(a: &Mesh, image: &[[f64; 3]]) -> Vec<(f64, f64)> {
+    let image_area: f64 = a
+        .faces
+        .iter()
+        .map(|f| {
+            let p = f.map(|v| image[v as usize]);
+            0.5 * norm(cross(sub(p[1], p[0]), sub(p[2], p[0])))
+        })
+        .sum();
+    let frames = rest_frames_scaled(a, (image_area / a.area()).sqrt());
+    a.faces
+        .par_iter()
+        .zip(frames.par_iter())
+        .map(|(f, (inv, _))| {
+            let p = f.map(|v| image[v as usize]);
+            let (e1, e2) = (sub(p[1], p[0]), sub(p[2], p[0]));
+            let l1 = norm(e1);
+            if l1 <= 0.0 {
+                return (f64::INFINITY, f64::INFINITY);
+            }
+            let flat = [
+                [0.0, 0.0],
+                [l1, 0.0],
+                [dot(e2, e1) / l1, norm(cross(e1, e2)) / l1],
+            ];
+            let j = jacobian(flat, inv);
+            (sym_dirichlet(&j), conformal(&j))
+        })
+        .collect()
+}
+
 /// Jacobian of the UV map on a triangle: [u1 − u0, u2 − u0] · D⁻¹ (rows u, v).
 #[inline]
 pub(super) fn jacobian(u: [Uv; 3], inv: &[[f64; 2]; 2]) -> [[f64; 2]; 2] {

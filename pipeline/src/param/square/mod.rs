@@ -32,7 +32,7 @@ use super::cut::CutMesh;
 use super::ParamError;
 use crate::mesh::Mesh;
 
-pub use energies::triangle_energies;
+pub use energies::{pl_map_energies, triangle_energies};
 pub use types::{
     rotate_ccw, rotate_cw, Layout, LayoutReport, LayoutSettings, SeamPair, Uv, CORNERS,
 };

@@ -171,6 +171,85 @@ fn param_lays_spot_flat_and_refuses_a_torus() {
 }
 
 #[test]
+fn onto_maps_spot_onto_the_catenoid_and_refuses_a_missing_landmark_file() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("onto");
+    let spot = repo().join("examples/spot.obj");
+    let lm = dir.path().join("lm.txt");
+    std::fs::write(
+        &lm,
+        "# spot's vertex 100 at the catenoid's (0.3, 0.2)\n100 0.3 0.2\n",
+    )
+    .expect("lm");
+    let r = run(&[
+        "onto",
+        spot.to_str().expect("path"),
+        "--analytic",
+        "catenoid",
+        "--landmarks",
+        lm.to_str().expect("path"),
+        "--iterations",
+        "200",
+        "--resolution",
+        "24",
+        "--out",
+        out.to_str().expect("path"),
+    ]);
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(
+        text.contains("cut to a disk") && text.contains("0 flipped"),
+        "{text}"
+    );
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("onto.json")).expect("json"))
+            .expect("parse");
+    assert_eq!(j["target"], "catenoid");
+    let rep = &j["report"];
+    assert_eq!(rep["landmarks"], 1);
+    assert!(
+        rep["landmark_error_max"].as_f64().expect("err") < 0.03,
+        "{rep}"
+    );
+    // A landmark far from where the layout puts it costs distortion (the suite's sheet tests show h
+    // lowering it); here the map must just be measured.
+    let mips = rep["conformal_mean"].as_f64().expect("mips");
+    assert!((1.0..3.0).contains(&mips), "{rep}");
+    let lines = |f: &str| {
+        std::fs::read_to_string(out.join(f))
+            .expect(f)
+            .lines()
+            .count()
+    };
+    let (spot_mesh, _) = semmap::mesh::load_mesh(&spot).expect("spot");
+    assert_eq!(lines("a_to_b.txt"), spot_mesh.vertices.len());
+    assert_eq!(lines("b_to_a.txt"), 25 * 25);
+    for f in ["target.obj", "target.ply", "a_on_target.obj"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+
+    let missing = dir.path().join("nope.txt");
+    let bad = dir.path().join("bad");
+    let r = run(&[
+        "onto",
+        spot.to_str().expect("path"),
+        "--analytic",
+        "enneper",
+        "--landmarks",
+        missing.to_str().expect("path"),
+        "--out",
+        bad.to_str().expect("path"),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{err}");
+    assert!(err.contains("nope.txt"), "{err}");
+    assert!(
+        !bad.exists(),
+        "nothing is written when the landmarks cannot be read"
+    );
+}
+
+#[test]
 fn cut_rejects_matches_of_other_shapes_and_writes_nothing() {
     let dir = tempfile::tempdir().expect("tmp");
     // A match file naming face 1,000,000: not of these meshes.

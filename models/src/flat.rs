@@ -15,7 +15,7 @@ use tch::nn::{Module, OptimizerConfig};
 use tch::{nn, Kind, Tensor};
 
 use crate::surface::{uv_tensor, uv_vec, Surface};
-use crate::{central_jacobian, Energy, ModelError, ResMlp, ResMlpConfig};
+use crate::{central_jacobian, Energy, ModelError, ResMlp};
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct FlatSettings {
@@ -149,17 +149,7 @@ pub fn fit_flat(
     }
     let dev = crate::device();
     let h = crate::seeded_init(s.seed, || {
-        let vs = nn::VarStore::new(dev);
-        let mlp = ResMlp::new(
-            &vs.root(),
-            ResMlpConfig {
-                input: 2,
-                output: 2,
-                width: s.width,
-                blocks: s.blocks,
-                zero_last: true,
-            },
-        );
+        let (vs, mlp) = crate::residual_map_2d(s.width, s.blocks, dev);
         FlatH { vs, mlp }
     });
     let mut opt = nn::Adam::default().build(&h.vs, s.lr)?;

@@ -138,6 +138,23 @@ pub struct ResMlpConfig {
     pub zero_last: bool,
 }
 
+/// A fresh var store holding a 2 → 2 [`ResMlp`] whose last layer is zero (x + MLP(x) starts as
+/// the identity): the body of every map h (pair, collection, flat, onto).
+pub(crate) fn residual_map_2d(width: i64, blocks: usize, device: Device) -> (nn::VarStore, ResMlp) {
+    let vs = nn::VarStore::new(device);
+    let mlp = ResMlp::new(
+        &vs.root(),
+        ResMlpConfig {
+            input: 2,
+            output: 2,
+            width,
+            blocks,
+            zero_last: true,
+        },
+    );
+    (vs, mlp)
+}
+
 impl ResMlp {
     pub fn new(vs: &nn::Path, c: ResMlpConfig) -> Self {
         let first = nn::linear(vs / "first", c.input, c.width, Default::default());

@@ -124,21 +124,15 @@ pub fn parse(
     b: &Mesh,
 ) -> Result<Vec<Correspondence>, LandmarkError> {
     let (ta, tb) = (Topology::new(a), Topology::new(b));
-    let mut out = Vec::new();
-    for (line, t) in fields(text) {
-        let bad = |msg: String| LandmarkError::Parse {
-            path: path.to_path_buf(),
-            line,
-            msg,
-        };
+    parse_lines(path, text, |t, bad| {
         let (pa, pb) = match t.len() {
             2 => (
-                point(&t[..1], a, &ta, "A", &bad)?,
-                point(&t[1..], b, &tb, "B", &bad)?,
+                point(&t[..1], a, &ta, "A", bad)?,
+                point(&t[1..], b, &tb, "B", bad)?,
             ),
             8 => (
-                point(&t[..4], a, &ta, "A", &bad)?,
-                point(&t[4..], b, &tb, "B", &bad)?,
+                point(&t[..4], a, &ta, "A", bad)?,
+                point(&t[4..], b, &tb, "B", bad)?,
             ),
             n => {
                 return Err(bad(format!(
@@ -146,46 +140,28 @@ pub fn parse(
                 )))
             }
         };
-        out.push(Correspondence {
+        Ok(Correspondence {
             a: pa,
             b: pb,
             view: 0,
             similarity: 1.0,
-        });
-    }
-    if out.is_empty() {
-        return Err(LandmarkError::Empty {
-            path: path.to_path_buf(),
-        });
-    }
-    Ok(out)
+        })
+    })
 }
 
 /// Parse a list of points on one mesh (a collection member's landmarks): a vertex index, or
 /// `face b0 b1 b2`, a line.
 pub fn parse_points(path: &Path, text: &str, m: &Mesh) -> Result<Vec<FacePoint>, LandmarkError> {
     let t = Topology::new(m);
-    let mut out = Vec::new();
-    for (line, f) in fields(text) {
-        let bad = |msg: String| LandmarkError::Parse {
-            path: path.to_path_buf(),
-            line,
-            msg,
-        };
+    parse_lines(path, text, |f, bad| {
         if f.len() != 1 && f.len() != 4 {
             return Err(bad(format!(
                 "expected a vertex index or `face b0 b1 b2`, found {} fields",
                 f.len()
             )));
         }
-        out.push(point(&f, m, &t, "the mesh", &bad)?);
-    }
-    if out.is_empty() {
-        return Err(LandmarkError::Empty {
-            path: path.to_path_buf(),
-        });
-    }
-    Ok(out)
+        point(f, m, &t, "the mesh", bad)
+    })
 }
 
 /// Parse landmarks from a mesh to an analytic surface: a point of the mesh (a vertex index, or
@@ -196,13 +172,7 @@ pub fn parse_domain_points(
     m: &Mesh,
 ) -> Result<Vec<(FacePoint, [f64; 2])>, LandmarkError> {
     let t = Topology::new(m);
-    let mut out = Vec::new();
-    for (line, f) in fields(text) {
-        let bad = |msg: String| LandmarkError::Parse {
-            path: path.to_path_buf(),
-            line,
-            msg,
-        };
+    parse_lines(path, text, |f, bad| {
         if f.len() != 3 && f.len() != 6 {
             return Err(bad(format!(
                 "expected `va u v` or `fa a0 a1 a2 u v` (a point of the mesh, then one of the \
@@ -210,7 +180,7 @@ pub fn parse_domain_points(
                 f.len()
             )));
         }
-        let p = point(&f[..f.len() - 2], m, &t, "the mesh", &bad)?;
+        let p = point(&f[..f.len() - 2], m, &t, "the mesh", bad)?;
         let mut q = [0.0; 2];
         for (k, s) in f[f.len() - 2..].iter().enumerate() {
             q[k] = s
@@ -223,7 +193,25 @@ pub fn parse_domain_points(
                     ))
                 })?;
         }
-        out.push((p, q));
+        Ok((p, q))
+    })
+}
+
+/// Every non-empty line's fields through `one` (given a maker of errors that name the file and the
+/// line); a file with no lines is refused.
+fn parse_lines<T>(
+    path: &Path,
+    text: &str,
+    mut one: impl FnMut(&[&str], &dyn Fn(String) -> LandmarkError) -> Result<T, LandmarkError>,
+) -> Result<Vec<T>, LandmarkError> {
+    let mut out = Vec::new();
+    for (line, f) in fields(text) {
+        let bad = |msg: String| LandmarkError::Parse {
+            path: path.to_path_buf(),
+            line,
+            msg,
+        };
+        out.push(one(&f, &bad)?);
     }
     if out.is_empty() {
         return Err(LandmarkError::Empty {

@@ -5,7 +5,7 @@ use tch::nn::Module;
 use tch::{nn, Device, Kind, Tensor};
 
 use crate::surface::{uv_tensor, uv_vec};
-use crate::{batch_jacobian, ModelError, ResMlp, ResMlpConfig};
+use crate::{batch_jacobian, ModelError, ResMlp};
 
 use super::problem::*;
 
@@ -48,17 +48,7 @@ pub(super) fn rotate_cw(p: &Tensor, centre: &Tensor) -> Tensor {
 
 impl MapH {
     pub fn new(s: &DistilSettings, device: Device) -> Self {
-        let vs = nn::VarStore::new(device);
-        let mlp = ResMlp::new(
-            &vs.root(),
-            ResMlpConfig {
-                input: 2,
-                output: 2,
-                width: s.width,
-                blocks: s.blocks,
-                zero_last: true,
-            },
-        );
+        let (vs, mlp) = crate::residual_map_2d(s.width, s.blocks, device);
         MapH { vs, mlp }
     }
 

@@ -14,7 +14,7 @@ use tch::{nn, Device, Kind, Tensor};
 
 use super::terms::{area_cdf, distortion_of, sample_a};
 use crate::surface::{uv_tensor, uv_vec, Surface};
-use crate::{central_jacobian, fold_term, lcg_next, Energy, ModelError, ResMlp, ResMlpConfig};
+use crate::{central_jacobian, fold_term, lcg_next, Energy, ModelError, ResMlp};
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct OntoSettings {
@@ -95,17 +95,7 @@ pub struct OntoReport {
 impl OntoH {
     fn new(s: &OntoSettings, dev: Device) -> Self {
         crate::seeded_init(s.seed, || {
-            let vs = nn::VarStore::new(dev);
-            let mlp = ResMlp::new(
-                &vs.root(),
-                ResMlpConfig {
-                    input: 2,
-                    output: 2,
-                    width: s.width,
-                    blocks: s.blocks,
-                    zero_last: true,
-                },
-            );
+            let (vs, mlp) = crate::residual_map_2d(s.width, s.blocks, dev);
             OntoH { vs, mlp }
         })
     }

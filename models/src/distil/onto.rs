@@ -41,8 +41,8 @@ impl Default for OntoSettings {
     fn default() -> Self {
         OntoSettings {
             energy: Energy::Mips,
-            // On spot onto Enneper (2 cores, release): 300 steps reach MIPS 1.058, 1,500 1.065 — the
-            // map levels off early; 600 leave room for landmarks.
+            // On spot onto Enneper (trained on eq. 3.3, 2 cores, release): 300 steps reach MIPS 1.058,
+            // 1,500 1.065 — the map levels off early; 600 leave room for landmarks.
             iterations: 600,
             lr: 1e-3,
             width: 64,

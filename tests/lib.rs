@@ -83,3 +83,22 @@ impl TestRng {
         (f, [1.0 - x - y, x, y])
     }
 }
+
+/// An n × m grid over [0, 1]² lifted by `f` (two triangles a cell): a disk.
+pub fn grid(n: usize, m: usize, f: impl Fn(f64, f64) -> semmap::mesh::Vec3) -> semmap::mesh::Mesh {
+    let mut v = Vec::new();
+    for j in 0..=m {
+        for i in 0..=n {
+            v.push(f(i as f64 / n as f64, j as f64 / m as f64));
+        }
+    }
+    let id = |i: usize, j: usize| (j * (n + 1) + i) as u32;
+    let mut faces = Vec::new();
+    for j in 0..m {
+        for i in 0..n {
+            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+        }
+    }
+    semmap::mesh::Mesh::new(v, faces)
+}

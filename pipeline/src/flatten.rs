@@ -126,13 +126,9 @@ fn finish(
 /// (counter-clockwise in (u, v)), vertex (i, j) at `kind.point(−1 + 2i/n, −1 + 2j/n)`.
 pub fn analytic_mesh(kind: Analytic, n: usize) -> Mesh {
     let n = n.max(1);
-    let at = |i: usize| -1.0 + 2.0 * i as f64 / n as f64;
-    let mut v = Vec::with_capacity((n + 1) * (n + 1));
-    for j in 0..=n {
-        for i in 0..=n {
-            v.push(kind.point(at(i), at(j)));
-        }
-    }
+    let v = analytic_grid_uvs(n)
+        .map(|u| kind.point(u[0], u[1]))
+        .collect();
     let id = |i: usize, j: usize| (j * (n + 1) + i) as u32;
     let mut faces = Vec::with_capacity(2 * n * n);
     for j in 0..n {
@@ -142,6 +138,19 @@ pub fn analytic_mesh(kind: Analytic, n: usize) -> Mesh {
         }
     }
     Mesh::new(v, faces)
+}
+
+/// The (u, v) of [`analytic_mesh`]'s vertices at `n` cells a side, in its order (row-major:
+/// vertex j·(n+1) + i at (−1 + 2i/n, −1 + 2j/n)).
+pub(crate) fn analytic_grid_uvs(n: usize) -> impl Iterator<Item = [f64; 2]> {
+    let n = n.max(1);
+    (0..(n + 1) * (n + 1)).map(move |k| {
+        let (i, j) = (k % (n + 1), k / (n + 1));
+        [
+            -1.0 + 2.0 * i as f64 / n as f64,
+            -1.0 + 2.0 * j as f64 / n as f64,
+        ]
+    })
 }
 
 /// How `run_analytic` lays the surface out.
@@ -187,14 +196,8 @@ pub fn run_analytic(
             // the surface's mean distortion, as SLIM's energy is), seeded.
             let (cut, _, _) = disk_start(&mesh).map_err(err)?;
             let n = resolution.max(1);
-            let domain: Vec<[f32; 2]> = (0..(n + 1) * (n + 1))
-                .map(|k| {
-                    let (i, j) = (k % (n + 1), k / (n + 1));
-                    [
-                        (-1.0 + 2.0 * i as f64 / n as f64) as f32,
-                        (-1.0 + 2.0 * j as f64 / n as f64) as f32,
-                    ]
-                })
+            let domain: Vec<[f32; 2]> = analytic_grid_uvs(n)
+                .map(|u| [u[0] as f32, u[1] as f32])
                 .collect();
             let (uv, tri) = area_samples(&mesh, &domain, 200_000, fs.seed);
             let (h, report) = fit_flat(

@@ -30,13 +30,13 @@ use semmap_models::analytic::{Analytic, AnalyticSurface};
 use semmap_models::distil::{fit_onto, OntoProblem};
 use semmap_models::surface::PlSurface;
 
-use crate::flatten::analytic_mesh;
+use crate::flatten::{analytic_grid_uvs, analytic_mesh};
 use crate::landmarks::LandmarkError;
 use crate::mesh::io::{save_obj, save_ply, write_atomic};
 use crate::mesh::topology::NONE;
 use crate::mesh::{ClosestPoint, FacePoint, Mesh, MeshError, SurfacePoint};
 use crate::param::square::disk::square_start;
-use crate::param::square::pl_map_energies;
+use crate::param::square::{pl_map_energies, signed_area};
 use crate::param::{CutMesh, ParamError, Uv, UvLocator};
 
 #[derive(Debug, thiserror::Error)]
@@ -164,10 +164,7 @@ pub fn run(
         .iter()
         .zip(&areas)
         .map(|(f, &a)| {
-            let u = f.map(|v| uv_a[v as usize]);
-            let d = (u[1][0] - u[0][0]) * (u[2][1] - u[0][1])
-                - (u[2][0] - u[0][0]) * (u[1][1] - u[0][1]);
-            if d > 0.0 {
+            if signed_area(f.map(|v| uv_a[v as usize])) > 0.0 {
                 a
             } else {
                 0.0
@@ -175,11 +172,10 @@ pub fn run(
         })
         .collect();
     let target_mesh = analytic_mesh(target, s.resolution);
-    let uv_in_face = |p: &FacePoint| -> Uv {
-        let t = cut.faces[p.face as usize].map(|v| uv_a[v as usize]);
-        [0, 1].map(|i| (0..3).map(|k| p.bary[k] * t[k][i]).sum())
-    };
-    let keypoint_uv_a: Vec<[f32; 2]> = marks.iter().map(|(p, _)| f32uv(uv_in_face(p))).collect();
+    let keypoint_uv_a: Vec<[f32; 2]> = marks
+        .iter()
+        .map(|(p, _)| f32uv(in_face(&cut, &uv_a, p.face, p.bary)))
+        .collect();
     let keypoint_uv_b: Vec<[f32; 2]> = marks.iter().map(|(_, q)| f32uv(*q)).collect();
     let f_b = AnalyticSurface(target);
     let problem = OntoProblem {
@@ -198,10 +194,10 @@ pub fn run(
         .map(|p| [p[0] as f64, p[1] as f64])
         .collect();
 
-    // Measures on MESH's triangles carried over.
+    // Measures on MESH's triangles carried over. A closed mesh cut open has two images per seam
+    // vertex: measure on the cut mesh's faces.
+    let cut_mesh = Mesh::new(pos, cut.faces.clone());
     let measure = |uv: &[Uv]| -> (f64, f64, f64) {
-        // A closed mesh cut open has two images per seam vertex: measure on the cut mesh's faces.
-        let cut_mesh = Mesh::new(pos.clone(), cut.faces.clone());
         let img: Vec<[f64; 3]> = uv.iter().map(|u| target.point(u[0], u[1])).collect();
         let e = pl_map_energies(&cut_mesh, &img);
         let (mut w, mut c, mut d, mut cmax) = (0.0, 0.0, 0.0, 0.0f64);
@@ -223,14 +219,7 @@ pub fn run(
         .faces
         .iter()
         .zip(&problem.tri_area_a)
-        .filter(|(f, &keep)| {
-            keep > 0.0 && {
-                let u = f.map(|v| image_uv[v as usize]);
-                (u[1][0] - u[0][0]) * (u[2][1] - u[0][1])
-                    - (u[2][0] - u[0][0]) * (u[1][1] - u[0][1])
-                    <= 0.0
-            }
-        })
+        .filter(|(f, &keep)| keep > 0.0 && signed_area(f.map(|v| image_uv[v as usize])) <= 0.0)
         .count();
     let kerr: Vec<f64> = if marks.is_empty() {
         Vec::new()
@@ -248,10 +237,7 @@ pub fn run(
         .map(|v| {
             let u = match cut.from_input[v] {
                 NONE => match closest.query(mesh.vertices[v]) {
-                    Some((SurfacePoint::Face { f, bary }, _)) => {
-                        let t = cut.faces[f as usize].map(|c| image_uv[c as usize]);
-                        [0, 1].map(|i| (0..3).map(|k| bary[k] * t[k][i]).sum())
-                    }
+                    Some((SurfacePoint::Face { f, bary }, _)) => in_face(&cut, &image_uv, f, bary),
                     _ => [0.0, 0.0],
                 },
                 c => image_uv[c as usize],
@@ -261,7 +247,7 @@ pub fn run(
         .collect();
     let locator = UvLocator::new(&image_uv, &cut.faces);
     let mut unlocated = 0;
-    let b_to_a: Vec<FacePoint> = grid_uvs(s.resolution)
+    let b_to_a: Vec<FacePoint> = analytic_grid_uvs(s.resolution)
         .map(|g| {
             let shrunk = [g[0] * (1.0 - 1e-9), g[1] * (1.0 - 1e-9)];
             match locator.locate(g).or_else(|| locator.locate(shrunk)) {
@@ -314,16 +300,10 @@ fn f32uv(u: Uv) -> [f32; 2] {
     [u[0] as f32, u[1] as f32]
 }
 
-/// The (u, v) of [`analytic_mesh`]'s vertices, in its order.
-fn grid_uvs(n: usize) -> impl Iterator<Item = Uv> {
-    let n = n.max(1);
-    (0..(n + 1) * (n + 1)).map(move |k| {
-        let (i, j) = (k % (n + 1), k / (n + 1));
-        [
-            -1.0 + 2.0 * i as f64 / n as f64,
-            -1.0 + 2.0 * j as f64 / n as f64,
-        ]
-    })
+/// The point at `bary` in face `f` of `cut`, from per-cut-vertex `uv`.
+fn in_face(cut: &CutMesh, uv: &[Uv], f: u32, bary: [f64; 3]) -> Uv {
+    let t = cut.faces[f as usize].map(|v| uv[v as usize]);
+    [0, 1].map(|i| (0..3).map(|k| bary[k] * t[k][i]).sum())
 }
 
 /// The face of [`analytic_mesh`] (`n` cells a side) that holds (u, v), and the point's barycentrics
@@ -353,7 +333,7 @@ pub fn write(m: &OntoMap, out: &Path) -> Result<(), OntoError> {
     })?;
     crate::metrics::write_table(&out.join("a_to_b.txt"), &m.a_to_b)?;
     crate::metrics::write_table(&out.join("b_to_a.txt"), &m.b_to_a)?;
-    let grid: Vec<Uv> = grid_uvs(m.settings.resolution).collect();
+    let grid: Vec<Uv> = analytic_grid_uvs(m.settings.resolution).collect();
     save_obj(&out.join("target.obj"), &m.target_mesh, Some(&grid))?;
     // MESH's triangles at their images, per cut-mesh vertex (a cut mesh's seam opens).
     let moved = Mesh::new(

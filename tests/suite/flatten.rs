@@ -4,26 +4,7 @@
 use semmap::flatten;
 use semmap::mesh::{dist, load_mesh, shapes, Mesh, Vec3};
 use semmap::param::{parametrize_disk, DiskEnergy, DiskParam, DiskSettings, ParamError};
-use semmap_tests::repo_root;
-
-/// An n × m grid over [0, 1]² lifted by `f` (two triangles a cell): a disk.
-fn grid(n: usize, m: usize, f: impl Fn(f64, f64) -> Vec3) -> Mesh {
-    let mut v = Vec::new();
-    for j in 0..=m {
-        for i in 0..=n {
-            v.push(f(i as f64 / n as f64, j as f64 / m as f64));
-        }
-    }
-    let id = |i: usize, j: usize| (j * (n + 1) + i) as u32;
-    let mut faces = Vec::new();
-    for j in 0..m {
-        for i in 0..n {
-            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-        }
-    }
-    Mesh::new(v, faces)
-}
+use semmap_tests::{grid, repo_root};
 
 /// The faces of a unit icosphere whose centroid satisfies `keep`.
 fn sphere_part(keep: impl Fn(Vec3) -> bool) -> Mesh {

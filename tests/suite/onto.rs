@@ -5,28 +5,11 @@ use semmap::mesh::{save_obj, Mesh};
 use semmap::onto::{self, OntoSettings};
 use semmap_models::analytic::Analytic;
 use semmap_models::Energy;
+use semmap_tests::grid;
 
 /// The flat square [−1, 1]² as an n × n grid (two triangles a cell), in the plane z = 0.
 fn sheet(n: usize) -> Mesh {
-    let mut v = Vec::new();
-    for j in 0..=n {
-        for i in 0..=n {
-            v.push([
-                -1.0 + 2.0 * i as f64 / n as f64,
-                -1.0 + 2.0 * j as f64 / n as f64,
-                0.0,
-            ]);
-        }
-    }
-    let id = |i: usize, j: usize| (j * (n + 1) + i) as u32;
-    let mut faces = Vec::new();
-    for j in 0..n {
-        for i in 0..n {
-            faces.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-            faces.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-        }
-    }
-    Mesh::new(v, faces)
+    grid(n, n, |u, v| [2.0 * u - 1.0, 2.0 * v - 1.0, 0.0])
 }
 
 fn settings(energy: Energy, iterations: usize) -> OntoSettings {

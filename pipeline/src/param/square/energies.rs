@@ -181,7 +181,7 @@ pub(super) fn svd2(j: &[[f64; 2]; 2]) -> (f64, f64, f64, f64) {
     (0.5 * (a2 + a1), q + r, q - r, 0.5 * (a2 - a1))
 }
 
-pub(super) fn signed_area(u: [Uv; 3]) -> f64 {
+pub fn signed_area(u: [Uv; 3]) -> f64 {
     0.5 * ((u[1][0] - u[0][0]) * (u[2][1] - u[0][1]) - (u[2][0] - u[0][0]) * (u[1][1] - u[0][1]))
 }
 

@@ -22,7 +22,7 @@ mod tutte;
 mod types;
 
 use boundary::boundary_layout;
-use energies::{energy, rest_frames, signed_area, Distortion};
+use energies::{energy, rest_frames, Distortion};
 use orbifold::orbifold_tutte;
 use slim::slim_iterations;
 use solver::Dofs;
@@ -32,7 +32,7 @@ use super::cut::CutMesh;
 use super::ParamError;
 use crate::mesh::Mesh;
 
-pub use energies::{pl_map_energies, triangle_energies};
+pub use energies::{pl_map_energies, signed_area, triangle_energies};
 pub use types::{
     rotate_ccw, rotate_cw, Layout, LayoutReport, LayoutSettings, SeamPair, Uv, CORNERS,
 };

@@ -11,6 +11,7 @@ pub mod geodesic;
 pub mod graph;
 pub mod io;
 pub mod repair;
+pub mod sample;
 pub mod smooth;
 pub mod spectral;
 pub mod surface_point;

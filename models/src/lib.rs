@@ -10,6 +10,7 @@
 pub mod analytic;
 pub mod distil;
 pub mod flat;
+pub mod ncs;
 pub mod neural;
 pub mod surface;
 

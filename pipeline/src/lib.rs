@@ -15,6 +15,7 @@ pub mod landmarks;
 pub mod map;
 pub mod matching;
 pub mod metrics;
+pub mod ncs;
 pub mod onto;
 pub mod orient;
 pub mod pair;

@@ -201,6 +201,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             iterations,
             out,
         } => icp_cmd(&a, &b, &report, iterations, &out),
+        Command::Ncs { what } => ncs_cmd(what),
         Command::Bench { what } => run_bench(what),
     }
 }

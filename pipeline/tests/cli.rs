@@ -249,6 +249,127 @@ fn onto_maps_spot_onto_the_catenoid_and_refuses_a_missing_landmark_file() {
     );
 }
 
+/// `semmap ncs`: fit spot small and fast, then decode (a closed mesh), edit, transfer onto itself,
+/// eval; a mesh with a hole and a file that is not an NCS are refused naming the file, and nothing
+/// is written.
+#[test]
+fn ncs_fits_decodes_edits_transfers_and_evaluates_spot() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let p = |n: &str| dir.path().join(n).to_str().expect("path").to_string();
+    let spot = repo().join("examples/spot.obj");
+    let spot = spot.to_str().expect("path");
+    let r = run(&[
+        "ncs",
+        "fit",
+        spot,
+        "--params",
+        "25k",
+        "--iterations",
+        "30",
+        "--coarse-iterations",
+        "200",
+        "--blocks",
+        "2",
+        "--precision",
+        "fp16",
+        "--device",
+        "cpu",
+        "--out",
+        &p("spot.ncs"),
+    ]);
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(text.contains("patches") && text.contains("Fp16"), "{text}");
+    let r = run(&[
+        "ncs",
+        "decode",
+        &p("spot.ncs"),
+        "--resolution",
+        "32",
+        "--out",
+        &p("spot.ply"),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = run(&["check", &p("spot.ply"), "--no-repair"]);
+    assert!(
+        r.status.success() && String::from_utf8_lossy(&r.stdout).contains("closed genus-0"),
+        "{}",
+        String::from_utf8_lossy(&r.stdout)
+    );
+    let r = run(&[
+        "ncs",
+        "edit",
+        &p("spot.ncs"),
+        "--detail-scale",
+        "2",
+        "--out",
+        &p("x2.ncs"),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(String::from_utf8_lossy(&r.stdout).contains("1 → 2"));
+    let r = run(&[
+        "ncs",
+        "transfer",
+        &p("x2.ncs"),
+        "--onto",
+        &p("spot.ncs"),
+        "--out",
+        &p("t.ncs"),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(
+        String::from_utf8_lossy(&r.stderr).is_empty(),
+        "same cones, no warning"
+    );
+    let r = run(&[
+        "ncs",
+        "eval",
+        &p("spot.ncs"),
+        spot,
+        "--resolution",
+        "48",
+        "--samples",
+        "5000",
+        "--json",
+        &p("e.json"),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p("e.json")).expect("json")).expect("parse");
+    let (full, coarse) = (
+        j["chamfer_p2s"].as_f64().expect("p2s"),
+        j["coarse_chamfer_p2s"].as_f64().expect("coarse"),
+    );
+    assert!(full > 0.0 && full.is_finite() && coarse.is_finite(), "{j}");
+    // Refusals.
+    let open = dir.path().join("open.obj");
+    let mut m = semmap::mesh::shapes::icosphere(2);
+    m.faces.pop();
+    semmap::mesh::save_obj(&open, &m, None).expect("write");
+    let r = run(&[
+        "ncs",
+        "fit",
+        open.to_str().expect("path"),
+        "--iterations",
+        "5",
+        "--out",
+        &p("open.ncs"),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("open.obj") && err.contains("boundary"),
+        "{err}"
+    );
+    assert!(!dir.path().join("open.ncs").exists());
+    let r = run(&["ncs", "decode", spot, "--out", &p("no.ply")]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("spot.obj") && err.contains("not an NCS file"),
+        "{err}"
+    );
+    assert!(!dir.path().join("no.ply").exists());
+}
+
 #[test]
 fn cut_rejects_matches_of_other_shapes_and_writes_nothing() {
     let dir = tempfile::tempdir().expect("tmp");

@@ -6,6 +6,7 @@ mod geodesics;
 mod malformed;
 mod map;
 mod matching;
+mod ncs;
 mod onto;
 mod param;
 mod repair;

@@ -421,11 +421,118 @@ pub(crate) enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Neural Convolutional Surfaces (thesis ch. 5): a closed genus-0 mesh as a coarse MLP on its
+    /// global square parametrization plus convolutional detail on overlapping patches; decoded at
+    /// any resolution, detail scaled or moved onto another shape. docs/FILES.md has the file format.
+    Ncs {
+        #[command(subcommand)]
+        what: NcsCommand,
+    },
     /// Benchmarks (release build; medians of repeated runs).
     Bench {
         #[command(subcommand)]
         what: Bench,
     },
+}
+
+#[derive(Subcommand)]
+pub(crate) enum NcsCommand {
+    /// Fit an NCS to MESH (closed, genus 0) and write it to OUT (.ncs).
+    Fit {
+        mesh: PathBuf,
+        /// Parameter budget: 100k (the thesis' size), 1m, or a number; the patch count follows.
+        #[arg(long, default_value = "100k", value_parser = semmap::ncs::parse_params)]
+        params: i64,
+        /// Training time (minutes of the step loop; the preparation comes on top). The step count
+        /// is set from the first steps' speed.
+        #[arg(long, default_value_t = 8.0)]
+        minutes: f64,
+        /// A fixed step count instead of --minutes (deterministic).
+        #[arg(long)]
+        iterations: Option<usize>,
+        /// Steps of the coarse MLP alone before the joint fit.
+        #[arg(long, default_value_t = semmap_models::ncs::NcsSettings::default().coarse_iterations)]
+        coarse_iterations: usize,
+        /// CNN blocks (each doubles the side: code size · 2^blocks pixels a patch).
+        #[arg(long, default_value_t = semmap_models::ncs::NcsConfig::thesis(1).blocks)]
+        blocks: usize,
+        /// Side of each patch's code grid.
+        #[arg(long, default_value_t = semmap_models::ncs::NcsConfig::thesis(1).code_size)]
+        code_size: i64,
+        /// Fourier octaves of the coarse MLP's input (0: the global UV alone).
+        #[arg(long, default_value_t = semmap_models::ncs::NcsConfig::thesis(1).coarse_frequencies)]
+        coarse_frequencies: usize,
+        /// Patches a step.
+        #[arg(long, default_value_t = semmap_models::ncs::NcsSettings::default().batch_patches)]
+        batch_patches: i64,
+        /// Peak learning rate of the coarse MLP (Adam).
+        #[arg(long, default_value_t = semmap_models::ncs::NcsSettings::default().lr_coarse)]
+        lr_coarse: f64,
+        /// Peak learning rate of the fine branch (Adam).
+        #[arg(long, default_value_t = semmap_models::ncs::NcsSettings::default().lr_fine)]
+        lr_fine: f64,
+        /// Cone vertices `root,a,c` of the global parametrization (for aligned fits, e.g. meshes of one
+        /// connectivity for `ncs transfer`); default: spread by farthest points.
+        #[arg(long, value_delimiter = ',', num_args = 3)]
+        cones: Option<Vec<u32>>,
+        /// Weights in the file: fp32 or fp16.
+        #[arg(long, value_enum, default_value_t = PrecisionArg::Fp32)]
+        precision: PrecisionArg,
+        /// auto (CUDA when libtorch sees a GPU), cpu or cuda.
+        #[arg(long, value_enum, default_value_t = TorchDevice::Auto)]
+        device: TorchDevice,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Decode M.ncs on a grid of RESOLUTION cells a side of its square: a closed mesh (PLY or OBJ).
+    Decode {
+        model: PathBuf,
+        #[arg(long, default_value_t = 256)]
+        resolution: usize,
+        /// The coarse surface alone.
+        #[arg(long)]
+        coarse: bool,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Scale the detail: S > 1 enhances, S < 1 smooths, 0 is the coarse surface, 1 the identity.
+    Edit {
+        model: PathBuf,
+        #[arg(long)]
+        detail_scale: f64,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// SRC's detail on TGT's coarse shape (aligned global parametrizations: fit both with the same
+    /// --cones on meshes of one connectivity).
+    Transfer {
+        src: PathBuf,
+        #[arg(long)]
+        onto: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Fidelity of M.ncs against MESH: point-to-surface Chamfer, the thesis' point-to-point
+    /// Chamfer (×10³, unit bounding box) and the normal error, of the full and the coarse surface.
+    Eval {
+        model: PathBuf,
+        mesh: PathBuf,
+        #[arg(long, default_value_t = 512)]
+        resolution: usize,
+        #[arg(long, default_value_t = 100_000)]
+        samples: usize,
+        /// Also write the measures as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub(crate) enum PrecisionArg {
+    Fp32,
+    Fp16,
 }
 
 #[derive(Subcommand)]

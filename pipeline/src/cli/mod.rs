@@ -5,11 +5,13 @@
 mod args;
 mod benches;
 mod common;
+mod ncs;
 mod pair;
 mod stages;
 
 pub(crate) use args::*;
 pub(crate) use benches::*;
 pub(crate) use common::*;
+pub(crate) use ncs::*;
 pub(crate) use pair::*;
 pub(crate) use stages::*;

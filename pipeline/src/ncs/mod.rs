@@ -1,0 +1,962 @@
+//! `semmap ncs`: Neural Convolutional Surfaces (thesis ch. 5) — fit, decode, edit, transfer, eval.
+//!
+//! The geometry beside the network (`semmap_models::ncs`):
+//! - The global parametrization: the mesh (closed, genus 0, in its unit bounding box) cut through
+//!   three spread cones and laid out on the square (`param::SquareParam`, the orbifold layout of the
+//!   pair map): q ∈ [−1, 1]² ↦ s(q) on the mesh, exactly (piecewise linear).
+//! - Patches: around seeds drawn among the surface samples no patch covers yet, each patch an affine
+//!   chart of the global square, l(q) = M (q − c) with M = (JᵀJ)^{1/2} / ρ from the layout's
+//!   Jacobian J at the seed: l is a local isometry there, so the patch [−1, 1]² is a piece of surface
+//!   about ρ from its seed in every direction (a geodesic ball's square, in the chart's metric).
+//!   Affine charts are free of flips by construction, and a patch is stored in six numbers, so the
+//!   file needs no mesh to decode anywhere. Where the layout's scale changes so fast that a patch
+//!   reaches more than 3ρ from its seed, ρ is halved for it (the thesis halves where a patch is not
+//!   a disk). Seeds are drawn until every sample is inside some patch's |l|∞ ≤ 0.75, so that
+//!   overlapping patches blend with weight ≥ 0.25 everywhere; ρ is set for the parameter budget
+//!   (the patch count) by a few trial covers.
+//! - Samples: per patch, points uniform in the patch's square (clipped to the global square) with
+//!   their true point s(q): the samples lie on the exact surface, so the thesis' subdivision of
+//!   small meshes (to have dense vertices to sample) is not needed.
+//! - Decoding: a regular grid of the global square, each point blended over the patches whose
+//!   square holds it; the square's sides glued as the layout pairs them (top with left about a,
+//!   bottom with right about c): a closed mesh for a closed input. Paired side points are decoded
+//!   through different patches and merged to their mean.
+
+pub mod file;
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use semmap_models::ncs::{Ncs, NcsConfig, NcsData, NcsFitReport, NcsSettings, PatchHit};
+
+use crate::mesh::{self, validate, Mesh, MeshError, SurfacePoint, Topology};
+use crate::param::square::rotate_cw;
+use crate::param::{Cones, LayoutSettings, ParamError, SquareParam, CORNERS};
+pub use file::{Header, NcsFile, NcsFileError, Precision, TensorEntry};
+
+#[derive(Debug, thiserror::Error)]
+pub enum NcsError {
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error("{path}: {source}")]
+    Param { path: PathBuf, source: ParamError },
+    #[error("{path}: an NCS needs a closed genus-0 mesh; this one has {loops} boundary loop(s) (close the holes first, e.g. `semmap check --repair`)")]
+    Open { path: PathBuf, loops: usize },
+    #[error("{path}: cone vertex {cone} is not a vertex (the mesh has {vertices})")]
+    Cone {
+        path: PathBuf,
+        cone: u32,
+        vertices: usize,
+    },
+    #[error("the NCS model: {0}")]
+    Model(#[from] semmap_models::ModelError),
+    #[error(transparent)]
+    File(#[from] NcsFileError),
+    #[error("{0}")]
+    Invalid(String),
+}
+
+/// An affine chart of the global square: l(q) = m (q − centre).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Patch {
+    pub centre: [f64; 2],
+    pub m: [[f64; 2]; 2],
+}
+
+impl Patch {
+    pub fn local(&self, q: [f64; 2]) -> [f64; 2] {
+        let d = [q[0] - self.centre[0], q[1] - self.centre[1]];
+        [
+            self.m[0][0] * d[0] + self.m[0][1] * d[1],
+            self.m[1][0] * d[0] + self.m[1][1] * d[1],
+        ]
+    }
+
+    pub fn global(&self, l: [f64; 2]) -> [f64; 2] {
+        let [[a, b], [c, d]] = self.m;
+        let det = a * d - b * c;
+        [
+            self.centre[0] + (d * l[0] - b * l[1]) / det,
+            self.centre[1] + (-c * l[0] + a * l[1]) / det,
+        ]
+    }
+
+    /// The bounding box in the global square of the patch's square [−1, 1]².
+    fn bbox(&self) -> ([f64; 2], [f64; 2]) {
+        let mut lo = [f64::INFINITY; 2];
+        let mut hi = [f64::NEG_INFINITY; 2];
+        for l in [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]] {
+            let q = self.global(l);
+            for k in 0..2 {
+                lo[k] = lo[k].min(q[k]);
+                hi[k] = hi[k].max(q[k]);
+            }
+        }
+        (lo, hi)
+    }
+}
+
+/// Buckets of the global square listing the patches whose square reaches them.
+struct PatchIndex {
+    n: usize,
+    cells: Vec<Vec<u32>>,
+}
+
+impl PatchIndex {
+    fn new(patches: &[Patch], n: usize) -> Self {
+        let mut cells = vec![Vec::new(); n * n];
+        for (i, p) in patches.iter().enumerate() {
+            let (lo, hi) = p.bbox();
+            let (x0, y0) = (Self::cell(lo[0], n), Self::cell(lo[1], n));
+            let (x1, y1) = (Self::cell(hi[0], n), Self::cell(hi[1], n));
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    cells[y * n + x].push(i as u32);
+                }
+            }
+        }
+        PatchIndex { n, cells }
+    }
+
+    fn cell(x: f64, n: usize) -> usize {
+        (((x + 1.0) / 2.0 * n as f64).floor().max(0.0) as usize).min(n - 1)
+    }
+
+    /// Patches at `q` with the local UV and the blend weight 1 − max(|u|, |v|) > 0.
+    fn hits(
+        &self,
+        patches: &[Patch],
+        q: [f64; 2],
+    ) -> impl Iterator<Item = (u32, [f64; 2], f64)> + '_ {
+        let c = Self::cell(q[1], self.n) * self.n + Self::cell(q[0], self.n);
+        let ps: Vec<Patch> = self.cells[c].iter().map(|&i| patches[i as usize]).collect();
+        self.cells[c].iter().zip(ps).filter_map(move |(&i, p)| {
+            let l = p.local(q);
+            let w = 1.0 - l[0].abs().max(l[1].abs());
+            (w > 0.0).then_some((i, l, w))
+        })
+    }
+}
+
+/// Settings of `semmap ncs fit`.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct FitSettings {
+    /// Parameter budget (the patch count follows from it and the sizes in `sizes`).
+    pub params: i64,
+    /// Sizes of the model (its `patches` is set from `params`).
+    pub sizes: NcsConfig,
+    /// Training iterations; `None`: as many as `minutes` allow (measured on the first steps).
+    pub iterations: Option<usize>,
+    pub minutes: f64,
+    /// Training samples a patch.
+    pub per_patch: usize,
+    /// Cone vertices (root, a, c) of the global parametrization; `None`: spread by farthest points.
+    pub cones: Option<[u32; 3]>,
+    pub precision: Precision,
+    pub train: NcsSettings,
+}
+
+impl Default for FitSettings {
+    fn default() -> Self {
+        FitSettings {
+            params: 100_000,
+            sizes: NcsConfig::thesis(1),
+            iterations: None,
+            minutes: 8.0,
+            per_patch: 1024,
+            cones: None,
+            precision: Precision::Fp32,
+            train: NcsSettings::default(),
+        }
+    }
+}
+
+/// The parsed `--params` value: `100k`, `1m` or a number.
+pub fn parse_params(s: &str) -> Result<i64, String> {
+    let t = s.trim().to_ascii_lowercase();
+    let (num, mul) = if let Some(n) = t.strip_suffix('k') {
+        (n, 1_000.0)
+    } else if let Some(n) = t.strip_suffix('m') {
+        (n, 1_000_000.0)
+    } else {
+        (t.as_str(), 1.0)
+    };
+    let v: f64 = num
+        .parse()
+        .map_err(|_| format!("{s:?} is not a parameter count (e.g. 100k, 1m, 250000)"))?;
+    let n = (v * mul).round();
+    if !(1.0..=1e9).contains(&n) {
+        return Err(format!("{s:?}: a parameter count between 1 and 10⁹"));
+    }
+    Ok(n as i64)
+}
+
+/// The surface prepared for a fit.
+pub struct Prepared {
+    pub path: PathBuf,
+    /// The mesh in its unit bounding box.
+    pub mesh: Mesh,
+    pub norm: mesh::Normalization,
+    pub param: SquareParam,
+    pub patches: Vec<Patch>,
+    /// The cover's radius ρ (unit box), and how many patches had it halved.
+    pub radius: f64,
+    pub halved: usize,
+    pub data: NcsData,
+    pub flip: bool,
+}
+
+/// Load, check, normalize and lay out MESH; cover it with patches for `config`'s budget; sample.
+pub fn prepare(path: &Path, s: &FitSettings) -> Result<Prepared, NcsError> {
+    let mut mesh = crate::flatten::load_surface(path)?;
+    let v = validate(&mesh);
+    if v.boundary_edges > 0 {
+        return Err(NcsError::Open {
+            path: path.to_path_buf(),
+            loops: v.boundary_loops,
+        });
+    }
+    let norm = mesh.normalize_unit_box();
+    let topo = Topology::new(&mesh);
+    let perr = |source| NcsError::Param {
+        path: path.to_path_buf(),
+        source,
+    };
+    let param = match s.cones {
+        Some([root, a, c]) => {
+            for cone in [root, a, c] {
+                if cone as usize >= mesh.vertices.len() {
+                    return Err(NcsError::Cone {
+                        path: path.to_path_buf(),
+                        cone,
+                        vertices: mesh.vertices.len(),
+                    });
+                }
+            }
+            SquareParam::new_any_root(
+                &mesh,
+                &topo,
+                Cones { root, a, c },
+                &LayoutSettings::default(),
+            )
+        }
+        None => SquareParam::for_shape(&mesh, &topo, &LayoutSettings::default()),
+    }
+    .map_err(perr)?;
+    // Orientation: whether the layout turns the mesh's faces clockwise.
+    let neg = (0..mesh.faces.len())
+        .filter(|&f| crate::param::square::signed_area(param.face_uvs(f as u32)) < 0.0)
+        .count();
+    let flip = 2 * neg > mesh.faces.len();
+
+    let shared = s.sizes.shared_parameters();
+    let code = s.sizes.code_parameters();
+    let target = ((s.params - shared) / code).max(1) as usize;
+    // Coverage samples: 40 a patch (at least 20,000), uniform in area, with their global UVs.
+    let ns = (40 * target).max(20_000);
+    let cover_pts: Vec<([f64; 2], [f64; 3])> = mesh::sample::area_samples(&mesh, ns, 11)
+        .into_iter()
+        .map(|(f, b)| {
+            (
+                param.uv_in_face(f, b),
+                SurfacePoint::Face { f, bary: b }.position(&mesh),
+            )
+        })
+        .collect();
+    let area = mesh.area();
+    // A patch covers a square of side 2 · 0.75 · ρ; random seeds overlap about 1.6×.
+    let mut radius = (1.6 * area / (target as f64 * 2.25)).sqrt();
+    let mut best = cover(&mesh, &param, &cover_pts, radius, 5);
+    for _ in 0..4 {
+        let found = best.0.len();
+        if (found as f64 - target as f64).abs() <= 0.03 * target as f64 {
+            break;
+        }
+        radius *= (found as f64 / target as f64).sqrt();
+        best = cover(&mesh, &param, &cover_pts, radius, 5);
+    }
+    let (mut patches, halved) = best;
+    // The file stores the charts in f32: train on exactly those.
+    for p in &mut patches {
+        p.centre = p.centre.map(|x| x as f32 as f64);
+        p.m = p.m.map(|r| r.map(|x| x as f32 as f64));
+    }
+    tracing::info!(
+        "ncs: {} patches (target {target}) of radius {radius:.4}, {halved} halved",
+        patches.len()
+    );
+    let data = samples(&mesh, &param, &patches, s.per_patch, s.train.seed);
+    Ok(Prepared {
+        path: path.to_path_buf(),
+        mesh,
+        norm,
+        param,
+        patches,
+        radius,
+        halved,
+        data,
+        flip,
+    })
+}
+
+/// The layout's Jacobian metric JᵀJ at input face `f`, in the frame of `param.face_uvs(f)`.
+fn metric(mesh: &Mesh, param: &SquareParam, f: u32) -> Option<[[f64; 2]; 2]> {
+    let u = param.face_uvs(f);
+    let p = mesh.corners(f as usize);
+    let (du1, du2) = (
+        [u[1][0] - u[0][0], u[1][1] - u[0][1]],
+        [u[2][0] - u[0][0], u[2][1] - u[0][1]],
+    );
+    let det = du1[0] * du2[1] - du2[0] * du1[1];
+    if det.abs() < 1e-300 {
+        return None;
+    }
+    let (e1, e2) = (mesh::sub(p[1], p[0]), mesh::sub(p[2], p[0]));
+    // J = [e1 e2] · [du1 du2]⁻¹.
+    let inv = [[du2[1] / det, -du2[0] / det], [-du1[1] / det, du1[0] / det]];
+    let ju = mesh::add(mesh::scale3(e1, inv[0][0]), mesh::scale3(e2, inv[1][0]));
+    let jv = mesh::add(mesh::scale3(e1, inv[0][1]), mesh::scale3(e2, inv[1][1]));
+    let g = [
+        [mesh::dot(ju, ju), mesh::dot(ju, jv)],
+        [mesh::dot(ju, jv), mesh::dot(jv, jv)],
+    ];
+    g.as_flattened().iter().all(|x| x.is_finite()).then_some(g)
+}
+
+/// The symmetric square root of a 2×2 SPD matrix, scaled by `1/r`.
+fn sqrt_spd(g: [[f64; 2]; 2], r: f64) -> Option<[[f64; 2]; 2]> {
+    let (a, b, d) = (g[0][0], g[0][1], g[1][1]);
+    let det = a * d - b * b;
+    if det.is_nan() || det <= 0.0 {
+        return None;
+    }
+    let s = det.sqrt();
+    let t = (a + d + 2.0 * s).sqrt();
+    Some([
+        [(a + s) / (t * r), b / (t * r)],
+        [b / (t * r), (d + s) / (t * r)],
+    ])
+}
+
+/// Patches covering every sample (|l|∞ ≤ 0.75) at radius `radius`, seeds drawn with `seed`; and
+/// how many were halved.
+fn cover(
+    mesh: &Mesh,
+    param: &SquareParam,
+    pts: &[([f64; 2], [f64; 3])],
+    radius: f64,
+    seed: u64,
+) -> (Vec<Patch>, usize) {
+    use rand::{Rng, SeedableRng};
+    let n = 256usize;
+    let mut buckets = vec![Vec::<u32>::new(); n * n];
+    for (i, (q, _)) in pts.iter().enumerate() {
+        buckets[PatchIndex::cell(q[1], n) * n + PatchIndex::cell(q[0], n)].push(i as u32);
+    }
+    let mut covered = vec![false; pts.len()];
+    let mut left: Vec<u32> = (0..pts.len() as u32).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut patches = Vec::new();
+    let mut halved = 0;
+    while !left.is_empty() {
+        let k = rng.random_range(0..left.len());
+        let s = left[k] as usize;
+        let (q, p3) = pts[s];
+        let m = param
+            .locate(q)
+            .and_then(|(f, _)| metric(mesh, param, f))
+            .and_then(|g| Some((g, sqrt_spd(g, radius)?)));
+        let mut patch = match m {
+            Some((_, m)) => Patch { centre: q, m },
+            // A degenerate spot of the layout: an isotropic chart of the global scale.
+            None => Patch {
+                centre: q,
+                m: [[1.0 / radius, 0.0], [0.0, 1.0 / radius]],
+            },
+        };
+        // Halve where the patch reaches far past ρ (the layout's scale changes fast there).
+        let mut r = radius;
+        for _ in 0..3 {
+            let mut far = 0.0f64;
+            for i in 0..5 {
+                for j in 0..5 {
+                    let l = [-1.0 + 0.5 * i as f64, -1.0 + 0.5 * j as f64];
+                    let g = patch.global(l);
+                    if g[0].abs() <= 1.0 && g[1].abs() <= 1.0 {
+                        if let Some(x) = param.position(mesh, g) {
+                            far = far.max(mesh::dist(x, p3));
+                        }
+                    }
+                }
+            }
+            if far <= 3.0 * r {
+                break;
+            }
+            r *= 0.5;
+            patch.m = patch.m.map(|row| row.map(|x| 2.0 * x));
+            halved += 1;
+        }
+        let (lo, hi) = patch.bbox();
+        let (x0, y0) = (PatchIndex::cell(lo[0], n), PatchIndex::cell(lo[1], n));
+        let (x1, y1) = (PatchIndex::cell(hi[0], n), PatchIndex::cell(hi[1], n));
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                for &i in &buckets[y * n + x] {
+                    let l = patch.local(pts[i as usize].0);
+                    if l[0].abs().max(l[1].abs()) <= 0.75 {
+                        covered[i as usize] = true;
+                    }
+                }
+            }
+        }
+        covered[s] = true;
+        left.retain(|&i| !covered[i as usize]);
+        patches.push(patch);
+    }
+    (patches, halved)
+}
+
+/// `per` samples a patch, uniform in its square clipped to the global square, on the exact surface.
+fn samples(mesh: &Mesh, param: &SquareParam, patches: &[Patch], per: usize, seed: u64) -> NcsData {
+    use rand::{Rng, SeedableRng};
+    type Sample = ([f32; 2], [f32; 2], [f32; 3]);
+    let per_patch: Vec<Vec<Sample>> = patches
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(
+                seed ^ (i as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15),
+            );
+            let mut out = Vec::with_capacity(per);
+            let mut tries = 0;
+            while out.len() < per && tries < 50 * per {
+                tries += 1;
+                let l = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+                let q = p.global(l);
+                if q[0].abs() > 1.0 || q[1].abs() > 1.0 {
+                    continue;
+                }
+                if let Some(x) = param.position(mesh, q) {
+                    out.push((
+                        [l[0] as f32, l[1] as f32],
+                        [q[0] as f32, q[1] as f32],
+                        x.map(|c| c as f32),
+                    ));
+                }
+            }
+            if out.is_empty() {
+                // The seed itself is on the surface.
+                if let Some(x) = param.position(mesh, p.centre) {
+                    out.push(([0.0, 0.0], p.centre.map(|c| c as f32), x.map(|c| c as f32)));
+                }
+            }
+            // Fill up by repeating (a patch mostly outside the square).
+            let n = out.len().max(1);
+            (0..per).map(|k| out[k % n]).collect()
+        })
+        .collect();
+    let mut d = NcsData {
+        per_patch: per,
+        ..Default::default()
+    };
+    for v in per_patch {
+        for (l, q, x) in v {
+            d.patch_uv.push(l);
+            d.global_uv.push(q);
+            d.target.push(x);
+        }
+    }
+    d
+}
+
+/// A fitted NCS: the file and the live model.
+pub struct Fitted {
+    pub file: NcsFile,
+    pub model: Ncs,
+    pub report: FitSummary,
+}
+
+/// What `ncs fit` reports (also the header's `fit`).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct FitSummary {
+    pub vertices: usize,
+    pub faces: usize,
+    pub patches: usize,
+    pub radius: f64,
+    pub halved: usize,
+    pub parameters: i64,
+    pub iterations: usize,
+    pub prepare_seconds: f64,
+    pub train: NcsFitReport,
+    /// Mean and max |g(q) − s(q)| over the training samples (unit box), full and coarse only.
+    pub sample_error_mean: f64,
+    pub sample_error_max: f64,
+    pub coarse_error_mean: f64,
+}
+
+/// Progress of a fit: the stage, the step, the number of steps, the loss.
+pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize, f64);
+
+/// `semmap ncs fit`: prepare MESH, fit the model, build the file.
+pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, NcsError> {
+    let t0 = std::time::Instant::now();
+    progress("prepare", 0, 1, 0.0);
+    let prep = prepare(path, s)?;
+    let prepare_seconds = t0.elapsed().as_secs_f64();
+    let config = NcsConfig {
+        patches: prep.patches.len() as i64,
+        ..s.sizes
+    };
+    let dev = semmap_models::device();
+    let iterations = match s.iterations {
+        Some(n) => n,
+        None => {
+            // The step times, measured on a throwaway model of the same size.
+            let mut probe = Ncs::new(config, s.train.seed, dev)?;
+            let timed = |probe: &mut Ncs, coarse: usize, joint: usize| -> Result<f64, NcsError> {
+                let t = std::time::Instant::now();
+                probe.fit(
+                    &prep.data,
+                    &NcsSettings {
+                        coarse_iterations: coarse,
+                        iterations: joint,
+                        ..s.train.clone()
+                    },
+                    &mut |_, _| {},
+                )?;
+                Ok(t.elapsed().as_secs_f64())
+            };
+            let joint = timed(&mut probe, 0, 12)? / 12.0;
+            let coarse = (timed(&mut probe, 50, 1)? - joint) / 50.0;
+            let left = s.minutes * 60.0 - coarse * s.train.coarse_iterations as f64;
+            ((left / joint) as usize).max(100)
+        }
+    };
+    let mut model = Ncs::new(config, s.train.seed, dev)?;
+    let train = NcsSettings {
+        iterations,
+        ..s.train.clone()
+    };
+    let total = train.coarse_iterations + iterations;
+    let rep = model.fit(&prep.data, &train, &mut |i, l| progress("fit", i, total, l))?;
+    // Errors on the training samples (every patch's own).
+    let hits: Vec<PatchHit> = (0..prep.data.global_uv.len())
+        .map(|i| PatchHit {
+            point: i as u32,
+            patch: (i / prep.data.per_patch) as u32,
+            uv: prep.data.patch_uv[i],
+            weight: 1.0,
+        })
+        .collect();
+    let full = model.decode(&prep.data.global_uv, &hits)?;
+    let coarse = model.coarse_points(&prep.data.global_uv)?;
+    let err = |pts: &[[f32; 3]]| -> (f64, f64) {
+        let e: Vec<f64> = pts
+            .iter()
+            .zip(&prep.data.target)
+            .map(|(a, b)| {
+                (0..3)
+                    .map(|c| ((a[c] - b[c]) as f64).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        (
+            e.iter().sum::<f64>() / e.len().max(1) as f64,
+            e.iter().cloned().fold(0.0, f64::max),
+        )
+    };
+    let (em, ex) = err(&full);
+    let (cm, _) = err(&coarse);
+    let summary = FitSummary {
+        vertices: prep.mesh.vertices.len(),
+        faces: prep.mesh.faces.len(),
+        patches: prep.patches.len(),
+        radius: prep.radius,
+        halved: prep.halved,
+        parameters: model.parameters(),
+        iterations,
+        prepare_seconds,
+        train: rep,
+        sample_error_mean: em,
+        sample_error_max: ex,
+        coarse_error_mean: cm,
+    };
+    let weights = model.export()?;
+    let header = Header {
+        format: "semmap-ncs".into(),
+        config,
+        precision: s.precision,
+        detail_scale: 1.0,
+        centre: prep.norm.centre,
+        scale: prep.norm.scale,
+        cones: prep.param.cut.cones.as_array(),
+        flip: prep.flip,
+        source: path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        source_vertices: prep.mesh.vertices.len(),
+        source_faces: prep.mesh.faces.len(),
+        tensors: weights
+            .iter()
+            .map(|(name, shape, _)| TensorEntry {
+                name: name.clone(),
+                shape: shape.clone(),
+            })
+            .collect(),
+        fit: serde_json::to_value(&summary).unwrap_or_default(),
+    };
+    let mut file = NcsFile {
+        header,
+        patches: prep.patches,
+        weights: weights.into_iter().map(|(_, _, v)| v).collect(),
+    };
+    if s.precision == Precision::Fp16 {
+        // What the file holds, so that the live model is the file's.
+        file = NcsFile::from_bytes(Path::new("<memory>"), &file.to_bytes())?;
+        model = model_of(&file)?;
+    }
+    Ok(Fitted {
+        file,
+        model,
+        report: summary,
+    })
+}
+
+/// The model a file describes (weights checked against the header's sizes).
+pub fn model_of(file: &NcsFile) -> Result<Ncs, NcsError> {
+    let h = &file.header;
+    let w: Vec<(String, Vec<i64>, Vec<f32>)> = h
+        .tensors
+        .iter()
+        .zip(&file.weights)
+        .map(|(t, v)| (t.name.clone(), t.shape.clone(), v.clone()))
+        .collect();
+    let mut m = Ncs::import(h.config, &w, semmap_models::device())?;
+    if !h.detail_scale.is_finite() {
+        return Err(NcsError::Invalid(format!(
+            "detail scale {} is not finite",
+            h.detail_scale
+        )));
+    }
+    m.detail_scale = h.detail_scale;
+    Ok(m)
+}
+
+/// Read an NCS file and build its model.
+pub fn load(path: &Path) -> Result<(NcsFile, Ncs), NcsError> {
+    let file = NcsFile::read(path)?;
+    let model = model_of(&file).map_err(|e| match e {
+        NcsError::Model(m) => NcsError::Invalid(format!("{}: {m}", path.display())),
+        e => e,
+    })?;
+    Ok((file, model))
+}
+
+/// Write the file atomically.
+pub fn save(file: &NcsFile, path: &Path) -> Result<(), NcsError> {
+    mesh::io::write_atomic(path, &file.to_bytes())?;
+    Ok(())
+}
+
+/// The surface decoded on a regular grid of `resolution` cells a side of the global square, sides
+/// glued as the layout pairs them: a closed mesh, in the source's coordinates (`normalized`: in its
+/// unit box).
+pub fn decode(
+    file: &NcsFile,
+    model: &Ncs,
+    resolution: usize,
+    normalized: bool,
+) -> Result<Mesh, NcsError> {
+    let r = resolution.max(2);
+    let side = r + 1;
+    let grid = |i: usize| -1.0 + 2.0 * i as f64 / r as f64;
+    let q: Vec<[f64; 2]> = (0..side * side)
+        .map(|k| [grid(k % side), grid(k / side)])
+        .collect();
+    let pts = decode_points(file, model, &q)?;
+    // Union-find over the glued side points.
+    let mut parent: Vec<usize> = (0..q.len()).collect();
+    fn root(p: &mut [usize], mut i: usize) -> usize {
+        while p[i] != i {
+            p[i] = p[p[i]];
+            i = p[i];
+        }
+        i
+    }
+    let index = |p: [f64; 2]| -> usize {
+        let i = ((p[0] + 1.0) / 2.0 * r as f64).round() as usize;
+        let j = ((p[1] + 1.0) / 2.0 * r as f64).round() as usize;
+        j.min(r) * side + i.min(r)
+    };
+    for i in 0..side {
+        // Top (x, 1) with the left side about a; bottom (x, −1) with the right side about c.
+        for (y, corner) in [(1.0, CORNERS[1]), (-1.0, CORNERS[3])] {
+            let p = [grid(i), y];
+            let (a, b) = (
+                root(&mut parent, index(p)),
+                root(&mut parent, index(rotate_cw(p, corner))),
+            );
+            if a != b {
+                parent[a] = b;
+            }
+        }
+    }
+    let mut sum: Vec<([f64; 3], usize)> = vec![([0.0; 3], 0); q.len()];
+    for k in 0..q.len() {
+        let rt = root(&mut parent, k);
+        for c in 0..3 {
+            sum[rt].0[c] += pts[k][c] as f64;
+        }
+        sum[rt].1 += 1;
+    }
+    let mut new_index = vec![u32::MAX; q.len()];
+    let mut vertices = Vec::new();
+    for k in 0..q.len() {
+        if root(&mut parent, k) == k {
+            new_index[k] = vertices.len() as u32;
+            let (s, n) = sum[k];
+            let p = s.map(|x| x / n as f64);
+            vertices.push(if normalized {
+                p
+            } else {
+                mesh::Normalization {
+                    centre: file.header.centre,
+                    scale: file.header.scale,
+                }
+                .invert(p)
+            });
+        }
+    }
+    let mut faces = Vec::with_capacity(2 * r * r);
+    for j in 0..r {
+        for i in 0..r {
+            let (bl, br, tl, tr) = (
+                j * side + i,
+                j * side + i + 1,
+                (j + 1) * side + i,
+                (j + 1) * side + i + 1,
+            );
+            for t in [[bl, br, tr], [bl, tr, tl]] {
+                let mut f = t.map(|k| new_index[root(&mut parent, k)]);
+                if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+                    continue;
+                }
+                if file.header.flip {
+                    f.swap(1, 2);
+                }
+                faces.push(f);
+            }
+        }
+    }
+    // Near the quarter-turn cones a and c the glued grid folds: the triangles beside the corner
+    // cell meet their partners across the seam as one triangle twice, with opposite orientations.
+    // Both go, and the cone's tip moves one cell in (the vertex left without faces is dropped).
+    let mut count = std::collections::HashMap::<[u32; 3], u32>::new();
+    let key = |f: &[u32; 3]| {
+        let mut k = *f;
+        k.sort_unstable();
+        k
+    };
+    for f in &faces {
+        *count.entry(key(f)).or_default() += 1;
+    }
+    faces.retain(|f| count[&key(f)] == 1);
+    let mut used = vec![u32::MAX; vertices.len()];
+    let mut kept = Vec::with_capacity(vertices.len());
+    for f in &mut faces {
+        for v in f.iter_mut() {
+            if used[*v as usize] == u32::MAX {
+                used[*v as usize] = kept.len() as u32;
+                kept.push(vertices[*v as usize]);
+            }
+            *v = used[*v as usize];
+        }
+    }
+    Ok(Mesh::new(kept, faces))
+}
+
+/// The surface at global UVs `q` (unit box of the source).
+pub fn decode_points(
+    file: &NcsFile,
+    model: &Ncs,
+    q: &[[f64; 2]],
+) -> Result<Vec<[f32; 3]>, NcsError> {
+    let index = PatchIndex::new(&file.patches, 128);
+    let hits: Vec<PatchHit> = q
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(k, &p)| {
+            index
+                .hits(&file.patches, p)
+                .map(move |(i, l, w)| PatchHit {
+                    point: k as u32,
+                    patch: i,
+                    uv: [l[0] as f32, l[1] as f32],
+                    weight: w as f32,
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let qf: Vec<[f32; 2]> = q.iter().map(|p| [p[0] as f32, p[1] as f32]).collect();
+    Ok(model.decode(&qf, &hits)?)
+}
+
+/// `semmap ncs edit`: the detail scaled by `scale` (> 1 enhances, < 1 smooths, 1 is the identity).
+pub fn edit(file: &NcsFile, scale: f64) -> Result<NcsFile, NcsError> {
+    if !scale.is_finite() {
+        return Err(NcsError::Invalid(format!(
+            "detail scale {scale} is not finite"
+        )));
+    }
+    let mut out = file.clone();
+    out.header.detail_scale *= scale;
+    Ok(out)
+}
+
+/// `semmap ncs transfer`: SRC's detail (patches, codes, CNN, fine MLP) on TGT's coarse shape, in
+/// TGT's coordinates. The global parametrizations must be aligned (the same cones on meshes of
+/// one connectivity, or cones placed at corresponding points); what speaks against it is returned
+/// as warnings.
+pub fn transfer(src: &NcsFile, tgt: &NcsFile) -> Result<(NcsFile, Vec<String>), NcsError> {
+    let mut warnings = Vec::new();
+    if src.header.cones != tgt.header.cones {
+        warnings.push(format!(
+            "the cones differ (source {:?}, target {:?}): the global parametrizations are aligned only if they are corresponding points",
+            src.header.cones, tgt.header.cones
+        ));
+    }
+    if src.header.source_vertices != tgt.header.source_vertices {
+        warnings.push(format!(
+            "the meshes differ in size ({} and {} vertices): same cone indices do not mean corresponding points",
+            src.header.source_vertices, tgt.header.source_vertices
+        ));
+    }
+    let mut out = src.clone();
+    for (t, w) in out.header.tensors.iter().zip(out.weights.iter_mut()) {
+        if t.name.starts_with("coarse.") {
+            let k = tgt
+                .header
+                .tensors
+                .iter()
+                .position(|x| x.name == t.name && x.shape == t.shape)
+                .ok_or_else(|| {
+                    NcsError::Invalid(format!(
+                        "the target has no coarse weight {:?} of shape {:?}",
+                        t.name, t.shape
+                    ))
+                })?;
+            *w = tgt.weights[k].clone();
+        }
+    }
+    out.header.centre = tgt.header.centre;
+    out.header.scale = tgt.header.scale;
+    out.header.flip = tgt.header.flip;
+    out.header.source = format!("{} detail on {}", src.header.source, tgt.header.source);
+    Ok((out, warnings))
+}
+
+/// The measures of `semmap ncs eval` (both surfaces in the source's unit box; distances ×10³).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct EvalReport {
+    pub resolution: usize,
+    pub samples: usize,
+    /// Point-to-surface Chamfer: mean of both directions' mean distances from one surface's samples
+    /// to the other surface.
+    pub chamfer_p2s: f64,
+    /// The thesis' protocol: sample to nearest sample, both directions averaged.
+    pub chamfer_p2p: f64,
+    /// Mean angle between the decoded and the true normals (degrees), both directions.
+    pub normal_degrees: f64,
+    /// The same measures for the coarse surface alone.
+    pub coarse_chamfer_p2s: f64,
+    pub coarse_normal_degrees: f64,
+    pub parameters: i64,
+    pub bytes: usize,
+}
+
+/// Point-to-surface Chamfer, point-to-point Chamfer and normal error of `a` against `b` (×10³,
+/// degrees) on `n` samples each.
+pub fn surface_distance(a: &Mesh, b: &Mesh, n: usize, seed: u64) -> (f64, f64, f64) {
+    use rstar::RTree;
+    let sa = mesh::sample::area_samples(a, n, seed);
+    let sb = mesh::sample::area_samples(b, n, seed + 1);
+    let pa: Vec<[f64; 3]> = sa
+        .iter()
+        .map(|&(f, bary)| SurfacePoint::Face { f, bary }.position(a))
+        .collect();
+    let pb: Vec<[f64; 3]> = sb
+        .iter()
+        .map(|&(f, bary)| SurfacePoint::Face { f, bary }.position(b))
+        .collect();
+    let (na, nb) = (a.face_normals(), b.face_normals());
+    let one_way = |from: &[[f64; 3]],
+                   ff: &[(u32, [f64; 3])],
+                   nf: &[[f64; 3]],
+                   to: &Mesh,
+                   nt: &[[f64; 3]]|
+     -> (f64, f64) {
+        let cp = mesh::closest::ClosestPoint::new(to);
+        let r: Vec<(f64, f64)> = from
+            .par_iter()
+            .zip(ff)
+            .map(|(&p, &(f, _))| match cp.query(p) {
+                Some((SurfacePoint::Face { f: g, .. }, d)) => {
+                    let c = mesh::dot(nf[f as usize], nt[g as usize]).clamp(-1.0, 1.0);
+                    (d, c.acos().to_degrees())
+                }
+                Some((_, d)) => (d, 0.0),
+                None => (f64::INFINITY, 180.0),
+            })
+            .collect();
+        let k = r.len().max(1) as f64;
+        (
+            r.iter().map(|x| x.0).sum::<f64>() / k,
+            r.iter().map(|x| x.1).sum::<f64>() / k,
+        )
+    };
+    let (dab, nab) = one_way(&pa, &sa, &na, b, &nb);
+    let (dba, nba) = one_way(&pb, &sb, &nb, a, &na);
+    let nn = |from: &[[f64; 3]], to: &[[f64; 3]]| -> f64 {
+        let tree = RTree::bulk_load(to.to_vec());
+        from.par_iter()
+            .map(|p| {
+                tree.nearest_neighbor(*p)
+                    .map_or(f64::INFINITY, |q| mesh::dist(*p, *q))
+            })
+            .sum::<f64>()
+            / from.len().max(1) as f64
+    };
+    let p2p = 0.5 * (nn(&pa, &pb) + nn(&pb, &pa));
+    (500.0 * (dab + dba), 1000.0 * p2p, 0.5 * (nab + nba))
+}
+
+/// `semmap ncs eval`: the decoded surface at `resolution` against MESH (normalized by the model's
+/// unit box), and the coarse surface alone.
+pub fn evaluate(
+    path: &Path,
+    mesh_path: &Path,
+    resolution: usize,
+    samples: usize,
+) -> Result<EvalReport, NcsError> {
+    let (file, mut model) = load(path)?;
+    let (mut truth, _) = mesh::io::load_mesh(mesh_path)?;
+    truth.transform(file.header.centre, file.header.scale);
+    let full = decode(&file, &model, resolution, true)?;
+    let (p2s, p2p, nd) = surface_distance(&full, &truth, samples, 1);
+    model.detail_scale = 0.0;
+    let coarse = decode(&file, &model, resolution, true)?;
+    let (cp2s, _, cnd) = surface_distance(&coarse, &truth, samples, 1);
+    Ok(EvalReport {
+        resolution,
+        samples,
+        chamfer_p2s: p2s,
+        chamfer_p2p: p2p,
+        normal_degrees: nd,
+        coarse_chamfer_p2s: cp2s,
+        coarse_normal_degrees: cnd,
+        parameters: model.parameters(),
+        bytes: file.to_bytes().len(),
+    })
+}

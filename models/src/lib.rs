@@ -236,6 +236,29 @@ pub fn batch_jacobian(y: &Tensor, x: &Tensor) -> Result<Tensor, ModelError> {
     Ok(Tensor::stack(&rows, 1))
 }
 
+/// `u` `[N, d]` with sin/cos(2^k π u) for k < `octaves` appended (`u` itself for 0): the Fourier
+/// features of the neural surfaces' and the NCS coarse MLP's input.
+pub(crate) fn fourier_features(u: &Tensor, octaves: usize) -> Tensor {
+    if octaves == 0 {
+        return u.shallow_clone();
+    }
+    let mut parts = vec![u.shallow_clone()];
+    for k in 0..octaves {
+        let x = u * (std::f64::consts::PI * (1u64 << k) as f64);
+        parts.push(x.sin());
+        parts.push(x.cos());
+    }
+    Tensor::cat(&parts, 1)
+}
+
+/// Trainable parameters of a var store.
+pub(crate) fn trainable_parameters(vs: &nn::VarStore) -> i64 {
+    vs.trainable_variables()
+        .iter()
+        .map(|t| t.numel() as i64)
+        .sum()
+}
+
 /// A tiny libtorch computation (trace of [[1, 2], [3, 4]]·I = 5) proving the library runs.
 pub fn tch_version_probe() -> f64 {
     let a = Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0]).reshape([2, 2]);

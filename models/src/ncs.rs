@@ -122,7 +122,7 @@ impl Default for NcsSettings {
             warmup: 0.1,
             lr_coarse: 5e-4,
             lr_fine: 1e-3,
-            batch_patches: 10,
+            batch_patches: 16,
             batch_points: 128,
             seed: 0,
         }
@@ -172,17 +172,7 @@ struct Coarse {
 
 impl Module for Coarse {
     fn forward(&self, q: &Tensor) -> Tensor {
-        let x = if self.frequencies == 0 {
-            q.shallow_clone()
-        } else {
-            let mut parts = vec![q.shallow_clone()];
-            for k in 0..self.frequencies {
-                let y = q * (std::f64::consts::PI * (1u64 << k) as f64);
-                parts.push(y.sin());
-                parts.push(y.cos());
-            }
-            Tensor::cat(&parts, 1)
-        };
+        let x = crate::fourier_features(q, self.frequencies);
         self.l3
             .forward(&self.l2.forward(&self.l1.forward(&x).softplus()).softplus())
     }
@@ -225,9 +215,9 @@ pub struct Ncs {
 impl Ncs {
     /// A fresh model: libtorch's generator seeded with `seed` under the crate's init lock.
     pub fn new(config: NcsConfig, seed: u64, device: Device) -> Result<Self, ModelError> {
-        if config.patches < 1 || config.channels < 1 || config.code_size < 1 {
+        if config.patches < 0 || config.channels < 1 || config.code_size < 1 {
             return Err(ModelError::Shape(format!(
-                "an NCS needs at least one patch, channel and code cell: {config:?}"
+                "an NCS needs a patch count ≥ 0 (0: the coarse MLP alone) and at least one channel and code cell: {config:?}"
             )));
         }
         Ok(crate::seeded_init(seed, || Self::build(config, device)))
@@ -309,11 +299,7 @@ impl Ncs {
 
     /// Trainable parameters (counted from the tensors).
     pub fn parameters(&self) -> i64 {
-        self.vs
-            .trainable_variables()
-            .iter()
-            .map(|t| t.numel() as i64)
-            .sum()
+        crate::trainable_parameters(&self.vs)
     }
 
     /// The coarse point and the unit frame [n, t, n × t] at `q` `[N, 2]`: `[N, 3]`, `[N, 3, 3]`
@@ -369,10 +355,13 @@ impl Ncs {
         let t0 = std::time::Instant::now();
         let k = data.per_patch;
         let p = self.config.patches as usize;
+        // Without patches (the plain MLP surface) the samples are any number, drawn anywhere.
+        let n_samples = if p == 0 { data.global_uv.len() } else { p * k };
         if k == 0
-            || data.patch_uv.len() != p * k
-            || data.global_uv.len() != p * k
-            || data.target.len() != p * k
+            || n_samples == 0
+            || data.patch_uv.len() != n_samples
+            || data.global_uv.len() != n_samples
+            || data.target.len() != n_samples
         {
             return Err(ModelError::Shape(format!(
                 "NCS data: {} patch UVs, {} global UVs, {} targets for {p} patches × {k}",
@@ -398,7 +387,7 @@ impl Ncs {
         if s.coarse_iterations > 0 {
             let mut opt = nn::Adam::default().build(&self.vs, s.lr_coarse)?;
             opt.set_lr_group(1, 0.0);
-            let n = (p * k) as i64;
+            let n = n_samples as i64;
             let cb = s.coarse_batch.max(1);
             let mut rows = vec![0i64; cb as usize];
             for it in 0..s.coarse_iterations {
@@ -423,6 +412,14 @@ impl Ncs {
                     progress(it, l);
                 }
             }
+        }
+        if p == 0 {
+            return Ok(NcsFitReport {
+                iterations: s.coarse_iterations,
+                seconds: t0.elapsed().as_secs_f64(),
+                parameters: self.parameters(),
+                losses,
+            });
         }
         let mut opt = nn::Adam::default().build(&self.vs, s.lr_fine)?;
         let bp = s.batch_patches.clamp(1, p as i64);

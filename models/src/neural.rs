@@ -200,24 +200,11 @@ impl NeuralSurface {
 
     /// Trainable parameters.
     pub fn parameters(&self) -> i64 {
-        self.vs
-            .trainable_variables()
-            .iter()
-            .map(|t| t.numel() as i64)
-            .sum()
+        crate::trainable_parameters(&self.vs)
     }
 
     fn encode(&self, u: &Tensor) -> Tensor {
-        if self.settings.frequencies == 0 {
-            return u.shallow_clone();
-        }
-        let mut parts = vec![u.shallow_clone()];
-        for k in 0..self.settings.frequencies {
-            let x = u * (std::f64::consts::PI * (1u64 << k) as f64);
-            parts.push(x.sin());
-            parts.push(x.cos());
-        }
-        Tensor::cat(&parts, 1)
+        crate::fourier_features(u, self.settings.frequencies)
     }
 
     /// f at `u` `[N, 2]` → `[N, 3]`, differentiable in `u` and the weights.

@@ -454,7 +454,7 @@ pub(crate) enum NcsCommand {
         #[arg(long, default_value_t = semmap_models::ncs::NcsSettings::default().coarse_iterations)]
         coarse_iterations: usize,
         /// CNN blocks (each doubles the side: code size · 2^blocks pixels a patch).
-        #[arg(long, default_value_t = semmap_models::ncs::NcsConfig::thesis(1).blocks)]
+        #[arg(long, default_value_t = semmap::ncs::FitSettings::default().sizes.blocks)]
         blocks: usize,
         /// Side of each patch's code grid.
         #[arg(long, default_value_t = semmap_models::ncs::NcsConfig::thesis(1).code_size)]
@@ -475,6 +475,10 @@ pub(crate) enum NcsCommand {
         /// connectivity for `ncs transfer`); default: spread by farthest points.
         #[arg(long, value_delimiter = ',', num_args = 3)]
         cones: Option<Vec<u32>>,
+        /// No patches: a plain MLP surface (the coarse MLP widened to the same parameter budget,
+        /// trained for all the time) — the baseline NCS is measured against.
+        #[arg(long)]
+        plain: bool,
         /// Weights in the file: fp32 or fp16.
         #[arg(long, value_enum, default_value_t = PrecisionArg::Fp32)]
         precision: PrecisionArg,

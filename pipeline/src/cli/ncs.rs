@@ -23,6 +23,7 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
             lr_coarse,
             lr_fine,
             cones,
+            plain,
             precision,
             device,
             seed,
@@ -42,6 +43,7 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
                     PrecisionArg::Fp32 => ncs::Precision::Fp32,
                     PrecisionArg::Fp16 => ncs::Precision::Fp16,
                 },
+                plain,
                 ..Default::default()
             };
             s.train.seed = seed;
@@ -76,7 +78,7 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
                 r.parameters,
                 f.file.to_bytes().len(),
                 s.precision,
-                r.iterations,
+                r.train.iterations,
                 r.train.seconds,
                 r.prepare_seconds,
                 r.sample_error_mean,

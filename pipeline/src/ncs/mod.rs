@@ -154,19 +154,29 @@ pub struct FitSettings {
     pub cones: Option<[u32; 3]>,
     pub precision: Precision,
     pub train: NcsSettings,
+    /// No patches: the coarse MLP alone, widened to the parameter budget (a plain MLP surface of
+    /// the same size, the baseline), trained for all the time.
+    pub plain: bool,
 }
 
 impl Default for FitSettings {
     fn default() -> Self {
         FitSettings {
             params: 100_000,
-            sizes: NcsConfig::thesis(1),
+            // Four CNN blocks (64 pixels a patch), 16 patches a step: on spot at a 3-minute budget
+            // (one libtorch thread) point-to-surface Chamfer 1.43 against 1.76 for the thesis' five
+            // blocks and 10 patches a step, 3.65 for three blocks and 32 (docs/BENCHMARKS.md).
+            sizes: NcsConfig {
+                blocks: 4,
+                ..NcsConfig::thesis(1)
+            },
             iterations: None,
             minutes: 8.0,
             per_patch: 1024,
             cones: None,
             precision: Precision::Fp32,
             train: NcsSettings::default(),
+            plain: false,
         }
     }
 }
@@ -503,12 +513,52 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
     progress("prepare", 0, 1, 0.0);
     let prep = prepare(path, s)?;
     let prepare_seconds = t0.elapsed().as_secs_f64();
-    let config = NcsConfig {
-        patches: prep.patches.len() as i64,
-        ..s.sizes
+    let config = if s.plain {
+        // No CNN; two hidden layers of width w: (inputs + 1) w + (w + 1) w + 3 w + 3 and the
+        // (unused) fine MLP's parameters ≈ the budget.
+        let base = NcsConfig {
+            patches: 0,
+            blocks: 0,
+            coarse: [0, 0],
+            ..s.sizes
+        };
+        let left = (s.params - base.shared_parameters()) as f64;
+        let b = s.sizes.coarse_inputs() as f64 + 5.0;
+        let w = ((-b + (b * b + 4.0 * (left - 3.0).max(0.0)).sqrt()) / 2.0).max(4.0) as i64;
+        NcsConfig {
+            coarse: [w, w],
+            ..base
+        }
+    } else {
+        NcsConfig {
+            patches: prep.patches.len() as i64,
+            ..s.sizes
+        }
     };
     let dev = semmap_models::device();
+    let mut train = s.train.clone();
+    if s.plain {
+        // All the time to the MLP: --iterations counts its steps.
+        train.coarse_iterations = match s.iterations {
+            Some(n) => n,
+            None => {
+                let mut probe = Ncs::new(config, s.train.seed, dev)?;
+                let t = std::time::Instant::now();
+                probe.fit(
+                    &prep.data,
+                    &NcsSettings {
+                        coarse_iterations: 50,
+                        iterations: 0,
+                        ..s.train.clone()
+                    },
+                    &mut |_, _| {},
+                )?;
+                ((s.minutes * 60.0 / (t.elapsed().as_secs_f64() / 50.0)) as usize).max(100)
+            }
+        };
+    }
     let iterations = match s.iterations {
+        _ if s.plain => 0,
         Some(n) => n,
         None => {
             // The step times, measured on a throwaway model of the same size.
@@ -535,12 +585,13 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
     let mut model = Ncs::new(config, s.train.seed, dev)?;
     let train = NcsSettings {
         iterations,
-        ..s.train.clone()
+        ..train
     };
     let total = train.coarse_iterations + iterations;
     let rep = model.fit(&prep.data, &train, &mut |i, l| progress("fit", i, total, l))?;
     // Errors on the training samples (every patch's own).
     let hits: Vec<PatchHit> = (0..prep.data.global_uv.len())
+        .filter(|_| !s.plain)
         .map(|i| PatchHit {
             point: i as u32,
             patch: (i / prep.data.per_patch) as u32,
@@ -571,7 +622,7 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
     let summary = FitSummary {
         vertices: prep.mesh.vertices.len(),
         faces: prep.mesh.faces.len(),
-        patches: prep.patches.len(),
+        patches: config.patches as usize,
         radius: prep.radius,
         halved: prep.halved,
         parameters: model.parameters(),
@@ -609,7 +660,7 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
     };
     let mut file = NcsFile {
         header,
-        patches: prep.patches,
+        patches: if s.plain { Vec::new() } else { prep.patches },
         weights: weights.into_iter().map(|(_, _, v)| v).collect(),
     };
     if s.precision == Precision::Fp16 {

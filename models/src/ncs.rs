@@ -25,6 +25,7 @@ use rand_chacha::ChaCha8Rng;
 use tch::nn::{Module, OptimizerConfig};
 use tch::{nn, Device, Kind, Tensor};
 
+use crate::surface::uv_tensor;
 use crate::ModelError;
 
 /// Sizes of an NCS model.
@@ -371,13 +372,8 @@ impl Ncs {
             )));
         }
         let dev = self.device();
-        let flat2 = |v: &[[f32; 2]]| {
-            Tensor::from_slice(v.as_flattened())
-                .reshape([-1, 2])
-                .to_device(dev)
-        };
-        let patch_uv = flat2(&data.patch_uv);
-        let global_uv = flat2(&data.global_uv);
+        let patch_uv = uv_tensor(&data.patch_uv, dev);
+        let global_uv = uv_tensor(&data.global_uv, dev);
         let target = Tensor::from_slice(data.target.as_flattened())
             .reshape([-1, 3])
             .to_device(dev);
@@ -510,10 +506,9 @@ impl Ncs {
         let _g = tch::no_grad_guard();
         let mut out = Vec::with_capacity(q.len());
         for chunk in q.chunks(65536) {
-            let t = Tensor::from_slice(chunk.as_flattened())
-                .reshape([-1, 2])
-                .to_device(self.device());
-            out.extend(to_points(&self.coarse.forward(&t))?);
+            out.extend(to_points(
+                &self.coarse.forward(&uv_tensor(chunk, self.device())),
+            )?);
         }
         Ok(out)
     }
@@ -548,10 +543,10 @@ impl Ncs {
                         continue;
                     }
                     let uv: Vec<[f32; 2]> = list.iter().map(|&h| hits[h].uv).collect();
-                    let t = Tensor::from_slice(uv.as_flattened())
-                        .reshape([1, -1, 2])
-                        .to_device(dev);
-                    let off = self.offsets(&feat.narrow(0, j as i64, 1), &t);
+                    let off = self.offsets(
+                        &feat.narrow(0, j as i64, 1),
+                        &uv_tensor(&uv, dev).unsqueeze(0),
+                    );
                     for (&h, o) in list.iter().zip(to_points(&off.reshape([-1, 3]))?) {
                         let hit = hits[h];
                         let w = hit.weight.max(0.0) as f64;
@@ -574,9 +569,7 @@ impl Ncs {
             .collect();
         let mut out = Vec::with_capacity(n);
         for (qc, oc) in q.chunks(65536).zip(off.chunks(65536 * 3)) {
-            let t = Tensor::from_slice(qc.as_flattened())
-                .reshape([-1, 2])
-                .to_device(dev);
+            let t = uv_tensor(qc, dev);
             let o = Tensor::from_slice(oc).reshape([-1, 3, 1]).to_device(dev);
             let (pc, frame) = self.coarse_frame(&t);
             out.extend(to_points(&(pc + frame.matmul(&o).squeeze_dim(2)))?);

@@ -150,8 +150,7 @@ impl Surface for PlSurface {
 
 /// Row-major `[N, 2]` float tensor from UVs.
 pub fn uv_tensor(uv: &[[f32; 2]], device: Device) -> Tensor {
-    let flat: Vec<f32> = uv.iter().flatten().copied().collect();
-    Tensor::from_slice(&flat)
+    Tensor::from_slice(uv.as_flattened())
         .reshape([uv.len() as i64, 2])
         .to_device(device)
 }

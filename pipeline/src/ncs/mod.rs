@@ -29,6 +29,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use semmap_models::ncs::{Ncs, NcsConfig, NcsData, NcsFitReport, NcsSettings, PatchHit};
 
+use crate::mesh::topology::UnionFind;
 use crate::mesh::{self, validate, Mesh, MeshError, SurfacePoint, Topology};
 use crate::param::square::rotate_cw;
 use crate::param::{Cones, LayoutSettings, ParamError, SquareParam, CORNERS};
@@ -123,15 +124,14 @@ impl PatchIndex {
     }
 
     /// Patches at `q` with the local UV and the blend weight 1 − max(|u|, |v|) > 0.
-    fn hits(
-        &self,
-        patches: &[Patch],
+    fn hits<'a>(
+        &'a self,
+        patches: &'a [Patch],
         q: [f64; 2],
-    ) -> impl Iterator<Item = (u32, [f64; 2], f64)> + '_ {
+    ) -> impl Iterator<Item = (u32, [f64; 2], f64)> + 'a {
         let c = Self::cell(q[1], self.n) * self.n + Self::cell(q[0], self.n);
-        let ps: Vec<Patch> = self.cells[c].iter().map(|&i| patches[i as usize]).collect();
-        self.cells[c].iter().zip(ps).filter_map(move |(&i, p)| {
-            let l = p.local(q);
+        self.cells[c].iter().filter_map(move |&i| {
+            let l = patches[i as usize].local(q);
             let w = 1.0 - l[0].abs().max(l[1].abs());
             (w > 0.0).then_some((i, l, w))
         })
@@ -375,9 +375,9 @@ fn cover(
         let m = param
             .locate(q)
             .and_then(|(f, _)| metric(mesh, param, f))
-            .and_then(|g| Some((g, sqrt_spd(g, radius)?)));
+            .and_then(|g| sqrt_spd(g, radius));
         let mut patch = match m {
-            Some((_, m)) => Patch { centre: q, m },
+            Some(m) => Patch { centre: q, m },
             // A degenerate spot of the layout: an isotropic chart of the global scale.
             None => Patch {
                 centre: q,
@@ -536,50 +536,40 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
         }
     };
     let dev = semmap_models::device();
+    // Step times, measured on a throwaway model of the same size: (coarse steps, joint steps) →
+    // seconds.
+    let timed = |coarse: usize, joint: usize| -> Result<f64, NcsError> {
+        let mut probe = Ncs::new(config, s.train.seed, dev)?;
+        let t = std::time::Instant::now();
+        probe.fit(
+            &prep.data,
+            &NcsSettings {
+                coarse_iterations: coarse,
+                iterations: joint,
+                ..s.train.clone()
+            },
+            &mut |_, _| {},
+        )?;
+        Ok(t.elapsed().as_secs_f64())
+    };
+    let budget = s.minutes * 60.0;
     let mut train = s.train.clone();
-    if s.plain {
+    let iterations = if s.plain {
         // All the time to the MLP: --iterations counts its steps.
         train.coarse_iterations = match s.iterations {
             Some(n) => n,
-            None => {
-                let mut probe = Ncs::new(config, s.train.seed, dev)?;
-                let t = std::time::Instant::now();
-                probe.fit(
-                    &prep.data,
-                    &NcsSettings {
-                        coarse_iterations: 50,
-                        iterations: 0,
-                        ..s.train.clone()
-                    },
-                    &mut |_, _| {},
-                )?;
-                ((s.minutes * 60.0 / (t.elapsed().as_secs_f64() / 50.0)) as usize).max(100)
-            }
+            None => ((budget / (timed(50, 0)? / 50.0)) as usize).max(100),
         };
-    }
-    let iterations = match s.iterations {
-        _ if s.plain => 0,
-        Some(n) => n,
-        None => {
-            // The step times, measured on a throwaway model of the same size.
-            let mut probe = Ncs::new(config, s.train.seed, dev)?;
-            let timed = |probe: &mut Ncs, coarse: usize, joint: usize| -> Result<f64, NcsError> {
-                let t = std::time::Instant::now();
-                probe.fit(
-                    &prep.data,
-                    &NcsSettings {
-                        coarse_iterations: coarse,
-                        iterations: joint,
-                        ..s.train.clone()
-                    },
-                    &mut |_, _| {},
-                )?;
-                Ok(t.elapsed().as_secs_f64())
-            };
-            let joint = timed(&mut probe, 0, 12)? / 12.0;
-            let coarse = (timed(&mut probe, 50, 1)? - joint) / 50.0;
-            let left = s.minutes * 60.0 - coarse * s.train.coarse_iterations as f64;
-            ((left / joint) as usize).max(100)
+        0
+    } else {
+        match s.iterations {
+            Some(n) => n,
+            None => {
+                let joint = timed(0, 12)? / 12.0;
+                let coarse = (timed(50, 1)? - joint) / 50.0;
+                let left = budget - coarse * s.train.coarse_iterations as f64;
+                ((left / joint) as usize).max(100)
+            }
         }
     };
     let mut model = Ncs::new(config, s.train.seed, dev)?;
@@ -590,15 +580,18 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
     let total = train.coarse_iterations + iterations;
     let rep = model.fit(&prep.data, &train, &mut |i, l| progress("fit", i, total, l))?;
     // Errors on the training samples (every patch's own).
-    let hits: Vec<PatchHit> = (0..prep.data.global_uv.len())
-        .filter(|_| !s.plain)
-        .map(|i| PatchHit {
-            point: i as u32,
-            patch: (i / prep.data.per_patch) as u32,
-            uv: prep.data.patch_uv[i],
-            weight: 1.0,
-        })
-        .collect();
+    let hits: Vec<PatchHit> = if s.plain {
+        Vec::new()
+    } else {
+        (0..prep.data.global_uv.len())
+            .map(|i| PatchHit {
+                point: i as u32,
+                patch: (i / prep.data.per_patch) as u32,
+                uv: prep.data.patch_uv[i],
+                weight: 1.0,
+            })
+            .collect()
+    };
     let full = model.decode(&prep.data.global_uv, &hits)?;
     let coarse = model.coarse_points(&prep.data.global_uv)?;
     let err = |pts: &[[f32; 3]]| -> (f64, f64) {
@@ -727,15 +720,8 @@ pub fn decode(
         .map(|k| [grid(k % side), grid(k / side)])
         .collect();
     let pts = decode_points(file, model, &q)?;
-    // Union-find over the glued side points.
-    let mut parent: Vec<usize> = (0..q.len()).collect();
-    fn root(p: &mut [usize], mut i: usize) -> usize {
-        while p[i] != i {
-            p[i] = p[p[i]];
-            i = p[i];
-        }
-        i
-    }
+    // The glued side points, one class each.
+    let mut uf = UnionFind::new(q.len());
     let index = |p: [f64; 2]| -> usize {
         let i = ((p[0] + 1.0) / 2.0 * r as f64).round() as usize;
         let j = ((p[1] + 1.0) / 2.0 * r as f64).round() as usize;
@@ -745,18 +731,12 @@ pub fn decode(
         // Top (x, 1) with the left side about a; bottom (x, −1) with the right side about c.
         for (y, corner) in [(1.0, CORNERS[1]), (-1.0, CORNERS[3])] {
             let p = [grid(i), y];
-            let (a, b) = (
-                root(&mut parent, index(p)),
-                root(&mut parent, index(rotate_cw(p, corner))),
-            );
-            if a != b {
-                parent[a] = b;
-            }
+            uf.union(index(p) as u32, index(rotate_cw(p, corner)) as u32);
         }
     }
     let mut sum: Vec<([f64; 3], usize)> = vec![([0.0; 3], 0); q.len()];
     for k in 0..q.len() {
-        let rt = root(&mut parent, k);
+        let rt = uf.find(k as u32) as usize;
         for c in 0..3 {
             sum[rt].0[c] += pts[k][c] as f64;
         }
@@ -765,7 +745,7 @@ pub fn decode(
     let mut new_index = vec![u32::MAX; q.len()];
     let mut vertices = Vec::new();
     for k in 0..q.len() {
-        if root(&mut parent, k) == k {
+        if uf.find(k as u32) as usize == k {
             new_index[k] = vertices.len() as u32;
             let (s, n) = sum[k];
             let p = s.map(|x| x / n as f64);
@@ -790,7 +770,7 @@ pub fn decode(
                 (j + 1) * side + i + 1,
             );
             for t in [[bl, br, tr], [bl, tr, tl]] {
-                let mut f = t.map(|k| new_index[root(&mut parent, k)]);
+                let mut f = t.map(|k| new_index[uf.find(k as u32) as usize]);
                 if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
                     continue;
                 }
@@ -927,34 +907,44 @@ pub struct EvalReport {
     pub bytes: usize,
 }
 
-/// Point-to-surface Chamfer, point-to-point Chamfer and normal error of `a` against `b` (×10³,
-/// degrees) on `n` samples each.
-pub fn surface_distance(a: &Mesh, b: &Mesh, n: usize, seed: u64) -> (f64, f64, f64) {
-    use rstar::RTree;
-    let sa = mesh::sample::area_samples(a, n, seed);
-    let sb = mesh::sample::area_samples(b, n, seed + 1);
-    let pa: Vec<[f64; 3]> = sa
-        .iter()
-        .map(|&(f, bary)| SurfacePoint::Face { f, bary }.position(a))
-        .collect();
-    let pb: Vec<[f64; 3]> = sb
-        .iter()
-        .map(|&(f, bary)| SurfacePoint::Face { f, bary }.position(b))
-        .collect();
-    let (na, nb) = (a.face_normals(), b.face_normals());
-    let one_way = |from: &[[f64; 3]],
-                   ff: &[(u32, [f64; 3])],
-                   nf: &[[f64; 3]],
-                   to: &Mesh,
-                   nt: &[[f64; 3]]|
-     -> (f64, f64) {
-        let cp = mesh::closest::ClosestPoint::new(to);
-        let r: Vec<(f64, f64)> = from
+/// One side of a surface comparison: `n` area samples of a mesh (seeded), their points, the face
+/// normals and the closest-point and nearest-sample trees, built once however many surfaces it is
+/// compared with.
+pub struct Sampled {
+    faces: Vec<u32>,
+    points: Vec<[f64; 3]>,
+    normals: Vec<[f64; 3]>,
+    closest: mesh::closest::ClosestPoint,
+    tree: rstar::RTree<[f64; 3]>,
+}
+
+impl Sampled {
+    pub fn new(mesh: &Mesh, n: usize, seed: u64) -> Self {
+        let s = mesh::sample::area_samples(mesh, n, seed);
+        let points: Vec<[f64; 3]> = s
+            .iter()
+            .map(|&(f, bary)| SurfacePoint::Face { f, bary }.position(mesh))
+            .collect();
+        Sampled {
+            faces: s.iter().map(|&(f, _)| f).collect(),
+            tree: rstar::RTree::bulk_load(points.clone()),
+            points,
+            normals: mesh.face_normals(),
+            closest: mesh::closest::ClosestPoint::new(mesh),
+        }
+    }
+
+    /// Mean distance from these samples to `to`'s surface, and the mean angle (degrees) between the
+    /// normals at a sample and at its closest point.
+    fn to_surface(&self, to: &Sampled) -> (f64, f64) {
+        let r: Vec<(f64, f64)> = self
+            .points
             .par_iter()
-            .zip(ff)
-            .map(|(&p, &(f, _))| match cp.query(p) {
+            .zip(&self.faces)
+            .map(|(&p, &f)| match to.closest.query(p) {
                 Some((SurfacePoint::Face { f: g, .. }, d)) => {
-                    let c = mesh::dot(nf[f as usize], nt[g as usize]).clamp(-1.0, 1.0);
+                    let c = mesh::dot(self.normals[f as usize], to.normals[g as usize])
+                        .clamp(-1.0, 1.0);
                     (d, c.acos().to_degrees())
                 }
                 Some((_, d)) => (d, 0.0),
@@ -966,20 +956,28 @@ pub fn surface_distance(a: &Mesh, b: &Mesh, n: usize, seed: u64) -> (f64, f64, f
             r.iter().map(|x| x.0).sum::<f64>() / k,
             r.iter().map(|x| x.1).sum::<f64>() / k,
         )
-    };
-    let (dab, nab) = one_way(&pa, &sa, &na, b, &nb);
-    let (dba, nba) = one_way(&pb, &sb, &nb, a, &na);
-    let nn = |from: &[[f64; 3]], to: &[[f64; 3]]| -> f64 {
-        let tree = RTree::bulk_load(to.to_vec());
-        from.par_iter()
+    }
+
+    /// Mean distance from these samples to the nearest of `to`'s.
+    fn to_samples(&self, to: &Sampled) -> f64 {
+        self.points
+            .par_iter()
             .map(|p| {
-                tree.nearest_neighbor(*p)
+                to.tree
+                    .nearest_neighbor(*p)
                     .map_or(f64::INFINITY, |q| mesh::dist(*p, *q))
             })
             .sum::<f64>()
-            / from.len().max(1) as f64
-    };
-    let p2p = 0.5 * (nn(&pa, &pb) + nn(&pb, &pa));
+            / self.points.len().max(1) as f64
+    }
+}
+
+/// Point-to-surface Chamfer, point-to-point Chamfer and normal error of `a` against `b` (×10³,
+/// degrees).
+pub fn surface_distance(a: &Sampled, b: &Sampled) -> (f64, f64, f64) {
+    let (dab, nab) = a.to_surface(b);
+    let (dba, nba) = b.to_surface(a);
+    let p2p = 0.5 * (a.to_samples(b) + b.to_samples(a));
     (500.0 * (dab + dba), 1000.0 * p2p, 0.5 * (nab + nba))
 }
 
@@ -994,11 +992,12 @@ pub fn evaluate(
     let (file, mut model) = load(path)?;
     let (mut truth, _) = mesh::io::load_mesh(mesh_path)?;
     truth.transform(file.header.centre, file.header.scale);
+    let truth = Sampled::new(&truth, samples, 2);
     let full = decode(&file, &model, resolution, true)?;
-    let (p2s, p2p, nd) = surface_distance(&full, &truth, samples, 1);
+    let (p2s, p2p, nd) = surface_distance(&Sampled::new(&full, samples, 1), &truth);
     model.detail_scale = 0.0;
     let coarse = decode(&file, &model, resolution, true)?;
-    let (cp2s, _, cnd) = surface_distance(&coarse, &truth, samples, 1);
+    let (cp2s, _, cnd) = surface_distance(&Sampled::new(&coarse, samples, 1), &truth);
     Ok(EvalReport {
         resolution,
         samples,

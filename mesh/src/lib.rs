@@ -14,6 +14,7 @@ pub mod repair;
 pub mod sample;
 pub mod smooth;
 pub mod spectral;
+pub mod subdivide;
 pub mod surface_point;
 pub mod topology;
 pub mod up;
@@ -23,7 +24,7 @@ use std::path::PathBuf;
 
 pub use closest::ClosestPoint;
 pub use correspondence::{Correspondence, FacePoint};
-pub use io::{load_mesh, save_obj, save_ply, write_atomic, LoadInfo};
+pub use io::{load_mesh, save_as, save_obj, save_off, save_ply, write_atomic, LoadInfo};
 pub use repair::{repair, Refusal, RepairAction, RepairKind, RepairSettings, Repaired};
 pub use surface_point::SurfacePoint;
 pub use topology::Topology;

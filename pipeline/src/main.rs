@@ -129,9 +129,8 @@ fn run(cmd: Command) -> Result<ExitCode> {
         }
         Command::Register {
             pair,
-            max_faces,
             smooth_renders,
-        } => register_cmd(&pair, max_faces, smooth_renders),
+        } => register_cmd(&pair, smooth_renders),
         Command::Param {
             mesh,
             analytic,

@@ -262,32 +262,10 @@ pub fn map_pair(
         .map(|u| crate::metrics::as_written(&locate32(pb, u)))
         .collect();
 
-    // B → A: invert h at B's vertex UVs, starting from the A vertex whose image is nearest.
-    let tree = RTree::bulk_load(
-        img_uv
-            .iter()
-            .enumerate()
-            .map(|(i, u)| GeomWithData::new([u[0] as f64, u[1] as f64], i))
-            .collect(),
-    );
-    let uv_b = vertex_uvs(b, pb);
-    let start: Vec<[f32; 2]> = uv_b
-        .iter()
-        .map(|u| {
-            tree.nearest_neighbor(*u)
-                .map_or([0.0, 0.0], |n| uv_a[n.data])
-        })
-        .collect();
-    let targets: Vec<[f32; 2]> = uv_b.into_iter().map(f32uv).collect();
-    let (pre, res) = h.invert(&targets, &start, 12)?;
-    // Where Newton does not reach the target (h need not cover every point of B's square), take the
-    // A point whose image is nearest.
-    let b_to_a: Vec<FacePoint> = pre
-        .par_iter()
-        .zip(&res)
-        .zip(&start)
-        .map(|((u, &r), s)| crate::metrics::as_written(&locate32(pa, if r > 1e-4 { s } else { u })))
-        .collect();
+    // B → A: invert h at B's vertex UVs.
+    let targets: Vec<[f32; 2]> = vertex_uvs(b, pb).into_iter().map(f32uv).collect();
+    let (pre, res) = invert_at(&h, pa, &uv_a, &img_uv, &targets)?;
+    let b_to_a: Vec<FacePoint> = pre.iter().map(crate::metrics::as_written).collect();
 
     let centroids: Vec<[f32; 2]> = (0..a.faces.len())
         .map(|f| f32uv(pa.uv_in_face(f as u32, [1.0 / 3.0; 3])))
@@ -315,6 +293,59 @@ pub fn map_pair(
             training,
         },
     ))
+}
+
+/// h⁻¹ at `targets` (UVs of B's square): where each lands on A, and Newton's residual there. Newton
+/// starts from the A point (of `uv_a`, whose images are `img_uv`) whose image is nearest; where it
+/// does not reach the target (h need not cover every point of B's square) that A point is taken.
+fn invert_at(
+    h: &MapH,
+    pa: &SquareParam,
+    uv_a: &[[f32; 2]],
+    img_uv: &[[f32; 2]],
+    targets: &[[f32; 2]],
+) -> Result<(Vec<FacePoint>, Vec<f32>), MapError> {
+    let tree = RTree::bulk_load(
+        img_uv
+            .iter()
+            .enumerate()
+            .map(|(i, u)| GeomWithData::new([u[0] as f64, u[1] as f64], i))
+            .collect(),
+    );
+    let start: Vec<[f32; 2]> = targets
+        .iter()
+        .map(|u| {
+            tree.nearest_neighbor([u[0] as f64, u[1] as f64])
+                .map_or([0.0, 0.0], |n| uv_a[n.data])
+        })
+        .collect();
+    let (pre, res) = h.invert(targets, &start, 12)?;
+    let points = pre
+        .par_iter()
+        .zip(&res)
+        .zip(&start)
+        .map(|((u, &r), s)| locate32(pa, if r > 1e-4 { s } else { u }))
+        .collect();
+    Ok((points, res))
+}
+
+/// The inverse of [`apply`]: h⁻¹ at points of B given as face + barycentrics of B's mesh `b` as laid
+/// out in `pb`, their preimages on A (`a`, laid out in `pa`), as `semmap A B`'s B → A table is made
+/// at B's vertices.
+pub fn apply_inverse(
+    h: &MapH,
+    a: &Mesh,
+    pa: &SquareParam,
+    pb: &SquareParam,
+    points: &[FacePoint],
+) -> Result<Vec<FacePoint>, MapError> {
+    let uv_a: Vec<[f32; 2]> = vertex_uvs(a, pa).into_iter().map(f32uv).collect();
+    let img_uv = h.map(&uv_a)?;
+    let targets: Vec<[f32; 2]> = points
+        .iter()
+        .map(|p| f32uv(pb.uv_in_face(p.face, p.bary)))
+        .collect();
+    Ok(invert_at(h, pa, &uv_a, &img_uv, &targets)?.0)
 }
 
 /// The map h evaluated at points of A given as input face + barycentrics (any surface point, not

@@ -5,9 +5,9 @@
 //! fill are not used as evidence. The outputs index every vertex of the scan file as given, say which
 //! scan vertices are real surface (`a_real.txt`) and which template vertices map into a filled hole
 //! (`b_to_a_in_hole.txt`; their line in `b_to_a.txt` is the nearest point of the real scan). A scan
-//! with more faces than [`RegisterSettings::max_faces`] is decimated for the stages
-//! ([`crate::mesh::repair::decimate`], meshoptimizer); its table is then evaluated through h at every
-//! vertex of the scan file, not only at the kept ones.
+//! with more faces than [`PairSettings::max_faces`] is decimated for the stages, as in every pair
+//! ([`crate::pair::decimate_for_stages`]); its table is then evaluated through h at every vertex of
+//! the scan file, not only at the kept ones.
 //!
 //! ```no_run
 //! use semmap::register::{self, RegisterSettings};
@@ -22,8 +22,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use crate::cache::StageCache;
-use crate::mesh::{ClosestPoint, FacePoint, RepairSettings, SurfacePoint, Vec3};
-use crate::pair::{self, Event, Level, PairError, PairInputs, PairMap, PairSettings, Progress};
+use crate::mesh::RepairSettings;
+use crate::pair::{self, PairError, PairInputs, PairMap, PairSettings, Progress};
 
 /// Taubin steps of the scan's rendered copy ([`crate::matching::MatchSettings::smooth`]) by
 /// default: none. Five steps were measured no better on SMAL_r's generated scans (noise 0.2 % of
@@ -31,12 +31,11 @@ use crate::pair::{self, Event, Level, PairError, PairInputs, PairMap, PairSettin
 /// docs/BENCHMARKS.md); `--smooth-renders` is there for noisier scans.
 pub const SMOOTH_SCAN: usize = 0;
 
-/// What registration runs with: the pair settings, with the scan's repair for scans.
+/// What registration runs with: the pair settings, with the scan's repair for scans. A scan with
+/// more faces than `pair.max_faces` is decimated for the stages, as in every pair.
 #[derive(Clone, Debug)]
 pub struct RegisterSettings {
     pub pair: PairSettings,
-    /// A repaired scan with more faces is decimated to this many for the stages (`None`: never).
-    pub max_faces: Option<usize>,
 }
 
 impl RegisterSettings {
@@ -48,10 +47,7 @@ impl RegisterSettings {
             Some(RepairSettings::default()),
         ];
         pair.matching.smooth = [SMOOTH_SCAN, 0];
-        RegisterSettings {
-            pair,
-            max_faces: Some(20_000),
-        }
+        RegisterSettings { pair }
     }
 }
 
@@ -67,48 +63,7 @@ pub fn run(
     let inputs = PairInputs::new(scan, template);
     let ra = pair::load_surface(scan, s.pair.repair[0].as_ref())?;
     let rb = pair::load_surface(template, s.pair.repair[1].as_ref())?;
-    // Where each scan vertex is on the full-resolution repaired surface, kept for the tables.
-    let (ra, anchors) = match s.max_faces {
-        Some(n) if ra.mesh.faces.len() > n => {
-            let anchors: Vec<Vec3> = ra
-                .vertex_of_file
-                .iter()
-                .map(|&v| ra.mesh.vertices[v as usize])
-                .collect();
-            match crate::mesh::repair::decimate::decimate(&ra, n) {
-                Some(d) => (d, Some(anchors)),
-                None => {
-                    progress(Event::Message {
-                        level: Level::Warning,
-                        text: "the scan could not be decimated to a closed surface; the stages run at full resolution",
-                    });
-                    (ra, None)
-                }
-            }
-        }
-        _ => (ra, None),
-    };
-    let mut map = pair::run_loaded(&inputs, ra, rb, &s.pair, cache, progress, started)?;
-    if let Some(anchors) = anchors {
-        map.decimated[0] = s.max_faces;
-        // Every scan vertex through h from its closest point on the decimated surface.
-        let cp = ClosestPoint::new(&map.a);
-        let pts: Vec<FacePoint> = anchors
-            .iter()
-            .map(|&q| match cp.query(q) {
-                Some((SurfacePoint::Face { f, bary }, _)) => FacePoint::new(f, bary),
-                _ => FacePoint::new(0, [1.0, 0.0, 0.0]),
-            })
-            .collect();
-        let images = crate::map::apply(&map.h, &map.layout_a, &map.layout_b, &pts)?;
-        let (ab, in_hole) = images
-            .into_iter()
-            .map(|p| map.repaired[1].to_file(p))
-            .unzip();
-        map.tables.a_to_b = ab;
-        map.tables.a_to_b_in_hole = in_hole;
-    }
-    Ok(map)
+    pair::run_loaded(&inputs, ra, rb, &s.pair, cache, progress, started)
 }
 
 /// Write the pair outputs, and the scan's masks even when the scan needed no repair.

@@ -1108,3 +1108,87 @@ fn landmarks_turn_b_and_hold_in_the_map() {
     );
     assert!(!out2.exists());
 }
+
+/// `semmap A B` on two meshes above `--max-faces`: both are decimated for the stages, said on
+/// stderr and in report.json, and the tables still hold a line for every vertex of each file,
+/// made through h from its closest point on the decimated surface. Both files are spot refined by
+/// longest-edge bisection (the surface unchanged, spot's vertices first with their indices), A
+/// and B differently, so the map should send spot's vertex i on A to spot's vertex i on B.
+#[test]
+fn a_pair_above_max_faces_is_decimated_and_tabled_at_every_vertex() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let spot = semmap::mesh::load_mesh(&repo().join("examples/spot.obj"))
+        .expect("spot")
+        .0;
+    let n0 = spot.vertices.len();
+    let (ma, mb) = (
+        semmap::mesh::subdivide::refine_to(&spot, 3 * spot.faces.len()),
+        semmap::mesh::subdivide::refine_to(&spot, 2 * spot.faces.len()),
+    );
+    let (pa, pb) = (dir.path().join("a.obj"), dir.path().join("b.obj"));
+    semmap::mesh::save_obj(&pa, &ma, None).expect("write");
+    semmap::mesh::save_obj(&pb, &mb, None).expect("write");
+    // Six landmarks at spot's extremes, the same vertex on both.
+    let lm: String = (0..6)
+        .map(|k| {
+            let key = |v: &usize| spot.vertices[*v][k / 2] * if k % 2 == 0 { 1.0 } else { -1.0 };
+            let v = (0..n0).max_by(|x, y| key(x).total_cmp(&key(y))).expect("vertex");
+            format!("{v} {v}\n")
+        })
+        .collect();
+    let lm_path = dir.path().join("landmarks.txt");
+    std::fs::write(&lm_path, lm).expect("write");
+    let out = dir.path().join("out");
+    let r = run(&[
+        pa.to_str().expect("path"),
+        pb.to_str().expect("path"),
+        "--landmarks",
+        lm_path.to_str().expect("path"),
+        "--no-vit",
+        "--iterations",
+        "300",
+        "--refine-iterations",
+        "150",
+        "--refine-k",
+        "60",
+        "--max-faces",
+        "6000",
+        "--out",
+        out.to_str().expect("path"),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success(), "{err}");
+    assert_eq!(err.matches("decimated from").count(), 2, "{err}");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("report"))
+            .expect("json");
+    for (side, m) in [("a", &ma), ("b", &mb)] {
+        let d = &rep["inputs"][side]["decimated"];
+        assert_eq!(d["from_faces"].as_u64(), Some(m.faces.len() as u64), "{d}");
+        let faces = d["faces"].as_u64().expect("faces");
+        assert!((4500..=6600).contains(&faces), "{d}");
+        // The file's vertices lie close to the decimated surface (spot's diagonal is ~2).
+        assert!(d["vertex_distance_max"].as_f64().expect("max") < 0.02, "{d}");
+    }
+    assert!(rep["seconds"]["decimate"].as_f64().is_some(), "{}", rep["seconds"]);
+    assert!(rep["peak_rss_mib"].as_f64().expect("rss") > 10.0);
+    // Every vertex of each file has its line, and spot's vertices land on themselves.
+    let (ab, ba) = (table(&out.join("a_to_b.txt")), table(&out.join("b_to_a.txt")));
+    assert_eq!((ab.len(), ba.len()), (ma.vertices.len(), mb.vertices.len()));
+    let scale = spot.area().sqrt();
+    let median_error = |t: &[(usize, [f64; 3])], target: &semmap::Mesh| {
+        let mut e: Vec<f64> = (0..n0)
+            .map(|v| {
+                let (f, b) = t[v];
+                let c = target.corners(f);
+                let p = [0, 1, 2].map(|k| b[0] * c[0][k] + b[1] * c[1][k] + b[2] * c[2][k]);
+                semmap::mesh::dist(p, spot.vertices[v]) / scale
+            })
+            .collect();
+        e.sort_by(f64::total_cmp);
+        e[e.len() / 2]
+    };
+    let (eab, eba) = (median_error(&ab, &mb), median_error(&ba, &ma));
+    eprintln!("decimated pair: median error ÷ √area A → B {eab:.4}, B → A {eba:.4}");
+    assert!(eab < 0.03 && eba < 0.03, "{eab} {eba}");
+}

@@ -15,7 +15,7 @@ mod write;
 use obj::parse_obj;
 use off::parse_off;
 use ply::parse_ply;
-pub use write::{save_obj, save_ply, write_atomic};
+pub use write::{save_as, save_obj, save_off, save_ply, write_atomic};
 
 use std::fs;
 use std::path::Path;
@@ -171,6 +171,24 @@ mod tests {
                 .0,
             m
         );
+    }
+
+    #[test]
+    fn save_as_writes_the_format_its_extension_names_and_reads_back_exactly() {
+        let d = tempfile::tempdir().expect("tmp");
+        let m = shapes::blob(1);
+        for ext in ["off", "obj", "ply"] {
+            let p = d.path().join(format!("m.{ext}"));
+            save_as(&p, &m).expect("save");
+            let head = fs::read(&p).expect("read");
+            let magic = match ext {
+                "off" => &b"OFF"[..],
+                "ply" => &b"ply"[..],
+                _ => &b"# written"[..],
+            };
+            assert!(head.starts_with(magic), "{ext}");
+            assert_eq!(load_mesh(&p).expect(ext).0, m, "{ext}");
+        }
     }
 
     #[test]

@@ -89,3 +89,27 @@ pub fn save_obj(path: &Path, mesh: &Mesh, uvs: Option<&[[f64; 2]]>) -> Result<()
     }
     write_atomic(path, s.as_bytes())
 }
+
+/// Save as OFF (full `f64` precision).
+pub fn save_off(path: &Path, mesh: &Mesh) -> Result<(), MeshError> {
+    use std::fmt::Write as _;
+    let mut s = String::with_capacity(mesh.vertices.len() * 60 + mesh.faces.len() * 24);
+    let _ = writeln!(s, "OFF\n{} {} 0", mesh.vertices.len(), mesh.faces.len());
+    for v in &mesh.vertices {
+        let _ = writeln!(s, "{:?} {:?} {:?}", v[0], v[1], v[2]);
+    }
+    for f in &mesh.faces {
+        let _ = writeln!(s, "3 {} {} {}", f[0], f[1], f[2]);
+    }
+    write_atomic(path, s.as_bytes())
+}
+
+/// Save in the format `path`'s extension names (.obj, .off, .ply), so a derived mesh keeps its
+/// source's format (and with it the orientation convention the pipeline assumes of a format).
+pub fn save_as(path: &Path, mesh: &Mesh) -> Result<(), MeshError> {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("off") => save_off(path, mesh),
+        Some("ply") => save_ply(path, mesh, None),
+        _ => save_obj(path, mesh, None),
+    }
+}

@@ -72,6 +72,11 @@ pub(crate) struct PairArgs {
     pub(crate) refine: RefineOpts,
     #[command(flatten)]
     pub(crate) repair: RepairOpts,
+    /// A shape with more faces (after repair) is decimated to this many for the stages
+    /// (meshoptimizer); the tables are still written for every vertex of its file, through the map
+    /// from the vertex's closest point on the decimated surface. 0: never decimate.
+    #[arg(long, default_value_t = semmap::pair::MAX_FACES)]
+    pub(crate) max_faces: usize,
 }
 
 /// The geometric refinement after the semantic map (ZoomOut both ways, then h distilled again from
@@ -211,10 +216,6 @@ pub(crate) enum Command {
     Register {
         #[command(flatten)]
         pair: PairArgs,
-        /// A repaired scan with more faces is decimated to this many for the stages (meshoptimizer;
-        /// the tables are still written for every scan vertex); 0: never.
-        #[arg(long, default_value_t = 20_000)]
-        max_faces: usize,
         /// Taubin smoothing steps of the scan's copy that is oriented and rendered for the ViT
         /// (noise shows as speckled shading); the matches land on the scan itself. 0: as it is.
         #[arg(long, default_value_t = semmap::register::SMOOTH_SCAN)]
@@ -569,6 +570,30 @@ pub(crate) enum Bench {
         sizes: String,
         #[arg(long, default_value_t = 10)]
         repeat: usize,
+    },
+    /// The cost of `semmap A B` as A grows: A refined (longest-edge bisection: the surface and
+    /// its vertex indices kept) to each face count, mapped onto B in a child process each, every
+    /// stage recomputed; stage seconds, peak RSS, Acc (with --gt-a/--gt-b: A's ground truth holds
+    /// at every size) and each stage's growth exponent. Writes OUT/scale.json.
+    Scale {
+        a: PathBuf,
+        b: PathBuf,
+        #[arg(long, default_value = "out/bench_scale")]
+        out: PathBuf,
+        /// A's face counts (comma-separated); a count at or below A's own runs A as it is.
+        #[arg(long, value_delimiter = ',', default_value = "10000,50000,200000,500000,1000000")]
+        faces: Vec<usize>,
+        /// Sizes above the decimation threshold and up to this are also run at full resolution
+        /// (--max-faces 0).
+        #[arg(long, default_value_t = 50_000)]
+        full_up_to: usize,
+        #[arg(long, requires = "gt_b")]
+        gt_a: Option<PathBuf>,
+        #[arg(long, requires = "gt_a")]
+        gt_b: Option<PathBuf>,
+        /// Further options for every `semmap A B` run (after --).
+        #[arg(last = true)]
+        extra: Vec<String>,
     },
     /// Scan registration: for every pair of a dataset, A damaged like a raw scan (3–6 holes of 2–5 %
     /// of the diagonal in radius, noise 0.2 % of the diagonal, a floater, a fin, a duplicated face;

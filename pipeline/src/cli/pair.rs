@@ -24,6 +24,7 @@ pub(crate) fn pair_settings(p: &PairArgs, inputs: &PairInputs) -> Result<PairSet
         neural_b: p.surface.settings()?,
         refine: p.refine.settings(p.seed),
         repair: p.repair.pair(),
+        max_faces: (p.max_faces > 0).then_some(p.max_faces),
         landmarks_only: p.no_vit,
         ..matching_part(&p.matching, &inputs.a, &inputs.b)?
     })
@@ -135,7 +136,7 @@ pub(crate) fn pair_cmd(p: &PairArgs) -> Result<ExitCode> {
 }
 
 /// `semmap register SCAN TEMPLATE`: the pair command with the scan repaired as a scan.
-pub(crate) fn register_cmd(p: &PairArgs, max_faces: usize, smooth: usize) -> Result<ExitCode> {
+pub(crate) fn register_cmd(p: &PairArgs, smooth: usize) -> Result<ExitCode> {
     let (Some(scan), Some(template)) = (&p.a, &p.b) else {
         bail!("semmap register SCAN TEMPLATE: two mesh files are needed");
     };
@@ -143,7 +144,6 @@ pub(crate) fn register_cmd(p: &PairArgs, max_faces: usize, smooth: usize) -> Res
         bail!("semmap register takes no ground truth; score the tables with `semmap eval`");
     }
     let mut s = semmap::register::RegisterSettings::for_files(scan, template);
-    s.max_faces = (max_faces > 0).then_some(max_faces);
     let mut inputs = PairInputs::new(scan, template);
     inputs.landmarks = p.landmarks.clone();
     let given = pair_settings(p, &inputs)?;

@@ -122,7 +122,16 @@ pub struct PairSettings {
     /// any defect (`--no-repair`). Registration repairs the scan (A) with
     /// [`RepairSettings::for_scans`].
     pub repair: [Option<RepairSettings>; 2],
+    /// A surface with more faces than this (after repair) is decimated to this many for the stages
+    /// (meshoptimizer, [`mesh::repair::decimate`]); the tables are still made at every vertex of
+    /// its file, through h from the vertex's closest point on the decimated surface. `None`: never.
+    pub max_faces: Option<usize>,
 }
+
+/// [`PairSettings::max_faces`] by default: the size the stages were tuned and measured at (the
+/// benchmark shapes have 10K faces); larger meshes cost more in every stage and map no better
+/// (docs/BENCHMARKS.md, "Cost with the mesh size").
+pub const MAX_FACES: usize = 20_000;
 
 impl PairSettings {
     /// The defaults for a pair of files: the orientation policy follows their formats
@@ -145,6 +154,7 @@ impl PairSettings {
                 Some(RepairSettings::default()),
                 Some(RepairSettings::default()),
             ],
+            max_faces: Some(MAX_FACES),
         }
     }
 }
@@ -367,12 +377,126 @@ pub fn repair_messages(name: &str, path: &Path, r: &Repaired) -> Vec<(Level, Str
     r.log
         .iter()
         .map(|a| {
+            let what = if a.kind == mesh::RepairKind::Decimated {
+                ""
+            } else {
+                "repaired: "
+            };
             (
                 Level::Note,
-                format!("{name} ({}): repaired: {a}", path.display()),
+                format!("{name} ({}): {what}{a}", path.display()),
             )
         })
         .collect()
+}
+
+/// A surface decimated for the stages: where each vertex of its file lies on the full-resolution
+/// repaired surface, to be found again on the decimated one when the tables are made.
+pub struct Decimation {
+    anchors: Vec<mesh::Vec3>,
+    from_faces: usize,
+}
+
+/// `r` decimated to `max_faces` when it has more ([`PairSettings::max_faces`]); the decimated
+/// surface and its [`Decimation`], or `r` as it is. A surface that does not decimate to a closed
+/// genus-0 one stays at full resolution, with a warning.
+pub fn decimate_for_stages(
+    r: Repaired,
+    max_faces: Option<usize>,
+    name: &str,
+    path: &Path,
+    progress: Progress,
+) -> (Repaired, Option<Decimation>) {
+    let n = match max_faces {
+        Some(n) if r.mesh.faces.len() > n => n,
+        _ => return (r, None),
+    };
+    let anchors = r
+        .vertex_of_file
+        .iter()
+        .map(|&v| r.mesh.vertices[v as usize])
+        .collect();
+    let from_faces = r.mesh.faces.len();
+    match mesh::repair::decimate::decimate(&r, n) {
+        Some(d) => (
+            d,
+            Some(Decimation {
+                anchors,
+                from_faces,
+            }),
+        ),
+        None => {
+            let text = format!(
+                "{name} ({}): {from_faces} faces could not be decimated to a closed genus-0 surface of {n}; the stages run at full resolution (slower)",
+                path.display()
+            );
+            progress(Event::Message {
+                level: Level::Warning,
+                text: &text,
+            });
+            (r, None)
+        }
+    }
+}
+
+/// The closest points of a decimated surface `m` to its file's vertices, and how far they are
+/// (as a share of the file's bounding-box diagonal).
+fn anchor_points(m: &Mesh, d: &Decimation, diagonal: f64) -> (Vec<FacePoint>, report::DecimationReport) {
+    use rayon::prelude::*;
+    let cp = mesh::ClosestPoint::new(m);
+    let (pts, dists): (Vec<FacePoint>, Vec<f64>) = d
+        .anchors
+        .par_iter()
+        .map(|&q| match cp.query(q) {
+            Some((mesh::SurfacePoint::Face { f, bary }, e)) => (FacePoint::new(f, bary), e),
+            _ => (FacePoint::new(0, [1.0, 0.0, 0.0]), f64::INFINITY),
+        })
+        .unzip();
+    let diag = diagonal.max(1e-300);
+    let rep = report::DecimationReport {
+        from_faces: d.from_faces,
+        faces: m.faces.len(),
+        vertex_distance_mean: dists.iter().sum::<f64>() / dists.len().max(1) as f64 / diag,
+        vertex_distance_max: dists.iter().copied().fold(0.0, f64::max) / diag,
+    };
+    (pts, rep)
+}
+
+/// The tables of a map made on decimated surfaces, at every vertex of the files: each file vertex
+/// of a decimated side through h (or h⁻¹ for B) from its closest point on the decimated surface.
+#[allow(clippy::too_many_arguments)]
+fn full_resolution_tables(
+    tables: &mut FileTables,
+    decimation: [Option<&Decimation>; 2],
+    (a, b): (&Mesh, &Mesh),
+    (h, pa, pb): (&MapH, &SquareParam, &SquareParam),
+    (ra, rb): (&Repaired, &Repaired),
+) -> Result<[Option<report::DecimationReport>; 2], PairError> {
+    use rayon::prelude::*;
+    let diagonal = |m: &Mesh| {
+        let (lo, hi) = m.bounds();
+        mesh::dist(lo, hi)
+    };
+    let mut out = [None, None];
+    if let Some(d) = decimation[0] {
+        let (pts, rep) = anchor_points(a, d, diagonal(&ra.file));
+        let images = crate::map::apply(h, pa, pb, &pts)?;
+        (tables.a_to_b, tables.a_to_b_in_hole) = images
+            .into_par_iter()
+            .map(|p| rb.to_file(crate::metrics::as_written(&p)))
+            .unzip();
+        out[0] = Some(rep);
+    }
+    if let Some(d) = decimation[1] {
+        let (pts, rep) = anchor_points(b, d, diagonal(&rb.file));
+        let images = crate::map::apply_inverse(h, a, pa, pb, &pts)?;
+        (tables.b_to_a, tables.b_to_a_in_hole) = images
+            .into_par_iter()
+            .map(|p| ra.to_file(crate::metrics::as_written(&p)))
+            .unzip();
+        out[1] = Some(rep);
+    }
+    Ok(out)
 }
 
 /// Ground-truth correspondences of a pair (`.vts`, 1-based), checked against the meshes and each other.
@@ -738,6 +862,10 @@ pub fn run_loaded(
 ) -> Result<PairMap, PairError> {
     let mut times = report::Seconds::new();
     let mut t = started;
+    let t_decimate = Instant::now();
+    let (ra, dec_a) = decimate_for_stages(ra, s.max_faces, "A", &inputs.a, progress);
+    let (rb, dec_b) = decimate_for_stages(rb, s.max_faces, "B", &inputs.b, progress);
+    let decimate_secs = (dec_a.is_some() || dec_b.is_some()).then(|| t_decimate.elapsed().as_secs_f64());
     let gt = match &inputs.gt {
         Some((ga, gb)) => Some(load_gt(ga, gb, &ra.file, &rb.file)?),
         None => None,
@@ -811,6 +939,12 @@ pub fn run_loaded(
         ckey.add(format!("landmarks {:?}", l.pairs).as_bytes());
     }
     report::lap(&mut times, "load", &mut t);
+    if let Some(d) = decimate_secs {
+        if let Some(l) = times.get_mut("load") {
+            *l -= d;
+        }
+        times.insert("decimate".to_string(), d);
+    }
     let outcome = |hit: bool| match (cache.enabled(), hit) {
         (false, _) => Outcome::Off,
         (true, true) => Outcome::Hit,
@@ -898,7 +1032,17 @@ pub fn run_loaded(
         times.insert(name.to_string(), secs);
     }
     t = Instant::now();
-    let tables = FileTables::new(&stage.map, &ra, &rb);
+    let mut tables = FileTables::new(&stage.map, &ra, &rb);
+    let decimation = full_resolution_tables(
+        &mut tables,
+        [dec_a.as_ref(), dec_b.as_ref()],
+        (&a, &b),
+        (&stage.h, &stage.pa, &stage.pb),
+        (&ra, &rb),
+    )?;
+    if dec_a.is_some() || dec_b.is_some() {
+        report::lap(&mut times, "full_resolution_tables", &mut t);
+    }
     let landmarks_report = match &landmarks {
         Some(l) => Some(report::LandmarksReport::new(
             l,
@@ -943,6 +1087,7 @@ pub fn run_loaded(
         landmarks: landmarks_report,
         messages,
     });
+    [report.inputs.a.decimated, report.inputs.b.decimated] = decimation;
     if s.landmarks_only {
         // No fuzzy matches to judge: the share of landmarks the map holds within
         // LANDMARK_HELD ×100/√area.
@@ -976,7 +1121,10 @@ pub fn run_loaded(
         b,
         repaired: [ra, rb],
         tables,
-        decimated: [None, None],
+        decimated: [
+            dec_a.as_ref().and(s.max_faces),
+            dec_b.as_ref().and(s.max_faces),
+        ],
         matches: set,
         cones: pick,
         layout_a: pa,

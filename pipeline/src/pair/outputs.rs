@@ -81,6 +81,7 @@ impl PairMap {
             .seconds
             .insert("write".to_string(), t.elapsed().as_secs_f64());
         self.report.seconds_total = self.started.elapsed().as_secs_f64();
+        self.report.peak_rss_mib = super::report::peak_rss_mib();
         mesh::write_atomic(
             &dir.join("report.json"),
             serde_json::to_string_pretty(&self.report)?.as_bytes(),

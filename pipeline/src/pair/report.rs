@@ -42,6 +42,9 @@ pub struct PairReport {
     pub seconds: Seconds,
     /// Wall time from the start to the end of writing the outputs.
     pub seconds_total: f64,
+    /// The process's peak resident memory (MiB) when report.json was written (Linux's VmHWM;
+    /// `None` elsewhere). A library caller's own allocations count too.
+    pub peak_rss_mib: Option<f64>,
     pub cache: CacheReport,
     pub fuzzy_matches: usize,
     pub kept_matches: usize,
@@ -74,6 +77,21 @@ pub struct InputReport {
     pub repairs: Vec<RepairAction>,
     /// The repaired surface, when repairs changed it.
     pub repaired: Option<RepairedReport>,
+    /// The decimated surface the stages ran on, when the shape had more faces than
+    /// `PairSettings::max_faces`.
+    pub decimated: Option<DecimationReport>,
+}
+
+/// A shape decimated for the stages: its size before and after, and how far its file's vertices
+/// are from the decimated surface their table lines were evaluated from (shares of the file's
+/// bounding-box diagonal).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DecimationReport {
+    /// Faces of the surface as loaded (and repaired), and of the decimated one.
+    pub from_faces: usize,
+    pub faces: usize,
+    pub vertex_distance_mean: f64,
+    pub vertex_distance_max: f64,
 }
 
 /// What repair made of a file.
@@ -298,6 +316,7 @@ impl PairReport {
             genus: Some(0),
             repairs: r.log.clone(),
             repaired: repaired_report(r, in_holes),
+            decimated: None,
         };
         let [ra, rb] = p.repaired;
         let (s, r, pick) = (p.s, &p.stage.map, &p.stage.pick);
@@ -342,6 +361,7 @@ impl PairReport {
                 .map(|(fit, cached)| SurfaceFit { fit, cached }),
             seconds: p.times,
             seconds_total: 0.0,
+            peak_rss_mib: None,
             cache: p.cache,
             fuzzy_matches: p.set.matches.len(),
             // The fuzzy matches the semantic map kept (before any refinement).
@@ -482,4 +502,12 @@ pub fn low_confidence_message(
             "the map is likely wrong (confidence {confidence:.2} < {LOW_CONFIDENCE}): the fuzzy matches do not agree on one map{turned}; try --landmarks with four or five corresponding points (they fix the orientation and hold in the map), or the up axes (--up-a, --up-b), and check the heading in summary.png"
         )
     })
+}
+
+/// This process's peak resident memory in MiB (VmHWM of /proc/self/status), where the system says.
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }

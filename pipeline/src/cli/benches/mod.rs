@@ -5,6 +5,7 @@ mod matches;
 mod orient;
 mod param;
 mod register;
+mod scale;
 
 use std::process::ExitCode;
 
@@ -17,6 +18,7 @@ use matches::{bench_cones, bench_matches};
 use orient::{bench_align, bench_orient, bench_up};
 use param::bench_param;
 use register::bench_register;
+use scale::bench_scale;
 
 /// `semmap bench …`: one benchmark.
 pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
@@ -36,6 +38,24 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             only,
             clean,
         } => bench_register(&dataset, &out, pairs, &only, clean),
+        Bench::Scale {
+            a,
+            b,
+            out,
+            faces,
+            full_up_to,
+            gt_a,
+            gt_b,
+            extra,
+        } => bench_scale(
+            &a,
+            &b,
+            &out,
+            &faces,
+            full_up_to,
+            gt_a.as_deref().zip(gt_b.as_deref()),
+            &extra,
+        ),
         Bench::Vit { sizes, repeat } => {
             let sizes: Vec<usize> = sizes
                 .split(',')

@@ -92,7 +92,7 @@ mod tests {
     fn refinement_keeps_the_surface_and_the_vertex_indices() {
         let m = shapes::blob(2);
         let r = refine_to(&m, 5 * m.faces.len() + 1);
-        assert!(r.faces.len() >= 5 * m.faces.len() + 1 && r.faces.len() <= 5 * m.faces.len() + 2);
+        assert!(r.faces.len() > 5 * m.faces.len() && r.faces.len() <= 5 * m.faces.len() + 2);
         assert!(validate(&r).is_genus0_surface());
         assert_eq!(&r.vertices[..m.vertices.len()], &m.vertices[..]);
         // Flat: the area is the same, and every new vertex lies on the original surface.

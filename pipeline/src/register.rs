@@ -61,8 +61,7 @@ pub fn run(
 ) -> Result<PairMap, PairError> {
     let started = Instant::now();
     let inputs = PairInputs::new(scan, template);
-    let ra = pair::load_surface(scan, s.pair.repair[0].as_ref())?;
-    let rb = pair::load_surface(template, s.pair.repair[1].as_ref())?;
+    let (ra, rb) = pair::load_pair(&inputs, &s.pair, progress)?;
     pair::run_loaded(&inputs, ra, rb, &s.pair, cache, progress, started)
 }
 

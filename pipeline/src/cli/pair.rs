@@ -107,7 +107,29 @@ impl Bars {
                 Level::Note => eprintln!("note: {text}"),
                 Level::Warning => eprintln!("warning: {text}"),
             },
-            Event::Start { .. } => {}
+            Event::Start { stage, .. } => {
+                // A stage without steps: a spinner saying what runs.
+                let what = match stage {
+                    Stage::Load => "loading and checking both meshes",
+                    Stage::Decimate => "decimating the large mesh(es) for the stages",
+                    Stage::Cones => "picking cones",
+                    Stage::Layouts => "cutting both shapes and laying them out on the square",
+                    Stage::Tables => "the tables at every vertex of the large mesh(es)",
+                    _ => "working",
+                };
+                let bar = if self.quiet {
+                    indicatif::ProgressBar::hidden()
+                } else {
+                    indicatif::ProgressBar::new_spinner()
+                };
+                bar.set_style(
+                    indicatif::ProgressStyle::with_template("{spinner} {msg} {elapsed}")
+                        .expect("template"),
+                );
+                bar.set_message(what);
+                bar.enable_steady_tick(std::time::Duration::from_millis(200));
+                self.bar = Some(bar);
+            }
         }
     }
 }

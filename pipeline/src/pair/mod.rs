@@ -163,6 +163,10 @@ impl PairSettings {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Stage {
+    /// Reading both files, validating and repairing them.
+    Load,
+    /// Decimating a shape above [`PairSettings::max_faces`] for the stages.
+    Decimate,
     /// Orientation, renders, ViT features, patch matches lifted to the surfaces (steps: view pairs).
     Matches,
     Cones,
@@ -175,6 +179,8 @@ pub enum Stage {
     /// The geometric refinement: ZoomOut both ways, then h distilled again from its matches
     /// (steps: training iterations).
     Refine,
+    /// The tables at every vertex of a decimated shape's file.
+    Tables,
 }
 
 /// How loud a message is.
@@ -844,9 +850,25 @@ pub fn run(
     let started = Instant::now();
     // Inputs first: both meshes (repaired where they have ordinary defects), ground truth, the
     // settings, the model.
-    let ra = load_surface(&inputs.a, s.repair[0].as_ref())?;
-    let rb = load_surface(&inputs.b, s.repair[1].as_ref())?;
+    let (ra, rb) = load_pair(inputs, s, progress)?;
     run_loaded(inputs, ra, rb, s, cache, progress, started)
+}
+
+/// Both files of `inputs` loaded and repaired as `s.repair` says, as progress stage
+/// [`Stage::Load`].
+pub fn load_pair(
+    inputs: &PairInputs,
+    s: &PairSettings,
+    progress: Progress,
+) -> Result<(Repaired, Repaired), PairError> {
+    progress(Event::Start {
+        stage: Stage::Load,
+        steps: 0,
+    });
+    let ra = load_surface(&inputs.a, s.repair[0].as_ref());
+    let rb = load_surface(&inputs.b, s.repair[1].as_ref());
+    progress(Event::Finish { stage: Stage::Load });
+    Ok((ra?, rb?))
 }
 
 /// [`run`] on the surfaces of `inputs`' files already loaded (repaired, or prepared further, as
@@ -863,8 +885,21 @@ pub fn run_loaded(
     let mut times = report::Seconds::new();
     let mut t = started;
     let t_decimate = Instant::now();
+    let large = |r: &Repaired| s.max_faces.is_some_and(|n| r.mesh.faces.len() > n);
+    let decimating = large(&ra) || large(&rb);
+    if decimating {
+        progress(Event::Start {
+            stage: Stage::Decimate,
+            steps: 0,
+        });
+    }
     let (ra, dec_a) = decimate_for_stages(ra, s.max_faces, "A", &inputs.a, progress);
     let (rb, dec_b) = decimate_for_stages(rb, s.max_faces, "B", &inputs.b, progress);
+    if decimating {
+        progress(Event::Finish {
+            stage: Stage::Decimate,
+        });
+    }
     let decimate_secs = (dec_a.is_some() || dec_b.is_some()).then(|| t_decimate.elapsed().as_secs_f64());
     let gt = match &inputs.gt {
         Some((ga, gb)) => Some(load_gt(ga, gb, &ra.file, &rb.file)?),
@@ -1033,6 +1068,12 @@ pub fn run_loaded(
     }
     t = Instant::now();
     let mut tables = FileTables::new(&stage.map, &ra, &rb);
+    if dec_a.is_some() || dec_b.is_some() {
+        progress(Event::Start {
+            stage: Stage::Tables,
+            steps: 0,
+        });
+    }
     let decimation = full_resolution_tables(
         &mut tables,
         [dec_a.as_ref(), dec_b.as_ref()],
@@ -1041,6 +1082,9 @@ pub fn run_loaded(
         (&ra, &rb),
     )?;
     if dec_a.is_some() || dec_b.is_some() {
+        progress(Event::Finish {
+            stage: Stage::Tables,
+        });
         report::lap(&mut times, "full_resolution_tables", &mut t);
     }
     let landmarks_report = match &landmarks {

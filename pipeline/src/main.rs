@@ -64,6 +64,12 @@ fn run(cmd: Command) -> Result<ExitCode> {
             out,
             subdivisions,
         } => shape_cmd(kind, &out, subdivisions),
+        Command::Resize {
+            mesh,
+            faces,
+            refine,
+            out,
+        } => resize_cmd(&mesh, faces, refine, &out),
         Command::Damage {
             mesh,
             out,

@@ -1192,3 +1192,59 @@ fn a_pair_above_max_faces_is_decimated_and_tabled_at_every_vertex() {
     eprintln!("decimated pair: median error ÷ √area A → B {eab:.4}, B → A {eba:.4}");
     assert!(eab < 0.03 && eba < 0.03, "{eab} {eba}");
 }
+
+/// `semmap resize` both ways, scored by `semmap ncs eval` with a mesh in place of a model: the
+/// refined copy is the same surface (Chamfer ~0, every vertex of spot kept at its index), the
+/// simplified one is farther the fewer faces it keeps.
+#[test]
+fn resize_simplifies_and_refines_and_eval_scores_meshes() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let spot_path = repo().join("examples/spot.obj");
+    let spot = semmap::mesh::load_mesh(&spot_path).expect("spot").0;
+    let p2s = |path: &Path| -> (f64, u64) {
+        let json = dir.path().join("eval.json");
+        let r = run(&[
+            "ncs",
+            "eval",
+            path.to_str().expect("path"),
+            spot_path.to_str().expect("path"),
+            "--samples",
+            "20000",
+            "--json",
+            json.to_str().expect("path"),
+        ]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("json");
+        (
+            j["chamfer_p2s"].as_f64().expect("p2s"),
+            j["faces"].as_u64().expect("faces"),
+        )
+    };
+    let resize = |faces: &str, refine: bool, name: &str| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "resize",
+            spot_path.to_str().expect("path"),
+            "--faces",
+            faces,
+            "--out",
+            out.to_str().expect("path"),
+        ];
+        if refine {
+            args.push("--refine");
+        }
+        let r = run(&args);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        out
+    };
+    let fine = resize("20000", true, "fine.off");
+    let m = semmap::mesh::load_mesh(&fine).expect("fine").0;
+    assert_eq!(&m.vertices[..spot.vertices.len()], &spot.vertices[..]);
+    let (e_fine, f_fine) = p2s(&fine);
+    let (e_2k, f_2k) = p2s(&resize("2000", false, "s2000.ply"));
+    let (e_500, f_500) = p2s(&resize("500", false, "s500.obj"));
+    eprintln!("p2s ×10³: refined {e_fine:.4} ({f_fine} faces), {e_2k:.3} ({f_2k}), {e_500:.3} ({f_500})");
+    assert!(f_fine >= 20000 && (1500..=2100).contains(&f_2k) && (350..=520).contains(&f_500));
+    assert!(e_fine < 0.05 && e_fine < e_2k && e_2k < e_500, "{e_fine} {e_2k} {e_500}");
+}

@@ -144,6 +144,19 @@ pub(crate) enum Command {
         #[command(flatten)]
         repair: RepairOpts,
     },
+    /// Change a mesh's resolution: simplify to about --faces (meshoptimizer's quadric edge
+    /// collapses, repaired as on load where a collapse pinched it) or, with --refine, split its
+    /// longest edges until it has --faces (the surface unchanged, every vertex keeping its index).
+    /// Writes the format OUT's extension names (.obj, .off, .ply).
+    Resize {
+        mesh: PathBuf,
+        #[arg(long)]
+        faces: usize,
+        #[arg(long)]
+        refine: bool,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Write a shape the project generates (redistributable test and demo meshes).
     Shape {
         #[arg(value_enum)]
@@ -521,6 +534,7 @@ pub(crate) enum NcsCommand {
     },
     /// Fidelity of M.ncs against MESH: point-to-surface Chamfer, the thesis' point-to-point
     /// Chamfer (×10³, unit bounding box) and the normal error, of the full and the coarse surface.
+    /// A mesh file in place of M.ncs (a simplified or decompressed copy) gets the same measures.
     Eval {
         model: PathBuf,
         mesh: PathBuf,

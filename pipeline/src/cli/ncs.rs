@@ -148,11 +148,32 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
             samples,
             json,
         } => {
-            let r = ncs::evaluate(&model, &mesh, resolution, samples)?;
+            let is_model = model
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("ncs"));
+            let text = if is_model {
+                let r = ncs::evaluate(&model, &mesh, resolution, samples)?;
+                print_eval(&model, &mesh, &r);
+                serde_json::to_string_pretty(&r)?
+            } else {
+                // A mesh in place of a model: the same measures, for a simplified or compressed copy.
+                let r = ncs::compare_meshes(&model, &mesh, samples)?;
+                println!(
+                    "{} against {} ({} samples, ×10³ of the unit box): point-to-surface Chamfer {:.3}, point-to-point {:.3}, normals {:.2}°; {} faces, {} bytes",
+                    model.display(),
+                    mesh.display(),
+                    r.samples,
+                    r.chamfer_p2s,
+                    r.chamfer_p2p,
+                    r.normal_degrees,
+                    r.faces,
+                    r.bytes
+                );
+                serde_json::to_string_pretty(&r)?
+            };
             if let Some(j) = json {
-                semmap::mesh::io::write_atomic(&j, serde_json::to_string_pretty(&r)?.as_bytes())?;
+                semmap::mesh::io::write_atomic(&j, text.as_bytes())?;
             }
-            print_eval(&model, &mesh, &r);
         }
     }
     Ok(ExitCode::SUCCESS)

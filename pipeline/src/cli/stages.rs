@@ -9,6 +9,32 @@ use semmap::mesh::{self, validate, ValidationReport};
 
 use super::*;
 
+/// `semmap resize`: a mesh simplified or refined to a face count.
+pub(crate) fn resize_cmd(path: &Path, faces: usize, refine: bool, out: &Path) -> Result<ExitCode> {
+    let m = semmap::pair::load_genus0(path)?;
+    let r = if refine {
+        semmap::mesh::subdivide::refine_to(&m, faces)
+    } else {
+        semmap::mesh::repair::decimate::simplify(&m, faces)
+            .map(|(r, _)| r)
+            .with_context(|| {
+                format!(
+                    "{}: simplifying to {faces} faces gave no closed genus-0 surface",
+                    path.display()
+                )
+            })?
+    };
+    semmap::mesh::save_as(out, &r)?;
+    println!(
+        "{}: {} faces → {} faces, written to {}",
+        path.display(),
+        m.faces.len(),
+        r.faces.len(),
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 /// `semmap shape KIND --out FILE`.
 pub(crate) fn shape_cmd(kind: ShapeKind, out: &Path, subdivisions: u32) -> Result<ExitCode> {
     use semmap::mesh::shapes;

@@ -981,6 +981,44 @@ pub fn surface_distance(a: &Sampled, b: &Sampled) -> (f64, f64, f64) {
     (500.0 * (dab + dba), 1000.0 * p2p, 0.5 * (nab + nba))
 }
 
+/// A mesh compared with a reference mesh by [`evaluate`]'s measures (what `semmap ncs eval` gives for
+/// a mesh in place of a model: a simplified or compressed copy set beside an NCS of the same bytes).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct MeshCompareReport {
+    pub samples: usize,
+    pub chamfer_p2s: f64,
+    pub chamfer_p2p: f64,
+    pub normal_degrees: f64,
+    pub vertices: usize,
+    pub faces: usize,
+    /// The candidate file's size.
+    pub bytes: u64,
+}
+
+/// `candidate` against `reference`, both in the reference's unit box (as a model is fitted).
+pub fn compare_meshes(
+    candidate: &Path,
+    reference: &Path,
+    samples: usize,
+) -> Result<MeshCompareReport, NcsError> {
+    let (mut truth, _) = mesh::io::load_mesh(reference)?;
+    let norm = truth.normalize_unit_box();
+    let (mut m, _) = mesh::io::load_mesh(candidate)?;
+    m.transform(norm.centre, norm.scale);
+    let bytes = std::fs::metadata(candidate).map(|md| md.len()).unwrap_or(0);
+    let (p2s, p2p, nd) =
+        surface_distance(&Sampled::new(&m, samples, 1), &Sampled::new(&truth, samples, 2));
+    Ok(MeshCompareReport {
+        samples,
+        chamfer_p2s: p2s,
+        chamfer_p2p: p2p,
+        normal_degrees: nd,
+        vertices: m.vertices.len(),
+        faces: m.faces.len(),
+        bytes,
+    })
+}
+
 /// `semmap ncs eval`: the decoded surface at `resolution` against MESH (normalized by the model's
 /// unit box), and the coarse surface alone.
 pub fn evaluate(

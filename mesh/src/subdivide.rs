@@ -20,7 +20,8 @@ pub fn refine_to(m: &Mesh, target_faces: usize) -> Mesh {
     let mut vertices = m.vertices.clone();
     let mut faces = m.faces.clone();
     // The face holding each directed edge.
-    let mut owner: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * target_faces.max(faces.len()));
+    let mut owner: HashMap<(u32, u32), u32> =
+        HashMap::with_capacity(3 * target_faces.max(faces.len()));
     for (f, t) in faces.iter().enumerate() {
         for k in 0..3 {
             owner.insert((t[k], t[(k + 1) % 3]), f as u32);
@@ -79,7 +80,9 @@ pub fn refine_to(m: &Mesh, target_faces: usize) -> Mesh {
 
 /// The corner of `t` that is neither `u` nor `v`, where `t` runs u → v.
 fn third(t: [u32; 3], u: u32, v: u32) -> u32 {
-    let k = (0..3).find(|&k| t[k] == u && t[(k + 1) % 3] == v).unwrap_or(0);
+    let k = (0..3)
+        .find(|&k| t[k] == u && t[(k + 1) % 3] == v)
+        .unwrap_or(0);
     t[(k + 2) % 3]
 }
 

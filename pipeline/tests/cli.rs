@@ -1132,7 +1132,9 @@ fn a_pair_above_max_faces_is_decimated_and_tabled_at_every_vertex() {
     let lm: String = (0..6)
         .map(|k| {
             let key = |v: &usize| spot.vertices[*v][k / 2] * if k % 2 == 0 { 1.0 } else { -1.0 };
-            let v = (0..n0).max_by(|x, y| key(x).total_cmp(&key(y))).expect("vertex");
+            let v = (0..n0)
+                .max_by(|x, y| key(x).total_cmp(&key(y)))
+                .expect("vertex");
             format!("{v} {v}\n")
         })
         .collect();
@@ -1168,12 +1170,22 @@ fn a_pair_above_max_faces_is_decimated_and_tabled_at_every_vertex() {
         let faces = d["faces"].as_u64().expect("faces");
         assert!((4500..=6600).contains(&faces), "{d}");
         // The file's vertices lie close to the decimated surface (spot's diagonal is ~2).
-        assert!(d["vertex_distance_max"].as_f64().expect("max") < 0.02, "{d}");
+        assert!(
+            d["vertex_distance_max"].as_f64().expect("max") < 0.02,
+            "{d}"
+        );
     }
-    assert!(rep["seconds"]["decimate"].as_f64().is_some(), "{}", rep["seconds"]);
+    assert!(
+        rep["seconds"]["decimate"].as_f64().is_some(),
+        "{}",
+        rep["seconds"]
+    );
     assert!(rep["peak_rss_mib"].as_f64().expect("rss") > 10.0);
     // Every vertex of each file has its line, and spot's vertices land on themselves.
-    let (ab, ba) = (table(&out.join("a_to_b.txt")), table(&out.join("b_to_a.txt")));
+    let (ab, ba) = (
+        table(&out.join("a_to_b.txt")),
+        table(&out.join("b_to_a.txt")),
+    );
     assert_eq!((ab.len(), ba.len()), (ma.vertices.len(), mb.vertices.len()));
     let scale = spot.area().sqrt();
     let median_error = |t: &[(usize, [f64; 3])], target: &semmap::Mesh| {
@@ -1244,7 +1256,12 @@ fn resize_simplifies_and_refines_and_eval_scores_meshes() {
     let (e_fine, f_fine) = p2s(&fine);
     let (e_2k, f_2k) = p2s(&resize("2000", false, "s2000.ply"));
     let (e_500, f_500) = p2s(&resize("500", false, "s500.obj"));
-    eprintln!("p2s ×10³: refined {e_fine:.4} ({f_fine} faces), {e_2k:.3} ({f_2k}), {e_500:.3} ({f_500})");
+    eprintln!(
+        "p2s ×10³: refined {e_fine:.4} ({f_fine} faces), {e_2k:.3} ({f_2k}), {e_500:.3} ({f_500})"
+    );
     assert!(f_fine >= 20000 && (1500..=2100).contains(&f_2k) && (350..=520).contains(&f_500));
-    assert!(e_fine < 0.05 && e_fine < e_2k && e_2k < e_500, "{e_fine} {e_2k} {e_500}");
+    assert!(
+        e_fine < 0.05 && e_fine < e_2k && e_2k < e_500,
+        "{e_fine} {e_2k} {e_500}"
+    );
 }

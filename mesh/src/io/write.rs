@@ -107,7 +107,12 @@ pub fn save_off(path: &Path, mesh: &Mesh) -> Result<(), MeshError> {
 /// Save in the format `path`'s extension names (.obj, .off, .ply), so a derived mesh keeps its
 /// source's format (and with it the orientation convention the pipeline assumes of a format).
 pub fn save_as(path: &Path, mesh: &Mesh) -> Result<(), MeshError> {
-    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
         Some("off") => save_off(path, mesh),
         Some("ply") => save_ply(path, mesh, None),
         _ => save_obj(path, mesh, None),

@@ -37,7 +37,8 @@ pub fn simplify(m: &Mesh, target_faces: usize) -> Option<(Mesh, Vec<u32>)> {
         })
         .collect();
     let vertices = source.iter().map(|&v| m.vertices[v as usize]).collect();
-    let d = Mesh::new(vertices, faces);
+    let mut d = Mesh::new(vertices, faces);
+    flip_to_delaunay(&mut d, FLAT_DEGREES);
     if crate::validate(&d).is_genus0_surface() {
         return Some((d, source));
     }
@@ -59,6 +60,96 @@ pub fn simplify(m: &Mesh, target_faces: usize) -> Option<(Mesh, Vec<u32>)> {
             None
         }
     }
+}
+
+/// Edges flipped only where their two faces are this close to coplanar (degrees between normals).
+pub const FLAT_DEGREES: f64 = 12.0;
+
+/// Flip edges of a closed mesh whose opposite angles add up to more than π (not Delaunay) where
+/// the two faces are within `flat_degrees` of coplanar and the flip keeps both faces facing the
+/// same way and the mesh manifold: the edge collapses leave slivers, which the layout and the
+/// map's fold measures handle badly. The vertices do not move; a few passes, each over every edge.
+pub fn flip_to_delaunay(m: &mut Mesh, flat_degrees: f64) -> usize {
+    use crate::{cross, dot, norm, sub};
+    let cos_flat = flat_degrees.to_radians().cos();
+    let angle = |p: [f64; 3], a: [f64; 3], b: [f64; 3]| {
+        let (u, v) = (sub(a, p), sub(b, p));
+        norm(cross(u, v)).atan2(dot(u, v))
+    };
+    let unit_normal = |a: [f64; 3], b: [f64; 3], c: [f64; 3]| {
+        let n = cross(sub(b, a), sub(c, a));
+        let l = norm(n);
+        (l > 0.0).then(|| [n[0] / l, n[1] / l, n[2] / l])
+    };
+    let mut owner: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * m.faces.len());
+    for (f, t) in m.faces.iter().enumerate() {
+        for k in 0..3 {
+            owner.insert((t[k], t[(k + 1) % 3]), f as u32);
+        }
+    }
+    let mut flips = 0;
+    for _pass in 0..8 {
+        let mut changed = 0;
+        for f1 in 0..m.faces.len() {
+            for k in 0..3 {
+                let t1 = m.faces[f1];
+                let (u, v, a) = (t1[k], t1[(k + 1) % 3], t1[(k + 2) % 3]);
+                let Some(&f2) = owner.get(&(v, u)) else {
+                    continue;
+                };
+                let t2 = m.faces[f2 as usize];
+                let Some(j) = (0..3).find(|&j| t2[j] == v && t2[(j + 1) % 3] == u) else {
+                    continue;
+                };
+                let b = t2[(j + 2) % 3];
+                if a == b || owner.contains_key(&(a, b)) || owner.contains_key(&(b, a)) {
+                    continue;
+                }
+                let p = |i: u32| m.vertices[i as usize];
+                if angle(p(a), p(u), p(v)) + angle(p(b), p(v), p(u)) <= std::f64::consts::PI + 1e-9
+                {
+                    continue;
+                }
+                let (Some(n1), Some(n2)) =
+                    (unit_normal(p(u), p(v), p(a)), unit_normal(p(v), p(u), p(b)))
+                else {
+                    continue;
+                };
+                if dot(n1, n2) < cos_flat {
+                    continue;
+                }
+                // The new faces (a, b, v) and (b, a, u) must face as the old ones did.
+                let (Some(m1), Some(m2)) =
+                    (unit_normal(p(a), p(b), p(v)), unit_normal(p(b), p(a), p(u)))
+                else {
+                    continue;
+                };
+                if dot(m1, n1) < cos_flat || dot(m2, n1) < cos_flat {
+                    continue;
+                }
+                m.faces[f1] = [a, b, v];
+                m.faces[f2 as usize] = [b, a, u];
+                owner.remove(&(u, v));
+                owner.remove(&(v, u));
+                for (e, f) in [
+                    ((a, b), f1 as u32),
+                    ((b, v), f1 as u32),
+                    ((v, a), f1 as u32),
+                    ((b, a), f2),
+                    ((a, u), f2),
+                    ((u, b), f2),
+                ] {
+                    owner.insert(e, f);
+                }
+                changed += 1;
+            }
+        }
+        flips += changed;
+        if changed == 0 {
+            break;
+        }
+    }
+    flips
 }
 
 /// `r` decimated to about `target_faces` faces (see the module); `None` when simplifying gives no
@@ -136,6 +227,52 @@ mod tests {
     use crate::correspondence::FacePoint;
     use crate::repair::{repair, RepairSettings};
     use crate::{defects, dist, shapes, validate};
+
+    /// The worst angle of each face (degrees, the largest of its three).
+    fn largest_angles(m: &Mesh) -> Vec<f64> {
+        (0..m.faces.len())
+            .map(|f| {
+                let c = m.corners(f);
+                (0..3)
+                    .map(|k| {
+                        let (u, v) = (
+                            crate::sub(c[(k + 1) % 3], c[k]),
+                            crate::sub(c[(k + 2) % 3], c[k]),
+                        );
+                        crate::norm(crate::cross(u, v))
+                            .atan2(crate::dot(u, v))
+                            .to_degrees()
+                    })
+                    .fold(0.0, f64::max)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn flips_remove_slivers_of_a_decimated_mesh_and_keep_it_closed() {
+        let m = shapes::blob(5);
+        let (pos, idx): (Vec<[f32; 3]>, Vec<u32>) = (
+            m.vertices_f32(),
+            m.faces.iter().flatten().copied().collect(),
+        );
+        let adapter =
+            meshopt::VertexDataAdapter::new(meshopt::typed_to_bytes(&pos), 12, 0).expect("adapter");
+        let out = meshopt::simplify(&idx, &adapter, 3 * 2000, 1.0, meshopt::SimplifyOptions::None, None);
+        let raw = Mesh::new(
+            m.vertices.clone(),
+            out.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
+        );
+        let obtuse = |m: &Mesh| largest_angles(m).iter().filter(|&&a| a > 120.0).count();
+        let mut flipped = raw.clone();
+        let n = flip_to_delaunay(&mut flipped, FLAT_DEGREES);
+        eprintln!("{n} flips; faces over 120°: {} → {}", obtuse(&raw), obtuse(&flipped));
+        assert!(n > 0 && 2 * obtuse(&flipped) < obtuse(&raw));
+        // Converged, still closed and of genus 0 on the used vertices, the area nearly the same.
+        assert_eq!(flip_to_delaunay(&mut flipped, FLAT_DEGREES), 0);
+        let (used, _) = simplify(&m, 2000).expect("simplify");
+        assert!(validate(&used).is_genus0_surface());
+        assert!((flipped.area() - raw.area()).abs() < 0.01 * raw.area());
+    }
 
     #[test]
     fn a_holed_scan_decimates_to_a_closed_surface_that_maps_back_to_the_file() {

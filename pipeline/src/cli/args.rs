@@ -595,7 +595,11 @@ pub(crate) enum Bench {
         #[arg(long, default_value = "out/bench_scale")]
         out: PathBuf,
         /// A's face counts (comma-separated); a count at or below A's own runs A as it is.
-        #[arg(long, value_delimiter = ',', default_value = "10000,50000,200000,500000,1000000")]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "10000,50000,200000,500000,1000000"
+        )]
         faces: Vec<usize>,
         /// Sizes above the decimation threshold and up to this are also run at full resolution
         /// (--max-faces 0).

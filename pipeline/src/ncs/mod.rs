@@ -1006,8 +1006,10 @@ pub fn compare_meshes(
     let (mut m, _) = mesh::io::load_mesh(candidate)?;
     m.transform(norm.centre, norm.scale);
     let bytes = std::fs::metadata(candidate).map(|md| md.len()).unwrap_or(0);
-    let (p2s, p2p, nd) =
-        surface_distance(&Sampled::new(&m, samples, 1), &Sampled::new(&truth, samples, 2));
+    let (p2s, p2p, nd) = surface_distance(
+        &Sampled::new(&m, samples, 1),
+        &Sampled::new(&truth, samples, 2),
+    );
     Ok(MeshCompareReport {
         samples,
         chamfer_p2s: p2s,

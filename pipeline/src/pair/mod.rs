@@ -447,7 +447,11 @@ pub fn decimate_for_stages(
 
 /// The closest points of a decimated surface `m` to its file's vertices, and how far they are
 /// (as a share of the file's bounding-box diagonal).
-fn anchor_points(m: &Mesh, d: &Decimation, diagonal: f64) -> (Vec<FacePoint>, report::DecimationReport) {
+fn anchor_points(
+    m: &Mesh,
+    d: &Decimation,
+    diagonal: f64,
+) -> (Vec<FacePoint>, report::DecimationReport) {
     use rayon::prelude::*;
     let cp = mesh::ClosestPoint::new(m);
     let (pts, dists): (Vec<FacePoint>, Vec<f64>) = d
@@ -900,7 +904,8 @@ pub fn run_loaded(
             stage: Stage::Decimate,
         });
     }
-    let decimate_secs = (dec_a.is_some() || dec_b.is_some()).then(|| t_decimate.elapsed().as_secs_f64());
+    let decimate_secs =
+        (dec_a.is_some() || dec_b.is_some()).then(|| t_decimate.elapsed().as_secs_f64());
     let gt = match &inputs.gt {
         Some((ga, gb)) => Some(load_gt(ga, gb, &ra.file, &rb.file)?),
         None => None,

@@ -67,8 +67,13 @@ pub(crate) fn bench_scale(
                 cmd.args(["--max-faces", "0"]);
             }
             cmd.args(extra).stdout(Stdio::null()).stderr(Stdio::piped());
-            eprintln!("[scale] {nf} faces{}", if full { ", full resolution" } else { "" });
-            let o = cmd.output().with_context(|| format!("cannot run {}", exe.display()))?;
+            eprintln!(
+                "[scale] {nf} faces{}",
+                if full { ", full resolution" } else { "" }
+            );
+            let o = cmd
+                .output()
+                .with_context(|| format!("cannot run {}", exe.display()))?;
             let report = std::fs::read_to_string(dir.join("report.json"))
                 .ok()
                 .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
@@ -121,7 +126,10 @@ const STAGES: [&str; 9] = [
 ];
 
 fn print_table(rows: &[Row]) {
-    println!("| A faces | stages on | {} | total s | peak RSS MiB | Acc mean / median |", STAGES.join(" | "));
+    println!(
+        "| A faces | stages on | {} | total s | peak RSS MiB | Acc mean / median |",
+        STAGES.join(" | ")
+    );
     println!("|---|---|{}---|---|---|", "---|".repeat(STAGES.len()));
     for r in rows {
         let on = if r.full { "full" } else { "default" };
@@ -135,7 +143,11 @@ fn print_table(rows: &[Row]) {
         };
         let secs: Vec<String> = STAGES
             .iter()
-            .map(|s| j["seconds"][s].as_f64().map_or("–".into(), |x| format!("{x:.1}")))
+            .map(|s| {
+                j["seconds"][s]
+                    .as_f64()
+                    .map_or("–".into(), |x| format!("{x:.1}"))
+            })
             .collect();
         let acc = &j["metrics"]["acc_x100"];
         let acc = match (acc["mean"].as_f64(), acc["median"].as_f64()) {
@@ -155,7 +167,10 @@ fn print_table(rows: &[Row]) {
         );
     }
     // Growth of each stage over the default runs: the slope of log s against log faces.
-    let default: Vec<&Row> = rows.iter().filter(|r| !r.full && r.report.is_some()).collect();
+    let default: Vec<&Row> = rows
+        .iter()
+        .filter(|r| !r.full && r.report.is_some())
+        .collect();
     let slopes: Vec<String> = STAGES
         .iter()
         .filter_map(|s| {
@@ -169,7 +184,10 @@ fn print_table(rows: &[Row]) {
             growth(&pts).map(|k| format!("{s} {k:.2}"))
         })
         .collect();
-    println!("\ngrowth exponent (seconds ∝ faces^k, default runs): {}", slopes.join(", "));
+    println!(
+        "\ngrowth exponent (seconds ∝ faces^k, default runs): {}",
+        slopes.join(", ")
+    );
 }
 
 /// Least-squares slope of `y` against `x`; `None` with fewer than two distinct `x`.

@@ -39,7 +39,7 @@ def read_obj(path):
 
 def write_obj(path, v, f):
     with open(path, "w") as out:
-        out.write("".join(f"v {a!r} {b!r} {c!r}\n" for a, b, c in v))
+        out.write("".join(f"v {float(a)!r} {float(b)!r} {float(c)!r}\n" for a, b, c in v))
         out.write("".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in f))
 
 

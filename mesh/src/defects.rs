@@ -42,11 +42,6 @@ impl Default for ScanDamage {
     }
 }
 
-fn diagonal(m: &Mesh) -> f64 {
-    let (lo, hi) = m.bounds();
-    dist(lo, hi)
-}
-
 /// `m` with one duplicated face, one fin (a new face on an existing edge, with a new vertex), one
 /// unreferenced vertex and one flipped face: defects most research files carry.
 pub fn ordinary(m: &Mesh, seed: u64) -> Mesh {
@@ -60,7 +55,7 @@ pub fn ordinary(m: &Mesh, seed: u64) -> Mesh {
     let tip = out.vertices.len() as u32;
     let n = normalize(m.face_normal_scaled(g));
     let mid = scale3(add(m.vertices[a as usize], m.vertices[b as usize]), 0.5);
-    let h = 0.01 * diagonal(m);
+    let h = 0.01 * m.diagonal();
     let away = normalize(crate::sub(mid, m.vertices[c as usize]));
     out.vertices
         .push(add(mid, add(scale3(n, h), scale3(away, h))));
@@ -74,7 +69,7 @@ pub fn ordinary(m: &Mesh, seed: u64) -> Mesh {
 /// `m` damaged like a raw scan (see [`ScanDamage`]).
 pub fn scan(m: &Mesh, d: &ScanDamage) -> Mesh {
     let mut rng = ChaCha8Rng::seed_from_u64(d.seed);
-    let diag = diagonal(m);
+    let diag = m.diagonal();
     let nv = m.vertices.len();
     // Hole centres: farthest points from a random vertex.
     let mut centres: Vec<usize> = Vec::new();

@@ -190,6 +190,12 @@ impl Mesh {
         n.into_iter().map(normalize).collect()
     }
 
+    /// Length of the bounding box's diagonal.
+    pub fn diagonal(&self) -> f64 {
+        let (lo, hi) = self.bounds();
+        dist(lo, hi)
+    }
+
     /// Axis-aligned bounding box (min, max).
     pub fn bounds(&self) -> (Vec3, Vec3) {
         let mut lo = [f64::INFINITY; 3];

@@ -8,7 +8,6 @@
 //! count by fixed factors (4 per Loop level); splitting the globally longest edge first is Rivara's
 //! longest-edge bisection (angles stay bounded below) and reaches any even face count.
 
-use std::collections::hash_map::Entry;
 use std::collections::{BinaryHeap, HashMap};
 
 use crate::{dist, Mesh};
@@ -64,12 +63,7 @@ pub fn refine_to(m: &Mesh, target_faces: usize) -> Mesh {
             ((u, b), f4),
             ((b, mid), f4),
         ] {
-            match owner.entry(e) {
-                Entry::Occupied(mut o) => *o.get_mut() = f,
-                Entry::Vacant(s) => {
-                    s.insert(f);
-                }
-            }
+            owner.insert(e, f);
         }
         for (x, y) in [(u, mid), (mid, v), (mid, a), (mid, b)] {
             heap.push((key(&vertices, x, y), x.min(y), x.max(y)));

@@ -4,7 +4,7 @@
 use rayon::prelude::*;
 use semmap_models::neural::{FitData, FitOptimizer, FitReport, NeuralSettings, NeuralSurface};
 
-use crate::mesh::{dist, ClosestPoint, Mesh};
+use crate::mesh::{ClosestPoint, Mesh};
 use crate::param::square::rotate_cw;
 use crate::param::{SquareParam, Uv, CORNERS};
 
@@ -89,8 +89,7 @@ pub fn distance_to_mesh(
             closest.query(q).map_or(f64::INFINITY, |(_, d)| d)
         })
         .collect();
-    let (lo, hi) = m.bounds();
-    let diag = dist(lo, hi).max(1e-30);
+    let diag = m.diagonal().max(1e-30);
     Ok((
         d.iter().sum::<f64>() / d.len().max(1) as f64 / diag,
         d.iter().copied().fold(0.0, f64::max) / diag,

@@ -38,8 +38,7 @@ fn plural(n: usize, one: &str, many: &str) -> String {
 
 impl Work {
     pub fn new(file: &Mesh) -> Self {
-        let (lo, hi) = file.bounds();
-        let diag = dist(lo, hi);
+        let diag = file.diagonal();
         Work {
             mesh: file.clone(),
             v_origin: (0..file.vertices.len() as u32).collect(),

@@ -7,7 +7,7 @@ use std::collections::HashMap;
 
 use super::{RepairAction, RepairKind, Repaired, FILL, SPLIT};
 use crate::closest::ClosestPoint;
-use crate::{add, scale3, Mesh, SurfacePoint};
+use crate::{add, scale3, Mesh, SurfacePoint, Vec3};
 
 /// `m` simplified to about `target_faces` faces, and each vertex's index in `m` ([`FILL`] for one
 /// added by repairing the result); `None` when no closed genus-0 surface came out.
@@ -70,16 +70,12 @@ pub const FLAT_DEGREES: f64 = 12.0;
 /// same way and the mesh manifold: the edge collapses leave slivers, which the layout and the
 /// map's fold measures handle badly. The vertices do not move; a few passes, each over every edge.
 pub fn flip_to_delaunay(m: &mut Mesh, flat_degrees: f64) -> usize {
-    use crate::{cross, dot, norm, sub};
+    use crate::{cross, dot, normalize, sub};
     let cos_flat = flat_degrees.to_radians().cos();
-    let angle = |p: [f64; 3], a: [f64; 3], b: [f64; 3]| {
-        let (u, v) = (sub(a, p), sub(b, p));
-        norm(cross(u, v)).atan2(dot(u, v))
-    };
-    let unit_normal = |a: [f64; 3], b: [f64; 3], c: [f64; 3]| {
-        let n = cross(sub(b, a), sub(c, a));
-        let l = norm(n);
-        (l > 0.0).then(|| [n[0] / l, n[1] / l, n[2] / l])
+    // The unit normal of a triangle, `None` for a degenerate one.
+    let unit_normal = |a, b, c| {
+        let n = normalize(cross(sub(b, a), sub(c, a)));
+        (n != [0.0; 3]).then_some(n)
     };
     let mut owner: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * m.faces.len());
     for (f, t) in m.faces.iter().enumerate() {
@@ -106,7 +102,8 @@ pub fn flip_to_delaunay(m: &mut Mesh, flat_degrees: f64) -> usize {
                     continue;
                 }
                 let p = |i: u32| m.vertices[i as usize];
-                if angle(p(a), p(u), p(v)) + angle(p(b), p(v), p(u)) <= std::f64::consts::PI + 1e-9
+                if corner_angle(p(a), p(u), p(v)) + corner_angle(p(b), p(v), p(u))
+                    <= std::f64::consts::PI + 1e-9
                 {
                     continue;
                 }
@@ -150,6 +147,12 @@ pub fn flip_to_delaunay(m: &mut Mesh, flat_degrees: f64) -> usize {
         }
     }
     flips
+}
+
+/// The angle (radians) at corner `p` of the triangle (p, a, b).
+fn corner_angle(p: Vec3, a: Vec3, b: Vec3) -> f64 {
+    let (u, v) = (crate::sub(a, p), crate::sub(b, p));
+    crate::norm(crate::cross(u, v)).atan2(crate::dot(u, v))
 }
 
 /// `r` decimated to about `target_faces` faces (see the module); `None` when simplifying gives no
@@ -234,15 +237,7 @@ mod tests {
             .map(|f| {
                 let c = m.corners(f);
                 (0..3)
-                    .map(|k| {
-                        let (u, v) = (
-                            crate::sub(c[(k + 1) % 3], c[k]),
-                            crate::sub(c[(k + 2) % 3], c[k]),
-                        );
-                        crate::norm(crate::cross(u, v))
-                            .atan2(crate::dot(u, v))
-                            .to_degrees()
-                    })
+                    .map(|k| corner_angle(c[k], c[(k + 1) % 3], c[(k + 2) % 3]).to_degrees())
                     .fold(0.0, f64::max)
             })
             .collect()
@@ -257,7 +252,14 @@ mod tests {
         );
         let adapter =
             meshopt::VertexDataAdapter::new(meshopt::typed_to_bytes(&pos), 12, 0).expect("adapter");
-        let out = meshopt::simplify(&idx, &adapter, 3 * 2000, 1.0, meshopt::SimplifyOptions::None, None);
+        let out = meshopt::simplify(
+            &idx,
+            &adapter,
+            3 * 2000,
+            1.0,
+            meshopt::SimplifyOptions::None,
+            None,
+        );
         let raw = Mesh::new(
             m.vertices.clone(),
             out.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
@@ -265,7 +267,11 @@ mod tests {
         let obtuse = |m: &Mesh| largest_angles(m).iter().filter(|&&a| a > 120.0).count();
         let mut flipped = raw.clone();
         let n = flip_to_delaunay(&mut flipped, FLAT_DEGREES);
-        eprintln!("{n} flips; faces over 120°: {} → {}", obtuse(&raw), obtuse(&flipped));
+        eprintln!(
+            "{n} flips; faces over 120°: {} → {}",
+            obtuse(&raw),
+            obtuse(&flipped)
+        );
         assert!(n > 0 && 2 * obtuse(&flipped) < obtuse(&raw));
         // Converged, still closed and of genus 0 on the used vertices, the area nearly the same.
         assert_eq!(flip_to_delaunay(&mut flipped, FLAT_DEGREES), 0);
@@ -294,10 +300,7 @@ mod tests {
         let over_fill = d.face_origin.iter().filter(|&&o| o == FILL).count();
         assert!(fills > 0 && over_fill > 0 && over_fill * 10 < d.mesh.faces.len());
         // A point of the decimated surface lands on the file's real surface nearby.
-        let diag = {
-            let (lo, hi) = clean.bounds();
-            dist(lo, hi)
-        };
+        let diag = clean.diagonal();
         for f in (0..d.mesh.faces.len()).step_by(97) {
             let p = FacePoint::new(f as u32, [0.2, 0.3, 0.5]);
             let (q, in_hole) = d.to_file(p);

@@ -403,19 +403,24 @@ pub struct Decimation {
     from_faces: usize,
 }
 
-/// `r` decimated to `max_faces` when it has more ([`PairSettings::max_faces`]); the decimated
+/// The face count `r` is decimated to for the stages: `max_faces` when it has more
+/// ([`PairSettings::max_faces`]), else `None`.
+pub fn decimation_target(r: &Repaired, max_faces: Option<usize>) -> Option<usize> {
+    max_faces.filter(|&n| r.mesh.faces.len() > n)
+}
+
+/// `r` decimated to `target` faces ([`decimation_target`]; `None`: as it is); the decimated
 /// surface and its [`Decimation`], or `r` as it is. A surface that does not decimate to a closed
 /// genus-0 one stays at full resolution, with a warning.
 pub fn decimate_for_stages(
     r: Repaired,
-    max_faces: Option<usize>,
+    target: Option<usize>,
     name: &str,
     path: &Path,
     progress: Progress,
 ) -> (Repaired, Option<Decimation>) {
-    let n = match max_faces {
-        Some(n) if r.mesh.faces.len() > n => n,
-        _ => return (r, None),
+    let Some(n) = target else {
+        return (r, None);
     };
     let anchors = r
         .vertex_of_file
@@ -472,41 +477,47 @@ fn anchor_points(
     (pts, rep)
 }
 
-/// The tables of a map made on decimated surfaces, at every vertex of the files: each file vertex
-/// of a decimated side through h (or h⁻¹ for B) from its closest point on the decimated surface.
-#[allow(clippy::too_many_arguments)]
-fn full_resolution_tables(
-    tables: &mut FileTables,
+/// The file tables of a map: a side at full resolution as [`FileTables::new`] makes it, a decimated
+/// side at every vertex of its file, through h (or h⁻¹ for B) from the vertex's closest point on
+/// the decimated surface.
+fn tables_for_files(
+    stage: &MapStage,
     decimation: [Option<&Decimation>; 2],
     (a, b): (&Mesh, &Mesh),
-    (h, pa, pb): (&MapH, &SquareParam, &SquareParam),
     (ra, rb): (&Repaired, &Repaired),
-) -> Result<[Option<report::DecimationReport>; 2], PairError> {
+) -> Result<(FileTables, [Option<report::DecimationReport>; 2]), PairError> {
     use rayon::prelude::*;
-    let diagonal = |m: &Mesh| {
-        let (lo, hi) = m.bounds();
-        mesh::dist(lo, hi)
+    let (h, pa, pb) = (&stage.h, &stage.pa, &stage.pb);
+    let mut reports = [None, None];
+    let (a_to_b, a_to_b_in_hole) = match decimation[0] {
+        None => ra.file_table(&stage.map.a_to_b, rb),
+        Some(d) => {
+            let (pts, rep) = anchor_points(a, d, ra.file.diagonal());
+            reports[0] = Some(rep);
+            crate::map::apply(h, pa, pb, &pts)?
+                .into_par_iter()
+                .map(|p| rb.to_file(crate::metrics::as_written(&p)))
+                .unzip()
+        }
     };
-    let mut out = [None, None];
-    if let Some(d) = decimation[0] {
-        let (pts, rep) = anchor_points(a, d, diagonal(&ra.file));
-        let images = crate::map::apply(h, pa, pb, &pts)?;
-        (tables.a_to_b, tables.a_to_b_in_hole) = images
-            .into_par_iter()
-            .map(|p| rb.to_file(crate::metrics::as_written(&p)))
-            .unzip();
-        out[0] = Some(rep);
-    }
-    if let Some(d) = decimation[1] {
-        let (pts, rep) = anchor_points(b, d, diagonal(&rb.file));
-        let images = crate::map::apply_inverse(h, a, pa, pb, &pts)?;
-        (tables.b_to_a, tables.b_to_a_in_hole) = images
-            .into_par_iter()
-            .map(|p| ra.to_file(crate::metrics::as_written(&p)))
-            .unzip();
-        out[1] = Some(rep);
-    }
-    Ok(out)
+    let (b_to_a, b_to_a_in_hole) = match decimation[1] {
+        None => rb.file_table(&stage.map.b_to_a, ra),
+        Some(d) => {
+            let (pts, rep) = anchor_points(b, d, rb.file.diagonal());
+            reports[1] = Some(rep);
+            crate::map::apply_inverse(h, a, pa, pb, &pts)?
+                .into_par_iter()
+                .map(|p| ra.to_file(crate::metrics::as_written(&p)))
+                .unzip()
+        }
+    };
+    let tables = FileTables {
+        a_to_b,
+        b_to_a,
+        a_to_b_in_hole,
+        b_to_a_in_hole,
+    };
+    Ok((tables, reports))
 }
 
 /// Ground-truth correspondences of a pair (`.vts`, 1-based), checked against the meshes and each other.
@@ -889,16 +900,19 @@ pub fn run_loaded(
     let mut times = report::Seconds::new();
     let mut t = started;
     let t_decimate = Instant::now();
-    let large = |r: &Repaired| s.max_faces.is_some_and(|n| r.mesh.faces.len() > n);
-    let decimating = large(&ra) || large(&rb);
+    let targets = [
+        decimation_target(&ra, s.max_faces),
+        decimation_target(&rb, s.max_faces),
+    ];
+    let decimating = targets.iter().any(Option::is_some);
     if decimating {
         progress(Event::Start {
             stage: Stage::Decimate,
             steps: 0,
         });
     }
-    let (ra, dec_a) = decimate_for_stages(ra, s.max_faces, "A", &inputs.a, progress);
-    let (rb, dec_b) = decimate_for_stages(rb, s.max_faces, "B", &inputs.b, progress);
+    let (ra, dec_a) = decimate_for_stages(ra, targets[0], "A", &inputs.a, progress);
+    let (rb, dec_b) = decimate_for_stages(rb, targets[1], "B", &inputs.b, progress);
     if decimating {
         progress(Event::Finish {
             stage: Stage::Decimate,
@@ -1072,21 +1086,20 @@ pub fn run_loaded(
         times.insert(name.to_string(), secs);
     }
     t = Instant::now();
-    let mut tables = FileTables::new(&stage.map, &ra, &rb);
-    if dec_a.is_some() || dec_b.is_some() {
+    let decimated = dec_a.is_some() || dec_b.is_some();
+    if decimated {
         progress(Event::Start {
             stage: Stage::Tables,
             steps: 0,
         });
     }
-    let decimation = full_resolution_tables(
-        &mut tables,
+    let (tables, decimation) = tables_for_files(
+        &stage,
         [dec_a.as_ref(), dec_b.as_ref()],
         (&a, &b),
-        (&stage.h, &stage.pa, &stage.pb),
         (&ra, &rb),
     )?;
-    if dec_a.is_some() || dec_b.is_some() {
+    if decimated {
         progress(Event::Finish {
             stage: Stage::Tables,
         });

@@ -563,6 +563,108 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
         !r.status.success() && err.contains("points.txt:2") && err.contains("out of range"),
         "{err}"
     );
+    // NCS fits aligned through the saved map (`ncs fit --map`): both laid out on A's square, A's at
+    // its own vertices (nothing moves, nothing flips), B's through h⁻¹ (the pull-back flips no more
+    // than a table does); the transfer between them is not warned about, and decodes closed. Here A
+    // and B are one file, so the side must be given.
+    let tiny = |side: &'static str, out_ncs: &str| -> std::process::Output {
+        run(&[
+            "ncs",
+            "fit",
+            s,
+            "--map",
+            o,
+            "--side",
+            side,
+            "--params",
+            "25k",
+            "--iterations",
+            "20",
+            "--coarse-iterations",
+            "100",
+            "--blocks",
+            "2",
+            "--device",
+            "cpu",
+            "--out",
+            out_ncs,
+        ])
+    };
+    let ncs_a = dir.path().join("a.ncs");
+    let ncs_b = dir.path().join("b.ncs");
+    let (na, nb) = (ncs_a.to_str().expect("path"), ncs_b.to_str().expect("path"));
+    for (side, path) in [("a", na), ("b", nb)] {
+        let r = tiny(side, path);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        assert!(
+            String::from_utf8_lossy(&r.stdout).contains("aligned on A's square"),
+            "{}",
+            String::from_utf8_lossy(&r.stdout)
+        );
+    }
+    let aligned = |p: &std::path::Path| {
+        semmap::ncs::NcsFile::read(p)
+            .expect("ncs")
+            .header
+            .aligned
+            .expect("aligned")
+    };
+    let (al_a, al_b) = (aligned(&ncs_a), aligned(&ncs_b));
+    assert_eq!(
+        (al_a.side, al_b.side),
+        (semmap::ncs::Side::A, semmap::ncs::Side::B)
+    );
+    assert_eq!(al_a.map, al_b.map, "one map, one hash");
+    assert!(
+        al_a.distance < 1e-9 && al_a.flipped_percent == 0.0,
+        "{al_a:?}"
+    );
+    assert!(
+        al_b.distance < 1e-9 && al_b.flipped_percent < 1.0,
+        "{al_b:?}"
+    );
+    let r = run(&[
+        "ncs",
+        "fit",
+        s,
+        "--map",
+        o,
+        "--iterations",
+        "5",
+        "--out",
+        na,
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("both A and B") && err.contains("--side"),
+        "{err}"
+    );
+    let moved = dir.path().join("moved.ncs");
+    let mv = moved.to_str().expect("path");
+    let r = run(&["ncs", "transfer", na, "--onto", nb, "--out", mv]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(
+        r.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let decoded = dir.path().join("moved.ply");
+    let r = run(&[
+        "ncs",
+        "decode",
+        mv,
+        "--resolution",
+        "24",
+        "--out",
+        decoded.to_str().expect("path"),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let r = run(&["check", decoded.to_str().expect("path"), "--no-repair"]);
+    assert!(
+        r.status.success() && String::from_utf8_lossy(&r.stdout).contains("closed genus-0"),
+        "{}",
+        String::from_utf8_lossy(&r.stdout)
+    );
     // Stage cache: the first run computed and stored; a run with another distillation setting reuses
     // matches and cones (same matches, same cones); a damaged entry is not trusted.
     let report = || -> serde_json::Value {

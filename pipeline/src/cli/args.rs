@@ -487,8 +487,16 @@ pub(crate) enum NcsCommand {
         lr_fine: f64,
         /// Cone vertices `root,a,c` of the global parametrization (for aligned fits, e.g. meshes of one
         /// connectivity for `ncs transfer`); default: spread by farthest points.
-        #[arg(long, value_delimiter = ',', num_args = 3)]
+        #[arg(long, value_delimiter = ',', num_args = 3, conflicts_with = "map")]
         cones: Option<Vec<u32>>,
+        /// Lay MESH out on A's square of this saved map (the output folder of `semmap A B`), for
+        /// `ncs transfer` between the map's two shapes: side A at its closest points on A, side B
+        /// through h⁻¹. MESH may be a refined or remeshed copy of its side.
+        #[arg(long)]
+        map: Option<PathBuf>,
+        /// Which shape of --map MESH is (a or b); default: the side whose file has MESH's bytes.
+        #[arg(long, requires = "map")]
+        side: Option<semmap::ncs::Side>,
         /// No patches: a plain MLP surface (the coarse MLP widened to the same parameter budget,
         /// trained for all the time) — the baseline NCS is measured against.
         #[arg(long)]

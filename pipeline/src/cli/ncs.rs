@@ -23,6 +23,8 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
             lr_coarse,
             lr_fine,
             cones,
+            map,
+            side,
             plain,
             precision,
             device,
@@ -39,6 +41,7 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
                 iterations,
                 minutes,
                 cones: cones.map(|c| [c[0], c[1], c[2]]),
+                align: map.map(|map| ncs::Alignment { map, side }),
                 precision: match precision {
                     PrecisionArg::Fp32 => ncs::Precision::Fp32,
                     PrecisionArg::Fp16 => ncs::Precision::Fp16,
@@ -86,6 +89,14 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
                 r.sample_error_max,
                 out.display()
             );
+            if let Some(a) = &f.file.header.aligned {
+                println!(
+                    "aligned on A's square of {} as side {:?} ({:.2} % of faces flipped by the pull-back)",
+                    s.align.as_ref().map(|x| x.map.display().to_string()).unwrap_or_default(),
+                    a.side,
+                    a.flipped_percent
+                );
+            }
         }
         NcsCommand::Decode {
             model,

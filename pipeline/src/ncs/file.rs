@@ -72,6 +72,10 @@ pub struct Header {
     pub cones: [u32; 3],
     /// Whether decoding grid triangles are flipped to keep the source's orientation.
     pub flip: bool,
+    /// The pair map the global parametrization was aligned through (`ncs fit --map`): fits
+    /// through one map share A's square, whatever their cones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub aligned: Option<super::Aligned>,
     /// The source mesh: file name, vertex and face counts (for `transfer`'s alignment check).
     pub source: String,
     pub source_vertices: usize,

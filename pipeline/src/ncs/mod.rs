@@ -22,6 +22,7 @@
 //!   bottom with right about c): a closed mesh for a closed input. Paired side points are decoded
 //!   through different patches and merged to their mean.
 
+pub mod align;
 pub mod file;
 
 use std::path::{Path, PathBuf};
@@ -33,6 +34,7 @@ use crate::mesh::topology::UnionFind;
 use crate::mesh::{self, validate, Mesh, MeshError, SurfacePoint, Topology};
 use crate::param::square::rotate_cw;
 use crate::param::{Cones, LayoutSettings, ParamError, SquareParam, CORNERS};
+pub use align::{Aligned, Alignment, Side};
 pub use file::{Header, NcsFile, NcsFileError, Precision, TensorEntry};
 
 #[derive(Debug, thiserror::Error)]
@@ -152,6 +154,9 @@ pub struct FitSettings {
     pub per_patch: usize,
     /// Cone vertices (root, a, c) of the global parametrization; `None`: spread by farthest points.
     pub cones: Option<[u32; 3]>,
+    /// Lay the mesh out on A's square of a saved pair map (for `ncs transfer` between two shapes):
+    /// [`align`].
+    pub align: Option<Alignment>,
     pub precision: Precision,
     pub train: NcsSettings,
     /// No patches: the coarse MLP alone, widened to the parameter budget (a plain MLP surface of
@@ -174,6 +179,7 @@ impl Default for FitSettings {
             minutes: 8.0,
             per_patch: 1024,
             cones: None,
+            align: None,
             precision: Precision::Fp32,
             train: NcsSettings::default(),
             plain: false,
@@ -214,6 +220,8 @@ pub struct Prepared {
     pub halved: usize,
     pub data: NcsData,
     pub flip: bool,
+    /// The map the layout was aligned through (`FitSettings::align`).
+    pub aligned: Option<Aligned>,
 }
 
 /// Load, check, normalize and lay out MESH; cover it with patches for `config`'s budget; sample.
@@ -226,33 +234,28 @@ pub fn prepare(path: &Path, s: &FitSettings) -> Result<Prepared, NcsError> {
             loops: v.boundary_loops,
         });
     }
+    // An aligned layout is found in file coordinates (closest points on the map's surface); a
+    // layout is combinatorial, so it holds for the normalized copy too.
+    let aligned = match &s.align {
+        Some(al) => Some(align::aligned_param(path, &mesh, al)?),
+        None => None,
+    };
     let norm = mesh.normalize_unit_box();
     let topo = Topology::new(&mesh);
     let perr = |source| NcsError::Param {
         path: path.to_path_buf(),
         source,
     };
-    let param = match s.cones {
-        Some([root, a, c]) => {
-            for cone in [root, a, c] {
-                if cone as usize >= mesh.vertices.len() {
-                    return Err(NcsError::Cone {
-                        path: path.to_path_buf(),
-                        cone,
-                        vertices: mesh.vertices.len(),
-                    });
-                }
-            }
-            SquareParam::new_any_root(
-                &mesh,
-                &topo,
-                Cones { root, a, c },
-                &LayoutSettings::default(),
-            )
-        }
-        None => SquareParam::for_shape(&mesh, &topo, &LayoutSettings::default()),
-    }
-    .map_err(perr)?;
+    let (param, aligned) = match aligned {
+        Some((p, a)) => (p, Some(a)),
+        None => (
+            own_layout(path, &mesh, &topo, s.cones).map_err(|e| match e {
+                Err(p) => perr(p),
+                Ok(e) => e,
+            })?,
+            None,
+        ),
+    };
     // Orientation: whether the layout turns the mesh's faces clockwise.
     let neg = (0..mesh.faces.len())
         .filter(|&f| crate::param::square::signed_area(param.face_uvs(f as u32)) < 0.0)
@@ -306,7 +309,34 @@ pub fn prepare(path: &Path, s: &FitSettings) -> Result<Prepared, NcsError> {
         halved,
         data,
         flip,
+        aligned,
     })
+}
+
+/// The mesh's own global parametrization: through the given cones, or spread ones. `Err(Ok(_))`:
+/// a cone that is not a vertex; `Err(Err(_))`: the layout failed.
+fn own_layout(
+    path: &Path,
+    mesh: &Mesh,
+    topo: &Topology,
+    cones: Option<[u32; 3]>,
+) -> Result<SquareParam, Result<NcsError, ParamError>> {
+    match cones {
+        Some([root, a, c]) => {
+            for cone in [root, a, c] {
+                if cone as usize >= mesh.vertices.len() {
+                    return Err(Ok(NcsError::Cone {
+                        path: path.to_path_buf(),
+                        cone,
+                        vertices: mesh.vertices.len(),
+                    }));
+                }
+            }
+            SquareParam::new_any_root(mesh, topo, Cones { root, a, c }, &LayoutSettings::default())
+        }
+        None => SquareParam::for_shape(mesh, topo, &LayoutSettings::default()),
+    }
+    .map_err(Err)
 }
 
 /// The layout's Jacobian metric JᵀJ at input face `f`, in the frame of `param.face_uvs(f)`.
@@ -636,6 +666,7 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
         scale: prep.norm.scale,
         cones: prep.param.cut.cones.as_array(),
         flip: prep.flip,
+        aligned: prep.aligned.clone(),
         source: path
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -846,12 +877,8 @@ pub fn edit(file: &NcsFile, scale: f64) -> Result<NcsFile, NcsError> {
     Ok(out)
 }
 
-/// `semmap ncs transfer`: SRC's detail (patches, codes, CNN, fine MLP) on TGT's coarse shape, in
-/// TGT's coordinates. The global parametrizations must be aligned (the same cones on meshes of
-/// one connectivity, or cones placed at corresponding points); what speaks against it is returned
-/// as warnings.
-pub fn transfer(src: &NcsFile, tgt: &NcsFile) -> Result<(NcsFile, Vec<String>), NcsError> {
-    let mut warnings = Vec::new();
+/// What speaks against two unaligned fits sharing a layout: other cones, another mesh size.
+fn same_layout_warnings(src: &NcsFile, tgt: &NcsFile, warnings: &mut Vec<String>) {
     if src.header.cones != tgt.header.cones {
         warnings.push(format!(
             "the cones differ (source {:?}, target {:?}): the global parametrizations are aligned only if they are corresponding points",
@@ -863,6 +890,31 @@ pub fn transfer(src: &NcsFile, tgt: &NcsFile) -> Result<(NcsFile, Vec<String>), 
             "the meshes differ in size ({} and {} vertices): same cone indices do not mean corresponding points",
             src.header.source_vertices, tgt.header.source_vertices
         ));
+    }
+}
+
+/// `semmap ncs transfer`: SRC's detail (patches, codes, CNN, fine MLP) on TGT's coarse shape, in
+/// TGT's coordinates. The global parametrizations must be aligned: both fitted through one pair
+/// map (`FitSettings::align`, the way between two shapes), or the same cones on meshes of one
+/// connectivity; what speaks against it is returned as warnings.
+pub fn transfer(src: &NcsFile, tgt: &NcsFile) -> Result<(NcsFile, Vec<String>), NcsError> {
+    let mut warnings = Vec::new();
+    match (&src.header.aligned, &tgt.header.aligned) {
+        (Some(a), Some(b)) if a.map == b.map => {
+            if a.side == b.side {
+                warnings.push(format!(
+                    "both were fitted as side {:?} of one map: the same shape's layout, not two shapes aligned",
+                    a.side
+                ));
+            }
+        }
+        (Some(_), Some(_)) => warnings.push(
+            "the two were aligned through different maps: their squares do not correspond".into(),
+        ),
+        (Some(_), None) | (None, Some(_)) => warnings.push(
+            "only one of the two was fitted through a map (`ncs fit --map DIR`): fit both through it".into(),
+        ),
+        (None, None) => same_layout_warnings(src, tgt, &mut warnings),
     }
     let mut out = src.clone();
     for (t, w) in out.header.tensors.iter().zip(out.weights.iter_mut()) {
@@ -885,6 +937,7 @@ pub fn transfer(src: &NcsFile, tgt: &NcsFile) -> Result<(NcsFile, Vec<String>), 
     out.header.scale = tgt.header.scale;
     out.header.flip = tgt.header.flip;
     out.header.source = format!("{} detail on {}", src.header.source, tgt.header.source);
+    out.header.aligned = tgt.header.aligned.clone();
     Ok((out, warnings))
 }
 

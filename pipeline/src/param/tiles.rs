@@ -142,6 +142,73 @@ pub fn fold(p: Uv) -> (Uv, Turn) {
     (q, g)
 }
 
+/// The copies of square point `p` (under the group the square's seams generate) in the tiles
+/// around `near`'s, nearest first: where a triangle whose corners were each folded into the square
+/// lies again in one piece.
+pub fn copies_near(p: Uv, near: Uv) -> Vec<Uv> {
+    let (i0, j0) = tile_of(near);
+    let mut out: Vec<(f64, Uv)> = Vec::with_capacity(9);
+    for i in i0 - 1..=i0 + 1 {
+        for j in j0 - 1..=j0 + 1 {
+            let Some(g) = table().get(&(i, j)) else {
+                continue;
+            };
+            // g maps tile (i, j) onto the square: the copy of p in that tile is g⁻¹(p).
+            let q = rot((4 - g.k) % 4, [p[0] - g.t[0], p[1] - g.t[1]]);
+            out.push(((q[0] - near[0]).powi(2) + (q[1] - near[1]).powi(2), q));
+        }
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out.into_iter().map(|(_, q)| q).collect()
+}
+
+/// The copy of square point `p` nearest `near` ([`copies_near`]).
+pub fn unfold_near(p: Uv, near: Uv) -> Uv {
+    copies_near(p, near).first().copied().unwrap_or(p)
+}
+
+/// A triangle whose corners were each folded into the square, in one piece again: corner `r` as
+/// given, the other two at nearby copies. Around a cone the copies of a point are equally far from
+/// it, and a face spanning most of the cone's angle has a turned-over copy with a smaller perimeter,
+/// so the orientation (`sign` > 0: counter-clockwise) decides among the small candidates.
+pub fn unfold_triangle(t: [Uv; 3], r: usize, sign: f64) -> [Uv; 3] {
+    let (n1, n2) = ((r + 1) % 3, (r + 2) % 3);
+    let c1 = copies_near(t[n1], t[r]);
+    let c2 = copies_near(t[n2], t[r]);
+    let d = |a: Uv, b: Uv| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let mut best: Option<(f64, bool, [Uv; 3])> = None;
+    let mut cands = Vec::with_capacity(c1.len() * c2.len());
+    for &p1 in &c1 {
+        for &p2 in &c2 {
+            let mut u = [t[r]; 3];
+            u[n1] = p1;
+            u[n2] = p2;
+            let per = d(u[0], u[1]) + d(u[1], u[2]) + d(u[2], u[0]);
+            let area = 0.5
+                * ((u[1][0] - u[0][0]) * (u[2][1] - u[0][1])
+                    - (u[2][0] - u[0][0]) * (u[1][1] - u[0][1]));
+            cands.push((per, area * sign > 0.0, u));
+        }
+    }
+    // Among the copies no more than twice the least perimeter (away from a cone only the right
+    // ones; at a cone the triangle and its turned copies), the right orientation first, then the
+    // least perimeter. A face the pull-back really turns over keeps its least-perimeter copy.
+    let least = cands.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
+    for c in cands {
+        if c.0 > 2.0 * least + 1e-12 {
+            continue;
+        }
+        let better = match &best {
+            None => true,
+            Some(b) => (c.1 && !b.1) || (c.1 == b.1 && c.0 < b.0),
+        };
+        if better {
+            best = Some(c);
+        }
+    }
+    best.map(|b| b.2).unwrap_or(t)
+}
+
 /// Points spread evenly along the square's top side (`n_top`, paired with the left side by the
 /// quarter turn about a: corner index 1) and its bottom side (`n_bottom`, paired with the right side
 /// about c: 3), from the root's corner on: where an orbifold layout's seam conditions are asked on
@@ -324,6 +391,62 @@ mod tests {
                 "{p:?} → {q:?}"
             );
             assert!(close(g.apply(p), q));
+        }
+    }
+
+    #[test]
+    fn unfold_near_undoes_the_fold_of_a_small_triangle() {
+        // A small triangle anywhere near the square: its corners folded one by one land on
+        // different sides of a seam; unfolded next to the first corner they are the triangle again,
+        // up to the one group element that folds the first corner.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..2000 {
+            let c = [rng.random_range(-1.3..1.3), rng.random_range(-1.3..1.3)];
+            // Around a corner (a cone) the copies of a point close in on each other.
+            if CORNERS
+                .iter()
+                .any(|k| (c[0] - k[0]).hypot(c[1] - k[1]) < 0.25)
+            {
+                continue;
+            }
+            let t = [0, 1, 2].map(|_| {
+                [
+                    c[0] + rng.random_range(-0.05..0.05),
+                    c[1] + rng.random_range(-0.05..0.05),
+                ]
+            });
+            let (f0, g) = fold(t[0]);
+            for p in &t[1..] {
+                let q = unfold_near(fold(*p).0, f0);
+                assert!(close(q, g.apply(*p)), "{t:?}: {q:?} vs {:?}", g.apply(*p));
+            }
+        }
+    }
+
+    #[test]
+    fn unfold_triangle_at_a_cone_keeps_the_orientation() {
+        // Triangles with a corner on cone a (the square's corner (-1, 1), 90° around it): the other
+        // two corners' copies are all equally far from the cone, so only the orientation tells the
+        // triangle's own copies from its mirror's.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..500 {
+            let r = rng.random_range(0.01..0.1);
+            let th = rng.random_range(0.0..std::f64::consts::TAU);
+            let dth = rng.random_range(0.3..1.5);
+            let at = |a: f64| [CORNERS[1][0] + r * a.cos(), CORNERS[1][1] + r * a.sin()];
+            let t = [CORNERS[1], at(th), at(th + dth)];
+            let folded = t.map(|p| fold(p).0);
+            let (_, g) = fold(t[1]);
+            let u = unfold_triangle(folded, 1, 1.0);
+            for k in 0..3 {
+                let want = g.apply(t[k]);
+                assert!(
+                    (u[k][0] - want[0]).abs() < 1e-9 && (u[k][1] - want[1]).abs() < 1e-9,
+                    "{t:?} → {u:?}"
+                );
+            }
         }
     }
 

@@ -54,10 +54,11 @@ def warp(v, lo, hi):
 
 
 def render(semmap, mesh, out_png, size):
+    """The side view (heading 90°)."""
     d = out_png.with_suffix("")
-    run([semmap, "render", mesh, "--views", "1x1", "--size", size, "--lights", "white", "--out", d])
+    run([semmap, "render", mesh, "--views", "4x1", "--size", size, "--lights", "white", "--out", d])
     pngs = sorted(d.glob("*.png"))
-    return pngs[0]
+    return pngs[1]
 
 
 def main():
@@ -72,6 +73,7 @@ def main():
     ap.add_argument("--minutes", default="3")
     ap.add_argument("--size", default="320")
     ap.add_argument("--picture", type=Path, help="also copy the picture here")
+    ap.add_argument("--reuse-pair", action="store_true", help="keep OUT/pair when it holds a map")
     args, extra = ap.parse_known_args()
     extra = [a for a in extra if a != "--"]
     o = args.out
@@ -96,9 +98,10 @@ def main():
 
     t0 = time.time()
     pair = o / "pair"
-    r = subprocess.run([sm, str(S), str(T), "--out", str(pair), *extra], capture_output=True, text=True)
-    if r.returncode != 0:
-        sys.exit(r.stderr[-800:])
+    if not (args.reuse_pair and (pair / "map_h.json").is_file()):
+        r = subprocess.run([sm, str(S), str(T), "--out", str(pair), *extra], capture_output=True, text=True)
+        if r.returncode != 0:
+            sys.exit(r.stderr[-800:])
     pair_s = time.time() - t0
     rep = json.loads((pair / "report.json").read_text())
 
@@ -144,7 +147,7 @@ def main():
     for label, mesh in tiles:
         png = render(sm, mesh, o / f"render_{mesh.stem}.png", args.size)
         im = Image.open(png).convert("RGB")
-        ImageDraw.Draw(im).text((8, 8), label, fill=(0, 0, 0))
+        ImageDraw.Draw(im).text((8, 8), label, fill=(255, 255, 255))
         imgs.append(im)
     w, h = imgs[0].size
     sheet = Image.new("RGB", (w * len(imgs), h), "white")

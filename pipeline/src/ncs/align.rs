@@ -13,6 +13,8 @@
 
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
+
 use crate::mesh::{self, closest::ClosestPoint, FacePoint, Mesh, SurfacePoint};
 use crate::pair::SavedMap;
 use crate::param::square::{Uv, CORNERS};
@@ -112,16 +114,19 @@ pub fn aligned_param(
     };
     // Each vertex's closest point on the side's surface.
     let cp = ClosestPoint::new(on);
-    let mut points = Vec::with_capacity(mesh.vertices.len());
+    let found: Vec<Option<(FacePoint, f64)>> = mesh
+        .vertices
+        .par_iter()
+        .map(|&v| match cp.query(v)? {
+            (SurfacePoint::Face { f, bary }, d) => Some((FacePoint::new(f, bary), d)),
+            _ => None,
+        })
+        .collect();
+    let mut points = Vec::with_capacity(found.len());
     let mut dsum = 0.0;
-    for &v in &mesh.vertices {
-        let (p, d) = cp
-            .query(v)
-            .ok_or_else(|| err("the map's surface has no faces".into()))?;
-        let SurfacePoint::Face { f, bary } = p else {
-            return Err(err("closest point not on a face".into()));
-        };
-        points.push(FacePoint::new(f, bary));
+    for x in found {
+        let (p, d) = x.ok_or_else(|| err("the map's surface has no faces".into()))?;
+        points.push(p);
         dsum += d;
     }
     let distance = dsum / mesh.vertices.len().max(1) as f64 / on.diagonal().max(1e-300);
@@ -144,10 +149,30 @@ pub fn aligned_param(
         )
         .map_err(|e| err(e.to_string()))?,
     };
-    let uv: Vec<Uv> = on_a
+    let mut uv: Vec<Uv> = on_a
         .iter()
         .map(|p| loaded.layout_a.uv_in_face(p.face, p.bary))
         .collect();
+    // The side's cones, as the mesh's nearest vertices, sit exactly on their corners of the square
+    // (root (1, 1), a (−1, 1), c (1, −1)): h⁻¹ is least sure there, and a fan around a cone closes
+    // only about the corner itself.
+    let nearest = |x: u32| -> u32 {
+        let p = on.vertices[x as usize];
+        (0..mesh.vertices.len())
+            .min_by(|&i, &j| {
+                mesh::dist(mesh.vertices[i], p).total_cmp(&mesh::dist(mesh.vertices[j], p))
+            })
+            .unwrap_or(0) as u32
+    };
+    let k = layout.cut.cones;
+    let cones = Cones {
+        root: nearest(k.root),
+        a: nearest(k.a),
+        c: nearest(k.c),
+    };
+    for (v, corner) in [(cones.root, 0), (cones.a, 1), (cones.c, 3)] {
+        uv[v as usize] = CORNERS[corner];
+    }
     // The soup: per face, the corner farthest from every cone (where copies of a point are far
     // apart) first, the others unfolded next to it.
     let from_cones = |p: Uv| {
@@ -196,22 +221,8 @@ pub fn aligned_param(
     for (c, &v) in to_input.iter().enumerate().rev() {
         from_input[v as usize] = c as u32;
     }
-    // The side's cones, as the mesh's nearest vertices.
-    let nearest = |x: u32| -> u32 {
-        let p = on.vertices[x as usize];
-        (0..mesh.vertices.len())
-            .min_by(|&i, &j| {
-                mesh::dist(mesh.vertices[i], p).total_cmp(&mesh::dist(mesh.vertices[j], p))
-            })
-            .unwrap_or(0) as u32
-    };
-    let k = layout.cut.cones;
     let cut = CutMesh {
-        cones: Cones {
-            root: nearest(k.root),
-            a: nearest(k.a),
-            c: nearest(k.c),
-        },
+        cones,
         to_input,
         from_input,
         faces,

@@ -269,8 +269,12 @@ pub fn tch_version_probe() -> f64 {
 
 /// A var store's weights as bytes (libtorch's stream format): a cache entry, `DIR/map_h.pt`.
 pub(crate) fn weights_to_bytes(vs: &tch::nn::VarStore) -> Result<Vec<u8>, ModelError> {
+    // In name order: `VarStore::save_to_stream` writes its hash map's order, which changes from
+    // run to run, so two runs of one seed gave different bytes for the same weights.
+    let mut named: Vec<(String, tch::Tensor)> = vs.variables().into_iter().collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
     let mut out = Vec::new();
-    vs.save_to_stream(&mut out)?;
+    tch::Tensor::save_multi_to_stream(&named, &mut out)?;
     Ok(out)
 }
 

@@ -1367,3 +1367,141 @@ fn resize_simplifies_and_refines_and_eval_scores_meshes() {
         "{e_fine} {e_2k} {e_500}"
     );
 }
+
+/// `report.json` without what may differ between two runs of one map: the times and the peak
+/// memory (measurements of the run, not results).
+fn report_without_times(dir: &Path) -> serde_json::Value {
+    fn strip(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Object(m) => {
+                m.retain(|k, _| !k.contains("seconds") && k != "times" && !k.contains("rss"));
+                m.values_mut().for_each(strip);
+            }
+            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("report"))
+            .expect("report json");
+    strip(&mut v);
+    v
+}
+
+/// Every file in `dir` (and its cache) but the temporaries is whole: every JSON file parses and
+/// every table has one line per vertex.
+fn all_whole(dir: &Path, nv: usize) {
+    let mut files = Vec::new();
+    for d in [dir.to_path_buf(), dir.join("cache")] {
+        if let Ok(rd) = std::fs::read_dir(&d) {
+            files.extend(rd.map(|e| e.expect("entry").path()).filter(|p| p.is_file()));
+        }
+    }
+    for f in files {
+        let name = f.file_name().expect("name").to_string_lossy().into_owned();
+        if name.starts_with('.') && name.ends_with(".tmp") {
+            // The temporary of a write the kill cut short: never read, never an output.
+            continue;
+        }
+        if name.ends_with(".json") {
+            let text = std::fs::read_to_string(&f).expect("read");
+            serde_json::from_str::<serde_json::Value>(&text)
+                .unwrap_or_else(|e| panic!("{name} is torn: {e}"));
+        }
+        if name.ends_with("_to_b.txt") || name.ends_with("_to_a.txt") {
+            let text = std::fs::read_to_string(&f).expect("read");
+            assert_eq!(text.lines().count(), nv, "{name} is torn");
+            assert!(text.ends_with('\n'), "{name} is torn");
+        }
+    }
+}
+
+#[test]
+fn a_pair_killed_at_points_over_its_run_resumes_whole_and_two_runs_are_byte_identical() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let blob = repo().join("tests/data/blob.obj");
+    let nv = semmap::mesh::load_mesh(&blob)
+        .expect("blob")
+        .0
+        .vertices
+        .len();
+    let b = blob.to_str().expect("path");
+    let args = |out: &Path| -> Vec<String> {
+        [
+            b,
+            b,
+            "--views",
+            "2x1",
+            "--iterations",
+            "60",
+            "--refine-iterations",
+            "40",
+            "--refine-k",
+            "20",
+            "--threads",
+            "1",
+            "--up=+y",
+            "--quiet",
+            "--out",
+            out.to_str().expect("path"),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    // Two uninterrupted runs into two folders: byte-identical tables, equal reports but for times.
+    let (one, two) = (dir.path().join("one"), dir.path().join("two"));
+    let t0 = std::time::Instant::now();
+    let r = semmap().args(args(&one)).output().expect("run");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let whole = t0.elapsed();
+    let r = semmap().args(args(&two)).output().expect("run");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    for t in [
+        "a_to_b.txt",
+        "b_to_a.txt",
+        "matches.bin",
+        "map_h.json",
+        "map_h.pt",
+    ] {
+        assert!(
+            std::fs::read(one.join(t)).expect("one") == std::fs::read(two.join(t)).expect("two"),
+            "{t} differs between two runs"
+        );
+    }
+    assert_eq!(report_without_times(&one), report_without_times(&two));
+    // A third folder, SIGKILLed (Child::kill) at points spread over the run — the loading,
+    // matching, layout, distillation, refinement and writing stages — each time rerun into the
+    // same folder; after every kill everything there is whole, and the last run's outputs are
+    // those of the uninterrupted runs.
+    let three = dir.path().join("three");
+    for k in 1..=6 {
+        let mut child = semmap()
+            .args(args(&three))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("spawn");
+        std::thread::sleep(whole.mul_f64(k as f64 / 7.0));
+        let _ = child.kill();
+        let _ = child.wait();
+        all_whole(&three, nv);
+    }
+    let r = semmap().args(args(&three)).output().expect("run");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    all_whole(&three, nv);
+    for t in ["a_to_b.txt", "b_to_a.txt", "matches.bin", "map_h.pt"] {
+        assert!(
+            std::fs::read(one.join(t)).expect("one")
+                == std::fs::read(three.join(t)).expect("three"),
+            "{t} differs after the kills"
+        );
+    }
+    // The same report, but for what the cache says: the last run took the stages the killed runs
+    // had finished from it.
+    let (mut r1, mut r3) = (report_without_times(&one), report_without_times(&three));
+    assert_eq!(r3["cache"]["matches"], "hit", "{}", r3["cache"]);
+    for r in [&mut r1, &mut r3] {
+        r.as_object_mut().expect("object").remove("cache");
+    }
+    assert_eq!(r1, r3);
+}

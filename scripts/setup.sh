@@ -61,7 +61,7 @@ if [ ! -f "$model" ]; then
 fi
 
 # Tiny ONNX models for the model-spec tests.
-if [ ! -f "$model_dir/test/patch16.onnx" ]; then
+if [ ! -f "$model_dir/test/nan_output.onnx" ]; then
   "$py" "$root/onnx/make_test_models.py" "$model_dir/test"
 fi
 

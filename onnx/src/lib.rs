@@ -102,6 +102,9 @@ fn tensor_info(name: &str, ty: &ValueType) -> TensorInfo {
     }
 }
 
+/// Seconds of loading after which a model is reported as slow.
+pub const SLOW_LOAD_SECONDS: f64 = 20.0;
+
 /// An ONNX model session with its declared inputs and outputs.
 pub struct OnnxModel {
     path: PathBuf,
@@ -126,6 +129,7 @@ impl OnnxModel {
             path: path.to_path_buf(),
             msg,
         };
+        let t0 = std::time::Instant::now();
         let session = Session::builder(env)
             .map_err(|e| err(e.to_string()))?
             .with_intra_threads(threads)
@@ -142,7 +146,16 @@ impl OnnxModel {
             .iter()
             .map(|o| tensor_info(o.name(), o.dtype()))
             .collect();
-        tracing::debug!(path = %path.display(), threads, "loaded ONNX model");
+        let secs = t0.elapsed().as_secs_f64();
+        if secs > SLOW_LOAD_SECONDS {
+            // The default ViT loads in about a second; a model that takes far longer (a huge graph,
+            // a slow disk) is said before the renders wait on it.
+            tracing::warn!(
+                "{}: the model took {secs:.0} s to load (the default ViT takes about 1 s)",
+                path.display()
+            );
+        }
+        tracing::debug!(path = %path.display(), threads, secs, "loaded ONNX model");
         Ok(OnnxModel {
             path: path.to_path_buf(),
             session,

@@ -67,10 +67,65 @@ impl ModelSpec {
             path: path.to_path_buf(),
             msg: format!("cannot read: {e}"),
         })?;
-        serde_json::from_str(&text).map_err(|e| OnnxError::Spec {
+        Self::parse(path, &text)
+    }
+
+    /// A JSON spec from `text` (read from `path`, for the errors), its values checked.
+    pub fn parse(path: &Path, text: &str) -> Result<Self, OnnxError> {
+        let spec: ModelSpec = serde_json::from_str(text).map_err(|e| OnnxError::Spec {
             path: path.to_path_buf(),
             msg: e.to_string(),
-        })
+        })?;
+        spec.check(path)?;
+        Ok(spec)
+    }
+
+    /// The values that need no graph to check: a supported layout, a patch of 1–256 pixels, a
+    /// fixed size of at least one patch and at most 4096 pixels (the probe run allocates it), a
+    /// finite mean and a finite non-zero std, and counts that fit a ViT (a spec is input: a
+    /// patch of 2^40 pixels must be refused before the probe allocates its image).
+    pub fn check(&self, path: &Path) -> Result<(), OnnxError> {
+        let bad = |msg: String| {
+            Err(OnnxError::Spec {
+                path: path.to_path_buf(),
+                msg,
+            })
+        };
+        if self.layout != "NCHW" {
+            return bad(format!(
+                "layout '{}' is not supported (only NCHW)",
+                self.layout
+            ));
+        }
+        if !(1..=256).contains(&self.patch_size) {
+            return bad(format!(
+                "patch_size {} is not in 1–256 pixels",
+                self.patch_size
+            ));
+        }
+        if let Some(s) = self.fixed_size {
+            if s < self.patch_size || s > 4096 {
+                return bad(format!(
+                    "fixed_size {s} is not between the patch size ({}) and 4096 pixels",
+                    self.patch_size
+                ));
+            }
+        }
+        if !self.mean.iter().all(|m| m.is_finite())
+            || !self.std.iter().all(|s| s.is_finite() && *s != 0.0)
+        {
+            return bad(format!(
+                "mean {:?} and std {:?} must be finite, std not zero",
+                self.mean, self.std
+            ));
+        }
+        if self.prefix_tokens > 1024 || self.saliency_heads.iter().any(|&h| h > 1024) {
+            return bad(format!(
+                "prefix_tokens {} or a saliency head of {:?} is over 1024",
+                self.prefix_tokens, self.saliency_heads
+            ));
+        }
+        Ok(())
     }
 
     /// The spec for `model`: `spec` if given, else `<model>.json` beside it, else the default
@@ -143,20 +198,12 @@ impl Vit {
     /// Load `path` with `spec` and check that they fit: names, ranks, element types, and a probe run
     /// whose token count must match the patch grid.
     pub fn load(path: &Path, spec: ModelSpec, threads: usize) -> Result<Self, OnnxError> {
+        spec.check(path)?;
         let model = OnnxModel::load(path, threads)?;
         let bad = |msg: String| OnnxError::Spec {
             path: path.to_path_buf(),
             msg,
         };
-        if spec.layout != "NCHW" {
-            return Err(bad(format!(
-                "layout '{}' is not supported (only NCHW)",
-                spec.layout
-            )));
-        }
-        if spec.patch_size == 0 {
-            return Err(bad("patch_size must be positive".into()));
-        }
         let inp = info(model.inputs(), &spec.input).ok_or_else(|| {
             let have: Vec<&str> = model.inputs().iter().map(|t| t.name.as_str()).collect();
             bad(format!(
@@ -315,6 +362,12 @@ impl Vit {
         for k in 0..b {
             let base = k * (pre + n) * dim;
             let desc = data[base + pre * dim..base + (pre + n) * dim].to_vec();
+            if desc.iter().any(|v| !v.is_finite()) {
+                return Err(bad(format!(
+                    "output '{feat}' has NaN or infinite values for image {k}: a broken export, or \
+                     inputs it does not expect (the spec's mean and std)"
+                )));
+            }
             let saliency = match attn.as_ref().map(|_| &outs[1]) {
                 Some(a) => {
                     let sh = a.shape();
@@ -341,6 +394,11 @@ impl Vit {
                         for (j, v) in s.iter_mut().enumerate() {
                             *v += a[[k, h, 0, pre + j]];
                         }
+                    }
+                    if s.iter().any(|v| !v.is_finite()) {
+                        return Err(bad(format!(
+                            "attention output has NaN or infinite values for image {k}"
+                        )));
                     }
                     let (lo, hi) = s
                         .iter()

@@ -128,6 +128,40 @@ fn models_that_do_not_fit_are_rejected_before_any_work() {
     assert!(e.contains("rank 2") && e.contains("expected 3"), "{e}");
     let e = load_err(&test_model("int_output.onnx"), spec.clone());
     assert!(e.contains("not float32"), "{e}");
+    // A model whose descriptors are NaN: the probe run says so.
+    let e = load_err(
+        &test_model("nan_output.onnx"),
+        ModelSpec {
+            patch_size: 16,
+            prefix_tokens: 0,
+            ..spec.clone()
+        },
+    );
+    assert!(
+        e.contains("nan_output.onnx") && e.contains("probe run") && e.contains("NaN"),
+        "{e}"
+    );
+    // Values no graph is needed to refuse, refused before the model is loaded: a probe image of
+    // 2^40 pixels a side, a zero std.
+    for (bad, what) in [
+        (
+            ModelSpec {
+                fixed_size: Some(1 << 40),
+                ..spec.clone()
+            },
+            "fixed_size",
+        ),
+        (
+            ModelSpec {
+                std: [0.2, 0.0, 0.2],
+                ..spec.clone()
+            },
+            "std",
+        ),
+    ] {
+        let e = load_err(&test_model("patch16.onnx"), bad);
+        assert!(e.contains("patch16.onnx") && e.contains(what), "{e}");
+    }
     let e = load_err(
         &default_model_path().expect("m"),
         ModelSpec {

@@ -91,6 +91,12 @@ pub enum CodecError {
     BadMagic,
     #[error("truncated: {bytes} bytes for {count} matches")]
     Truncated { bytes: usize, count: u64 },
+    #[error("match {index}: barycentrics {bary:?} or similarity {similarity} are not finite numbers with barycentrics in [0, 1] (to 10⁻³)")]
+    BadValues {
+        index: usize,
+        bary: [[f32; 3]; 2],
+        similarity: f32,
+    },
     #[error("{path}: {source}")]
     File {
         path: PathBuf,
@@ -145,17 +151,31 @@ pub fn decode(bytes: &[u8]) -> Result<Vec<Correspondence>, CodecError> {
     let u32at = |o: usize| u32::from_le_bytes(word(o));
     let point =
         |o: usize| FacePoint::from_f32(u32at(o), [f32at(o + 4), f32at(o + 8), f32at(o + 12)]);
-    Ok((0..count as usize)
+    (0..count as usize)
         .map(|k| {
             let o = 16 + k * RECORD;
-            Correspondence {
+            let bary = [o, o + 16].map(|p| [f32at(p + 4), f32at(p + 8), f32at(p + 12)]);
+            let similarity = f32at(o + 34);
+            if !(bary
+                .as_flattened()
+                .iter()
+                .all(|b| (-1e-3..=1.0 + 1e-3).contains(b))
+                && similarity.is_finite())
+            {
+                return Err(CodecError::BadValues {
+                    index: k,
+                    bary,
+                    similarity,
+                });
+            }
+            Ok(Correspondence {
                 a: point(o),
                 b: point(o + 16),
                 view: u16::from_le_bytes([bytes[o + 32], bytes[o + 33]]),
-                similarity: f32at(o + 34),
-            }
+                similarity,
+            })
         })
-        .collect())
+        .collect()
 }
 
 /// Write correspondences ([`encode`]'s format), atomically.
@@ -169,7 +189,12 @@ pub fn load(path: &Path) -> Result<Vec<Correspondence>, CodecError> {
         path: path.to_path_buf(),
         source,
     })?;
-    decode(&bytes).map_err(|e| CodecError::File {
+    parse(path, &bytes)
+}
+
+/// [`decode`] with the error naming `path` (what [`load`] does after reading).
+pub fn parse(path: &Path, bytes: &[u8]) -> Result<Vec<Correspondence>, CodecError> {
+    decode(bytes).map_err(|e| CodecError::File {
         path: path.to_path_buf(),
         source: Box::new(e),
     })

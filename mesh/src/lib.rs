@@ -24,7 +24,9 @@ use std::path::PathBuf;
 
 pub use closest::ClosestPoint;
 pub use correspondence::{Correspondence, FacePoint};
-pub use io::{load_mesh, save_as, save_obj, save_off, save_ply, write_atomic, LoadInfo};
+pub use io::{
+    load_mesh, parse_mesh, save_as, save_obj, save_off, save_ply, write_atomic, LoadInfo,
+};
 pub use repair::{repair, Refusal, RepairAction, RepairKind, RepairSettings, Repaired};
 pub use surface_point::SurfacePoint;
 pub use topology::Topology;

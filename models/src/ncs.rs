@@ -93,6 +93,31 @@ impl NcsConfig {
     pub fn resolution(&self) -> i64 {
         self.code_size << self.blocks
     }
+
+    /// Sizes a model can be built from: every width at least 1, none absurd (a file's header is
+    /// input: 2^40 channels must be refused before anything is allocated, and nothing below can
+    /// overflow), the CNN's output per patch at most 2^25 values (the thesis': 8 × 128²).
+    pub fn check(&self) -> Result<(), ModelError> {
+        let within = |x: i64, lo: i64, hi: i64| (lo..=hi).contains(&x);
+        let ok = within(self.patches, 0, 10_000_000)
+            && within(self.channels, 1, 1024)
+            && within(self.code_size, 1, 1024)
+            && self.blocks <= 10
+            && self.coarse.iter().all(|&w| within(w, 1, 65_536))
+            && self.coarse_frequencies <= 32
+            && within(self.fine, 1, 65_536)
+            && self.resolution() <= 4096
+            && self.channels * self.resolution() * self.resolution() <= 1 << 25;
+        if ok {
+            Ok(())
+        } else {
+            Err(ModelError::Shape(format!(
+                "NCS sizes out of range: {self:?} (patches 0–10^7, channels and code side 1–1024, \
+                 at most 10 blocks, MLP widths 1–65536, at most 32 frequencies, CNN output at most \
+                 4096 pixels a side and 2^25 values a patch)"
+            )))
+        }
+    }
 }
 
 /// Schedule of a fit.
@@ -216,11 +241,7 @@ pub struct Ncs {
 impl Ncs {
     /// A fresh model: libtorch's generator seeded with `seed` under the crate's init lock.
     pub fn new(config: NcsConfig, seed: u64, device: Device) -> Result<Self, ModelError> {
-        if config.patches < 0 || config.channels < 1 || config.code_size < 1 {
-            return Err(ModelError::Shape(format!(
-                "an NCS needs a patch count ≥ 0 (0: the coarse MLP alone) and at least one channel and code cell: {config:?}"
-            )));
-        }
+        config.check()?;
         Ok(crate::seeded_init(seed, || Self::build(config, device)))
     }
 

@@ -15,6 +15,11 @@ pub fn load_vts(path: &Path, n_vertices: usize) -> Result<Vec<u32>, MeshError> {
         path: path.to_path_buf(),
         source,
     })?;
+    parse_vts(path, &text, n_vertices)
+}
+
+/// [`load_vts`] on text already read (from `path`, for the errors).
+pub fn parse_vts(path: &Path, text: &str, n_vertices: usize) -> Result<Vec<u32>, MeshError> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let t = line.trim();

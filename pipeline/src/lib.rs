@@ -11,6 +11,7 @@ pub mod collection;
 pub mod eval;
 pub mod features;
 pub mod flatten;
+pub mod fuzz;
 pub mod landmarks;
 pub mod map;
 pub mod matching;

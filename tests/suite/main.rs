@@ -2,6 +2,7 @@
 
 mod collection;
 mod flatten;
+mod fuzz;
 mod geodesics;
 mod malformed;
 mod map;

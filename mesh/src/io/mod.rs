@@ -34,6 +34,16 @@ pub struct LoadInfo {
 /// Checks parse-level validity (finite coordinates, indices in range, at least one face);
 /// topology is checked by [`super::validate`].
 pub fn load_mesh(path: &Path) -> Result<(Mesh, LoadInfo), MeshError> {
+    let bytes = fs::read(path).map_err(|source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_mesh(path, &bytes)
+}
+
+/// [`load_mesh`] on bytes already read: the format from `path`'s extension, the errors naming
+/// `path` (what the fuzz targets call).
+pub fn parse_mesh(path: &Path, bytes: &[u8]) -> Result<(Mesh, LoadInfo), MeshError> {
     let p = path.to_path_buf();
     let ext = path
         .extension()
@@ -45,17 +55,13 @@ pub fn load_mesh(path: &Path) -> Result<(Mesh, LoadInfo), MeshError> {
         Some("off") => "off",
         _ => return Err(MeshError::UnsupportedFormat { path: p }),
     };
-    let bytes = fs::read(path).map_err(|source| MeshError::Io {
-        path: p.clone(),
-        source,
-    })?;
     if bytes.iter().all(|b| b.is_ascii_whitespace()) {
         return Err(MeshError::EmptyFile { path: p });
     }
     let raw = match format {
-        "obj" => parse_obj(&p, &bytes)?,
-        "ply" => parse_ply(&p, &bytes)?,
-        _ => parse_off(&p, &bytes)?,
+        "obj" => parse_obj(&p, bytes)?,
+        "ply" => parse_ply(&p, bytes)?,
+        _ => parse_off(&p, bytes)?,
     };
     let (mesh, polygons) = raw.into_mesh(&p)?;
     if polygons > 0 {

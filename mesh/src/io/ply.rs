@@ -187,6 +187,10 @@ pub(super) fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Raw, MeshError> {
         let big = format == 2;
         let mut pos = 0usize;
         for el in &elements {
+            if el.props.is_empty() && el.name != "vertex" {
+                // Nothing to read or keep: a count of 2^60 such rows must not spin.
+                continue;
+            }
             for item in 0..el.count {
                 let mut next = |what: &str, s: Scalar| -> Result<f64, MeshError> {
                     if pos + s.size() > body.len() {

@@ -702,6 +702,16 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
 /// The model a file describes (weights checked against the header's sizes).
 pub fn model_of(file: &NcsFile) -> Result<Ncs, NcsError> {
     let h = &file.header;
+    // The header's sizes are checked, and must account for the file's weights, before a model
+    // of those sizes is built: a few bytes cannot claim a model of gigabytes.
+    h.config.check()?;
+    let held: usize = file.weights.iter().map(Vec::len).sum();
+    if h.config.parameters() != held as i64 {
+        return Err(NcsError::Invalid(format!(
+            "the header's model has {} parameters, the file holds {held} weights",
+            h.config.parameters()
+        )));
+    }
     let w: Vec<(String, Vec<i64>, Vec<f32>)> = h
         .tensors
         .iter()

@@ -12,7 +12,7 @@ cd "$root"
 secs="${1:-60}"
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(obj ply off matches ncs model_spec vts landmarks)
+[ ${#targets[@]} -gt 0 ] || targets=(obj ply off matches ncs model_spec vts landmarks saved_map)
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked
 rustup toolchain list | grep -q nightly || rustup toolchain install nightly --profile minimal
 # cargo-fuzz sets RUSTFLAGS, which drops .cargo/config.toml's rpath to libtorch: say it here.
@@ -23,7 +23,7 @@ sm=target/release/semmap
 seeds="$(mktemp -d)"
 trap 'rm -rf "$seeds"' EXIT
 # Seeds of each kind, small enough for -max_len.
-mkdir -p "$seeds"/{obj,ply,off,matches,ncs,model_spec,vts,landmarks}
+mkdir -p "$seeds"/{obj,ply,off,matches,ncs,model_spec,vts,landmarks,saved_map}
 cp tests/data/*.obj tests/data/malformed/*.obj "$seeds/obj/"
 cp tests/data/malformed/*.ply "$seeds/ply/"
 cp tests/data/malformed/*.off "$seeds/off/"
@@ -49,6 +49,9 @@ json.dump({"input": "input_image", "patch_size": 14, "mean": [0.485, 0.456, 0.40
 open(f"{d}/vts/a.vts", "w").write("1\n2\n162\n")
 open(f"{d}/landmarks/a.txt", "w").write("0\n5 0.2 0.3 0.5\n7 0.5 -0.5\n")
 PY
+# A saved map: a short pair of the blob onto itself.
+"$sm" tests/data/blob.obj tests/data/blob.obj --views 2x1 --iterations 20 --refine-iterations 10 \
+  --refine-k 10 --up=+y --quiet --out "$seeds/pair" >/dev/null && cp "$seeds/pair/map_h.json" "$seeds/saved_map/"
 # A small NCS file: a few steps of a small model on the small blob.
 "$sm" ncs fit "$seeds/obj/small.obj" --params 3000 --iterations 20 --out "$seeds/ncs/small.ncs" >/dev/null 2>&1 \
   || echo "[fuzz] no NCS seed (ncs fit failed)"

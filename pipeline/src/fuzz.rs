@@ -21,6 +21,7 @@ pub const TARGETS: &[&str] = &[
     "model_spec",
     "vts",
     "landmarks",
+    "saved_map",
 ];
 
 /// What a target did with its input.
@@ -41,6 +42,7 @@ pub fn run(target: &str, data: &[u8]) -> Result<Outcome, String> {
         "model_spec" => "fuzz.json".into(),
         "vts" => "fuzz.vts".into(),
         "landmarks" => "fuzz.txt".into(),
+        "saved_map" => "map_h.json".into(),
         _ => {
             return Err(format!(
                 "no fuzz target {target:?} (the targets: {TARGETS:?})"
@@ -105,6 +107,15 @@ pub fn run(target: &str, data: &[u8]) -> Result<Outcome, String> {
                     (Err(e), _) => refused(e.to_string()),
                 }
             }
+        },
+        // The descriptor of a saved map (`semmap apply DIR`, `ncs fit --map DIR`) up to where the
+        // meshes it names would be read.
+        "saved_map" => match text() {
+            None => Ok(Outcome::Refused("not UTF-8".into())),
+            Some(t) => match crate::pair::SavedMap::parse(path, t) {
+                Ok(_) => Ok(Outcome::Accepted),
+                Err(e) => refused(e.to_string()),
+            },
         },
         _ => unreachable!("checked above"),
     }

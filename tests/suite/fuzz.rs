@@ -93,6 +93,9 @@ fn headers_that_claim_huge_counts_are_refused_before_allocating() {
     refused("model_spec", spec, "fixed_size");
     let spec = br#"{"input":"x","patch_size":1099511627776,"mean":[0,0,0],"std":[1,1,1],"prefix_tokens":1,"matching_output":"k","alignment_output":"k"}"#;
     refused("model_spec", spec, "patch_size");
+    // A saved map whose h would be 2^40 wide.
+    let saved = std::fs::read(regressions().join("saved_map/width-2e40")).expect("regression");
+    refused("saved_map", &saved, "h's architecture");
     // Non-finite barycentrics in a match file.
     let mut m = b"SEMMAPM1".to_vec();
     m.extend_from_slice(&1u64.to_le_bytes());

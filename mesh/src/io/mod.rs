@@ -34,6 +34,9 @@ pub struct LoadInfo {
 /// Checks parse-level validity (finite coordinates, indices in range, at least one face);
 /// topology is checked by [`super::validate`].
 pub fn load_mesh(path: &Path) -> Result<(Mesh, LoadInfo), MeshError> {
+    // An unsupported format is said before the file is read (a `.stl` that does not exist is
+    // refused as a format, not as a missing file).
+    format_of(path)?;
     let bytes = fs::read(path).map_err(|source| MeshError::Io {
         path: path.to_path_buf(),
         source,
@@ -45,16 +48,7 @@ pub fn load_mesh(path: &Path) -> Result<(Mesh, LoadInfo), MeshError> {
 /// `path` (what the fuzz targets call).
 pub fn parse_mesh(path: &Path, bytes: &[u8]) -> Result<(Mesh, LoadInfo), MeshError> {
     let p = path.to_path_buf();
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase());
-    let format = match ext.as_deref() {
-        Some("obj") => "obj",
-        Some("ply") => "ply",
-        Some("off") => "off",
-        _ => return Err(MeshError::UnsupportedFormat { path: p }),
-    };
+    let format = format_of(path)?;
     if bytes.iter().all(|b| b.is_ascii_whitespace()) {
         return Err(MeshError::EmptyFile { path: p });
     }
@@ -77,6 +71,22 @@ pub fn parse_mesh(path: &Path, bytes: &[u8]) -> Result<(Mesh, LoadInfo), MeshErr
             polygons_triangulated: polygons,
         },
     ))
+}
+
+/// The format `path`'s extension names.
+fn format_of(path: &Path) -> Result<&'static str, MeshError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("obj") => Ok("obj"),
+        Some("ply") => Ok("ply"),
+        Some("off") => Ok("off"),
+        _ => Err(MeshError::UnsupportedFormat {
+            path: path.to_path_buf(),
+        }),
+    }
 }
 
 #[cfg(test)]

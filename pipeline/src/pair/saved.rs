@@ -96,6 +96,41 @@ impl SavedMap {
         Ok(())
     }
 
+    /// A descriptor from `text` (read from `path`, for the errors), with the values that need no
+    /// mesh checked: the format, h's architecture and the layout's iteration settings (a file is
+    /// input: a width of 2^40 must be refused before h is built, a NaN tolerance before SLIM never
+    /// stops).
+    pub fn parse(path: &Path, text: &str) -> Result<SavedMap, PairError> {
+        let bad = |msg: String| PairError::File {
+            path: path.to_path_buf(),
+            msg,
+        };
+        let saved: SavedMap =
+            serde_json::from_str(text).map_err(|e| bad(format!("not a saved map: {e}")))?;
+        if saved.format != 1 {
+            return Err(bad(format!(
+                "saved map format {}, this build reads format 1",
+                saved.format
+            )));
+        }
+        let d = &saved.distil;
+        if !(1..=4096).contains(&d.width) || d.blocks > 64 {
+            return Err(bad(format!(
+                "h's architecture (width {}, {} blocks) is out of range (width 1–4096, at most 64 blocks)",
+                d.width, d.blocks
+            )));
+        }
+        let l = &saved.layout;
+        if l.slim_iterations > 100_000 || !(l.slim_tolerance.is_finite() && l.slim_tolerance >= 0.0)
+        {
+            return Err(bad(format!(
+                "layout settings out of range: {} SLIM iterations (at most 100000), tolerance {}",
+                l.slim_iterations, l.slim_tolerance
+            )));
+        }
+        Ok(saved)
+    }
+
     /// Read `dir/map_h.json`, load both meshes (refused if they changed), rebuild the layouts and h.
     pub fn load(dir: &Path) -> Result<LoadedMap, PairError> {
         let path = dir.join(DESCRIPTOR);
@@ -103,10 +138,7 @@ impl SavedMap {
             path: path.clone(),
             msg: format!("cannot read ({e}): is this the output folder of `semmap A B`?"),
         })?;
-        let saved: SavedMap = serde_json::from_str(&text).map_err(|e| PairError::File {
-            path: path.clone(),
-            msg: format!("not a saved map: {e}"),
-        })?;
+        let saved = SavedMap::parse(&path, &text)?;
         let [qa, qb] = &saved.repair;
         let (mut ra, mut rb) = (
             saved.a.load(&path, qa.as_ref())?,
@@ -121,6 +153,18 @@ impl SavedMap {
             }
         }
         let (a, b) = (ra.mesh.clone(), rb.mesh.clone());
+        for (side, m, k) in [("A", &a, saved.cones.a), ("B", &b, saved.cones.b)] {
+            let n = m.vertices.len();
+            let ks = [k.root, k.a, k.c];
+            if ks.iter().any(|&v| v as usize >= n) || k.root == k.a || k.root == k.c || k.a == k.c {
+                return Err(PairError::File {
+                    path: path.clone(),
+                    msg: format!(
+                        "{side}'s cones {ks:?} are not three distinct vertices of its {n}"
+                    ),
+                });
+            }
+        }
         let (ta, tb) = (Topology::new(&a), Topology::new(&b));
         let (_, layout_a, layout_b) = crate::param::param_pair_options(
             (&a, &ta),

@@ -11,17 +11,18 @@ use std::path::Path;
 
 use crate::mesh::{self, shapes, Mesh, RepairSettings};
 
-/// The targets, by name (the fuzz binaries and the regression folders are named alike).
-pub const TARGETS: &[&str] = &[
-    "obj",
-    "ply",
-    "off",
-    "matches",
-    "ncs",
-    "model_spec",
-    "vts",
-    "landmarks",
-    "saved_map",
+/// The targets, by name (the fuzz binaries and the regression folders are named alike), each with
+/// the file name its bytes are read as.
+pub const TARGETS: &[(&str, &str)] = &[
+    ("obj", "fuzz.obj"),
+    ("ply", "fuzz.ply"),
+    ("off", "fuzz.off"),
+    ("matches", "fuzz.matches"),
+    ("ncs", "fuzz.ncs"),
+    ("model_spec", "fuzz.json"),
+    ("vts", "fuzz.vts"),
+    ("landmarks", "fuzz.txt"),
+    ("saved_map", "map_h.json"),
 ];
 
 /// What a target did with its input.
@@ -35,90 +36,64 @@ pub enum Outcome {
 /// Feed `data` to `target`. `Err` is a defect other than a crash: a refusal that does not name
 /// the file, or an unknown target.
 pub fn run(target: &str, data: &[u8]) -> Result<Outcome, String> {
-    let file = match target {
-        "obj" | "ply" | "off" => format!("fuzz.{target}"),
-        "matches" => "fuzz.matches".into(),
-        "ncs" => "fuzz.ncs".into(),
-        "model_spec" => "fuzz.json".into(),
-        "vts" => "fuzz.vts".into(),
-        "landmarks" => "fuzz.txt".into(),
-        "saved_map" => "map_h.json".into(),
-        _ => {
-            return Err(format!(
-                "no fuzz target {target:?} (the targets: {TARGETS:?})"
-            ))
-        }
+    let Some(&(_, file)) = TARGETS.iter().find(|(t, _)| *t == target) else {
+        let names: Vec<&str> = TARGETS.iter().map(|(t, _)| *t).collect();
+        return Err(format!(
+            "no fuzz target {target:?} (the targets: {names:?})"
+        ));
     };
-    let path = Path::new(&file);
-    let refused = |msg: String| -> Result<Outcome, String> {
-        if msg.contains(&file) {
-            Ok(Outcome::Refused(msg))
-        } else {
-            Err(format!("a refusal that does not name {file}: {msg}"))
-        }
+    let path = Path::new(file);
+    // Accepted, or refused with an error that must name the file.
+    let outcome = |r: Result<(), String>| match r {
+        Ok(()) => Ok(Outcome::Accepted),
+        Err(msg) if msg.contains(file) => Ok(Outcome::Refused(msg)),
+        Err(msg) => Err(format!("a refusal that does not name {file}: {msg}")),
     };
-    let text = || std::str::from_utf8(data).ok();
-    match target {
-        "obj" | "ply" | "off" => match mesh::parse_mesh(path, data) {
-            Ok((m, _)) => {
-                after_load(&m);
-                Ok(Outcome::Accepted)
-            }
-            Err(e) => refused(e.to_string()),
-        },
-        "matches" => match mesh::correspondence::parse(path, data) {
-            Ok(_) => Ok(Outcome::Accepted),
-            Err(e) => refused(e.to_string()),
-        },
-        "ncs" => match crate::ncs::file::NcsFile::from_bytes(path, data) {
-            Ok(f) => match crate::ncs::model_of(&f) {
+    let text_target = matches!(target, "model_spec" | "vts" | "landmarks" | "saved_map");
+    let text = match std::str::from_utf8(data) {
+        Ok(t) => t,
+        Err(_) if text_target => return Ok(Outcome::Refused("not UTF-8".into())),
+        Err(_) => "",
+    };
+    outcome(match target {
+        "obj" | "ply" | "off" => mesh::parse_mesh(path, data)
+            .map(|(m, _)| after_load(&m))
+            .map_err(|e| e.to_string()),
+        "matches" => mesh::correspondence::parse(path, data)
+            .map(drop)
+            .map_err(|e| e.to_string()),
+        "ncs" => crate::ncs::file::NcsFile::from_bytes(path, data)
+            .map_err(crate::ncs::NcsError::from)
+            .and_then(|f| {
+                let model = crate::ncs::model_named(path, &f)?;
                 // A small decode: the model runs on what the file holds.
-                Ok(model) => match crate::ncs::decode(&f, &model, 4, true) {
-                    Ok(_) => Ok(Outcome::Accepted),
-                    Err(e) => refused(format!("{file}: {e}")),
-                },
-                // `ncs::load` names the file around model_of's errors.
-                Err(e) => refused(format!("{file}: {e}")),
-            },
-            Err(e) => refused(e.to_string()),
-        },
-        "model_spec" => match text() {
-            None => Ok(Outcome::Refused("not UTF-8".into())),
-            Some(t) => match semmap_onnx::ModelSpec::parse(path, t) {
-                Ok(_) => Ok(Outcome::Accepted),
-                Err(e) => refused(e.to_string()),
-            },
-        },
-        "vts" => match text() {
-            None => Ok(Outcome::Refused("not UTF-8".into())),
-            Some(t) => match crate::eval::parse_vts(path, t, 162) {
-                Ok(_) => Ok(Outcome::Accepted),
-                Err(e) => refused(e.to_string()),
-            },
-        },
-        "landmarks" => match text() {
-            None => Ok(Outcome::Refused("not UTF-8".into())),
-            Some(t) => {
-                let m = shapes::blob(1);
-                let a = crate::landmarks::parse_points(path, t, &m);
-                let b = crate::landmarks::parse_domain_points(path, t, &m);
-                match (a, b) {
-                    (Ok(_), _) | (_, Ok(_)) => Ok(Outcome::Accepted),
-                    (Err(e), _) => refused(e.to_string()),
-                }
+                crate::ncs::decode(&f, &model, 4, true)
+                    .map(drop)
+                    .map_err(|e| crate::ncs::NcsError::Invalid(format!("{file}: {e}")))
+            })
+            .map_err(|e| e.to_string()),
+        "model_spec" => semmap_onnx::ModelSpec::parse(path, text)
+            .map(drop)
+            .map_err(|e| e.to_string()),
+        "vts" => crate::eval::parse_vts(path, text, 162)
+            .map(drop)
+            .map_err(|e| e.to_string()),
+        "landmarks" => {
+            let m = shapes::blob(1);
+            match crate::landmarks::parse_points(path, text, &m) {
+                Ok(_) => Ok(()),
+                Err(e) => crate::landmarks::parse_domain_points(path, text, &m)
+                    .map(drop)
+                    .map_err(|_| e.to_string()),
             }
-        },
+        }
         // The descriptor of a saved map (`semmap apply DIR`, `ncs fit --map DIR`) up to where the
         // meshes it names would be read.
-        "saved_map" => match text() {
-            None => Ok(Outcome::Refused("not UTF-8".into())),
-            Some(t) => match crate::pair::SavedMap::parse(path, t) {
-                Ok(_) => Ok(Outcome::Accepted),
-                Err(e) => refused(e.to_string()),
-            },
-        },
-        _ => unreachable!("checked above"),
-    }
+        "saved_map" => crate::pair::SavedMap::parse(path, text)
+            .map(drop)
+            .map_err(|e| e.to_string()),
+        _ => unreachable!("every target of TARGETS is matched"),
+    })
 }
 
 /// What the product does with a loaded mesh before any stage: validate it, and repair it (kept

@@ -22,7 +22,7 @@ fn every_regression_input_is_refused_or_accepted_without_a_crash() {
             .to_string_lossy()
             .into_owned();
         assert!(
-            TARGETS.contains(&target.as_str()),
+            TARGETS.iter().any(|(t, _)| *t == target),
             "fuzz/regressions/{target}: no such target ({TARGETS:?})"
         );
         for f in std::fs::read_dir(&dir).expect("target folder") {

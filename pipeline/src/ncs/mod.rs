@@ -732,11 +732,18 @@ pub fn model_of(file: &NcsFile) -> Result<Ncs, NcsError> {
 /// Read an NCS file and build its model.
 pub fn load(path: &Path) -> Result<(NcsFile, Ncs), NcsError> {
     let file = NcsFile::read(path)?;
-    let model = model_of(&file).map_err(|e| match e {
-        NcsError::Model(m) => NcsError::Invalid(format!("{}: {m}", path.display())),
-        e => e,
-    })?;
+    let model = model_named(path, &file)?;
     Ok((file, model))
+}
+
+/// [`model_of`] for a file read from `path`, every error naming it (the header's sizes and
+/// weights are what a refusal is about).
+pub fn model_named(path: &Path, file: &NcsFile) -> Result<Ncs, NcsError> {
+    model_of(file).map_err(|e| match e {
+        NcsError::Model(m) => NcsError::Invalid(format!("{}: {m}", path.display())),
+        NcsError::Invalid(m) => NcsError::Invalid(format!("{}: {m}", path.display())),
+        e => e,
+    })
 }
 
 /// Write the file atomically.

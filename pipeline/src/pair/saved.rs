@@ -155,8 +155,12 @@ impl SavedMap {
         let (a, b) = (ra.mesh.clone(), rb.mesh.clone());
         for (side, m, k) in [("A", &a, saved.cones.a), ("B", &b, saved.cones.b)] {
             let n = m.vertices.len();
-            let ks = [k.root, k.a, k.c];
-            if ks.iter().any(|&v| v as usize >= n) || k.root == k.a || k.root == k.c || k.a == k.c {
+            let ks = k.as_array();
+            if ks.iter().any(|&v| v as usize >= n)
+                || ks[0] == ks[1]
+                || ks[0] == ks[2]
+                || ks[1] == ks[2]
+            {
                 return Err(PairError::File {
                     path: path.clone(),
                     msg: format!(

@@ -1,10 +1,17 @@
 #!/usr/bin/env bash
-# The test command: installs what is missing (scripts/setup.sh), runs the whole test suite, then the
-# library example (examples/map_two_meshes.rs) on the bundled spot with a short schedule.
+# The test command: installs what is missing (scripts/setup.sh, and Chromium), runs the whole test
+# suite, then the library example (examples/map_two_meshes.rs) on the bundled spot with a short schedule.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 bash scripts/setup.sh
+# The report page's test drives a real browser (headless Chromium, Debian's package).
+if ! command -v chromium >/dev/null 2>&1; then
+  echo "[test] installing chromium (Debian) for the report page's browser test" >&2
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq chromium >/dev/null
+fi
 cargo test --workspace --locked "$@"
 out="$(mktemp -d)"
 trap 'rm -rf "$out"' EXIT

@@ -25,7 +25,8 @@ use std::path::PathBuf;
 pub use closest::ClosestPoint;
 pub use correspondence::{Correspondence, FacePoint};
 pub use io::{
-    load_mesh, parse_mesh, save_as, save_obj, save_off, save_ply, write_atomic, LoadInfo,
+    glb_bytes, load_mesh, parse_mesh, save_as, save_glb, save_obj, save_off, save_ply,
+    write_atomic, LoadInfo,
 };
 pub use repair::{repair, Refusal, RepairAction, RepairKind, RepairSettings, Repaired};
 pub use surface_point::SurfacePoint;

@@ -515,9 +515,13 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
         "matches.bin",
         "map_h.json",
         "map_h.pt",
+        "a.glb",
+        "b.glb",
+        "report.html",
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
+    check_report_page(&out, &spot);
     // `semmap eval` on the tables written gives report.json's Inv and Bij (one implementation).
     let table = |n: &str| out.join(n).to_str().expect("path").to_string();
     let (ab, ba) = (table("a_to_b.txt"), table("b_to_a.txt"));
@@ -1462,6 +1466,8 @@ fn a_pair_killed_at_points_over_its_run_resumes_whole_and_two_runs_are_byte_iden
         "matches.bin",
         "map_h.json",
         "map_h.pt",
+        "a.glb",
+        "b.glb",
     ] {
         assert!(
             std::fs::read(one.join(t)).expect("one") == std::fs::read(two.join(t)).expect("two"),
@@ -1504,4 +1510,181 @@ fn a_pair_killed_at_points_over_its_run_resumes_whole_and_two_runs_are_byte_iden
         r.as_object_mut().expect("object").remove("cache");
     }
     assert_eq!(r1, r3);
+}
+
+/// The browser the report page's test drives: `SEMMAP_CHROMIUM`, else Chromium on the path.
+fn chromium() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("SEMMAP_CHROMIUM") {
+        return Some(PathBuf::from(p));
+    }
+    ["chromium", "chromium-browser", "google-chrome"]
+        .into_iter()
+        .find_map(|name| {
+            std::env::var_os("PATH").and_then(|paths| {
+                std::env::split_paths(&paths)
+                    .map(|d| d.join(name))
+                    .find(|p| p.is_file())
+            })
+        })
+}
+
+/// Headless Chromium on `url` with `extra` flags (a fixed window, time to run the page's scripts).
+fn browse(browser: &Path, url: &str, extra: &[&str]) -> std::process::Output {
+    let profile = tempfile::tempdir().expect("profile");
+    Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--hide-scrollbars",
+            "--disable-dev-shm-usage",
+            "--window-size=1400,900",
+            "--virtual-time-budget=30000",
+            "--no-first-run",
+        ])
+        .arg(format!("--user-data-dir={}", profile.path().display()))
+        .args(extra)
+        .arg(url)
+        .output()
+        .expect("run chromium")
+}
+
+/// The element `<pre id="ID">…</pre>`'s text in a dumped DOM (the JSON written there has no `<`).
+fn pre_text(dom: &str, id: &str) -> Option<String> {
+    let open = dom.find(&format!("<pre id=\"{id}\""))?;
+    let start = open + dom[open..].find('>')? + 1;
+    let end = start + dom[start..].find("</pre>")?;
+    Some(
+        dom[start..end]
+            .replace("&quot;", "\"")
+            .replace("&gt;", ">")
+            .replace("&lt;", "<")
+            .replace("&amp;", "&"),
+    )
+}
+
+/// report.html in a real browser: it loads without script errors; a click (the page's own pointer
+/// path, at the screen point of A's vertex farthest from A's centroid, which nothing hides once
+/// the camera looks at it from outside) picks that vertex and shows the image the A → B table
+/// gives; in the screenshot both canvases show coloured shapes and the magenta marks sit where the
+/// page says it drew them. a.glb and b.glb read back with the gltf crate's reader.
+fn check_report_page(out: &Path, a_file: &Path) {
+    let (a, _) = semmap::mesh::load_mesh(a_file).expect("A");
+    for (name, nv) in [("a.glb", a.vertices.len()), ("b.glb", a.vertices.len())] {
+        let bytes = std::fs::read(out.join(name)).expect("glb");
+        let g = gltf::Gltf::from_slice(&bytes).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let blob = g.blob.as_deref().expect("binary chunk");
+        let prim = g
+            .meshes()
+            .next()
+            .expect("mesh")
+            .primitives()
+            .next()
+            .expect("primitive");
+        let r = prim.reader(|_| Some(blob));
+        assert_eq!(r.read_positions().expect("positions").count(), nv, "{name}");
+        assert_eq!(
+            r.read_colors(0).expect("colours").into_rgb_u8().count(),
+            nv,
+            "{name}"
+        );
+    }
+    let page = out.join("report.html");
+    let html = std::fs::read_to_string(&page).expect("report.html");
+    assert!(html.contains("<canvas id=\"canvas-a\"") && !html.contains("SEMMAP_DATA"));
+    let Some(browser) = chromium() else {
+        eprintln!(
+            "SKIPPED the report page's browser test: no Chromium (scripts/test.sh installs Debian's chromium; SEMMAP_CHROMIUM names another)"
+        );
+        return;
+    };
+    let n = a.vertices.len() as f64;
+    let c = [0, 1, 2].map(|k| a.vertices.iter().map(|v| v[k]).sum::<f64>() / n);
+    let v = (0..a.vertices.len())
+        .max_by(|&i, &j| {
+            semmap::mesh::dist(a.vertices[i], c).total_cmp(&semmap::mesh::dist(a.vertices[j], c))
+        })
+        .expect("vertex");
+    let url = format!("file://{}#pick=a:{v}", page.display());
+    let r = browse(&browser, &url, &["--dump-dom"]);
+    let dom = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        dom.contains("data-ready=\"1\""),
+        "the page did not finish loading: {}\n{}",
+        pre_text(&dom, "errors").unwrap_or_default(),
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let errors = pre_text(&dom, "errors").expect("errors element");
+    assert!(errors.trim().is_empty(), "script errors: {errors}");
+    let pick: serde_json::Value =
+        serde_json::from_str(&pre_text(&dom, "pick").expect("pick element")).expect("pick json");
+    assert_eq!(pick["requested"].as_u64(), Some(v as u64), "{pick}");
+    assert_eq!(
+        pick["vertex"].as_u64(),
+        Some(v as u64),
+        "the click picked another vertex: {pick}"
+    );
+    let (face, bary) = table(&out.join("a_to_b.txt"))[v];
+    assert_eq!(pick["image"]["face"].as_u64(), Some(face as u64), "{pick}");
+    for k in 0..3 {
+        let b = pick["image"]["bary"][k].as_f64().expect("bary");
+        assert!(
+            (b - bary[k]).abs() < 1e-5,
+            "bary {k}: page {b} vs table {}",
+            bary[k]
+        );
+    }
+    // The screenshot: both canvases drawn, in colour, and the marks where the page put them.
+    let shot_dir = tempfile::tempdir().expect("tmp");
+    let shot = shot_dir.path().join("page.png");
+    let r = browse(
+        &browser,
+        &url,
+        &[&format!("--screenshot={}", shot.display())],
+    );
+    let img = image::open(&shot)
+        .unwrap_or_else(|e| {
+            panic!(
+                "no screenshot ({e}): {}",
+                String::from_utf8_lossy(&r.stderr)
+            )
+        })
+        .to_rgb8();
+    let xy = |v: &serde_json::Value| [0, 1].map(|k| v[k].as_f64().expect("xy").round() as u32);
+    for side in ["a", "b"] {
+        let b = &pick["canvases"][side];
+        let [l, t, w, h] = [0, 1, 2, 3].map(|k| b[k].as_f64().expect("rect") as u32);
+        let (mut drawn, mut coloured, mut total) = (0, 0, 0);
+        let mut hues = std::collections::BTreeSet::new();
+        for y in t + 2..t + h - 2 {
+            for x in l + 2..l + w - 2 {
+                let p = img.get_pixel(x, y).0.map(|c| c as i32);
+                total += 1;
+                if p.iter().any(|&c| c < 245) {
+                    drawn += 1;
+                }
+                let (mx, mn) = (*p.iter().max().expect("rgb"), *p.iter().min().expect("rgb"));
+                if mx - mn > 40 {
+                    coloured += 1;
+                    hues.insert(p.map(|c| c / 32));
+                }
+            }
+        }
+        assert!(
+            drawn * 10 > total,
+            "canvas {side}: {drawn} of {total} pixels drawn"
+        );
+        assert!(
+            coloured * 20 > total,
+            "canvas {side}: {coloured} of {total} pixels in colour"
+        );
+        assert!(hues.len() > 20, "canvas {side}: {} colours", hues.len());
+    }
+    for key in ["page_xy", "image_page_xy"] {
+        let [x, y] = xy(&pick[key]);
+        let p = img.get_pixel(x, y).0;
+        assert!(
+            p[0] > 200 && p[1] < 80 && p[2] > 200,
+            "{key}: ({x}, {y}) is {p:?}, not the magenta mark"
+        );
+    }
 }

@@ -6,12 +6,14 @@
 //! read here is only what semmap uses — positions and polygon faces — everything else is skipped.
 //! Polygons are fan-triangulated with a warning.
 
+mod glb;
 mod obj;
 mod off;
 mod ply;
 mod raw;
 mod write;
 
+pub use glb::{glb_bytes, save_glb};
 use obj::parse_obj;
 use off::parse_off;
 use ply::parse_ply;

@@ -192,6 +192,7 @@ pub fn distil_from(
     }
     report.iterations = s.iterations;
     report.matches_kept = active.len();
+    report.kept = active.iter().map(|&i| i as u32).collect();
     report.seconds = t0.elapsed().as_secs_f64();
     Ok((h, report))
 }

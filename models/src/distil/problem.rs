@@ -124,6 +124,9 @@ pub struct DistilReport {
     pub seconds: f64,
     pub matches_in: usize,
     pub matches_kept: usize,
+    /// The indices of the matches kept at the end (of `match_uv_a`), ascending.
+    #[serde(skip)]
+    pub kept: Vec<u32>,
     /// Mean L1 match error (3D) over the kept matches at the end.
     pub final_match_error: f64,
     /// Mean L1 keypoint error (3D, B's units in the map) at the end; 0 without keypoints.

@@ -198,7 +198,7 @@ pub(crate) fn register_cmd(p: &PairArgs, smooth: usize) -> Result<ExitCode> {
 fn summary_line(map: &pair::PairMap, out: &std::path::Path) -> String {
     let (r, rep) = (&map.map, &map.report);
     format!(
-        "{} → {}: {}{}{} fuzzy matches, {} kept; confidence {:.2}{}; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}{}; {:.0} s (matches {:.0} s, map {:.0} s{}); wrote {}",
+        "{} → {}: {}{}{} fuzzy matches, {} kept; confidence {:.2}{}; Inv {:.2}% (continuous {:.2}%); Bij {:.4}{}{}; {:.0} s (matches {:.0} s, map {:.0} s{}); wrote {} (open report.html there to look)",
         map.inputs.a.display(),
         map.inputs.b.display(),
         map.matches.orientation.as_ref().map_or(String::new(), |o| format!("up A {} / B {}, B turned {:.0}°; ", o.up_a, o.up_b, o.alignment.degrees)),

@@ -13,6 +13,7 @@
 //! ```
 
 mod outputs;
+mod page;
 pub mod report;
 mod saved;
 
@@ -559,6 +560,9 @@ pub struct PairMap {
     /// scans), so a saved map rebuilds the same surfaces.
     pub decimated: [Option<usize>; 2],
     pub matches: MatchSet,
+    /// The indices in `matches.matches` of the fuzzy matches the semantic distillation kept to the
+    /// end (the rest it filtered as the worst explained), ascending.
+    pub kept_matches: Vec<u32>,
     pub cones: ConePick,
     pub layout_a: SquareParam,
     pub layout_b: SquareParam,
@@ -1169,6 +1173,11 @@ pub fn run_loaded(
             }
         }
     }
+    let kept_matches = stage
+        .refined
+        .as_ref()
+        .map_or(&stage.map.training.kept, |r| &r.before.training.kept)
+        .clone();
     let MapStage {
         pick,
         pa,
@@ -1188,6 +1197,7 @@ pub fn run_loaded(
             dec_b.as_ref().and(s.max_faces),
         ],
         matches: set,
+        kept_matches,
         cones: pick,
         layout_a: pa,
         layout_b: pb,

@@ -1,5 +1,5 @@
-//! Writing a pair's outputs (FORMATS.md): the tables both ways, the matches, the coloured meshes,
-//! the pictures, the saved map h, and report.json last.
+//! Writing a pair's outputs (FORMATS.md): the tables both ways, the matches, the coloured meshes
+//! (PLY and glb), the pictures, the saved map h, the report page, and report.json last.
 
 use std::path::Path;
 
@@ -37,7 +37,7 @@ fn to_u8(c: &[[f64; 3]]) -> Vec<[u8; 3]> {
         .collect()
 }
 
-fn file_name(x: &Path) -> String {
+pub(super) fn file_name(x: &Path) -> String {
     x.file_name()
         .map_or(x.display().to_string(), |n| n.to_string_lossy().to_string())
 }
@@ -59,8 +59,11 @@ impl PairMap {
         crate::metrics::write_table(&dir.join("b_to_a.txt"), &tables.b_to_a)?;
         let (file_a, file_b) = (&ra.file, &rb.file);
         let (fcol_a, fcol_b) = transfer_colors(file_a, &tables.b_to_a);
-        mesh::save_ply(&dir.join("a.ply"), file_a, Some(&to_u8(&fcol_a)))?;
-        mesh::save_ply(&dir.join("b.ply"), file_b, Some(&to_u8(&fcol_b)))?;
+        let (u8_a, u8_b) = (to_u8(&fcol_a), to_u8(&fcol_b));
+        mesh::save_ply(&dir.join("a.ply"), file_a, Some(&u8_a))?;
+        mesh::save_ply(&dir.join("b.ply"), file_b, Some(&u8_b))?;
+        mesh::save_glb(&dir.join("a.glb"), file_a, Some(&u8_a))?;
+        mesh::save_glb(&dir.join("b.glb"), file_b, Some(&u8_b))?;
         // The pictures show the surfaces mapped (repaired, with their cuts).
         let (col_a, col_b) = if ra.changed() || rb.changed() {
             transfer_colors(a, &self.map.b_to_a)
@@ -82,6 +85,8 @@ impl PairMap {
             .insert("write".to_string(), t.elapsed().as_secs_f64());
         self.report.seconds_total = self.started.elapsed().as_secs_f64();
         self.report.peak_rss_mib = super::report::peak_rss_mib();
+        let page = self.report_page(&u8_a, &u8_b, &serde_json::to_value(&self.report)?);
+        mesh::write_atomic(&dir.join("report.html"), page.as_bytes())?;
         mesh::write_atomic(
             &dir.join("report.json"),
             serde_json::to_string_pretty(&self.report)?.as_bytes(),

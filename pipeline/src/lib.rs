@@ -5,6 +5,7 @@
 //! Rendering (`semmap-render`), ONNX inference (`semmap-onnx`) and libtorch models (`semmap-models`)
 //! are separate crates that exchange plain arrays with this one.
 
+pub mod batch;
 pub mod bench;
 pub mod cache;
 pub mod collection;

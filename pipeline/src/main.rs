@@ -137,6 +137,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             pair,
             smooth_renders,
         } => register_cmd(&pair, smooth_renders),
+        Command::Batch { list, jobs, pair } => batch_cmd(&pair, &list, jobs),
         Command::Param {
             mesh,
             analytic,

@@ -160,6 +160,15 @@ fn wrap(lines: &[String], cols: usize) -> Vec<String> {
 
 /// Draw `s` with its top-left corner at (x, y); characters without a glyph become '?'; clipped.
 fn text(img: &mut image::RgbImage, x: u32, y: u32, s: &str, rgb: [u8; 3]) {
+    text_scaled(img, x, y, s, rgb, GLYPH);
+}
+
+/// [`text`] at the glyphs' own 8 pixels (labels of small pictures).
+pub(crate) fn text_small(img: &mut image::RgbImage, x: u32, y: u32, s: &str, rgb: [u8; 3]) {
+    text_scaled(img, x, y, s, rgb, 1);
+}
+
+fn text_scaled(img: &mut image::RgbImage, x: u32, y: u32, s: &str, rgb: [u8; 3], scale: u32) {
     let (w, h) = img.dimensions();
     for (i, ch) in s.chars().enumerate() {
         let glyph = font8x8::BASIC_FONTS
@@ -168,13 +177,13 @@ fn text(img: &mut image::RgbImage, x: u32, y: u32, s: &str, rgb: [u8; 3]) {
             .or_else(|| font8x8::GREEK_FONTS.get(ch))
             .or_else(|| font8x8::BASIC_FONTS.get('?'))
             .unwrap_or([0; 8]);
-        let gx = x + i as u32 * 8 * GLYPH;
+        let gx = x + i as u32 * 8 * scale;
         for (row, bits) in glyph.iter().enumerate() {
             for col in 0..8 {
                 if bits & (1 << col) != 0 {
-                    for dy in 0..GLYPH {
-                        for dx in 0..GLYPH {
-                            let (px, py) = (gx + col * GLYPH + dx, y + row as u32 * GLYPH + dy);
+                    for dy in 0..scale {
+                        for dx in 0..scale {
+                            let (px, py) = (gx + col * scale + dx, y + row as u32 * scale + dy);
                             if px < w && py < h {
                                 img.put_pixel(px, py, image::Rgb(rgb));
                             }

@@ -1688,3 +1688,176 @@ fn check_report_page(out: &Path, a_file: &Path) {
         );
     }
 }
+
+/// `semmap batch`: a list of three pairs, one of which cannot be mapped (a torus): the other two
+/// are mapped (the third, the first again, takes its fuzzy matches from the batch's shared
+/// cache), the failure is a row with its error and the exit code says so; the table, the overview
+/// and the index page are written. Killed half-way and rerun, it skips what was finished, redoes
+/// the pair cut short, and ends with every pair whole.
+#[test]
+fn batch_maps_a_list_carries_on_past_a_failing_pair_and_resumes_after_a_kill() {
+    let dir = tempfile::tempdir().expect("tmp");
+    std::fs::copy(
+        repo().join("tests/data/blob.obj"),
+        dir.path().join("blob.obj"),
+    )
+    .expect("blob");
+    let torus = repo().join("tests/data/malformed/torus_genus1.obj");
+    let list = dir.path().join("pairs.txt");
+    std::fs::write(
+        &list,
+        format!(
+            "# two pairs and one that cannot be mapped\nblob.obj blob.obj\n{} blob.obj\n\nblob.obj blob.obj  # again\n",
+            torus.display()
+        ),
+    )
+    .expect("list");
+    let nv = semmap::mesh::load_mesh(&dir.path().join("blob.obj"))
+        .expect("blob")
+        .0
+        .vertices
+        .len();
+    let args = |out: &Path| -> Vec<String> {
+        [
+            "batch",
+            list.to_str().expect("path"),
+            "--views",
+            "2x1",
+            "--iterations",
+            "60",
+            "--refine-iterations",
+            "40",
+            "--refine-k",
+            "20",
+            "--threads",
+            "1",
+            "--up=+y",
+            "--quiet",
+            "--out",
+            out.to_str().expect("path"),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let one = dir.path().join("one");
+    let t0 = std::time::Instant::now();
+    let r = semmap().args(args(&one)).output().expect("run");
+    let whole = t0.elapsed();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(
+        r.status.code(),
+        Some(1),
+        "a failed pair makes exit code 1: {err}"
+    );
+    assert!(
+        err.contains("002-torus_genus1-blob: failed") && err.contains("torus_genus1.obj"),
+        "{err}"
+    );
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(one.join("batch.json")).expect("json"))
+            .expect("batch.json");
+    let status: Vec<&str> = (0..3)
+        .map(|i| rows[i]["status"].as_str().expect("status"))
+        .collect();
+    assert_eq!(status, ["mapped", "failed", "mapped"], "{rows}");
+    assert!(
+        rows[1]["error"].as_str().expect("error").contains("genus"),
+        "{rows}"
+    );
+    for i in [0, 2] {
+        assert!(
+            rows[i]["confidence"].is_f64() && rows[i]["seconds"]["map"].is_f64(),
+            "{rows}"
+        );
+        let d = one.join(rows[i]["dir"].as_str().expect("dir"));
+        for f in ["a_to_b.txt", "report.html", "summary.png", "a.glb"] {
+            assert!(d.join(f).is_file(), "{}: {f}", d.display());
+        }
+        all_whole(&d, nv);
+    }
+    let rep3: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(one.join("003-blob-blob/report.json")).expect("report"),
+    )
+    .expect("json");
+    assert_eq!(
+        rep3["cache"]["matches"], "hit",
+        "the batch's cache is shared"
+    );
+    assert!(
+        std::fs::read(one.join("001-blob-blob/a_to_b.txt")).expect("1")
+            == std::fs::read(one.join("003-blob-blob/a_to_b.txt")).expect("3"),
+        "one pair twice, one map"
+    );
+    let csv = std::fs::read_to_string(one.join("batch.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 4, "{csv}");
+    assert!(csv
+        .lines()
+        .next()
+        .expect("header")
+        .contains("seconds_matches"));
+    let index = std::fs::read_to_string(one.join("index.html")).expect("index");
+    assert!(
+        index.contains("href=\"001-blob-blob/report.html\"")
+            && index.contains("href=\"003-blob-blob/report.html\"")
+            && !index.contains("href=\"002-torus_genus1-blob/report.html\""),
+        "{index}"
+    );
+    let overview = image::open(one.join("overview.png")).expect("overview");
+    assert_eq!(overview.width(), 3 * 384);
+    // Killed half-way into a fresh folder, then rerun: finished pairs skipped, the rest redone.
+    let two = dir.path().join("two");
+    let mut child = semmap()
+        .args(args(&two))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn");
+    std::thread::sleep(whole.mul_f64(0.5));
+    let _ = child.kill();
+    let _ = child.wait();
+    let r = semmap().args(args(&two)).output().expect("rerun");
+    assert_eq!(
+        r.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(two.join("batch.json")).expect("json"))
+            .expect("batch.json");
+    for i in [0, 2] {
+        let s = rows[i]["status"].as_str().expect("status");
+        assert!(s == "mapped" || s == "done", "{rows}");
+        let d = two.join(rows[i]["dir"].as_str().expect("dir"));
+        all_whole(&d, nv);
+        assert!(
+            std::fs::read(d.join("a_to_b.txt")).expect("two")
+                == std::fs::read(one.join("001-blob-blob/a_to_b.txt")).expect("one"),
+            "{}: the map after the kill is the uninterrupted one",
+            d.display()
+        );
+    }
+    // A third run has nothing left to map.
+    let r = semmap().args(args(&two)).output().expect("rerun");
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(two.join("batch.json")).expect("json"))
+            .expect("batch.json");
+    assert_eq!(rows[0]["status"], "done", "{rows}");
+    assert_eq!(rows[2]["status"], "done", "{rows}");
+    assert!(String::from_utf8_lossy(&r.stdout).contains("0 mapped, 2 done earlier, 1 failed"));
+    // A list naming a missing file is refused before anything runs, with the line.
+    std::fs::write(&list, "blob.obj blob.obj\nblob.obj nowhere.obj\n").expect("list");
+    let r = semmap()
+        .args(args(&dir.path().join("three")))
+        .output()
+        .expect("run");
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("pairs.txt: line 2") && err.contains("nowhere.obj"),
+        "{err}"
+    );
+    assert!(
+        !dir.path().join("three").exists(),
+        "nothing written for a bad list"
+    );
+}

@@ -234,6 +234,20 @@ pub(crate) enum Command {
         #[arg(long, default_value_t = semmap::register::SMOOTH_SCAN)]
         smooth_renders: usize,
     },
+    /// Map every pair of a list: `semmap A B` per pair into OUT/<NNN-A-B>/ (each with its report
+    /// page), resumable (a finished pair is skipped, a half-written one redone), a failing pair
+    /// reported and the rest carried on; then OUT/batch.csv, batch.json, overview.png and
+    /// index.html. Every option of `semmap A B` applies to every pair.
+    Batch {
+        /// A pair list (`A B` or `A B GT_A GT_B` a line, paths relative to the list's folder, `#`
+        /// comments) or a dataset folder (pairs.txt of names, shapes/, corres/*.vts).
+        list: PathBuf,
+        /// Pairs mapped at once (each with its share of the cores).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        #[command(flatten)]
+        pair: PairArgs,
+    },
     /// Fuzzy matches between two shapes: align about the up axis, render both, match ViT patch
     /// descriptors, lift to the surfaces. Writes DIR/matches.bin and DIR/matches.json.
     Matches {

@@ -229,3 +229,96 @@ fn summary_line(map: &pair::PairMap, out: &std::path::Path) -> String {
         out.display()
     )
 }
+
+/// `semmap batch LIST`: every pair of the list through the library's batch runner, one progress
+/// bar over the pairs and a line per pair, then the table, the overview and the index page.
+pub(crate) fn batch_cmd(p: &PairArgs, list: &std::path::Path, jobs: usize) -> Result<ExitCode> {
+    use semmap::batch::{self, BatchEvent, BatchOptions, Status};
+    if let Some(extra) = &p.a {
+        bail!(
+            "semmap batch LIST: the pairs come from the list; {} is one argument too many",
+            extra.display()
+        );
+    }
+    if p.landmarks.is_some() || p.matching.gt_a.is_some() || p.matching.gt_b.is_some() {
+        bail!("semmap batch: ground truth goes in the list (`A B GT_A GT_B`); --landmarks is per pair, not for a batch");
+    }
+    if jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    let pairs = batch::read_pairs(list)?;
+    // Every pair's settings are checked before the first runs.
+    for bp in &pairs {
+        pair_settings(p, &bp.inputs)?;
+    }
+    set_threads(p.matching.threads);
+    p.surface.apply_device()?;
+    let bar = progress_bar(
+        p.quiet,
+        pairs.len(),
+        "{msg} {bar:40} {pos}/{len} pairs  {elapsed} (eta {eta})",
+    );
+    let settings_for = |i: &PairInputs| {
+        pair_settings(p, i).map_err(|e| semmap::pair::PairError::Usage(e.to_string()))
+    };
+    let progress = |e: BatchEvent| match e {
+        BatchEvent::Start { name, .. } => bar.set_message(name.to_string()),
+        BatchEvent::Finish { row } => {
+            bar.inc(1);
+            let line = match row.status {
+                Status::Failed => format!(
+                    "{}: failed: {}",
+                    row.name,
+                    row.error.as_deref().unwrap_or("")
+                ),
+                s => format!(
+                    "{}: {}confidence {:.2}, Inv {:.2}%{}, {:.0} s",
+                    row.name,
+                    if s == Status::Done {
+                        "done earlier; "
+                    } else {
+                        ""
+                    },
+                    row.confidence.unwrap_or(f64::NAN),
+                    row.inv_percent.unwrap_or(f64::NAN),
+                    row.acc_mean
+                        .map_or(String::new(), |a| format!(", Acc {a:.1}")),
+                    row.seconds_total.unwrap_or(f64::NAN)
+                ),
+            };
+            if p.quiet {
+                if row.status == Status::Failed {
+                    eprintln!("{line}");
+                }
+            } else {
+                bar.println(line);
+            }
+        }
+    };
+    let rows = batch::run(
+        &pairs,
+        &p.out,
+        &settings_for,
+        &BatchOptions {
+            jobs,
+            cache: !p.no_cache,
+        },
+        &progress,
+    )?;
+    bar.finish_and_clear();
+    batch::write_summary(&p.out, &rows)?;
+    let count = |s: Status| rows.iter().filter(|r| r.status == s).count();
+    let failed = count(Status::Failed);
+    println!(
+        "{} pairs: {} mapped, {} done earlier, {failed} failed; wrote {d}/batch.csv, {d}/batch.json, {d}/overview.png, {d}/index.html",
+        rows.len(),
+        count(Status::Mapped),
+        count(Status::Done),
+        d = p.out.display()
+    );
+    Ok(if failed > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}

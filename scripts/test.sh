@@ -12,6 +12,8 @@ if ! command -v chromium >/dev/null 2>&1; then
   apt-get update -qq
   apt-get install -y -qq chromium >/dev/null
 fi
+# `semmap batch --slurm`'s test runs against a real single-node Slurm (Debian slurm-wlm + munge).
+bash scripts/slurm_local.sh start
 cargo test --workspace --locked "$@"
 out="$(mktemp -d)"
 trap 'rm -rf "$out"' EXIT

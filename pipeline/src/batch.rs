@@ -208,6 +208,8 @@ pub enum Status {
     /// Finished by an earlier run (its report.json read back).
     Done,
     Failed,
+    /// Not run yet (`collect` of a batch a scheduler is still running).
+    Pending,
 }
 
 /// One row of the batch table.
@@ -292,6 +294,82 @@ fn finished(dir: &Path) -> Option<serde_json::Value> {
     serde_json::from_str(&text).ok()
 }
 
+/// A row with nothing but the pair and its status (a failure's error, a pending pair).
+fn bare_row(index: usize, p: &BatchPair, status: Status, error: Option<String>) -> BatchRow {
+    BatchRow {
+        index,
+        name: p.name.clone(),
+        a: p.inputs.a.display().to_string(),
+        b: p.inputs.b.display().to_string(),
+        dir: p.name.clone(),
+        status,
+        error,
+        confidence: None,
+        inv_percent: None,
+        bij: None,
+        fuzzy_matches: None,
+        kept_matches: None,
+        acc_mean: None,
+        acc_median: None,
+        seconds: BTreeMap::new(),
+        seconds_total: None,
+        warnings: 0,
+    }
+}
+
+/// Where a failed pair's error is kept (so that `collect` finds it after a scheduler ran it).
+const ERROR_FILE: &str = "error.txt";
+
+/// Pair `index` (from 1) of a batch into `out/<name>/`: skipped when finished, else mapped; a
+/// failure's error is written to `<name>/error.txt` (removed again once the pair maps).
+pub fn run_pair(
+    index: usize,
+    p: &BatchPair,
+    out: &Path,
+    settings_for: &(dyn Fn(&PairInputs) -> Result<PairSettings, PairError> + Sync),
+    cache: &StageCache,
+    threads: usize,
+) -> BatchRow {
+    let dir = out.join(&p.name);
+    if let Some(rep) = finished(&dir) {
+        return row_of(index, p, &p.name, &rep, Status::Done);
+    }
+    match map_one(p, &dir, settings_for, cache, threads) {
+        Ok(rep) => {
+            let _ = std::fs::remove_file(dir.join(ERROR_FILE));
+            row_of(index, p, &p.name, &rep, Status::Mapped)
+        }
+        Err(e) => {
+            let msg = e.to_string();
+            // Best effort: the row carries the error either way.
+            if std::fs::create_dir_all(&dir).is_ok() {
+                let _ = crate::mesh::write_atomic(&dir.join(ERROR_FILE), msg.as_bytes());
+            }
+            bare_row(index, p, Status::Failed, Some(msg))
+        }
+    }
+}
+
+/// The rows of a batch as its folders stand (after a scheduler ran it): finished pairs from their
+/// report.json, failed ones from their error.txt, the rest pending.
+pub fn collect(pairs: &[BatchPair], out: &Path) -> Vec<BatchRow> {
+    pairs
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let dir = out.join(&p.name);
+            match (
+                finished(&dir),
+                std::fs::read_to_string(dir.join(ERROR_FILE)),
+            ) {
+                (Some(rep), _) => row_of(i + 1, p, &p.name, &rep, Status::Done),
+                (None, Ok(e)) => bare_row(i + 1, p, Status::Failed, Some(e)),
+                (None, Err(_)) => bare_row(i + 1, p, Status::Pending, None),
+            }
+        })
+        .collect()
+}
+
 /// Map every pair into `out/<name>/` (skipping finished ones), `jobs` at a time; a pair that fails
 /// is a row with its error, and the others go on. `settings_for` gives each pair's settings (the
 /// orientation policy depends on the files). The rows come back in list order.
@@ -317,32 +395,7 @@ pub fn run(
             total: pairs.len(),
             name: &p.name,
         });
-        let dir = out.join(&p.name);
-        let row = match finished(&dir) {
-            Some(rep) => row_of(i + 1, p, &p.name, &rep, Status::Done),
-            None => match map_one(p, &dir, settings_for, &cache, (cores / jobs).max(1)) {
-                Ok(rep) => row_of(i + 1, p, &p.name, &rep, Status::Mapped),
-                Err(e) => BatchRow {
-                    index: i + 1,
-                    name: p.name.clone(),
-                    a: p.inputs.a.display().to_string(),
-                    b: p.inputs.b.display().to_string(),
-                    dir: p.name.clone(),
-                    status: Status::Failed,
-                    error: Some(e.to_string()),
-                    confidence: None,
-                    inv_percent: None,
-                    bij: None,
-                    fuzzy_matches: None,
-                    kept_matches: None,
-                    acc_mean: None,
-                    acc_median: None,
-                    seconds: BTreeMap::new(),
-                    seconds_total: None,
-                    warnings: 0,
-                },
-            },
-        };
+        let row = run_pair(i + 1, p, out, settings_for, &cache, (cores / jobs).max(1));
         progress(BatchEvent::Finish { row: &row });
         if let Ok(mut r) = rows.lock() {
             r[i] = Some(row);
@@ -476,6 +529,7 @@ fn overview_png(out: &Path, rows: &[BatchRow]) -> Result<Vec<u8>, BatchError> {
         let red = flagged(r);
         let label = match r.status {
             Status::Failed => format!("{} failed", r.index),
+            Status::Pending => format!("{} pending", r.index),
             _ => format!(
                 "{} conf {}{}",
                 r.index,
@@ -498,7 +552,10 @@ fn overview_png(out: &Path, rows: &[BatchRow]) -> Result<Vec<u8>, BatchError> {
                         img.put_pixel(x, y, image::Rgb([225, 225, 225]));
                     }
                 }
-                let msg = r.error.as_deref().unwrap_or("no summary.png");
+                let msg = r.error.as_deref().unwrap_or(match r.status {
+                    Status::Pending => "not run yet",
+                    _ => "no summary.png",
+                });
                 for (i, chunk) in msg
                     .chars()
                     .collect::<Vec<_>>()
@@ -544,7 +601,11 @@ fn opt_fmt(x: Option<f64>, d: usize) -> String {
 /// The batch's index page: one row per pair linking its report page and summary picture.
 fn index_html(rows: &[BatchRow]) -> String {
     use std::fmt::Write as _;
-    let mapped = rows.iter().filter(|r| r.status != Status::Failed).count();
+    let mapped = rows
+        .iter()
+        .filter(|r| matches!(r.status, Status::Mapped | Status::Done))
+        .count();
+    let failed = rows.iter().filter(|r| r.status == Status::Failed).count();
     let accs: Vec<f64> = rows.iter().filter_map(|r| r.acc_mean).collect();
     let mut s = String::from(
         r#"<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>semmap batch</title>
@@ -554,10 +615,11 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}.
     );
     let _ = write!(
         s,
-        "<h1>semmap batch: {} pairs, {} mapped, {} failed</h1>",
+        "<h1>semmap batch: {} pairs, {} mapped, {} failed, {} pending</h1>",
         rows.len(),
         mapped,
-        rows.len() - mapped
+        failed,
+        rows.len() - mapped - failed
     );
     if !accs.is_empty() {
         let _ = write!(
@@ -576,7 +638,7 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}.
             "<tr{}><td>{}</td><td>{}<br>{} → {}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>",
             if flagged(r) { " class=\"flag\"" } else { "" },
             r.index,
-            if r.status == Status::Failed {
+            if !matches!(r.status, Status::Mapped | Status::Done) {
                 html_escape(&r.name)
             } else {
                 format!("<a href=\"{dir}/report.html\">{}</a>", html_escape(&r.name))
@@ -587,6 +649,7 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}.
                 Status::Mapped => "mapped".to_string(),
                 Status::Done => "done earlier".to_string(),
                 Status::Failed => format!("failed: {}", html_escape(r.error.as_deref().unwrap_or(""))),
+                Status::Pending => "pending".to_string(),
             },
             opt_fmt(r.confidence, 2),
             opt_fmt(r.inv_percent, 2),
@@ -594,7 +657,7 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}.
             opt_fmt(r.acc_mean, 2),
             opt_fmt(r.seconds_total, 0),
         );
-        if r.status != Status::Failed {
+        if matches!(r.status, Status::Mapped | Status::Done) {
             let _ = write!(
                 s,
                 "<a href=\"{dir}/report.html\"><img src=\"{dir}/summary.png\" alt=\"summary of {dir}\"></a>"
@@ -604,4 +667,143 @@ td,th{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}.
     }
     s.push_str("</table></body></html>\n");
     s
+}
+
+/// How `semmap batch --slurm` asks for its job array.
+#[derive(Clone, Debug, Default)]
+pub struct SlurmOptions {
+    pub partition: Option<String>,
+    /// Time limit of one task (Slurm's format, e.g. `30:00`).
+    pub time: Option<String>,
+    /// CPUs of one task (each task maps one pair with that many threads).
+    pub cpus: usize,
+}
+
+/// A word as one POSIX shell word (single quotes).
+fn sh_quote(s: &str) -> String {
+    if !s.is_empty()
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=:+,@%".contains(c))
+    {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
+}
+
+/// The pair list a job array runs from: every pair with absolute paths (ground truth too), one a
+/// line, so that every task (and `collect`) reads the same pairs under the same names.
+pub fn resolved_list(pairs: &[BatchPair]) -> Result<String, BatchError> {
+    let abs = |p: &Path| -> Result<String, BatchError> {
+        let a = std::path::absolute(p)
+            .map_err(|e| list_error(p, format!("cannot make the path absolute: {e}")))?;
+        let s = a.to_string_lossy().to_string();
+        if s.contains(char::is_whitespace) || s.contains('#') {
+            return Err(list_error(
+                p,
+                "a path with white space or `#` cannot go in a pair list",
+            ));
+        }
+        Ok(s)
+    };
+    let mut text =
+        String::from("# written by semmap batch --slurm: the pairs of the batch, absolute paths\n");
+    for p in pairs {
+        let mut l = format!("{} {}", abs(&p.inputs.a)?, abs(&p.inputs.b)?);
+        if let Some((ga, gb)) = &p.inputs.gt {
+            l.push_str(&format!(" {} {}", abs(ga)?, abs(gb)?));
+        }
+        text.push_str(&l);
+        text.push('\n');
+    }
+    Ok(text)
+}
+
+/// The job-array script: task i (1-based, Slurm's `SLURM_ARRAY_TASK_ID`) runs
+/// `EXE batch LIST --only i --out OUT --threads CPUS ARGS…`, with its log in OUT/slurm/.
+pub fn slurm_script(
+    exe: &Path,
+    list: &Path,
+    out: &Path,
+    args: &[String],
+    n: usize,
+    o: &SlurmOptions,
+) -> String {
+    let q = |p: &Path| sh_quote(&p.to_string_lossy());
+    let mut s = String::from("#!/bin/bash\n# written by semmap batch --slurm\n");
+    s.push_str("#SBATCH --job-name=semmap-batch\n");
+    s.push_str(&format!("#SBATCH --array=1-{n}\n"));
+    s.push_str(&format!("#SBATCH --cpus-per-task={}\n", o.cpus.max(1)));
+    s.push_str(&format!(
+        "#SBATCH --output={}\n",
+        q(&out.join("slurm").join("task-%A_%a.log"))
+    ));
+    if let Some(p) = &o.partition {
+        s.push_str(&format!("#SBATCH --partition={}\n", sh_quote(p)));
+    }
+    if let Some(t) = &o.time {
+        s.push_str(&format!("#SBATCH --time={}\n", sh_quote(t)));
+    }
+    s.push_str("set -euo pipefail\n");
+    let rest: Vec<String> = args.iter().map(|a| sh_quote(a)).collect();
+    s.push_str(&format!(
+        "exec {} batch {} --only \"$SLURM_ARRAY_TASK_ID\" --out {} --threads {} --quiet {}\n",
+        q(exe),
+        q(list),
+        q(out),
+        o.cpus.max(1),
+        rest.join(" ")
+    ));
+    s
+}
+
+/// Write OUT/slurm/pairs.txt and OUT/slurm/job.sh and submit the array with `sbatch` (`wait`:
+/// until every task has ended, as `sbatch --wait`). Returns the job id.
+pub fn submit_slurm(
+    pairs: &[BatchPair],
+    exe: &Path,
+    out: &Path,
+    args: &[String],
+    o: &SlurmOptions,
+    wait: bool,
+) -> Result<String, BatchError> {
+    let dir = out.join("slurm");
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| list_error(&dir, format!("cannot create the folder: {e}")))?;
+    let out_abs = std::path::absolute(out)
+        .map_err(|e| list_error(out, format!("cannot make the path absolute: {e}")))?;
+    let list = out_abs.join("slurm").join("pairs.txt");
+    crate::mesh::write_atomic(&list, resolved_list(pairs)?.as_bytes())?;
+    let script = dir.join("job.sh");
+    crate::mesh::write_atomic(
+        &script,
+        slurm_script(exe, &list, &out_abs, args, pairs.len(), o).as_bytes(),
+    )?;
+    let mut cmd = std::process::Command::new("sbatch");
+    cmd.arg("--parsable");
+    if wait {
+        cmd.arg("--wait");
+    }
+    let r = cmd.arg(&script).output().map_err(|e| {
+        list_error(
+            &script,
+            format!("cannot run sbatch ({e}): is Slurm installed here? (scripts/slurm_local.sh starts a single-node one)"),
+        )
+    })?;
+    let id = String::from_utf8_lossy(&r.stdout)
+        .trim()
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .to_string();
+    if !r.status.success() && (id.is_empty() || !wait) {
+        return Err(list_error(
+            &script,
+            format!(
+                "sbatch failed: {}",
+                String::from_utf8_lossy(&r.stderr).trim()
+            ),
+        ));
+    }
+    Ok(id)
 }

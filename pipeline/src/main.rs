@@ -137,7 +137,32 @@ fn run(cmd: Command) -> Result<ExitCode> {
             pair,
             smooth_renders,
         } => register_cmd(&pair, smooth_renders),
-        Command::Batch { list, jobs, pair } => batch_cmd(&pair, &list, jobs),
+        Command::Batch {
+            list,
+            jobs,
+            only,
+            slurm,
+            partition,
+            time,
+            cpus,
+            wait,
+            collect,
+            pair,
+        } => batch_cmd(
+            &pair,
+            BatchArgs {
+                list,
+                jobs,
+                only,
+                slurm: slurm.then_some(semmap::batch::SlurmOptions {
+                    partition,
+                    time,
+                    cpus,
+                }),
+                wait,
+                collect,
+            },
+        ),
         Command::Param {
             mesh,
             analytic,

@@ -1861,3 +1861,132 @@ fn batch_maps_a_list_carries_on_past_a_failing_pair_and_resumes_after_a_kill() {
         "nothing written for a bad list"
     );
 }
+
+/// Whether a Slurm controller answers here (scripts/test.sh starts a single-node one).
+fn slurm_up() -> bool {
+    Command::new("sinfo")
+        .args(["-h", "-o", "%t"])
+        .output()
+        .is_ok_and(|o| {
+            o.status.success()
+                && String::from_utf8_lossy(&o.stdout)
+                    .lines()
+                    .any(|l| ["idle", "mix", "alloc"].contains(&l.trim()))
+        })
+}
+
+/// `semmap batch --slurm --wait` on a real single-node Slurm: a job array of one task per pair
+/// (the job script and the resolved pair list in OUT/slurm/), each task `semmap batch --only N`;
+/// then the table: the pair mapped as a local batch maps it, the torus failed with its error;
+/// `semmap batch --collect OUT` gathers the same table again.
+#[test]
+fn batch_runs_as_a_slurm_job_array_and_collects() {
+    if !slurm_up() {
+        eprintln!(
+            "SKIPPED the Slurm batch test: no Slurm controller answers (scripts/slurm_local.sh start runs one; scripts/test.sh does)"
+        );
+        return;
+    }
+    let dir = tempfile::tempdir().expect("tmp");
+    std::fs::copy(
+        repo().join("tests/data/blob.obj"),
+        dir.path().join("blob.obj"),
+    )
+    .expect("blob");
+    let torus = repo().join("tests/data/malformed/torus_genus1.obj");
+    let list = dir.path().join("pairs.txt");
+    std::fs::write(
+        &list,
+        format!("blob.obj blob.obj\n{} blob.obj\n", torus.display()),
+    )
+    .expect("list");
+    let out = dir.path().join("out");
+    let o = out.to_str().expect("path");
+    let opts = [
+        "--views",
+        "2x1",
+        "--iterations",
+        "60",
+        "--refine-iterations",
+        "40",
+        "--refine-k",
+        "20",
+        "--up=+y",
+    ];
+    let mut args = vec!["batch", list.to_str().expect("path"), "--slurm", "--wait"];
+    args.extend(["--cpus", "1", "--out", o]);
+    args.extend(opts);
+    let r = run(&args);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&r.stdout),
+        String::from_utf8_lossy(&r.stderr),
+    );
+    assert_eq!(
+        r.status.code(),
+        Some(1),
+        "the torus fails: {stdout}\n{stderr}"
+    );
+    assert!(stdout.contains("as Slurm job array"), "{stdout}");
+    let script = std::fs::read_to_string(out.join("slurm/job.sh")).expect("job script");
+    assert!(
+        script.contains("#SBATCH --array=1-2")
+            && script.contains("--only \"$SLURM_ARRAY_TASK_ID\""),
+        "{script}"
+    );
+    let exec = script
+        .lines()
+        .find(|l| l.starts_with("exec "))
+        .expect("exec line");
+    assert!(
+        exec.contains("--refine-k 20") && !exec.contains("--slurm") && !exec.contains("--wait"),
+        "{exec}"
+    );
+    let logs = std::fs::read_dir(out.join("slurm"))
+        .expect("slurm folder")
+        .filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.file_name().to_string_lossy().starts_with("task-"))
+        })
+        .count();
+    assert_eq!(logs, 2, "one log per task");
+    let table = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("batch.json")).expect("json"))
+            .expect("batch.json")
+    };
+    let rows = table(&out);
+    assert_eq!(rows[0]["status"], "done", "{rows}");
+    assert_eq!(rows[1]["status"], "failed", "{rows}");
+    assert!(
+        rows[1]["error"].as_str().expect("error").contains("genus"),
+        "{rows}"
+    );
+    let d = out.join(rows[0]["dir"].as_str().expect("dir"));
+    for f in ["a_to_b.txt", "report.html", "report.json"] {
+        assert!(d.join(f).is_file(), "{f}");
+    }
+    // The same pair as a local batch: the same map.
+    let local = dir.path().join("local");
+    let mut args = vec!["batch", list.to_str().expect("path"), "--threads", "1"];
+    args.extend(["--quiet", "--out", local.to_str().expect("path")]);
+    args.extend(opts);
+    let r = run(&args);
+    assert_eq!(
+        r.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(
+        std::fs::read(d.join("a_to_b.txt")).expect("slurm")
+            == std::fs::read(local.join("001-blob-blob/a_to_b.txt")).expect("local"),
+        "a Slurm task maps a pair as a local batch does"
+    );
+    // --collect gathers the table again from the folders.
+    std::fs::remove_file(out.join("batch.json")).expect("rm");
+    let r = run(&["batch", "--collect", o]);
+    assert_eq!(r.status.code(), Some(1));
+    let again = table(&out);
+    assert_eq!(again[0]["status"], "done");
+    assert_eq!(again[1]["status"], "failed");
+    assert_eq!(again[0]["confidence"], rows[0]["confidence"]);
+}

@@ -241,10 +241,34 @@ pub(crate) enum Command {
     Batch {
         /// A pair list (`A B` or `A B GT_A GT_B` a line, paths relative to the list's folder, `#`
         /// comments) or a dataset folder (pairs.txt of names, shapes/, corres/*.vts).
-        list: PathBuf,
+        #[arg(required_unless_present = "collect")]
+        list: Option<PathBuf>,
         /// Pairs mapped at once (each with its share of the cores).
         #[arg(long, default_value_t = 1)]
         jobs: usize,
+        /// Map only pair N of the list (1-based; what each task of a Slurm array runs); no table.
+        #[arg(long, value_name = "N")]
+        only: Option<usize>,
+        /// Submit the pairs as a Slurm job array (`sbatch`, one task a pair) instead of running
+        /// them here; OUT/slurm/ gets the job script, the resolved pair list and the task logs.
+        #[arg(long)]
+        slurm: bool,
+        /// Slurm partition of the array (the cluster's default if not given).
+        #[arg(long, requires = "slurm")]
+        partition: Option<String>,
+        /// Slurm time limit of one task (e.g. `30:00`).
+        #[arg(long, requires = "slurm")]
+        time: Option<String>,
+        /// CPUs of one Slurm task.
+        #[arg(long, default_value_t = 2, requires = "slurm")]
+        cpus: usize,
+        /// With --slurm: wait until every task has ended, then collect the table.
+        #[arg(long, requires = "slurm")]
+        wait: bool,
+        /// Gather the table, overview and index page of a batch in DIR (a Slurm run's, or one cut
+        /// short): finished pairs, failed ones with their error, the rest pending.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["list", "slurm", "only"])]
+        collect: Option<PathBuf>,
         #[command(flatten)]
         pair: PairArgs,
     },

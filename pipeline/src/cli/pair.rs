@@ -230,10 +230,130 @@ fn summary_line(map: &pair::PairMap, out: &std::path::Path) -> String {
     )
 }
 
-/// `semmap batch LIST`: every pair of the list through the library's batch runner, one progress
-/// bar over the pairs and a line per pair, then the table, the overview and the index page.
-pub(crate) fn batch_cmd(p: &PairArgs, list: &std::path::Path, jobs: usize) -> Result<ExitCode> {
+/// `semmap batch`'s own arguments (the pair options are a [`PairArgs`]).
+pub(crate) struct BatchArgs {
+    pub(crate) list: Option<std::path::PathBuf>,
+    pub(crate) jobs: usize,
+    pub(crate) only: Option<usize>,
+    pub(crate) slurm: Option<semmap::batch::SlurmOptions>,
+    pub(crate) wait: bool,
+    pub(crate) collect: Option<std::path::PathBuf>,
+}
+
+/// The options of this `semmap batch` command line that every pair takes (what a Slurm task is
+/// given): the arguments after `batch` without the list and batch's own options.
+fn pair_options_given(list: &std::path::Path) -> Vec<String> {
+    let own_valued = [
+        "--out",
+        "--jobs",
+        "--only",
+        "--partition",
+        "--time",
+        "--cpus",
+        "--collect",
+        "--threads",
+    ];
+    let own_flags = ["--slurm", "--wait", "--quiet"];
+    let args: Vec<String> = std::env::args().collect();
+    let start = args
+        .iter()
+        .position(|a| a == "batch")
+        .map_or(args.len(), |i| i + 1);
+    let list = list.to_string_lossy();
+    let mut out = Vec::new();
+    let mut skip_value = false;
+    let mut list_seen = false;
+    for a in &args[start..] {
+        if std::mem::take(&mut skip_value) {
+            continue;
+        }
+        if own_flags.contains(&a.as_str())
+            || own_valued.iter().any(|o| a.starts_with(&format!("{o}=")))
+        {
+            continue;
+        }
+        if own_valued.contains(&a.as_str()) {
+            skip_value = true;
+            continue;
+        }
+        if !list_seen && *a == *list {
+            list_seen = true;
+            continue;
+        }
+        out.push(a.clone());
+    }
+    out
+}
+
+/// One line per pair of a batch.
+fn batch_line(row: &semmap::batch::BatchRow) -> String {
+    use semmap::batch::Status;
+    match row.status {
+        Status::Failed => format!(
+            "{}: failed: {}",
+            row.name,
+            row.error.as_deref().unwrap_or("")
+        ),
+        Status::Pending => format!("{}: pending", row.name),
+        s => format!(
+            "{}: {}confidence {:.2}, Inv {:.2}%{}, {:.0} s",
+            row.name,
+            if s == Status::Done {
+                "done earlier; "
+            } else {
+                ""
+            },
+            row.confidence.unwrap_or(f64::NAN),
+            row.inv_percent.unwrap_or(f64::NAN),
+            row.acc_mean
+                .map_or(String::new(), |a| format!(", Acc {a:.1}")),
+            row.seconds_total.unwrap_or(f64::NAN)
+        ),
+    }
+}
+
+/// The table, overview and index of `rows` in `out`, the closing line, and the exit code (1 when
+/// a pair failed or is still pending).
+fn batch_summary(out: &std::path::Path, rows: &[semmap::batch::BatchRow]) -> Result<ExitCode> {
+    use semmap::batch::{self, Status};
+    batch::write_summary(out, rows)?;
+    let count = |s: Status| rows.iter().filter(|r| r.status == s).count();
+    let (failed, pending) = (count(Status::Failed), count(Status::Pending));
+    println!(
+        "{} pairs: {} mapped, {} done earlier, {failed} failed{}; wrote {d}/batch.csv, {d}/batch.json, {d}/overview.png, {d}/index.html",
+        rows.len(),
+        count(Status::Mapped),
+        count(Status::Done),
+        if pending > 0 { format!(", {pending} pending") } else { String::new() },
+        d = out.display()
+    );
+    Ok(if failed + pending > 0 {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// `semmap batch`: every pair of the list through the library's batch runner (one progress bar over
+/// the pairs and a line per pair, then the table, the overview and the index page); `--only N`
+/// one pair; `--slurm` a job array instead; `--collect DIR` the table of a batch as it stands.
+pub(crate) fn batch_cmd(p: &PairArgs, b: BatchArgs) -> Result<ExitCode> {
     use semmap::batch::{self, BatchEvent, BatchOptions, Status};
+    if let Some(dir) = &b.collect {
+        let list = dir.join("slurm").join("pairs.txt");
+        let pairs = if list.is_file() {
+            batch::read_pairs(&list)?
+        } else {
+            bail!(
+                "{}: no slurm/pairs.txt: --collect gathers a batch submitted with --slurm (a local batch writes its table itself)",
+                dir.display()
+            );
+        };
+        return batch_summary(dir, &batch::collect(&pairs, dir));
+    }
+    let Some(list) = &b.list else {
+        bail!("semmap batch LIST: a pair list or a dataset folder is needed");
+    };
     if let Some(extra) = &p.a {
         bail!(
             "semmap batch LIST: the pairs come from the list; {} is one argument too many",
@@ -243,7 +363,7 @@ pub(crate) fn batch_cmd(p: &PairArgs, list: &std::path::Path, jobs: usize) -> Re
     if p.landmarks.is_some() || p.matching.gt_a.is_some() || p.matching.gt_b.is_some() {
         bail!("semmap batch: ground truth goes in the list (`A B GT_A GT_B`); --landmarks is per pair, not for a batch");
     }
-    if jobs == 0 {
+    if b.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
     let pairs = batch::read_pairs(list)?;
@@ -251,47 +371,68 @@ pub(crate) fn batch_cmd(p: &PairArgs, list: &std::path::Path, jobs: usize) -> Re
     for bp in &pairs {
         pair_settings(p, &bp.inputs)?;
     }
+    if let Some(o) = &b.slurm {
+        let exe = std::env::current_exe()?;
+        let id = batch::submit_slurm(&pairs, &exe, &p.out, &pair_options_given(list), o, b.wait)?;
+        println!(
+            "submitted {} pairs as Slurm job array {id} (script {d}/slurm/job.sh, logs {d}/slurm/)",
+            pairs.len(),
+            d = p.out.display()
+        );
+        if !b.wait {
+            println!(
+                "when it has run: semmap batch --collect {}",
+                p.out.display()
+            );
+            return Ok(ExitCode::SUCCESS);
+        }
+        let rows = batch::collect(&pairs, &p.out);
+        for r in &rows {
+            println!("{}", batch_line(r));
+        }
+        return batch_summary(&p.out, &rows);
+    }
     set_threads(p.matching.threads);
     p.surface.apply_device()?;
+    let settings_for = |i: &PairInputs| {
+        pair_settings(p, i).map_err(|e| semmap::pair::PairError::Usage(e.to_string()))
+    };
+    if let Some(n) = b.only {
+        let Some(bp) = pairs.get(n.wrapping_sub(1)) else {
+            bail!(
+                "--only {n}: {} has pairs 1 to {}",
+                list.display(),
+                pairs.len()
+            );
+        };
+        std::fs::create_dir_all(&p.out)?;
+        let cache = semmap::cache::StageCache::new(&p.out, !p.no_cache);
+        let row = batch::run_pair(n, bp, &p.out, &settings_for, &cache, 0);
+        println!("{}", batch_line(&row));
+        return Ok(if row.status == Status::Failed {
+            ExitCode::from(1)
+        } else {
+            ExitCode::SUCCESS
+        });
+    }
     let bar = progress_bar(
         p.quiet,
         pairs.len(),
         "{msg} {bar:40} {pos}/{len} pairs  {elapsed} (eta {eta})",
     );
-    let settings_for = |i: &PairInputs| {
-        pair_settings(p, i).map_err(|e| semmap::pair::PairError::Usage(e.to_string()))
-    };
     let progress = |e: BatchEvent| match e {
         BatchEvent::Start { name, .. } => bar.set_message(name.to_string()),
         BatchEvent::Finish { row } => {
             bar.inc(1);
-            let line = match row.status {
-                Status::Failed => format!(
-                    "{}: failed: {}",
-                    row.name,
-                    row.error.as_deref().unwrap_or("")
-                ),
-                s => format!(
-                    "{}: {}confidence {:.2}, Inv {:.2}%{}, {:.0} s",
-                    row.name,
-                    if s == Status::Done {
-                        "done earlier; "
-                    } else {
-                        ""
-                    },
-                    row.confidence.unwrap_or(f64::NAN),
-                    row.inv_percent.unwrap_or(f64::NAN),
-                    row.acc_mean
-                        .map_or(String::new(), |a| format!(", Acc {a:.1}")),
-                    row.seconds_total.unwrap_or(f64::NAN)
-                ),
-            };
-            if p.quiet {
-                if row.status == Status::Failed {
-                    eprintln!("{line}");
+            if !p.quiet {
+                // A bar that does not draw (stderr not a terminal) would swallow its println.
+                if bar.is_hidden() {
+                    eprintln!("{}", batch_line(row));
+                } else {
+                    bar.println(batch_line(row));
                 }
-            } else {
-                bar.println(line);
+            } else if row.status == Status::Failed {
+                eprintln!("{}", batch_line(row));
             }
         }
     };
@@ -300,25 +441,11 @@ pub(crate) fn batch_cmd(p: &PairArgs, list: &std::path::Path, jobs: usize) -> Re
         &p.out,
         &settings_for,
         &BatchOptions {
-            jobs,
+            jobs: b.jobs,
             cache: !p.no_cache,
         },
         &progress,
     )?;
     bar.finish_and_clear();
-    batch::write_summary(&p.out, &rows)?;
-    let count = |s: Status| rows.iter().filter(|r| r.status == s).count();
-    let failed = count(Status::Failed);
-    println!(
-        "{} pairs: {} mapped, {} done earlier, {failed} failed; wrote {d}/batch.csv, {d}/batch.json, {d}/overview.png, {d}/index.html",
-        rows.len(),
-        count(Status::Mapped),
-        count(Status::Done),
-        d = p.out.display()
-    );
-    Ok(if failed > 0 {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
-    })
+    batch_summary(&p.out, &rows)
 }

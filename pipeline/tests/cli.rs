@@ -1287,6 +1287,31 @@ fn a_pair_above_max_faces_is_decimated_and_tabled_at_every_vertex() {
         rep["seconds"]
     );
     assert!(rep["peak_rss_mib"].as_f64().expect("rss") > 10.0);
+    // The report page shows the decimated surfaces (a large scan's would be ~100 MB), and loads.
+    let html = std::fs::read_to_string(out.join("report.html")).expect("report.html");
+    assert!(
+        html.contains("\"shown\":\"stages\""),
+        "the page shows the stages' surfaces"
+    );
+    if let Some(browser) = chromium() {
+        let page = out.join("report.html");
+        let r = browse(
+            &browser,
+            &format!("file://{}#pick=b:0", page.display()),
+            &["--dump-dom"],
+        );
+        let dom = String::from_utf8_lossy(&r.stdout);
+        assert!(
+            dom.contains("data-ready=\"1\""),
+            "{}",
+            pre_text(&dom, "errors").unwrap_or_default()
+        );
+        let errors = pre_text(&dom, "errors").expect("errors element");
+        assert!(errors.trim().is_empty(), "script errors: {errors}");
+        let pick: serde_json::Value =
+            serde_json::from_str(&pre_text(&dom, "pick").expect("pick")).expect("pick json");
+        assert_eq!(pick["side"], "b", "{pick}");
+    }
     // Every vertex of each file has its line, and spot's vertices land on themselves.
     let (ab, ba) = (
         table(&out.join("a_to_b.txt")),
@@ -1591,6 +1616,10 @@ fn check_report_page(out: &Path, a_file: &Path) {
     let page = out.join("report.html");
     let html = std::fs::read_to_string(&page).expect("report.html");
     assert!(html.contains("<canvas id=\"canvas-a\"") && !html.contains("SEMMAP_DATA"));
+    assert!(
+        html.contains("\"shown\":\"files\""),
+        "the files' own meshes and tables"
+    );
     let Some(browser) = chromium() else {
         eprintln!(
             "SKIPPED the report page's browser test: no Chromium (scripts/test.sh installs Debian's chromium; SEMMAP_CHROMIUM names another)"

@@ -31,7 +31,7 @@ pub fn transfer_colors(
     (col_a, col_b)
 }
 
-fn to_u8(c: &[[f64; 3]]) -> Vec<[u8; 3]> {
+pub(super) fn to_u8(c: &[[f64; 3]]) -> Vec<[u8; 3]> {
     c.iter()
         .map(|x| x.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8))
         .collect()

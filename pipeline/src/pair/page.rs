@@ -2,6 +2,10 @@
 //! A's colours and a grid through A's layout carried to B, the cones, the cut, the fuzzy matches
 //! (kept and filtered), picking through the vertex tables, and report.json beside them.
 //!
+//! Where a shape was decimated for the stages (a large scan), both are shown as the stages saw
+//! them (`shown: "stages"`), with the map's tables on those surfaces, so that the page stays a
+//! few MB.
+//!
 //! One self-contained file: the viewer (page.html, hand-written WebGL2, no library) with the data
 //! inlined as JSON whose arrays are little-endian binary in base64. What it holds, per shape (the
 //! file's own vertices and faces, so that the tables index them):
@@ -21,7 +25,7 @@ use serde_json::{json, Value};
 
 use super::outputs::file_name;
 use super::PairMap;
-use crate::mesh::{FacePoint, Mesh, Repaired};
+use crate::mesh::{FacePoint, Mesh};
 use crate::param::SquareParam;
 
 /// Fuzzy matches drawn at most (a pair has 5K–60K); every k-th is shown.
@@ -127,7 +131,7 @@ fn corner_uvs(
 #[allow(clippy::too_many_arguments)]
 fn shape_json(
     name: &str,
-    r: &Repaired,
+    file: &Mesh,
     stage: &Mesh,
     frame: &Frame,
     colors: &[[u8; 3]],
@@ -136,7 +140,6 @@ fn shape_json(
     cones: [u32; 3],
     cut: [&[u32]; 2],
 ) -> Value {
-    let file = &r.file;
     let mut cut_xyz = Vec::new();
     for path in cut {
         for w in path.windows(2) {
@@ -178,7 +181,25 @@ impl PairMap {
                 (o.rotation_a, o.rotation_b)
             });
         let [ra, rb] = &self.repaired;
-        let (fa, fb) = (Frame::new(&ra.file, rot_a), Frame::new(&rb.file, rot_b));
+        // A shape decimated for the stages (a scan of a million faces) would make a page of
+        // ~100 MB: then both shapes are shown as the stages saw them, picking through the
+        // map's tables on those surfaces (the files' tables are what a_to_b.txt holds).
+        let stages = self.decimated.iter().any(Option::is_some);
+        let t = &self.tables;
+        let (ma, mb, ab, ba) = if stages {
+            (&self.a, &self.b, &self.map.a_to_b, &self.map.b_to_a)
+        } else {
+            (&ra.file, &rb.file, &t.a_to_b, &t.b_to_a)
+        };
+        let stage_colours;
+        let (col_a, col_b) = if stages {
+            let (x, y) = super::outputs::transfer_colors(ma, ba);
+            stage_colours = (super::outputs::to_u8(&x), super::outputs::to_u8(&y));
+            (&stage_colours.0[..], &stage_colours.1[..])
+        } else {
+            (col_a, col_b)
+        };
+        let (fa, fb) = (Frame::new(ma, rot_a), Frame::new(mb, rot_b));
         let pa = &self.layout_a;
         // A's layout: its extent, and the spans of its own faces (a face of B whose images span
         // far more straddles the cut).
@@ -206,9 +227,10 @@ impl PairMap {
         spans.sort_by(f64::total_cmp);
         let median = spans.get(spans.len() / 2).copied().unwrap_or(0.1);
         let max_span = (10.0 * median).max(0.05);
-        let uv_of_file_a = |fp: FacePoint| layout_uv(pa, ra.from_file(fp));
+        let uv_of_file_a =
+            |fp: FacePoint| layout_uv(pa, if stages { fp } else { ra.from_file(fp) });
         let uv_a = corner_uvs(
-            &ra.file.faces,
+            &ma.faces,
             |f, k| {
                 let mut bary = [0.0; 3];
                 bary[k] = 1.0;
@@ -219,34 +241,33 @@ impl PairMap {
             // closest point and may straddle the cut like B's).
             max_span,
         );
-        let t = &self.tables;
         let uv_b = corner_uvs(
-            &rb.file.faces,
-            |f, k| uv_of_file_a(t.b_to_a[rb.file.faces[f][k] as usize]),
+            &mb.faces,
+            |f, k| uv_of_file_a(ba[mb.faces[f][k] as usize]),
             range,
             max_span,
         );
         let (ca, cb) = (&self.cones.a, &self.cones.b);
         let a = shape_json(
             &file_name(&self.inputs.a),
-            ra,
+            ma,
             &self.a,
             &fa,
             col_a,
             (uv_a, range),
-            &t.a_to_b,
+            ab,
             ca.as_array(),
             [&pa.cut.path_a, &pa.cut.path_c],
         );
         let pb = &self.layout_b;
         let b = shape_json(
             &file_name(&self.inputs.b),
-            rb,
+            mb,
             &self.b,
             &fb,
             col_b,
             (uv_b, range),
-            &t.b_to_a,
+            ba,
             cb.as_array(),
             [&pb.cut.path_a, &pb.cut.path_c],
         );
@@ -260,7 +281,7 @@ impl PairMap {
         }
         let shown: Vec<usize> = (0..ms.len()).step_by(step).collect();
         // A's colour by position (as a.ply's) at each match's point on A.
-        let (lo, hi) = ra.file.bounds();
+        let (lo, hi) = ma.bounds();
         let colour = |p: [f64; 3]| {
             [0, 1, 2].map(|k| {
                 ((p[k] - lo[k]) / (hi[k] - lo[k]).max(1e-12) * 255.0).clamp(0.0, 255.0) as u8
@@ -280,6 +301,10 @@ impl PairMap {
         });
         let data = json!({
             "format": "semmap report page 1",
+            // "files": the files' own meshes and tables; "stages": the decimated surfaces the
+            // stages ran on, with the map's tables there.
+            "shown": if stages { "stages" } else { "files" },
+            "file_faces": [ra.file.faces.len(), rb.file.faces.len()],
             "a": a,
             "b": b,
             "matches": matches,

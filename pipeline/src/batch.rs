@@ -78,20 +78,28 @@ pub fn read_pairs(path: &Path) -> Result<Vec<BatchPair>, BatchError> {
     } else {
         list.parent().map_or(PathBuf::from("."), Path::to_path_buf)
     };
-    let shape = |name: &str, line: usize| -> Result<PathBuf, BatchError> {
+    // A dataset's meshes, listed once (sorted: the first of two formats of one name wins).
+    let meshes: Vec<PathBuf> = if dataset {
         let dir = base.join("shapes");
         let rd = std::fs::read_dir(&dir)
             .map_err(|e| list_error(&dir, format!("cannot read the dataset's shapes: {e}")))?;
-        let mut found: Vec<PathBuf> = rd
+        let mut m: Vec<PathBuf> = rd
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
-                p.file_stem().is_some_and(|s| s == name)
-                    && p.extension()
-                        .is_some_and(|x| ["obj", "off", "ply"].contains(&&*x.to_string_lossy()))
+                p.extension()
+                    .is_some_and(|x| ["obj", "off", "ply"].contains(&&*x.to_string_lossy()))
             })
             .collect();
-        found.sort();
-        found.into_iter().next().ok_or_else(|| {
+        m.sort();
+        m
+    } else {
+        Vec::new()
+    };
+    let shape = |name: &str, line: usize| -> Result<PathBuf, BatchError> {
+        let found = meshes
+            .iter()
+            .find(|p| p.file_stem().is_some_and(|s| s == name));
+        found.cloned().ok_or_else(|| {
             list_error(
                 &list,
                 format!(
@@ -442,19 +450,6 @@ fn html_escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-/// The stages in the order the pipeline runs them (the table's columns).
-const STAGES: [&str; 9] = [
-    "load",
-    "decimate",
-    "matches",
-    "cones",
-    "cut_and_layout",
-    "surface",
-    "map",
-    "refine",
-    "write",
-];
-
 /// batch.csv, batch.json, overview.png and index.html in `out`, from the rows of [`run`].
 pub fn write_summary(out: &Path, rows: &[BatchRow]) -> Result<(), BatchError> {
     use std::fmt::Write as _;
@@ -466,7 +461,7 @@ pub fn write_summary(out: &Path, rows: &[BatchRow]) -> Result<(), BatchError> {
     let mut csv = String::from(
         "index,name,a,b,status,error,confidence,inv_percent,bij,fuzzy_matches,kept_matches,acc_mean,acc_median,seconds_total",
     );
-    for s in STAGES {
+    for s in crate::pair::report::STAGE_SECONDS {
         let _ = write!(csv, ",seconds_{s}");
     }
     csv.push('\n');
@@ -489,7 +484,7 @@ pub fn write_summary(out: &Path, rows: &[BatchRow]) -> Result<(), BatchError> {
             opt(r.acc_median, 3),
             opt(r.seconds_total, 2),
         );
-        for s in STAGES {
+        for s in crate::pair::report::STAGE_SECONDS {
             let _ = write!(csv, ",{}", opt(r.seconds.get(s).copied(), 2));
         }
         csv.push('\n');

@@ -1399,6 +1399,23 @@ fn resize_simplifies_and_refines_and_eval_scores_meshes() {
 
 /// `report.json` without what may differ between two runs of one map: the times and the peak
 /// memory (measurements of the run, not results).
+/// A short schedule for pair runs whose maps only need to be made, not to be good: two views,
+/// 60 + 40 steps of h, one thread, upright as given, quiet.
+const QUICK_PAIR: [&str; 12] = [
+    "--views",
+    "2x1",
+    "--iterations",
+    "60",
+    "--refine-iterations",
+    "40",
+    "--refine-k",
+    "20",
+    "--threads",
+    "1",
+    "--up=+y",
+    "--quiet",
+];
+
 fn report_without_times(dir: &Path) -> serde_json::Value {
     fn strip(v: &mut serde_json::Value) {
         match v {
@@ -1456,26 +1473,10 @@ fn a_pair_killed_at_points_over_its_run_resumes_whole_and_two_runs_are_byte_iden
         .len();
     let b = blob.to_str().expect("path");
     let args = |out: &Path| -> Vec<String> {
-        [
-            b,
-            b,
-            "--views",
-            "2x1",
-            "--iterations",
-            "60",
-            "--refine-iterations",
-            "40",
-            "--refine-k",
-            "20",
-            "--threads",
-            "1",
-            "--up=+y",
-            "--quiet",
-            "--out",
-            out.to_str().expect("path"),
-        ]
-        .map(String::from)
-        .to_vec()
+        let mut a = vec![b, b];
+        a.extend(QUICK_PAIR);
+        a.extend(["--out", out.to_str().expect("path")]);
+        a.into_iter().map(String::from).collect()
     };
     // Two uninterrupted runs into two folders: byte-identical tables, equal reports but for times.
     let (one, two) = (dir.path().join("one"), dir.path().join("two"));
@@ -1747,26 +1748,10 @@ fn batch_maps_a_list_carries_on_past_a_failing_pair_and_resumes_after_a_kill() {
         .vertices
         .len();
     let args = |out: &Path| -> Vec<String> {
-        [
-            "batch",
-            list.to_str().expect("path"),
-            "--views",
-            "2x1",
-            "--iterations",
-            "60",
-            "--refine-iterations",
-            "40",
-            "--refine-k",
-            "20",
-            "--threads",
-            "1",
-            "--up=+y",
-            "--quiet",
-            "--out",
-            out.to_str().expect("path"),
-        ]
-        .map(String::from)
-        .to_vec()
+        let mut a = vec!["batch", list.to_str().expect("path")];
+        a.extend(QUICK_PAIR);
+        a.extend(["--out", out.to_str().expect("path")]);
+        a.into_iter().map(String::from).collect()
     };
     let one = dir.path().join("one");
     let t0 = std::time::Instant::now();

@@ -121,15 +121,20 @@ impl PairMap {
         Ok(())
     }
 
-    /// Both shapes upright from four headings, A's colours on B, cones and cut, numbers below.
-    fn summary_png(&self, col_a: &[[f64; 3]], col_b: &[[f64; 3]]) -> Result<Vec<u8>, PairError> {
-        let (rot_a, rot_b) = self
-            .matches
+    /// The rotations that stand A and B upright and turn B to A's heading (the orientation
+    /// stage's; none without it), as the pictures and the report page show them.
+    pub(super) fn display_rotations(&self) -> (semmap_render::Mat3, semmap_render::Mat3) {
+        self.matches
             .orientation
             .as_ref()
             .map_or((semmap_render::IDENTITY, semmap_render::IDENTITY), |o| {
                 (o.rotation_a, o.rotation_b)
-            });
+            })
+    }
+
+    /// Both shapes upright from four headings, A's colours on B, cones and cut, numbers below.
+    fn summary_png(&self, col_a: &[[f64; 3]], col_b: &[[f64; 3]]) -> Result<Vec<u8>, PairError> {
+        let (rot_a, rot_b) = self.display_rotations();
         let up = |k: usize| {
             self.matches
                 .orientation

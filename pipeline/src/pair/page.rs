@@ -96,6 +96,16 @@ fn layout_uv(p: &SquareParam, fp: FacePoint) -> [f64; 2] {
     [0, 1].map(|i| (0..3).map(|k| fp.bary[k] * t[k][i]).sum())
 }
 
+/// A triangle's longest side in the layout.
+fn span(c: [[f64; 2]; 3]) -> f64 {
+    (0..3)
+        .map(|k| {
+            let (p, r) = (c[k], c[(k + 1) % 3]);
+            (p[0] - r[0]).hypot(p[1] - r[1])
+        })
+        .fold(0.0, f64::max)
+}
+
 /// Per face corner of `file`'s faces, a place in A's layout, quantized over `range`; a face whose
 /// corners lie further apart than `max_span` in the layout (on both sides of A's cut) gets none.
 fn corner_uvs(
@@ -111,12 +121,7 @@ fn corner_uvs(
     let mut out = Vec::with_capacity(faces.len() * 6);
     for f in 0..faces.len() {
         let c = [0, 1, 2].map(|k| uv(f, k));
-        let span = (0..3)
-            .map(|k| {
-                let (p, r) = (c[k], c[(k + 1) % 3]);
-                (p[0] - r[0]).hypot(p[1] - r[1])
-            })
-            .fold(0.0, f64::max);
+        let span = span(c);
         for p in c {
             if span > max_span {
                 out.extend([NO_UV, NO_UV]);
@@ -173,13 +178,7 @@ fn shape_json(
 impl PairMap {
     /// The report page's HTML: the viewer with this map's data and `report` (report.json's value).
     pub fn report_page(&self, col_a: &[[u8; 3]], col_b: &[[u8; 3]], report: &Value) -> String {
-        let (rot_a, rot_b) = self
-            .matches
-            .orientation
-            .as_ref()
-            .map_or((semmap_render::IDENTITY, semmap_render::IDENTITY), |o| {
-                (o.rotation_a, o.rotation_b)
-            });
+        let (rot_a, rot_b) = self.display_rotations();
         let [ra, rb] = &self.repaired;
         // A shape decimated for the stages (a scan of a million faces) would make a page of
         // ~100 MB: then both shapes are shown as the stages saw them, picking through the
@@ -214,15 +213,7 @@ impl PairMap {
             .cut
             .faces
             .iter()
-            .map(|f| {
-                let c = f.map(|v| pa.uv[v as usize]);
-                (0..3)
-                    .map(|k| {
-                        let (p, r) = (c[k], c[(k + 1) % 3]);
-                        (p[0] - r[0]).hypot(p[1] - r[1])
-                    })
-                    .fold(0.0, f64::max)
-            })
+            .map(|f| span(f.map(|v| pa.uv[v as usize])))
             .collect();
         spans.sort_by(f64::total_cmp);
         let median = spans.get(spans.len() / 2).copied().unwrap_or(0.1);

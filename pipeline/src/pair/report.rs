@@ -25,6 +25,22 @@ pub(crate) fn lap(times: &mut Seconds, name: &str, t: &mut Instant) {
     *t = Instant::now();
 }
 
+/// report.json's `seconds` keys in the order the pipeline runs them (a run has those of the
+/// stages it ran).
+pub const STAGE_SECONDS: [&str; 11] = [
+    "load",
+    "decimate",
+    "matches",
+    "cones",
+    "cut_and_layout",
+    "surface",
+    "map",
+    "refine",
+    "full_resolution_tables",
+    "evaluate",
+    "write",
+];
+
 /// report.json (FORMATS.md): inputs, settings, times, cache use, orientation, cones, metrics, and
 /// the notes and warnings the run printed.
 #[derive(Clone, Debug, serde::Serialize)]

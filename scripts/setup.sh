@@ -60,6 +60,15 @@ if [ ! -f "$model" ]; then
   mv "$model.tmp" "$model"
 fi
 
+# An int8 copy of the default ViT (ONNX Runtime's dynamic quantization, ~2 s) with its model spec
+# beside it: `--model .models/dinov2_vits14_int8.onnx` (docs/BENCHMARKS.md).
+int8="$model_dir/dinov2_vits14_int8.onnx"
+if [ ! -f "$int8" ] || [ ! -f "${int8%.onnx}.json" ]; then
+  log "making the int8 copy of the ViT -> $int8"
+  "$py" "$root/onnx/quantize_int8.py" "$model" "$int8" 2>&1 | grep -v "pre-processing before quantization" || true
+  [ -f "$int8" ] || { log "the int8 copy was not written"; exit 1; }
+fi
+
 # Tiny ONNX models for the model-spec tests.
 if [ ! -f "$model_dir/test/nan_output.onnx" ]; then
   "$py" "$root/onnx/make_test_models.py" "$model_dir/test"

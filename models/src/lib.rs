@@ -85,6 +85,15 @@ pub fn device() -> Device {
         .unwrap_or_else(Device::cuda_if_available)
 }
 
+/// CUDA devices libtorch sees (0 with a CPU build of libtorch or no GPU).
+pub fn cuda_devices() -> usize {
+    if tch::Cuda::is_available() {
+        tch::Cuda::device_count().max(0) as usize
+    } else {
+        0
+    }
+}
+
 /// Choose the device for everything after (`None`: CUDA when available). Fails when CUDA is asked
 /// for and libtorch sees no GPU.
 pub fn set_device(d: Option<Device>) -> Result<(), ModelError> {

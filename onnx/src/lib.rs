@@ -35,6 +35,63 @@ pub enum OnnxError {
     Spec { path: PathBuf, msg: String },
     #[error("no default ViT model: set SEMMAP_MODEL or pass --model (scripts/setup.sh prepares the default)")]
     NoDefaultModel,
+    #[error("{0}")]
+    Device(String),
+}
+
+/// Where ONNX Runtime runs the models.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Device {
+    /// CUDA where this ONNX Runtime library has its provider (a CUDA build of onnxruntime), else
+    /// the CPU; the default.
+    Auto,
+    Cpu,
+    /// CUDA, or an error where this ONNX Runtime has no CUDA provider.
+    Cuda,
+}
+
+static DEVICE: std::sync::Mutex<Device> = std::sync::Mutex::new(Device::Auto);
+
+/// Set the device of every model loaded from now on.
+pub fn set_device(d: Device) -> Result<(), OnnxError> {
+    if d == Device::Cuda && !cuda_available()? {
+        return Err(OnnxError::Device(format!(
+            "--device cuda: the ONNX Runtime library {} has no CUDA provider (install a CUDA build of onnxruntime, e.g. the onnxruntime-gpu wheel, and point ORT_DYLIB_PATH at its libonnxruntime.so)",
+            runtime_library().map_or("(none)".into(), |p| p.display().to_string())
+        )));
+    }
+    if let Ok(mut g) = DEVICE.lock() {
+        *g = d;
+    }
+    Ok(())
+}
+
+/// Whether this ONNX Runtime library was built with the CUDA provider (it may still fail to start
+/// on a machine without a GPU or drivers; a model then runs on the CPU, with a warning).
+pub fn cuda_available() -> Result<bool, OnnxError> {
+    use ort::ep::ExecutionProvider;
+    environment()?;
+    ort::ep::CUDA::is_available().map_err(|e| OnnxError::Device(e.to_string()))
+}
+
+/// The accelerated execution providers this ONNX Runtime library has that semmap uses, by ONNX
+/// Runtime's names (the CPU provider is always there): what `semmap doctor` reports.
+pub fn accelerated_providers() -> Result<Vec<&'static str>, OnnxError> {
+    Ok(if cuda_available()? {
+        vec!["CUDAExecutionProvider"]
+    } else {
+        Vec::new()
+    })
+}
+
+/// Whether models now load onto CUDA ([`set_device`], and the library's providers).
+fn use_cuda() -> Result<bool, OnnxError> {
+    let d = DEVICE.lock().map_or(Device::Auto, |g| *g);
+    Ok(match d {
+        Device::Cpu => false,
+        Device::Cuda => true,
+        Device::Auto => cuda_available()?,
+    })
 }
 
 /// A path from the environment; a variable set to the empty string counts as unset (as a shell's
@@ -130,10 +187,18 @@ impl OnnxModel {
             msg,
         };
         let t0 = std::time::Instant::now();
-        let session = Session::builder(env)
+        let mut builder = Session::builder(env)
             .map_err(|e| err(e.to_string()))?
             .with_intra_threads(threads)
-            .map_err(|e| err(e.to_string()))?
+            .map_err(|e| err(e.to_string()))?;
+        let cuda = use_cuda()?;
+        if cuda {
+            // Falls back to the CPU (with ONNX Runtime's warning) where CUDA cannot start.
+            builder = builder
+                .with_execution_providers([ort::ep::CUDA::default().build()])
+                .map_err(|e| err(e.to_string()))?;
+        }
+        let session = builder
             .commit_from_file(path)
             .map_err(|e| err(e.to_string()))?;
         let inputs = session
@@ -155,7 +220,7 @@ impl OnnxModel {
                 path.display()
             );
         }
-        tracing::debug!(path = %path.display(), threads, secs, "loaded ONNX model");
+        tracing::debug!(path = %path.display(), threads, secs, cuda, "loaded ONNX model");
         Ok(OnnxModel {
             path: path.to_path_buf(),
             session,

@@ -328,6 +328,41 @@ fn bare_row(index: usize, p: &BatchPair, status: Status, error: Option<String>) 
 /// Where a failed pair's error is kept (so that `collect` finds it after a scheduler ran it).
 const ERROR_FILE: &str = "error.txt";
 
+/// The shapes whose per-shape stages a batch keeps for its other pairs: every file that is A in
+/// more than one pair (a template mapped onto scans, a dataset's shape in several pairs). Its
+/// renders and ViT descriptors for the matching views depend on it alone (given its up axis and
+/// the field of view); B's are turned by the heading found against A, so they are not shared.
+pub fn shared_shapes(pairs: &[BatchPair]) -> Vec<PathBuf> {
+    let mut count: BTreeMap<PathBuf, usize> = BTreeMap::new();
+    for p in pairs {
+        let a = std::path::absolute(&p.inputs.a).unwrap_or_else(|_| p.inputs.a.clone());
+        *count.entry(a).or_default() += 1;
+    }
+    count
+        .into_iter()
+        .filter(|(_, n)| *n > 1)
+        .map(|(p, _)| p)
+        .collect()
+}
+
+/// The pairs (1-based indices) that compute a shared shape's stages first — the first pair of
+/// each shape in [`shared_shapes`] — and the rest, which reuse them: the two job arrays of
+/// `--slurm`, the second waiting for the first.
+pub fn leaders(pairs: &[BatchPair]) -> (Vec<usize>, Vec<usize>) {
+    let shared = shared_shapes(pairs);
+    let mut seen = std::collections::HashSet::new();
+    let (mut first, mut rest) = (Vec::new(), Vec::new());
+    for (i, p) in pairs.iter().enumerate() {
+        let a = std::path::absolute(&p.inputs.a).unwrap_or_else(|_| p.inputs.a.clone());
+        if shared.contains(&a) && seen.insert(a) {
+            first.push(i + 1);
+        } else {
+            rest.push(i + 1);
+        }
+    }
+    (first, rest)
+}
+
 /// Pair `index` (from 1) of a batch into `out/<name>/`: skipped when finished, else mapped; a
 /// failure's error is written to `<name>/error.txt` (removed again once the pair maps).
 pub fn run_pair(
@@ -390,7 +425,7 @@ pub fn run(
 ) -> Result<Vec<BatchRow>, BatchError> {
     std::fs::create_dir_all(out)
         .map_err(|e| list_error(out, format!("cannot create the batch folder: {e}")))?;
-    let cache = StageCache::new(out, o.cache);
+    let cache = StageCache::new(out, o.cache).share(shared_shapes(pairs));
     let next = AtomicUsize::new(0);
     let rows: Mutex<Vec<Option<BatchRow>>> = Mutex::new(vec![None; pairs.len()]);
     let jobs = o.jobs.clamp(1, pairs.len().max(1));
@@ -714,14 +749,15 @@ pub fn resolved_list(pairs: &[BatchPair]) -> Result<String, BatchError> {
     Ok(text)
 }
 
-/// The job-array script: task i (1-based, Slurm's `SLURM_ARRAY_TASK_ID`) runs
-/// `EXE batch LIST --only i --out OUT --threads CPUS ARGS…`, with its log in OUT/slurm/.
+/// A job-array script: task i (1-based, Slurm's `SLURM_ARRAY_TASK_ID`) runs pair number line i of
+/// `indices` as `EXE batch LIST --only N --out OUT --threads CPUS ARGS…`, with its log in
+/// OUT/slurm/.
 pub fn slurm_script(
     exe: &Path,
     list: &Path,
     out: &Path,
     args: &[String],
-    n: usize,
+    (indices, n): (&Path, usize),
     o: &SlurmOptions,
 ) -> String {
     let q = |p: &Path| sh_quote(&p.to_string_lossy());
@@ -740,9 +776,13 @@ pub fn slurm_script(
         s.push_str(&format!("#SBATCH --time={}\n", sh_quote(t)));
     }
     s.push_str("set -euo pipefail\n");
+    s.push_str(&format!(
+        "pair=$(sed -n \"${{SLURM_ARRAY_TASK_ID}}p\" {})\n",
+        q(indices)
+    ));
     let rest: Vec<String> = args.iter().map(|a| sh_quote(a)).collect();
     s.push_str(&format!(
-        "exec {} batch {} --only \"$SLURM_ARRAY_TASK_ID\" --out {} --threads {} --quiet {}\n",
+        "exec {} batch {} --only \"$pair\" --out {} --threads {} --quiet {}\n",
         q(exe),
         q(list),
         q(out),
@@ -752,8 +792,11 @@ pub fn slurm_script(
     s
 }
 
-/// Write OUT/slurm/pairs.txt and OUT/slurm/job.sh and submit the array with `sbatch` (`wait`:
-/// until every task has ended, as `sbatch --wait`). Returns the job id.
+/// Write OUT/slurm/pairs.txt and the job scripts and submit them with `sbatch` (`wait`: until
+/// every task has ended, as `sbatch --wait`). Where shapes are shared ([`leaders`]), the first pair
+/// of each is an array of its own (OUT/slurm/first.sh), and the other pairs (OUT/slurm/job.sh)
+/// wait for it, so that they read the shared shapes' stages instead of computing them all at once.
+/// Returns the job id of the array that ends last.
 pub fn submit_slurm(
     pairs: &[BatchPair],
     exe: &Path,
@@ -769,19 +812,41 @@ pub fn submit_slurm(
         .map_err(|e| list_error(out, format!("cannot make the path absolute: {e}")))?;
     let list = out_abs.join("slurm").join("pairs.txt");
     crate::mesh::write_atomic(&list, resolved_list(pairs)?.as_bytes())?;
-    let script = dir.join("job.sh");
-    crate::mesh::write_atomic(
-        &script,
-        slurm_script(exe, &list, &out_abs, args, pairs.len(), o).as_bytes(),
-    )?;
+    let (first, rest) = leaders(pairs);
+    let mut after: Option<String> = None;
+    let mut id = String::new();
+    for (name, idx) in [("first", first), ("job", rest)] {
+        if idx.is_empty() {
+            continue;
+        }
+        let indices = out_abs.join("slurm").join(format!("{name}.txt"));
+        let text: String = idx.iter().map(|i| format!("{i}\n")).collect();
+        crate::mesh::write_atomic(&indices, text.as_bytes())?;
+        let script = dir.join(format!("{name}.sh"));
+        crate::mesh::write_atomic(
+            &script,
+            slurm_script(exe, &list, &out_abs, args, (&indices, idx.len()), o).as_bytes(),
+        )?;
+        let last = name == "job";
+        id = sbatch(&script, after.as_deref(), wait && last)?;
+        after = Some(id.clone());
+    }
+    Ok(id)
+}
+
+/// `sbatch --parsable SCRIPT` (after job `after` has ended, where given); its job id.
+fn sbatch(script: &Path, after: Option<&str>, wait: bool) -> Result<String, BatchError> {
     let mut cmd = std::process::Command::new("sbatch");
     cmd.arg("--parsable");
+    if let Some(a) = after {
+        cmd.arg(format!("--dependency=afterany:{a}"));
+    }
     if wait {
         cmd.arg("--wait");
     }
-    let r = cmd.arg(&script).output().map_err(|e| {
+    let r = cmd.arg(script).output().map_err(|e| {
         list_error(
-            &script,
+            script,
             format!("cannot run sbatch ({e}): is Slurm installed here? (scripts/slurm_local.sh starts a single-node one)"),
         )
     })?;
@@ -793,7 +858,7 @@ pub fn submit_slurm(
         .to_string();
     if !r.status.success() && (id.is_empty() || !wait) {
         return Err(list_error(
-            &script,
+            script,
             format!(
                 "sbatch failed: {}",
                 String::from_utf8_lossy(&r.stderr).trim()

@@ -200,7 +200,7 @@ pub fn vit(
     repeat: usize,
 ) -> Result<(), semmap_onnx::OnnxError> {
     use semmap_onnx::{ModelSpec, Purpose, Vit};
-    let mut vit = Vit::load(model, ModelSpec::dinov2_default(), 0)?;
+    let mut vit = Vit::load(model, ModelSpec::for_model(model, None)?, 0)?;
     println!(
         "ViT benchmark (ort, {} threads): {}",
         rayon::current_num_threads(),

@@ -45,6 +45,10 @@ impl Key {
     }
 }
 
+fn absolute(p: &Path) -> PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
 fn hex(b: &[u8]) -> String {
     b.iter().map(|x| format!("{x:02x}")).collect()
 }
@@ -68,6 +72,8 @@ pub enum Outcome {
 /// The cache folder of one output folder.
 pub struct StageCache {
     dir: Option<PathBuf>,
+    /// Input files whose per-shape stages are kept for other pairs (absolute paths).
+    shared: std::collections::HashSet<PathBuf>,
 }
 
 #[derive(Serialize, serde::Deserialize)]
@@ -81,7 +87,21 @@ impl StageCache {
     pub fn new(out: &Path, enabled: bool) -> Self {
         StageCache {
             dir: enabled.then(|| out.join("cache")),
+            shared: Default::default(),
         }
+    }
+
+    /// Keep the per-shape stages of these input files (as A) for the other pairs that have them:
+    /// what a batch asks for the shapes it maps more than once. Entries are read whenever the
+    /// cache is on; only the shared shapes' are written (a pair run once gains nothing by them).
+    pub fn share(mut self, files: impl IntoIterator<Item = PathBuf>) -> Self {
+        self.shared = files.into_iter().map(|p| absolute(&p)).collect();
+        self
+    }
+
+    /// Whether `file`'s per-shape stages are kept ([`StageCache::share`]).
+    pub fn shares(&self, file: &Path) -> bool {
+        self.dir.is_some() && self.shared.contains(&absolute(file))
     }
 
     pub fn enabled(&self) -> bool {

@@ -2,12 +2,10 @@
 //! ViT descriptors matched across every view pair and lifted through the G-buffers onto the input
 //! meshes: fuzzy matches ([`Correspondence`]s, thesis §4.3).
 
-use semmap_onnx::{Purpose, Vit};
+use semmap_onnx::{PatchFeatures, Purpose, Vit};
 use semmap_render::{RenderedView, View};
 
-use crate::features::{
-    features, gbuffer_foreground, iou, lift_patch, match_patches, pair_settings, pca_foreground,
-};
+use crate::features::{features, iou, lift_patch, match_patches, pair_settings, pca_foreground};
 use crate::orient::{fixed_up, orient, Alignment, Orientation, UpChoice};
 use crate::renders::renderer_rotated;
 use crate::Mesh;
@@ -44,6 +42,19 @@ pub fn fuzzy_matches(
     b: &Mesh,
     s: &MatchSettings,
     up: &UpChoice,
+    progress: impl FnMut(&str, usize, usize),
+) -> Result<MatchSet, MatchError> {
+    fuzzy_matches_shared(vit, a, b, s, up, None, progress)
+}
+
+/// [`fuzzy_matches`], A's matching-view records through `store_a` ([`matches_oriented`]).
+pub fn fuzzy_matches_shared(
+    vit: &mut Vit,
+    a: &Mesh,
+    b: &Mesh,
+    s: &MatchSettings,
+    up: &UpChoice,
+    store_a: Option<&dyn ViewStore>,
     mut progress: impl FnMut(&str, usize, usize),
 ) -> Result<MatchSet, MatchError> {
     vit.check_size(s.render.size as usize)?;
@@ -64,7 +75,8 @@ pub fn fuzzy_matches(
             o.rotation_b,
         )
     };
-    let (matches, foreground_iou) = matches_oriented(vit, a, b, s, &rot_a, &rot_b, &mut progress)?;
+    let (matches, foreground_iou) =
+        matches_oriented(vit, a, b, s, &rot_a, &rot_b, store_a, &mut progress)?;
     Ok(MatchSet {
         matches,
         alignment,
@@ -78,6 +90,7 @@ pub fn fuzzy_matches(
 /// coordinates onto A's, e.g. from landmarks) instead of the orientation search: A's up as `up`
 /// resolves it (identity where A's up is searched), B turned with A. No alignment or orientation is
 /// recorded.
+#[allow(clippy::too_many_arguments)]
 pub fn fuzzy_matches_turned(
     vit: &mut Vit,
     a: &Mesh,
@@ -85,6 +98,7 @@ pub fn fuzzy_matches_turned(
     s: &MatchSettings,
     up: &UpChoice,
     turn_b: &[[f64; 3]; 3],
+    store_a: Option<&dyn ViewStore>,
     mut progress: impl FnMut(&str, usize, usize),
 ) -> Result<MatchSet, MatchError> {
     vit.check_size(s.render.size as usize)?;
@@ -100,7 +114,7 @@ pub fn fuzzy_matches_turned(
     }
     let (a, b) = (smoothed(a, s.smooth[0]), smoothed(b, s.smooth[1]));
     let (matches, foreground_iou) =
-        matches_oriented(vit, &a, &b, s, &rot_a, &rot_b, &mut progress)?;
+        matches_oriented(vit, &a, &b, s, &rot_a, &rot_b, store_a, &mut progress)?;
     Ok(MatchSet {
         matches,
         alignment: None,
@@ -110,10 +124,166 @@ pub fn fuzzy_matches_turned(
     })
 }
 
+/// All the matching stage needs of one render of one shape: the ViT's patch descriptors, which
+/// patches the shape covers (G-buffer) and the surface point under each patch centre. What depends
+/// on that shape alone, so a batch keeps A's records and shares them across pairs ([`ViewStore`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ViewRecord {
+    pub features: PatchFeatures,
+    pub covered: Vec<bool>,
+    pub lifted: Vec<Option<FacePoint>>,
+}
+
+/// Where one shape's [`ViewRecord`]s are kept between pairs, in chunks of the view list (one ONNX
+/// run each). `what` names everything the records depend on besides the shape and the model (the
+/// rotation, render settings, view set, chunking, smoothing), and the store adds those two.
+pub trait ViewStore {
+    /// The records of chunk `chunk` of the views `what` describes, when stored intact.
+    fn get(&self, what: &str, chunk: usize) -> Option<Vec<ViewRecord>>;
+    /// Keep them (a store may decline; a failed write only costs the saving).
+    fn put(&self, what: &str, chunk: usize, records: &[ViewRecord]);
+}
+
+const RECORD_MAGIC: &[u8; 8] = b"SMVIEWS1";
+
+impl ViewRecord {
+    /// Little-endian bytes of `records` (read back by [`ViewRecord::decode`]).
+    pub fn encode(records: &[ViewRecord]) -> Vec<u8> {
+        let mut b = Vec::new();
+        b.extend_from_slice(RECORD_MAGIC);
+        b.extend_from_slice(&(records.len() as u32).to_le_bytes());
+        for r in records {
+            let f = &r.features;
+            for x in [f.grid, f.dim, usize::from(f.saliency.is_some())] {
+                b.extend_from_slice(&(x as u32).to_le_bytes());
+            }
+            f.desc
+                .iter()
+                .for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
+            if let Some(sal) = &f.saliency {
+                sal.iter()
+                    .for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
+            }
+            b.extend(r.covered.iter().map(|&c| u8::from(c)));
+            for l in &r.lifted {
+                match l {
+                    None => b.extend_from_slice(&u32::MAX.to_le_bytes()),
+                    Some(p) => {
+                        b.extend_from_slice(&p.face.to_le_bytes());
+                        p.bary
+                            .iter()
+                            .for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
+                    }
+                }
+            }
+        }
+        b
+    }
+
+    /// Records from [`ViewRecord::encode`]'s bytes; `None` for anything else (a foreign or
+    /// truncated payload, sizes that do not add up).
+    pub fn decode(bytes: &[u8]) -> Option<Vec<ViewRecord>> {
+        struct R<'a>(&'a [u8]);
+        impl R<'_> {
+            fn take(&mut self, n: usize) -> Option<&[u8]> {
+                if self.0.len() < n {
+                    return None;
+                }
+                let (x, rest) = self.0.split_at(n);
+                self.0 = rest;
+                Some(x)
+            }
+            fn u32(&mut self) -> Option<u32> {
+                Some(u32::from_le_bytes(self.take(4)?.try_into().ok()?))
+            }
+            fn f32s(&mut self, n: usize) -> Option<Vec<f32>> {
+                let x = self.take(n.checked_mul(4)?)?;
+                Some(
+                    x.chunks_exact(4)
+                        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                        .collect(),
+                )
+            }
+        }
+        let mut r = R(bytes);
+        if r.take(8)? != RECORD_MAGIC {
+            return None;
+        }
+        let n = r.u32()? as usize;
+        let mut out = Vec::with_capacity(n.min(4096));
+        for _ in 0..n {
+            let (grid, dim, sal) = (r.u32()? as usize, r.u32()? as usize, r.u32()?);
+            let np = grid.checked_mul(grid)?;
+            let desc = r.f32s(np.checked_mul(dim)?)?;
+            let saliency = match sal {
+                0 => None,
+                1 => Some(r.f32s(np)?),
+                _ => return None,
+            };
+            let covered = r.take(np)?.iter().map(|&c| c != 0).collect();
+            let mut lifted = Vec::with_capacity(np);
+            for _ in 0..np {
+                let face = r.u32()?;
+                lifted.push(if face == u32::MAX {
+                    None
+                } else {
+                    let mut bary = [0.0f64; 3];
+                    for x in &mut bary {
+                        *x = f64::from_le_bytes(r.take(8)?.try_into().ok()?);
+                    }
+                    Some(FacePoint { face, bary })
+                });
+            }
+            out.push(ViewRecord {
+                features: PatchFeatures {
+                    grid,
+                    dim,
+                    desc,
+                    saliency,
+                },
+                covered,
+                lifted,
+            });
+        }
+        r.0.is_empty().then_some(out)
+    }
+}
+
+/// The records of `views` rendered by `ren`, their images through the ViT in one run.
+fn records(
+    vit: &mut Vit,
+    ren: &semmap_render::Renderer,
+    views: &[View],
+    scratch: &mut semmap_render::Scratch,
+) -> Result<Vec<ViewRecord>, MatchError> {
+    let p = vit.spec().patch_size;
+    let rendered: Vec<RenderedView> = views.iter().map(|v| ren.render_with(v, scratch)).collect();
+    let refs: Vec<&RenderedView> = rendered.iter().collect();
+    let f = features(vit, &refs, Purpose::Matching, refs.len())?;
+    Ok(rendered
+        .iter()
+        .zip(f)
+        .map(|(v, features)| {
+            let g = features.grid;
+            let lifted: Vec<Option<FacePoint>> = (0..g * g)
+                .map(|i| lift_patch(&v.gbuffer, i, g, p))
+                .collect();
+            ViewRecord {
+                covered: lifted.iter().map(Option::is_some).collect(),
+                lifted,
+                features,
+            }
+        })
+        .collect())
+}
+
 /// Render both shapes turned by `rot_a` and `rot_b` (row-major rotations applied before the
 /// matching views) from the matching views of `s`, match every view pair and lift the matches onto
 /// the meshes; also the mean IoU of the PCA foreground against the G-buffer coverage. What
 /// [`fuzzy_matches`] runs after the orientation, and what a heading hypothesis is tested with.
+/// A's records come from `store_a` where it has them (and go into it where not); the result is the
+/// same either way.
+#[allow(clippy::too_many_arguments)]
 pub fn matches_oriented(
     vit: &mut Vit,
     a: &Mesh,
@@ -121,6 +291,7 @@ pub fn matches_oriented(
     s: &MatchSettings,
     rot_a: &semmap_render::Mat3,
     rot_b: &semmap_render::Mat3,
+    store_a: Option<&dyn ViewStore>,
     mut progress: impl FnMut(&str, usize, usize),
 ) -> Result<(Vec<Correspondence>, f64), MatchError> {
     vit.check_size(s.render.size as usize)?;
@@ -131,42 +302,39 @@ pub fn matches_oriented(
     );
     let views: Vec<View> = semmap_render::matching_views(s.views.0, s.views.1);
     let n = views.len();
-    let p = vit.spec().patch_size;
     let mut matches = Vec::new();
     let mut iou_sum = 0.0;
     let mut scratch = semmap_render::Scratch::default();
-    // `s.batch` views of both shapes go through the ViT together (2·batch images a run).
-    let per_run = s.batch.max(1);
+    // Each shape's views go through the ViT `2·batch` images a run, A's apart from B's so that
+    // A's records do not depend on B (and can be shared).
+    let per_run = 2 * s.batch.max(1);
+    let what = format!(
+        "matching views {:?} of {n}, rotation {rot_a:?}, render {rs:?}, {per_run} a run, smoothed {}",
+        s.views, s.smooth[0]
+    );
     for (c, chunk) in views.chunks(per_run).enumerate() {
-        let rendered: Vec<(RenderedView, RenderedView)> = chunk
-            .iter()
-            .map(|v| {
-                (
-                    ra.render_with(v, &mut scratch),
-                    rb.render_with(v, &mut scratch),
-                )
-            })
-            .collect();
-        let refs: Vec<&RenderedView> = rendered.iter().flat_map(|(x, y)| [x, y]).collect();
-        let f = features(vit, &refs, Purpose::Matching, refs.len())?;
-        for (t, (va, vb)) in rendered.iter().enumerate() {
+        let xa = match store_a.and_then(|st| st.get(&what, c)) {
+            Some(r) if r.len() == chunk.len() => r,
+            _ => {
+                let r = records(vit, &ra, chunk, &mut scratch)?;
+                if let Some(st) = store_a {
+                    st.put(&what, c, &r);
+                }
+                r
+            }
+        };
+        let xb = records(vit, &rb, chunk, &mut scratch)?;
+        for (t, (va, vb)) in xa.iter().zip(&xb).enumerate() {
             let k = c * per_run + t;
-            let (fa, fb) = (&f[2 * t], &f[2 * t + 1]);
-            let (ga, gb) = (
-                gbuffer_foreground(&va.gbuffer, fa.grid, p),
-                gbuffer_foreground(&vb.gbuffer, fb.grid, p),
-            );
+            let (fa, fb) = (&va.features, &vb.features);
             let (ma, mb) = if s.gbuffer_mask {
-                (ga.clone(), gb.clone())
+                (va.covered.clone(), vb.covered.clone())
             } else {
                 pca_foreground(fa, fb, s.saliency_threshold)
             };
-            iou_sum += 0.5 * (iou(&ma, &ga) + iou(&mb, &gb));
+            iou_sum += 0.5 * (iou(&ma, &va.covered) + iou(&mb, &vb.covered));
             for (i, j, sim) in match_patches(fa, fb, &ma, &mb).pairs {
-                if let (Some(pa), Some(pb)) = (
-                    lift_patch(&va.gbuffer, i, fa.grid, p),
-                    lift_patch(&vb.gbuffer, j, fb.grid, p),
-                ) {
+                if let (Some(pa), Some(pb)) = (va.lifted[i], vb.lifted[j]) {
                     matches.push(Correspondence {
                         a: pa,
                         b: pb,
@@ -179,4 +347,40 @@ pub fn matches_oriented(
         }
     }
     Ok((matches, iou_sum / n as f64))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn view_records_round_trip_and_refuse_foreign_bytes() {
+        let rec = |sal: bool| ViewRecord {
+            features: PatchFeatures {
+                grid: 2,
+                dim: 3,
+                desc: (0..12).map(|i| i as f32 * 0.25 - 1.0).collect(),
+                saliency: sal.then(|| vec![0.0, 0.5, 1.0, 0.25]),
+            },
+            covered: vec![true, false, true, true],
+            lifted: vec![
+                Some(FacePoint::new(7, [0.2, 0.3, 0.5])),
+                None,
+                Some(FacePoint::new(0, [1.0, 0.0, 0.0])),
+                Some(FacePoint::new(u32::MAX - 1, [0.1, 0.1, 0.8])),
+            ],
+        };
+        let records = vec![rec(true), rec(false)];
+        let bytes = ViewRecord::encode(&records);
+        assert_eq!(ViewRecord::decode(&bytes), Some(records));
+        for cut in [0, 7, 12, bytes.len() / 2, bytes.len() - 1] {
+            assert_eq!(ViewRecord::decode(&bytes[..cut]), None, "cut at {cut}");
+        }
+        let mut longer = bytes.clone();
+        longer.push(0);
+        assert_eq!(ViewRecord::decode(&longer), None);
+        let mut foreign = bytes;
+        foreign[0] = b'X';
+        assert_eq!(ViewRecord::decode(&foreign), None);
+    }
 }

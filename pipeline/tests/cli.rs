@@ -89,6 +89,40 @@ fn run(args: &[&str]) -> std::process::Output {
     semmap().args(args).output().expect("run semmap")
 }
 
+/// `semmap doctor` runs each engine once and says where the ViT and libtorch will run (on this
+/// CPU-only machine: the CPU, with what would put them on a GPU).
+#[test]
+fn doctor_checks_the_engines_and_reports_the_devices() {
+    let r = run(&["doctor"]);
+    let out = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        r.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    for line in ["embree      ok", "default ViT ok", "libtorch    ok"] {
+        assert!(out.contains(line), "{line}: {out}");
+    }
+    let providers = out
+        .lines()
+        .find(|l| l.starts_with("onnxruntime providers: CPU"))
+        .expect("the ONNX Runtime providers line");
+    let cuda = out
+        .lines()
+        .find(|l| l.starts_with("libtorch CUDA: "))
+        .expect("the libtorch CUDA line");
+    // scripts/setup.sh installs CPU builds (what CI has); a CUDA build is said as such.
+    if providers.contains("CUDAExecutionProvider") {
+        assert!(providers.contains("runs on CUDA"), "{providers}");
+    } else {
+        assert!(providers.contains("onnxruntime-gpu"), "{providers}");
+    }
+    assert!(
+        cuda.contains("none") || cuda.contains("run on CUDA"),
+        "{cuda}"
+    );
+}
+
 #[test]
 fn cut_one_shape_writes_uvs_cones_and_picture() {
     let dir = tempfile::tempdir().expect("tmp");
@@ -1907,11 +1941,31 @@ fn batch_runs_as_a_slurm_job_array_and_collects() {
         dir.path().join("blob.obj"),
     )
     .expect("blob");
+    // blob2: blob twice as large (the same shape once normalized, another file): blob is A in two
+    // pairs, so its views are computed by the first array and read back by the second.
+    let blob = std::fs::read_to_string(dir.path().join("blob.obj")).expect("blob");
+    let scaled: String = blob
+        .lines()
+        .map(|l| match l.strip_prefix("v ") {
+            Some(xyz) => {
+                let v: Vec<String> = xyz
+                    .split_whitespace()
+                    .map(|x| format!("{}", 2.0 * x.parse::<f64>().expect("coordinate")))
+                    .collect();
+                format!("v {}\n", v.join(" "))
+            }
+            None => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(dir.path().join("blob2.obj"), scaled).expect("blob2");
     let torus = repo().join("tests/data/malformed/torus_genus1.obj");
     let list = dir.path().join("pairs.txt");
     std::fs::write(
         &list,
-        format!("blob.obj blob.obj\n{} blob.obj\n", torus.display()),
+        format!(
+            "blob.obj blob.obj\nblob.obj blob2.obj\n{} blob.obj\n",
+            torus.display()
+        ),
     )
     .expect("list");
     let out = dir.path().join("out");
@@ -1941,11 +1995,19 @@ fn batch_runs_as_a_slurm_job_array_and_collects() {
         "the torus fails: {stdout}\n{stderr}"
     );
     assert!(stdout.contains("as Slurm job array"), "{stdout}");
+    // The first pair with blob as A runs first (its own array); the other two wait for it.
     let script = std::fs::read_to_string(out.join("slurm/job.sh")).expect("job script");
+    let first = std::fs::read_to_string(out.join("slurm/first.sh")).expect("first script");
     assert!(
-        script.contains("#SBATCH --array=1-2")
-            && script.contains("--only \"$SLURM_ARRAY_TASK_ID\""),
-        "{script}"
+        first.contains("#SBATCH --array=1-1")
+            && script.contains("#SBATCH --array=1-2")
+            && script.contains("--only \"$pair\""),
+        "{first}\n{script}"
+    );
+    let idx = |f: &str| std::fs::read_to_string(out.join("slurm").join(f)).expect("indices");
+    assert_eq!(
+        (idx("first.txt"), idx("job.txt")),
+        ("1\n".into(), "2\n3\n".into())
     );
     let exec = script
         .lines()
@@ -1962,26 +2024,49 @@ fn batch_runs_as_a_slurm_job_array_and_collects() {
                 .is_ok_and(|e| e.file_name().to_string_lossy().starts_with("task-"))
         })
         .count();
-    assert_eq!(logs, 2, "one log per task");
+    assert_eq!(logs, 3, "one log per task");
     let table = |d: &Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(d.join("batch.json")).expect("json"))
             .expect("batch.json")
     };
     let rows = table(&out);
     assert_eq!(rows[0]["status"], "done", "{rows}");
-    assert_eq!(rows[1]["status"], "failed", "{rows}");
+    assert_eq!(rows[1]["status"], "done", "{rows}");
+    assert_eq!(rows[2]["status"], "failed", "{rows}");
     assert!(
-        rows[1]["error"].as_str().expect("error").contains("genus"),
+        rows[2]["error"].as_str().expect("error").contains("genus"),
         "{rows}"
     );
     let d = out.join(rows[0]["dir"].as_str().expect("dir"));
     for f in ["a_to_b.txt", "report.html", "report.json"] {
         assert!(d.join(f).is_file(), "{f}");
     }
-    // The same pair as a local batch: the same map.
+    let d2 = out.join(rows[1]["dir"].as_str().expect("dir"));
+    let report = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("report.json")).expect("report"))
+            .expect("report.json")
+    };
+    let (s1, s2) = (
+        &report(&d)["cache"]["shared_views"],
+        &report(&d2)["cache"]["shared_views"],
+    );
+    assert!(
+        s1["stored"] == true && s1["reused"] == 0 && s1["runs"].as_u64() > Some(0),
+        "the first pair computes blob's views and keeps them: {s1}"
+    );
+    assert!(
+        s2["reused"] == s1["runs"],
+        "the second reads every one back: {s2}"
+    );
+    // The same pairs as a local batch with nothing cached (so nothing shared): the same maps.
     let local = dir.path().join("local");
     let mut args = vec!["batch", list.to_str().expect("path"), "--threads", "1"];
-    args.extend(["--quiet", "--out", local.to_str().expect("path")]);
+    args.extend([
+        "--quiet",
+        "--no-cache",
+        "--out",
+        local.to_str().expect("path"),
+    ]);
     args.extend(opts);
     let r = run(&args);
     assert_eq!(
@@ -1995,12 +2080,17 @@ fn batch_runs_as_a_slurm_job_array_and_collects() {
             == std::fs::read(local.join("001-blob-blob/a_to_b.txt")).expect("local"),
         "a Slurm task maps a pair as a local batch does"
     );
+    assert!(
+        std::fs::read(d2.join("a_to_b.txt")).expect("slurm")
+            == std::fs::read(local.join("002-blob-blob2/a_to_b.txt")).expect("local"),
+        "A's views read back give the map that computing them gives"
+    );
     // --collect gathers the table again from the folders.
     std::fs::remove_file(out.join("batch.json")).expect("rm");
     let r = run(&["batch", "--collect", o]);
     assert_eq!(r.status.code(), Some(1));
     let again = table(&out);
     assert_eq!(again[0]["status"], "done");
-    assert_eq!(again[1]["status"], "failed");
+    assert_eq!(again[2]["status"], "failed");
     assert_eq!(again[0]["confidence"], rows[0]["confidence"]);
 }

@@ -7,9 +7,9 @@ mod render;
 mod trace;
 
 pub use render::{
-    alignment_views, apply, fitted_fov_degrees, matching_views, matmul, rot_x, rot_y, rot_z,
-    transpose, Fov, GBuffer, LightColors, Mat3, RenderSettings, RenderedView, Renderer, Scratch,
-    View, IDENTITY, LIGHT_INTENSITY, LIGHT_POSITIONS, NO_FACE,
+    alignment_views, apply, fitted_fov_degrees, fov_for_radius, matching_views, matmul, rot_x,
+    rot_y, rot_z, transpose, Fov, GBuffer, LightColors, Mat3, RenderSettings, RenderedView,
+    Renderer, Scratch, View, IDENTITY, LIGHT_INTENSITY, LIGHT_POSITIONS, NO_FACE,
 };
 pub use trace::{build_tracer, Backend, Hit, Ray, Tracer};
 

@@ -152,6 +152,12 @@ pub fn fitted_fov_degrees(
         .iter()
         .map(|v| dot(*v, *v).sqrt())
         .fold(0.0f32, f32::max);
+    fov_for_radius(r, distance, margin)
+}
+
+/// The field of view (degrees) that fits a sphere of radius `r` about the origin, seen from
+/// `distance`, with `margin` (a fraction of the half-extent) around it.
+pub fn fov_for_radius(r: f32, distance: f32, margin: f32) -> Result<f32, RenderError> {
     if r >= distance {
         return Err(RenderError::Settings(format!(
             "the shape (radius {r}) reaches the camera at distance {distance}"

@@ -628,6 +628,9 @@ pub(crate) enum Bench {
     Vit {
         #[arg(long, default_value = "224,448")]
         sizes: String,
+        /// ViT models, comma-separated (default: the default model), each timed in turn.
+        #[arg(long, value_delimiter = ',')]
+        models: Vec<PathBuf>,
         #[arg(long, default_value_t = 10)]
         repeat: usize,
     },
@@ -688,6 +691,10 @@ pub(crate) enum Bench {
         /// "/orient" searches B's up axis instead of taking --up-b).
         #[arg(long, default_value = "224/8x4/keys9/colored")]
         variants: String,
+        /// ViT models, comma-separated (each with its spec beside it; default: the default model),
+        /// every variant run with each (e.g. the int8 copy made by scripts/setup.sh).
+        #[arg(long, value_delimiter = ',')]
+        models: Vec<PathBuf>,
         /// Up axis of the B shapes, when it differs from --up (e.g. to test the orientation search).
         #[arg(long, allow_hyphen_values = true)]
         up_b: Option<semmap::mesh::UpAxis>,
@@ -819,7 +826,9 @@ pub(crate) struct SurfaceOpts {
     /// (see `semmap bench surface`; a missing tail keeps the defaults).
     #[arg(long, default_value = "64x3/f2/3000")]
     pub(crate) neural: String,
-    /// Where libtorch runs the map h and neural surfaces: CUDA when present (auto), or forced.
+    /// Where libtorch runs the map h and neural surfaces, and ONNX Runtime the ViT: CUDA when
+    /// present (auto: for the ViT, when the ONNX Runtime library is a CUDA build), or forced
+    /// (`cpu` for both; `cuda` for libtorch, the ViT on CUDA where its library can).
     #[arg(long, value_enum, default_value_t = TorchDevice::Auto)]
     pub(crate) device: TorchDevice,
 }
@@ -840,6 +849,10 @@ pub(crate) enum SurfaceKind {
 impl SurfaceOpts {
     /// Apply `--device` (before any libtorch work).
     pub(crate) fn apply_device(&self) -> Result<()> {
+        semmap_onnx::set_device(match self.device {
+            TorchDevice::Cpu => semmap_onnx::Device::Cpu,
+            _ => semmap_onnx::Device::Auto,
+        })?;
         semmap_models::set_device(match self.device {
             TorchDevice::Auto => None,
             TorchDevice::Cpu => Some(semmap_models::Device::Cpu),

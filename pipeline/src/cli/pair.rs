@@ -406,7 +406,8 @@ pub(crate) fn batch_cmd(p: &PairArgs, b: BatchArgs) -> Result<ExitCode> {
             );
         };
         std::fs::create_dir_all(&p.out)?;
-        let cache = semmap::cache::StageCache::new(&p.out, !p.no_cache);
+        let cache =
+            semmap::cache::StageCache::new(&p.out, !p.no_cache).share(batch::shared_shapes(&pairs));
         let row = batch::run_pair(n, bp, &p.out, &settings_for, &cache, 0);
         println!("{}", batch_line(&row));
         return Ok(if row.status == Status::Failed {

@@ -313,6 +313,16 @@ pub(crate) fn doctor() -> Result<ExitCode> {
         model_path.display(),
         outs.join(", ")
     );
+    let gpu = semmap_onnx::accelerated_providers()?;
+    println!(
+        "onnxruntime providers: CPU{} ({})",
+        gpu.iter().map(|p| format!(", {p}")).collect::<String>(),
+        if gpu.contains(&"CUDAExecutionProvider") {
+            "the ViT runs on CUDA by default; --device cpu keeps it on the CPU"
+        } else {
+            "a CPU build: the ViT runs on the CPU; a CUDA build of onnxruntime (the onnxruntime-gpu wheel) through ORT_DYLIB_PATH puts it on the GPU"
+        }
+    );
     // libtorch.
     semmap_models::seed(0);
     let t = semmap_models::tch_version_probe();
@@ -320,6 +330,16 @@ pub(crate) fn doctor() -> Result<ExitCode> {
         bail!("libtorch computed trace {t}, expected 5");
     }
     println!("libtorch    ok");
+    let n = semmap_models::cuda_devices();
+    println!(
+        "libtorch CUDA: {}",
+        if n > 0 {
+            format!("{n} device(s): h, the neural surfaces and NCS run on CUDA by default")
+        } else {
+            "none (a CPU build of libtorch, or no GPU): h, the surfaces and NCS run on the CPU"
+                .into()
+        }
+    );
     Ok(ExitCode::SUCCESS)
 }
 

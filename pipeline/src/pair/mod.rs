@@ -270,7 +270,16 @@ impl MatchPlan {
         threads: usize,
         progress: Progress,
     ) -> Result<MatchSet, PairError> {
-        self.run_turned(a, b, None, threads, progress)
+        self.run_turned(a, b, None, None, threads, progress)
+    }
+
+    /// The key part of A's matching-view records that the matching stage does not name itself:
+    /// the shape (`shape_a`, as [`MatchPlan::key`] takes it), the model file and spec.
+    pub fn views_key(&self, shape_a: &str) -> Result<String, PairError> {
+        let mut k = Key::new("views");
+        k.add(shape_a.as_bytes()).add_file(&self.model_path)?;
+        k.add(format!("{:?}", self.spec).as_bytes());
+        Ok(k.hex())
     }
 
     /// [`MatchPlan::run`], with B turned against A by `turn_b` (from landmarks) instead of the
@@ -280,6 +289,7 @@ impl MatchPlan {
         a: &Mesh,
         b: &Mesh,
         turn_b: Option<&[[f64; 3]; 3]>,
+        store_a: Option<&dyn crate::matching::ViewStore>,
         threads: usize,
         progress: Progress,
     ) -> Result<MatchSet, PairError> {
@@ -297,7 +307,15 @@ impl MatchPlan {
             })
         };
         let set = match turn_b {
-            None => crate::matching::fuzzy_matches(&mut vit, a, b, &self.settings, &self.up, step)?,
+            None => crate::matching::fuzzy_matches_shared(
+                &mut vit,
+                a,
+                b,
+                &self.settings,
+                &self.up,
+                store_a,
+                step,
+            )?,
             Some(t) => crate::matching::fuzzy_matches_turned(
                 &mut vit,
                 a,
@@ -305,6 +323,7 @@ impl MatchPlan {
                 &self.settings,
                 &self.up,
                 t,
+                store_a,
                 step,
             )?,
         };
@@ -312,6 +331,48 @@ impl MatchPlan {
             stage: Stage::Matches,
         });
         Ok(set)
+    }
+}
+
+/// A's matching-view records in the stage cache (entries `views-<key>`), shared by the pairs of a
+/// batch that have A in common: read whenever the cache is on, written only for a shape the cache
+/// is told to share ([`StageCache::share`]: ~80 MB a shape at the default 200 views).
+struct SharedViews<'a> {
+    cache: &'a StageCache,
+    base: String,
+    write: bool,
+    hits: std::cell::Cell<usize>,
+    chunks: std::cell::Cell<usize>,
+}
+
+impl SharedViews<'_> {
+    fn key(&self, what: &str, chunk: usize) -> Key {
+        let mut k = Key::new("views");
+        k.add(self.base.as_bytes())
+            .add(what.as_bytes())
+            .add(&(chunk as u64).to_le_bytes());
+        k
+    }
+}
+
+impl crate::matching::ViewStore for SharedViews<'_> {
+    fn get(&self, what: &str, chunk: usize) -> Option<Vec<crate::matching::ViewRecord>> {
+        self.chunks.set(self.chunks.get() + 1);
+        let (bytes, ()) = self.cache.get::<()>("views", &self.key(what, chunk))?;
+        let r = crate::matching::ViewRecord::decode(&bytes)?;
+        self.hits.set(self.hits.get() + 1);
+        Some(r)
+    }
+
+    fn put(&self, what: &str, chunk: usize, records: &[crate::matching::ViewRecord]) {
+        if !self.write {
+            return;
+        }
+        let bytes = crate::matching::ViewRecord::encode(records);
+        if let Err(e) = self.cache.put("views", &self.key(what, chunk), &bytes, &()) {
+            // Only the saving is lost.
+            tracing::warn!("A's view records not kept: {e}");
+        }
     }
 }
 
@@ -1008,6 +1069,7 @@ pub fn run_loaded(
         (true, true) => Outcome::Hit,
         (true, false) => Outcome::Miss,
     };
+    let mut shared_views = None;
     let (set, matches_cache) = match (plan, cache.get_matches(&mkey)) {
         (None, _) => (
             MatchSet {
@@ -1034,8 +1096,41 @@ pub fn run_loaded(
             (set, Outcome::Hit)
         }
         (Some(plan), None) => {
-            let set = plan.run_turned(&a, &b, turn.as_ref().map(|t| &t.0), s.threads, progress)?;
+            let store = SharedViews {
+                cache,
+                base: plan.views_key(&ka)?,
+                write: cache.shares(&inputs.a),
+                hits: Default::default(),
+                chunks: Default::default(),
+            };
+            let store_a = cache
+                .enabled()
+                .then_some(&store as &dyn crate::matching::ViewStore);
+            let set = plan.run_turned(
+                &a,
+                &b,
+                turn.as_ref().map(|t| &t.0),
+                store_a,
+                s.threads,
+                progress,
+            )?;
             cache.put_matches(&mkey, &set)?;
+            let (hits, chunks) = (store.hits.get(), store.chunks.get());
+            if hits > 0 {
+                let text = format!(
+                    "A's renders and ViT descriptors: {hits} of {chunks} runs reused from {} (shared across the batch's pairs)",
+                    cache.dir().map_or(String::new(), |d| d.display().to_string())
+                );
+                progress(Event::Message {
+                    level: Level::Info,
+                    text: &text,
+                });
+            }
+            shared_views = store_a.is_some().then_some(report::SharedViewsReport {
+                reused: hits,
+                runs: chunks,
+                stored: store.write,
+            });
             (set, outcome(false))
         }
     };
@@ -1146,6 +1241,7 @@ pub fn run_loaded(
         cache: report::CacheReport {
             matches: matches_cache,
             cones: cones_cache,
+            shared_views,
             key: mkey.hex(),
         },
         acc,

@@ -200,8 +200,23 @@ pub struct SurfaceFit {
 pub struct CacheReport {
     pub matches: Outcome,
     pub cones: Outcome,
+    /// A's matching-view records (renders through the ViT) in the shared per-shape cache, when
+    /// the matching stage ran with the cache on.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shared_views: Option<SharedViewsReport>,
     /// The matching stage's key (its cache entries are named by it).
     pub key: String,
+}
+
+/// How much of A's matching-view work came from the per-shape cache.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct SharedViewsReport {
+    /// ONNX runs of A's views read back instead of computed.
+    pub reused: usize,
+    /// A's ONNX runs in all.
+    pub runs: usize,
+    /// Whether A's records were kept for later pairs (A shared by the batch).
+    pub stored: bool,
 }
 
 #[derive(Clone, Debug, serde::Serialize)]

@@ -110,6 +110,7 @@ pub(crate) fn bench_heading(
                         &cheap,
                         &semmap_render::IDENTITY,
                         &rot_b,
+                        None,
                         |_, _, _| {},
                     )?;
                     if let Some(p) = &saved {

@@ -1,6 +1,6 @@
 //! `semmap bench matches | cones`: fuzzy-match quality and cone picking against ground truth.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
@@ -60,12 +60,13 @@ pub(crate) fn bench_matches(
     up: UpAxis,
     up_b: Option<UpAxis>,
     variants: &str,
+    models: &[PathBuf],
     limit: Option<usize>,
     sample: usize,
 ) -> Result<ExitCode> {
     let ds = semmap::bench::Dataset::open(dir)?;
     let vs = match_variants(variants, up, up_b)?;
-    let model_path = semmap_onnx::default_model_path()?;
+    let models = super::or_default_model(models.to_vec())?;
     let pairs = ds.first(limit);
     println!(
         "{:<28} {:<44} {:>8} {:>7} {:>7} {:>6} {:>5} {:>7} {:>7}",
@@ -75,12 +76,16 @@ pub(crate) fn bench_matches(
         "{:>28} (then 'face': unique face pairs at face centroids, the thesis' Table 4.2 measure)",
         ""
     );
-    for v in &vs {
+    let runs = models.iter().flat_map(|m| vs.iter().map(move |v| (m, v)));
+    for (model_path, v) in runs {
         let spec = semmap_onnx::ModelSpec {
             matching_output: v.output.clone(),
-            ..semmap_onnx::ModelSpec::dinov2_default()
+            ..semmap_onnx::ModelSpec::for_model(model_path, None)?
         };
-        let mut vit = semmap_onnx::Vit::load(&model_path, spec, 0)?;
+        if models.len() > 1 {
+            println!("model {}", model_path.display());
+        }
+        let mut vit = semmap_onnx::Vit::load(model_path, spec, 0)?;
         let (mut med, mut mean, mut face_mean, mut secs) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for (na, nb) in &pairs {

@@ -7,6 +7,7 @@ mod param;
 mod register;
 mod scale;
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Result;
@@ -27,10 +28,11 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             dataset,
             up,
             variants,
+            models,
             up_b,
             pairs,
             sample,
-        } => bench_matches(&dataset, up, up_b, &variants, pairs, sample),
+        } => bench_matches(&dataset, up, up_b, &variants, &models, pairs, sample),
         Bench::Register {
             dataset,
             out,
@@ -56,12 +58,18 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             gt_a.as_deref().zip(gt_b.as_deref()),
             &extra,
         ),
-        Bench::Vit { sizes, repeat } => {
+        Bench::Vit {
+            sizes,
+            models,
+            repeat,
+        } => {
             let sizes: Vec<usize> = sizes
                 .split(',')
                 .map(|s| s.parse())
                 .collect::<Result<_, _>>()?;
-            semmap::bench::vit(&semmap_onnx::default_model_path()?, &sizes, repeat)?;
+            for m in or_default_model(models)? {
+                semmap::bench::vit(&m, &sizes, repeat)?;
+            }
             Ok(ExitCode::SUCCESS)
         }
         Bench::Param {
@@ -148,4 +156,13 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// The models a benchmark runs: those given, else the default model.
+pub(crate) fn or_default_model(models: Vec<PathBuf>) -> Result<Vec<PathBuf>> {
+    Ok(if models.is_empty() {
+        vec![semmap_onnx::default_model_path()?]
+    } else {
+        models
+    })
 }

@@ -295,7 +295,7 @@ pub fn matches_oriented(
     mut progress: impl FnMut(&str, usize, usize),
 ) -> Result<(Vec<Correspondence>, f64), MatchError> {
     vit.check_size(s.render.size as usize)?;
-    let rs = pair_settings(a, b, s.render)?;
+    let rs = pair_settings(a, b, s.render, true)?;
     let (ra, rb) = (
         renderer_rotated(a, rot_a, rs)?,
         renderer_rotated(b, rot_b, rs)?,

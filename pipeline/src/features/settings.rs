@@ -105,11 +105,13 @@ pub enum MatchError {
     UnresolvedUp,
 }
 
-/// The bounding radius the shared field of view is fitted to is rounded up to a multiple of this
-/// (in units of the normalized shape's longest box side: radii are 0.5–0.87). Shapes of similar
-/// extent then get the same renders whatever they are paired with, so a batch can share one
-/// shape's renders and ViT descriptors across its pairs (FAUST's humans, radii 0.509–0.544, all
-/// render at 0.55); a shape is drawn at most ~9 % smaller than a fit to the pair would draw it.
+/// The bounding radius the matching views' shared field of view is fitted to is rounded up to a
+/// multiple of this (in units of the normalized shape's longest box side: radii are 0.5–0.87).
+/// Shapes of similar extent then get the same matching renders whatever they are paired with, so
+/// a batch can share one shape's renders and ViT descriptors across its pairs (FAUST's humans,
+/// radii 0.509–0.544, all render at 0.55); a shape is drawn at most ~9 % smaller than a fit to the
+/// pair would draw it. The orientation's renders keep the exact fit: their heading scores can be
+/// near ties that a few per cent of scale tip (SMAL_r cougar → grazing, docs/BENCHMARKS.md).
 pub const FOV_RADIUS_STEP: f32 = 0.05;
 
 /// The radius of the shape as rendered: its unit-box copy's farthest vertex from the origin.
@@ -121,19 +123,23 @@ fn render_radius(m: &Mesh) -> f32 {
         .fold(0.0f32, f32::max)
 }
 
-/// Render settings with one field of view for two shapes: fitted to the larger of their bounding
-/// radii rounded up to [`FOV_RADIUS_STEP`] (or the fixed one). Rotations about the origin do not
-/// change a shape's bounding sphere, so the result holds for any rotation of either shape.
+/// Render settings with one field of view for two shapes, fitted to the larger of their bounding
+/// radii (or the fixed one); with `rounded`, that radius rounded up to [`FOV_RADIUS_STEP`] (the
+/// matching views). Rotations about the origin do not change a shape's bounding sphere, so the
+/// result holds for any rotation of either shape.
 pub(crate) fn pair_settings(
     a: &Mesh,
     b: &Mesh,
     settings: RenderSettings,
+    rounded: bool,
 ) -> Result<RenderSettings, semmap_render::RenderError> {
     Ok(match settings.fov {
         Fov::FitSphere { margin } => {
-            let r = render_radius(a).max(render_radius(b));
-            // Rounded up (a radius on the grid, up to f32 noise, stays).
-            let r = ((r / FOV_RADIUS_STEP) - 1e-4).ceil().max(1.0) * FOV_RADIUS_STEP;
+            let mut r = render_radius(a).max(render_radius(b));
+            if rounded {
+                // Rounded up (a radius on the grid, up to f32 noise, stays).
+                r = ((r / FOV_RADIUS_STEP) - 1e-4).ceil().max(1.0) * FOV_RADIUS_STEP;
+            }
             RenderSettings {
                 fov: Fov::Degrees(semmap_render::fov_for_radius(r, settings.distance, margin)?),
                 ..settings

@@ -41,6 +41,7 @@ fn align_settings(a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<RenderSetting
             size: s.align_size,
             ..s.render
         },
+        false,
     )?)
 }
 

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-use crate::cache::StageCache;
+use crate::cache::{absolute, StageCache};
 use crate::pair::{self, PairError, PairInputs, PairSettings};
 
 #[derive(Debug, thiserror::Error)]
@@ -335,8 +335,7 @@ const ERROR_FILE: &str = "error.txt";
 pub fn shared_shapes(pairs: &[BatchPair]) -> Vec<PathBuf> {
     let mut count: BTreeMap<PathBuf, usize> = BTreeMap::new();
     for p in pairs {
-        let a = std::path::absolute(&p.inputs.a).unwrap_or_else(|_| p.inputs.a.clone());
-        *count.entry(a).or_default() += 1;
+        *count.entry(absolute(&p.inputs.a)).or_default() += 1;
     }
     count
         .into_iter()
@@ -353,7 +352,7 @@ pub fn leaders(pairs: &[BatchPair]) -> (Vec<usize>, Vec<usize>) {
     let mut seen = std::collections::HashSet::new();
     let (mut first, mut rest) = (Vec::new(), Vec::new());
     for (i, p) in pairs.iter().enumerate() {
-        let a = std::path::absolute(&p.inputs.a).unwrap_or_else(|_| p.inputs.a.clone());
+        let a = absolute(&p.inputs.a);
         if shared.contains(&a) && seen.insert(a) {
             first.push(i + 1);
         } else {

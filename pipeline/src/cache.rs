@@ -45,7 +45,8 @@ impl Key {
     }
 }
 
-fn absolute(p: &Path) -> PathBuf {
+/// `p` made absolute (as given where that fails): how the cache and a batch name a shared file.
+pub(crate) fn absolute(p: &Path) -> PathBuf {
     std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
 }
 

@@ -124,13 +124,12 @@ pub fn fuzzy_matches_turned(
     })
 }
 
-/// All the matching stage needs of one render of one shape: the ViT's patch descriptors, which
-/// patches the shape covers (G-buffer) and the surface point under each patch centre. What depends
-/// on that shape alone, so a batch keeps A's records and shares them across pairs ([`ViewStore`]).
+/// All the matching stage needs of one render of one shape: the ViT's patch descriptors and the
+/// surface point under each patch centre (G-buffer; `None` off the shape). What depends on that
+/// shape alone, so a batch keeps A's records and shares them across pairs ([`ViewStore`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ViewRecord {
     pub features: PatchFeatures,
-    pub covered: Vec<bool>,
     pub lifted: Vec<Option<FacePoint>>,
 }
 
@@ -144,9 +143,14 @@ pub trait ViewStore {
     fn put(&self, what: &str, chunk: usize, records: &[ViewRecord]);
 }
 
-const RECORD_MAGIC: &[u8; 8] = b"SMVIEWS1";
+const RECORD_MAGIC: &[u8; 8] = b"SMVIEWS2";
 
 impl ViewRecord {
+    /// Which patches the shape covers (the G-buffer foreground).
+    pub fn covered(&self) -> Vec<bool> {
+        self.lifted.iter().map(Option::is_some).collect()
+    }
+
     /// Little-endian bytes of `records` (read back by [`ViewRecord::decode`]).
     pub fn encode(records: &[ViewRecord]) -> Vec<u8> {
         let mut b = Vec::new();
@@ -164,7 +168,6 @@ impl ViewRecord {
                 sal.iter()
                     .for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
             }
-            b.extend(r.covered.iter().map(|&c| u8::from(c)));
             for l in &r.lifted {
                 match l {
                     None => b.extend_from_slice(&u32::MAX.to_le_bytes()),
@@ -220,7 +223,6 @@ impl ViewRecord {
                 1 => Some(r.f32s(np)?),
                 _ => return None,
             };
-            let covered = r.take(np)?.iter().map(|&c| c != 0).collect();
             let mut lifted = Vec::with_capacity(np);
             for _ in 0..np {
                 let face = r.u32()?;
@@ -241,7 +243,6 @@ impl ViewRecord {
                     desc,
                     saliency,
                 },
-                covered,
                 lifted,
             });
         }
@@ -265,12 +266,10 @@ fn records(
         .zip(f)
         .map(|(v, features)| {
             let g = features.grid;
-            let lifted: Vec<Option<FacePoint>> = (0..g * g)
-                .map(|i| lift_patch(&v.gbuffer, i, g, p))
-                .collect();
             ViewRecord {
-                covered: lifted.iter().map(Option::is_some).collect(),
-                lifted,
+                lifted: (0..g * g)
+                    .map(|i| lift_patch(&v.gbuffer, i, g, p))
+                    .collect(),
                 features,
             }
         })
@@ -327,12 +326,13 @@ pub fn matches_oriented(
         for (t, (va, vb)) in xa.iter().zip(&xb).enumerate() {
             let k = c * per_run + t;
             let (fa, fb) = (&va.features, &vb.features);
+            let (ga, gb) = (va.covered(), vb.covered());
             let (ma, mb) = if s.gbuffer_mask {
-                (va.covered.clone(), vb.covered.clone())
+                (ga.clone(), gb.clone())
             } else {
                 pca_foreground(fa, fb, s.saliency_threshold)
             };
-            iou_sum += 0.5 * (iou(&ma, &va.covered) + iou(&mb, &vb.covered));
+            iou_sum += 0.5 * (iou(&ma, &ga) + iou(&mb, &gb));
             for (i, j, sim) in match_patches(fa, fb, &ma, &mb).pairs {
                 if let (Some(pa), Some(pb)) = (va.lifted[i], vb.lifted[j]) {
                     matches.push(Correspondence {
@@ -362,7 +362,6 @@ mod tests {
                 desc: (0..12).map(|i| i as f32 * 0.25 - 1.0).collect(),
                 saliency: sal.then(|| vec![0.0, 0.5, 1.0, 0.25]),
             },
-            covered: vec![true, false, true, true],
             lifted: vec![
                 Some(FacePoint::new(7, [0.2, 0.3, 0.5])),
                 None,

@@ -217,12 +217,22 @@ impl Module for ResMlp {
 /// 1e-3, all four shifted batches in one evaluation). Differentiable in `f`'s weights with one backward
 /// pass, where the autograd Jacobian (`create_graph`) needs a double backward.
 pub fn central_jacobian(f: impl Fn(&Tensor) -> Tensor, u: &Tensor) -> Tensor {
+    central_from(&f(&central_points(u)), u.size()[0])
+}
+
+/// The four shifted copies of `u` `[N, 2]` that [`central_jacobian`] evaluates, as one batch
+/// `[4N, 2]` (for callers that send them through a map together with other points).
+pub fn central_points(u: &Tensor) -> Tensor {
     let e = 1e-3f32;
     let dev = u.device();
     let ex = Tensor::from_slice(&[e, 0.0]).to_device(dev);
     let ey = Tensor::from_slice(&[0.0, e]).to_device(dev);
-    let n = u.size()[0];
-    let y = f(&Tensor::cat(&[u + &ex, u - &ex, u + &ey, u - &ey], 0));
+    Tensor::cat(&[u + &ex, u - &ex, u + &ey, u - &ey], 0)
+}
+
+/// The Jacobian `[N, m, 2]` from a map's values `y` `[4N, m]` at [`central_points`] of `n` points.
+pub fn central_from(y: &Tensor, n: i64) -> Tensor {
+    let e = 1e-3f32;
     let dx = (y.narrow(0, 0, n) - y.narrow(0, n, n)) / (2.0 * e as f64);
     let dy = (y.narrow(0, 2 * n, n) - y.narrow(0, 3 * n, n)) / (2.0 * e as f64);
     Tensor::stack(&[dx, dy], 2)

@@ -100,12 +100,21 @@ pub fn distil_collection(
         for ((h, p), ((ku, kq), &scale)) in
             maps.iter().zip(members).zip(keypoints.iter().zip(scales))
         {
-            let (a, det) = composed_jacobian(h, p, &u, s.jacobian_by_differences)?;
+            // This member's points through its h in one pass (see `OnePass`).
+            let mut pass = OnePass::default();
+            let jac_part = s.jacobian_by_differences.then(|| pass.add_jacobian(&u));
+            let key = (!p.keypoint_uv_a.is_empty()).then(|| pass.add(ku.shallow_clone()));
+            let seam_draw = seam.draw(s.batch_seam as usize, &mut rng, &mut pass);
+            let out = pass.run(h);
+            let (a, det) = match &jac_part {
+                Some(part) => composed_from(p, &out, part, dev)?,
+                None => composed_jacobian(h, p, &u, false)?,
+            };
             loss = loss + fold_term(&det) * s.w_fold;
-            if !p.keypoint_uv_a.is_empty() {
-                loss = loss + keypoint_error(h, p, ku, kq)? * s.w_keypoint;
+            if let Some(part) = key {
+                loss = loss + mean_l1(&f_b_at(p, out.get(&part), dev)?, kq) * s.w_keypoint;
             }
-            loss = loss + seam_term(h, &seam, s.batch_seam as usize, &mut rng) * s.w_seam;
+            loss = loss + seam.loss(&seam_draw, &out) * s.w_seam;
             jac.push((a, scale));
         }
         let mut pair_mean = Tensor::zeros([], (Kind::Float, dev));

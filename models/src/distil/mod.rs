@@ -115,21 +115,18 @@ pub fn distil_from(
         let lr =
             s.lr * 0.5 * (1.0 + (std::f64::consts::PI * it as f64 / s.iterations as f64).cos());
         opt.set_lr(lr);
-        // Matches.
-        let l_match = if n_matches > 0 {
+        // Draw the step's points (in the seeded stream's order: matches, samples of A, seam), then
+        // send them all through h in one pass.
+        let fd = s.jacobian_by_differences;
+        let mut pass = OnePass::default();
+        let match_part = (n_matches > 0).then(|| {
             let sel: Vec<i64> = pick_indices(s.batch_matches as usize, active.len(), &mut rng)
                 .into_iter()
                 .map(|i| active[i as usize])
                 .collect();
             let idx = Tensor::from_slice(&sel).to_device(dev);
-            let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
-            (fb - all_q.index_select(0, &idx))
-                .abs()
-                .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
-                .mean(Kind::Float)
-        } else {
-            Tensor::zeros([], (Kind::Float, dev))
-        };
+            (pass.add(all_uv.index_select(0, &idx)), idx)
+        });
         // Fold and smoothness on area-sampled points of A.
         let (u, u_nb, tri_a) = sample_a(
             &p.tri_uv_a,
@@ -139,15 +136,37 @@ pub fn distil_from(
             &mut rng,
             dev,
         );
-        let (jp, det) = psi_jacobian(&h, p, pinv_a, &u, &tri_a, s.jacobian_by_differences)?;
+        let smooth = s.w_smooth > 0.0;
+        let jac_u = fd.then(|| pass.add_jacobian(&u));
+        let jac_nb = (fd && smooth).then(|| pass.add_jacobian(&u_nb));
+        let key_part = keypoints
+            .as_ref()
+            .map(|(ku, kq)| (pass.add(ku.shallow_clone()), kq));
+        let cone_part = (s.w_cone > 0.0).then(|| pass.add(corners.shallow_clone()));
+        let seam_draw = seam.draw(s.batch_seam as usize, &mut rng, &mut pass);
+        let out = pass.run(&h);
+        let l_match = match &match_part {
+            Some((part, idx)) => {
+                mean_l1(&f_b_at(p, out.get(part), dev)?, &all_q.index_select(0, idx))
+            }
+            None => Tensor::zeros([], (Kind::Float, dev)),
+        };
+        let psi = |part: &Option<JacobianPart>, at: &Tensor| -> Result<_, ModelError> {
+            let (c, det) = match part {
+                Some(part) => composed_from(p, &out, part, dev)?,
+                None => composed_jacobian(&h, p, at, false)?,
+            };
+            Ok((psi_of(&c, pinv_a, &tri_a), det))
+        };
+        let (jp, det) = psi(&jac_u, &u)?;
         let l_fold = fold_term(&det);
         let mut loss = &l_match * w_match + &l_fold * s.w_fold;
         if s.w_dirichlet > 0.0 {
             let e = distortion_of(s.distortion_energy, &(&jp * p.jacobian_scale));
             loss = loss + e.mean(Kind::Float) * s.w_dirichlet;
         }
-        if s.w_smooth > 0.0 {
-            let (jq, _) = psi_jacobian(&h, p, pinv_a, &u_nb, &tri_a, s.jacobian_by_differences)?;
+        if smooth {
+            let (jq, _) = psi(&jac_nb, &u_nb)?;
             let l_smooth = (jp - jq)
                 .square()
                 .sum_dim_intlist([1i64, 2].as_slice(), false, Kind::Float)
@@ -155,14 +174,16 @@ pub fn distil_from(
             loss = loss + l_smooth * s.w_smooth;
         }
         // Keypoints: all of them, every step (eq. 3.7, as L1 like the matches).
-        if let Some((ku, kq)) = &keypoints {
-            loss = loss + keypoint_error(&h, p, ku, kq)? * s.w_keypoint;
+        if let Some((part, kq)) = key_part {
+            loss = loss + mean_l1(&f_b_at(p, out.get(&part), dev)?, kq) * s.w_keypoint;
         }
-        // Cones: corners stay corners.
-        let l_cone = (h.raw(&corners) - &corners).square().sum(Kind::Float);
-        loss = loss + l_cone * s.w_cone;
+        // Cones: corners stay corners (exact by construction: a check, off by default).
+        if let Some(part) = cone_part {
+            let l_cone = (out.get(&part) - &corners).square().sum(Kind::Float);
+            loss = loss + l_cone * s.w_cone;
+        }
         // Seam equivariance: h(R p) = R h(p) for the quarter turns about a and c.
-        loss = loss + seam_term(&h, &seam, s.batch_seam as usize, &mut rng) * s.w_seam;
+        loss = loss + seam.loss(&seam_draw, &out) * s.w_seam;
         opt.zero_grad();
         loss.backward();
         opt.step();
@@ -178,11 +199,7 @@ pub fn distil_from(
         let _g = tch::no_grad_guard();
         let idx = Tensor::from_slice(&active).to_device(dev);
         let fb = f_b_of_h(&h, p, &all_uv.index_select(0, &idx))?;
-        report.final_match_error = (fb - all_q.index_select(0, &idx))
-            .abs()
-            .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
-            .mean(Kind::Float)
-            .double_value(&[]);
+        report.final_match_error = mean_l1(&fb, &all_q.index_select(0, &idx)).double_value(&[]);
     }
     {
         let _g = tch::no_grad_guard();

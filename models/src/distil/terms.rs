@@ -25,10 +25,15 @@ pub(super) fn keypoint_error(
     ku: &Tensor,
     kq: &Tensor,
 ) -> Result<Tensor, ModelError> {
-    Ok((f_b_of_h(h, p, ku)? - kq)
+    Ok(mean_l1(&f_b_of_h(h, p, ku)?, kq))
+}
+
+/// The mean over rows of the L1 distance between points `a` and `b` `[N, 3]` `[]`.
+pub(super) fn mean_l1(a: &Tensor, b: &Tensor) -> Tensor {
+    (a - b)
         .abs()
         .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
-        .mean(Kind::Float))
+        .mean(Kind::Float)
 }
 
 /// A's boundary points on the top side (paired about a) and the bottom side (about c), as tensors.
@@ -52,34 +57,112 @@ impl Seam {
     }
 }
 
-/// Seam equivariance ‖h(R p) − R h(p)‖² for the quarter turns about a and c, over `n` seeded seam
-/// points of each side `[]`.
-pub(super) fn seam_term(h: &MapH, seam: &Seam, n: usize, rng: &mut u64) -> Tensor {
-    let mut loss = Tensor::zeros([], (Kind::Float, seam.dev));
-    for (pts, centre) in [(&seam.top, &seam.centre_a), (&seam.bottom, &seam.centre_c)] {
-        if pts.is_empty() {
-            continue;
+/// The seam points of one step in a [`OnePass`]: per side, the points and their quarter turns.
+pub(super) struct SeamDraw {
+    sides: Vec<(Part, Part, Tensor)>,
+}
+
+impl Seam {
+    /// `n` seeded seam points of each side, and their quarter turns, added to `pass`.
+    pub(super) fn draw(&self, n: usize, rng: &mut u64, pass: &mut OnePass) -> SeamDraw {
+        let mut sides = Vec::with_capacity(2);
+        for (pts, centre) in [(&self.top, &self.centre_a), (&self.bottom, &self.centre_c)] {
+            if pts.is_empty() {
+                continue;
+            }
+            let sel: Vec<[f32; 2]> = pick_indices(n, pts.len(), rng)
+                .into_iter()
+                .map(|i| pts[i as usize])
+                .collect();
+            let x = uv_tensor(&sel, self.dev);
+            let turned = pass.add(rotate_cw(&x, centre));
+            let plain = pass.add(x);
+            sides.push((turned, plain, centre.shallow_clone()));
         }
-        let sel: Vec<[f32; 2]> = pick_indices(n, pts.len(), rng)
-            .into_iter()
-            .map(|i| pts[i as usize])
-            .collect();
-        let x = uv_tensor(&sel, seam.dev);
-        let lhs = h.raw(&rotate_cw(&x, centre));
-        let rhs = rotate_cw(&h.raw(&x), centre);
-        loss = loss
-            + (lhs - rhs)
-                .square()
-                .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
-                .mean(Kind::Float);
+        SeamDraw { sides }
     }
-    loss
+
+    /// Seam equivariance ‖h(R p) − R h(p)‖² for the quarter turns about a and c, over the points
+    /// of `draw` `[]`.
+    pub(super) fn loss(&self, draw: &SeamDraw, out: &Outputs) -> Tensor {
+        let mut loss = Tensor::zeros([], (Kind::Float, self.dev));
+        for (turned, plain, centre) in &draw.sides {
+            let lhs = out.get(turned);
+            let rhs = rotate_cw(out.get(plain), centre);
+            loss = loss
+                + (lhs - rhs)
+                    .square()
+                    .sum_dim_intlist([1i64].as_slice(), false, Kind::Float)
+                    .mean(Kind::Float);
+        }
+        loss
+    }
+}
+
+/// A part of a [`OnePass`]: the index of its points.
+pub(super) struct Part(usize);
+
+/// Points for [`composed_from`] in a [`OnePass`]: the central differences' shifted copies and the
+/// points themselves.
+pub(super) struct JacobianPart {
+    shifted: Part,
+    centre: Part,
+    n: i64,
+}
+
+/// The points of one training step that go through h, in one forward (and backward) pass. A step
+/// needs h at up to eight small point sets (the matches, the central differences around the samples
+/// and the samples, each seam side and its quarter turn); on CPU cores a step of h is bound by the
+/// number of libtorch operations, not their size, so the sets are concatenated, evaluated once and
+/// split again (h is row-wise: the same values as separate passes).
+#[derive(Default)]
+pub(super) struct OnePass {
+    parts: Vec<Tensor>,
+}
+
+/// h's raw values (before folding) at each part of a [`OnePass`].
+pub(super) struct Outputs(Vec<Tensor>);
+
+impl OnePass {
+    pub(super) fn add(&mut self, x: Tensor) -> Part {
+        self.parts.push(x);
+        Part(self.parts.len() - 1)
+    }
+
+    /// The points [`composed_from`] needs at `u` `[N, 2]`.
+    pub(super) fn add_jacobian(&mut self, u: &Tensor) -> JacobianPart {
+        JacobianPart {
+            shifted: self.add(crate::central_points(u)),
+            centre: self.add(u.shallow_clone()),
+            n: u.size()[0],
+        }
+    }
+
+    pub(super) fn run(self, h: &MapH) -> Outputs {
+        if self.parts.is_empty() {
+            return Outputs(Vec::new());
+        }
+        let sizes: Vec<i64> = self.parts.iter().map(|t| t.size()[0]).collect();
+        let y = h.raw(&Tensor::cat(&self.parts, 0));
+        Outputs(y.split_with_sizes(&sizes, 0))
+    }
+}
+
+impl Outputs {
+    pub(super) fn get(&self, p: &Part) -> &Tensor {
+        &self.0[p.0]
+    }
 }
 
 /// Map a batch through h, fold, and evaluate B there: points `[N, 3]`.
 pub(super) fn f_b_of_h(h: &MapH, p: &MapProblem, u: &Tensor) -> Result<Tensor, ModelError> {
-    let y = fold(&h.raw(u));
-    let tri = triangles_b(p, &y, h.device())?;
+    f_b_at(p, &h.raw(u), h.device())
+}
+
+/// B at h's raw values `raw` `[N, 2]` (folded into the square first): points `[N, 3]`.
+pub(super) fn f_b_at(p: &MapProblem, raw: &Tensor, dev: Device) -> Result<Tensor, ModelError> {
+    let y = fold(raw);
+    let tri = triangles_b(p, &y, dev)?;
     Ok(p.surface_b.points(&y, &tri))
 }
 
@@ -159,43 +242,69 @@ pub(super) fn sample_a(
 }
 
 /// Ψ's Jacobian J_{f_B}(h(u)) · R · J_h(u) · J_{f_A}(u)⁺ `[N, 3, 3]` (R: the fold's rotation where it
-/// acts), and det J_h `[N]`.
-pub(super) fn psi_jacobian(
-    h: &MapH,
-    p: &MapProblem,
-    pinv_a: &Tensor,
-    u: &Tensor,
-    tri_a: &Tensor,
-    fd: bool,
-) -> Result<(Tensor, Tensor), ModelError> {
-    let (jb, det) = composed_jacobian(h, p, u, fd)?;
-    Ok((jb.matmul(&pinv_a.index_select(0, tri_a)), det))
+/// acts) from a composed Jacobian `[N, 3, 2]` and A's triangles at the points.
+pub(super) fn psi_of(composed: &Tensor, pinv_a: &Tensor, tri_a: &Tensor) -> Tensor {
+    composed.matmul(&pinv_a.index_select(0, tri_a))
 }
 
 /// The Jacobian of f_B ∘ fold ∘ h on A's square, J_{f_B}(h(u)) · R · J_h(u) `[N, 3, 2]`, and
-/// det J_h `[N]`.
+/// det J_h `[N]`, at points `u`: J_h by central differences in one pass of h, or by autograd.
 pub(super) fn composed_jacobian(
     h: &MapH,
     p: &MapProblem,
     u: &Tensor,
     fd: bool,
 ) -> Result<(Tensor, Tensor), ModelError> {
-    let jh = if fd {
-        jacobian_fd(h, u)
-    } else {
-        let ug = u.detach().set_requires_grad(true);
-        batch_jacobian(&h.raw(&ug), &ug)?
+    if fd {
+        let mut pass = OnePass::default();
+        let part = pass.add_jacobian(u);
+        let out = pass.run(h);
+        return composed_from(p, &out, &part, h.device());
+    }
+    let ug = u.detach().set_requires_grad(true);
+    let jh = batch_jacobian(&h.raw(&ug), &ug)?;
+    let raw = {
+        let _g = tch::no_grad_guard();
+        h.raw(u)
     };
+    compose(p, jh, &raw, h.device())
+}
+
+/// [`composed_jacobian`] by central differences, from h's values at `part` of a [`OnePass`].
+pub(super) fn composed_from(
+    p: &MapProblem,
+    out: &Outputs,
+    part: &JacobianPart,
+    dev: Device,
+) -> Result<(Tensor, Tensor), ModelError> {
+    let jh = crate::central_from(out.get(&part.shifted), part.n);
+    compose(p, jh, &out.get(&part.centre).detach(), dev)
+}
+
+/// J_{f_B}(h(u)) · R · J_h and det J_h from J_h `[N, 2, 2]` and h's raw values at u (no gradient).
+fn compose(
+    p: &MapProblem,
+    jh: Tensor,
+    raw: &Tensor,
+    dev: Device,
+) -> Result<(Tensor, Tensor), ModelError> {
     let det = jh.select(1, 0).select(1, 0) * jh.select(1, 1).select(1, 1)
         - jh.select(1, 0).select(1, 1) * jh.select(1, 1).select(1, 0);
     let (y, rot) = {
         let _g = tch::no_grad_guard();
-        let raw = h.raw(u);
-        let y = fold(&raw);
-        // Folding is a rotation where it acts: its first column from a small step.
+        // Folding is a rotation where it acts: its first column from a small step (the points and
+        // their steps folded together).
         let e = 1e-3;
-        let yx = fold(&(&raw + Tensor::from_slice(&[e as f32, 0.0]).to_device(h.device())));
-        let rx = (&yx - &y) / e;
+        let n = raw.size()[0];
+        let both = fold(&Tensor::cat(
+            &[
+                raw,
+                &(raw + Tensor::from_slice(&[e as f32, 0.0]).to_device(dev)),
+            ],
+            0,
+        ));
+        let y = both.narrow(0, 0, n);
+        let rx = (both.narrow(0, n, n) - &y) / e;
         let rot = Tensor::stack(
             &[
                 rx.select(1, 0),
@@ -208,7 +317,7 @@ pub(super) fn composed_jacobian(
         .reshape([-1, 2, 2]);
         (y, rot)
     };
-    let tri_b = triangles_b(p, &y, h.device())?;
+    let tri_b = triangles_b(p, &y, dev)?;
     let jb = p.surface_b.jacobians(&y, &tri_b).matmul(&rot); // [N, 3, 2]
     Ok((jb.matmul(&jh), det))
 }

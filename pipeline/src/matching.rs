@@ -44,12 +44,16 @@ pub fn fuzzy_matches(
     up: &UpChoice,
     progress: impl FnMut(&str, usize, usize),
 ) -> Result<MatchSet, MatchError> {
-    fuzzy_matches_shared(vit, a, b, s, up, None, progress)
+    fuzzy_matches_shared(vit, None, a, b, s, up, None, progress)
 }
 
-/// [`fuzzy_matches`], A's matching-view records through `store_a` ([`matches_oriented`]).
+/// [`fuzzy_matches`], the matching views through `match_vit` where it is given (e.g. an int8 copy
+/// of `vit`; the orientation search stays with `vit`), A's matching-view records through
+/// `store_a` ([`matches_oriented`]).
+#[allow(clippy::too_many_arguments)]
 pub fn fuzzy_matches_shared(
     vit: &mut Vit,
+    match_vit: Option<&mut Vit>,
     a: &Mesh,
     b: &Mesh,
     s: &MatchSettings,
@@ -57,8 +61,11 @@ pub fn fuzzy_matches_shared(
     store_a: Option<&dyn ViewStore>,
     mut progress: impl FnMut(&str, usize, usize),
 ) -> Result<MatchSet, MatchError> {
-    vit.check_size(s.render.size as usize)?;
     vit.check_size(s.align_size as usize)?;
+    match_vit
+        .as_deref()
+        .unwrap_or(vit)
+        .check_size(s.render.size as usize)?;
     // The copies that are oriented and rendered: same faces, so what is lifted names the shapes'
     // own surfaces.
     let (a, b) = (smoothed(a, s.smooth[0]), smoothed(b, s.smooth[1]));
@@ -75,8 +82,9 @@ pub fn fuzzy_matches_shared(
             o.rotation_b,
         )
     };
+    let match_vit = match_vit.unwrap_or(vit);
     let (matches, foreground_iou) =
-        matches_oriented(vit, a, b, s, &rot_a, &rot_b, store_a, &mut progress)?;
+        matches_oriented(match_vit, a, b, s, &rot_a, &rot_b, store_a, &mut progress)?;
     Ok(MatchSet {
         matches,
         alignment,

@@ -96,6 +96,96 @@ fn alignment_recovers_every_heading() {
     }
 }
 
+/// The median error (×100/√area(B)) of sampled self-matches of `a` onto `b`, a copy of `a` with its
+/// vertices permuted by `perm`: the identity through the permutation is the truth (exact
+/// geodesics on B).
+fn median_self_error(
+    a: &Mesh,
+    b: &Mesh,
+    perm: &[u32],
+    matches: &[semmap::matching::Correspondence],
+) -> f64 {
+    let g = semmap::geodesic::SteinerGeodesics::new(b, 2).expect("geodesics");
+    let scale = 100.0 / b.area().sqrt();
+    let mut err: Vec<f64> = matches
+        .iter()
+        .step_by((matches.len() / 150).max(1))
+        .map(|m| {
+            let fa = a.faces[m.a.face as usize];
+            // The image of A's point on B: the same barycentrics in the permuted face.
+            let truth = SurfacePoint::Vertex(perm[fa[m.a.nearest_corner()] as usize]);
+            let q = m.b.surface_point();
+            scale * g.distance_to(&truth, &[q]).expect("distance")[0]
+        })
+        .collect();
+    err.sort_by(f64::total_cmp);
+    let median = err[err.len() / 2];
+    eprintln!(
+        "self-match median error {median:.2} (×100/√area) over {} sampled matches",
+        err.len()
+    );
+    median
+}
+
+#[test]
+fn a_second_model_matches_while_the_first_orients() {
+    // The int8 copy scripts/setup.sh makes, for the matching views only (`--match-model`).
+    let p = default_model_path().expect("default model");
+    let q = p.with_file_name("dinov2_vits14_int8.onnx");
+    let spec = ModelSpec::for_model(&q, None).expect("int8 spec");
+    let mut int8 = Vit::load(&q, spec, 0).expect("load the int8 ViT");
+    let mut fp32 = vit();
+    let spot = load_mesh(&repo_root().join("examples/spot.obj"))
+        .expect("spot")
+        .0;
+    let (copy, perm) = shuffled(&spot, 11);
+    let b = rotated(&copy, 90.0);
+    let s = settings();
+    let run = |vit: &mut Vit, second: Option<&mut Vit>| {
+        semmap::matching::fuzzy_matches_shared(
+            vit,
+            second,
+            &spot,
+            &b,
+            &s,
+            &upright(),
+            None,
+            |_, _, _| {},
+        )
+        .expect("matches")
+    };
+    let plain = run(&mut fp32, None);
+    let mixed = run(&mut fp32, Some(&mut int8));
+    let alone = run(&mut int8, None);
+    // The orientation is the first model's, score for score.
+    let scores = |m: &semmap::matching::MatchSet| m.alignment.as_ref().map(|a| a.scores.clone());
+    assert_eq!(scores(&mixed), scores(&plain));
+    assert_eq!(mixed.alignment.as_ref().map(|a| a.shift), Some(9));
+    // The matches are the second model's: those of the int8 model alone (same heading, B turned
+    // back the same way), not the first's (self-matches pair the same patches with either model,
+    // at the descriptors' own similarities).
+    let ends = |m: &semmap::matching::MatchSet| {
+        m.matches
+            .iter()
+            .map(|c| (c.a.face, c.b.face, c.similarity.to_bits()))
+            .collect::<Vec<_>>()
+    };
+    let turns = |m: &semmap::matching::MatchSet| {
+        m.orientation.as_ref().map(|o| (o.rotation_a, o.rotation_b))
+    };
+    assert_eq!(turns(&mixed), turns(&plain));
+    if turns(&alone) == turns(&plain) {
+        assert_eq!(ends(&mixed), ends(&alone));
+    }
+    assert_ne!(ends(&mixed), ends(&plain));
+    // And as good as the first's.
+    let (em, ep) = (
+        median_self_error(&spot, &b, &perm, &mixed.matches),
+        median_self_error(&spot, &b, &perm, &plain.matches),
+    );
+    assert!(em < 5.0 && em < 1.5 * ep, "median {em} against {ep}");
+}
+
 #[test]
 fn self_matches_land_near_the_truth() {
     let mut vit = vit();
@@ -114,27 +204,7 @@ fn self_matches_land_near_the_truth() {
         set.alignment
     );
     assert!(set.matches.len() > 300, "{} matches", set.matches.len());
-    // Truth: the identity through the vertex permutation; measure on B (exact geodesics, sampled).
-    let g = semmap::geodesic::SteinerGeodesics::new(&b, 2).expect("geodesics");
-    let scale = 100.0 / b.area().sqrt();
-    let mut err: Vec<f64> = set
-        .matches
-        .iter()
-        .step_by((set.matches.len() / 150).max(1))
-        .map(|m| {
-            let fa = spot.faces[m.a.face as usize];
-            // The image of A's point on B: the same barycentrics in the permuted face.
-            let truth = SurfacePoint::Vertex(perm[fa[m.a.nearest_corner()] as usize]);
-            let q = m.b.surface_point();
-            scale * g.distance_to(&truth, &[q]).expect("distance")[0]
-        })
-        .collect();
-    err.sort_by(f64::total_cmp);
-    let median = err[err.len() / 2];
-    eprintln!(
-        "self-match median error {median:.2} (×100/√area) over {} sampled matches",
-        err.len()
-    );
+    let median = median_self_error(&spot, &b, &perm, &set.matches);
     assert!(median < 5.0, "median {median}");
     // Right self-matches are consistent with one orientation-preserving map, and confident.
     let c = semmap::orient::consistency(&spot, &b, &set.matches);

@@ -914,6 +914,10 @@ pub(crate) struct MatchOpts {
     /// Descriptor output used for matching (overrides the spec), e.g. keys9 or keys11.
     #[arg(long)]
     pub(crate) match_output: Option<String>,
+    /// A second ViT ONNX model for the matching views only, e.g. .models/dinov2_vits14_int8.onnx
+    /// (its spec: <model>.json beside it); the orientation search keeps --model.
+    #[arg(long)]
+    pub(crate) match_model: Option<PathBuf>,
     /// Matching views: headings x tilts.
     #[arg(long, default_value = "20x10")]
     pub(crate) views: String,

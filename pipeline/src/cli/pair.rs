@@ -41,6 +41,7 @@ pub(crate) fn matching_part(
         model: o.model.clone(),
         model_spec: o.model_spec.clone(),
         match_output: o.match_output.clone(),
+        match_model: o.match_model.clone(),
         up: up_choice(o, a, b),
         matching: match_settings(o)?,
         threads: o.threads,

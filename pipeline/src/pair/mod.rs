@@ -99,6 +99,10 @@ pub struct PairSettings {
     pub model_spec: Option<PathBuf>,
     /// Descriptor output used for matching, overriding the spec's.
     pub match_output: Option<String>,
+    /// A second ViT ONNX model for the matching views only (e.g. the int8 copy): the orientation
+    /// search keeps `model`, whose headings the copy's small changes can tip. Its spec is
+    /// `<model>.json` beside it, or the built-in DinoV2 spec; `None`: `model` for both.
+    pub match_model: Option<PathBuf>,
     /// Which up axes are fixed, estimated or searched ([`UpChoice::for_files`] by default).
     pub up: UpChoice,
     /// Renders, views, the orientation search and matching.
@@ -142,6 +146,7 @@ impl PairSettings {
             model: None,
             model_spec: None,
             match_output: None,
+            match_model: None,
             up: UpChoice::for_files(a, b),
             matching: MatchSettings::default(),
             cones: ConeSettings::default(),
@@ -227,6 +232,8 @@ pub type Progress<'a> = &'a mut dyn FnMut(Event);
 pub struct MatchPlan {
     pub model_path: PathBuf,
     pub spec: semmap_onnx::ModelSpec,
+    /// The model of the matching views where it is not `model_path` ([`PairSettings::match_model`]).
+    pub match_model: Option<(PathBuf, semmap_onnx::ModelSpec)>,
     pub settings: MatchSettings,
     pub up: UpChoice,
 }
@@ -237,27 +244,52 @@ impl MatchPlan {
             Some(p) => p.clone(),
             None => semmap_onnx::default_model_path()?,
         };
-        let mut spec = semmap_onnx::ModelSpec::for_model(&model_path, s.model_spec.as_deref())?;
-        if let Some(m) = &s.match_output {
-            spec.matching_output = m.clone();
-        }
+        let with_output = |mut spec: semmap_onnx::ModelSpec| {
+            if let Some(m) = &s.match_output {
+                spec.matching_output = m.clone();
+            }
+            spec
+        };
+        let spec = with_output(semmap_onnx::ModelSpec::for_model(
+            &model_path,
+            s.model_spec.as_deref(),
+        )?);
+        let match_model = match &s.match_model {
+            Some(p) if *p != model_path => Some((
+                p.clone(),
+                with_output(semmap_onnx::ModelSpec::for_model(p, None)?),
+            )),
+            _ => None,
+        };
         Ok(MatchPlan {
             model_path,
             spec,
+            match_model,
             settings: s.matching.clone(),
             up: s.up.clone(),
         })
     }
 
+    /// The model file and spec of the matching views.
+    fn matching_model(&self) -> (&Path, &semmap_onnx::ModelSpec) {
+        match &self.match_model {
+            Some((p, spec)) => (p, spec),
+            None => (&self.model_path, &self.spec),
+        }
+    }
+
     /// The cache key of the matching stage: both meshes' files (by their [`file_hash`]es), the
-    /// model file and spec, the settings.
+    /// model file(s) and spec(s), the settings.
     pub fn key(&self, hash_a: &str, hash_b: &str) -> Result<Key, PairError> {
         let mut k = Key::new("matches");
         k.add(hash_a.as_bytes())
             .add(hash_b.as_bytes())
             .add_file(&self.model_path)?;
-        k.add(format!("{:?}", self.spec).as_bytes())
-            .add(format!("{:?}", self.settings).as_bytes())
+        k.add(format!("{:?}", self.spec).as_bytes());
+        if let Some((p, spec)) = &self.match_model {
+            k.add_file(p)?.add(format!("{spec:?}").as_bytes());
+        }
+        k.add(format!("{:?}", self.settings).as_bytes())
             .add(format!("{:?}", self.up).as_bytes());
         Ok(k)
     }
@@ -274,11 +306,13 @@ impl MatchPlan {
     }
 
     /// The key part of A's matching-view records that the matching stage does not name itself:
-    /// the shape (`shape_a`, as [`MatchPlan::key`] takes it), the model file and spec.
+    /// the shape (`shape_a`, as [`MatchPlan::key`] takes it), the matching views' model file and
+    /// spec.
     pub fn views_key(&self, shape_a: &str) -> Result<String, PairError> {
+        let (path, spec) = self.matching_model();
         let mut k = Key::new("views");
-        k.add(shape_a.as_bytes()).add_file(&self.model_path)?;
-        k.add(format!("{:?}", self.spec).as_bytes());
+        k.add(shape_a.as_bytes()).add_file(path)?;
+        k.add(format!("{spec:?}").as_bytes());
         Ok(k.hex())
     }
 
@@ -294,6 +328,11 @@ impl MatchPlan {
         progress: Progress,
     ) -> Result<MatchSet, PairError> {
         let (p, t) = self.settings.views;
+        // The orientation's model is opened only where the orientation is searched with it.
+        let mut match_vit = match self.match_model {
+            Some((p, spec)) => Some(semmap_onnx::Vit::load(&p, spec, threads)?),
+            None => None,
+        };
         let mut vit = semmap_onnx::Vit::load(&self.model_path, self.spec, threads)?;
         progress(Event::Start {
             stage: Stage::Matches,
@@ -309,6 +348,7 @@ impl MatchPlan {
         let set = match turn_b {
             None => crate::matching::fuzzy_matches_shared(
                 &mut vit,
+                match_vit.as_mut(),
                 a,
                 b,
                 &self.settings,
@@ -317,7 +357,7 @@ impl MatchPlan {
                 step,
             )?,
             Some(t) => crate::matching::fuzzy_matches_turned(
-                &mut vit,
+                match_vit.as_mut().unwrap_or(&mut vit),
                 a,
                 b,
                 &self.settings,

@@ -207,6 +207,36 @@ impl ResMlp {
     }
 }
 
+impl ResMlp {
+    /// The values at `x` `[N, in]` and, at its first `nj` rows, the Jacobians `[nj, out, in]`, by
+    /// forward-mode propagation of the input's unit directions beside the values: through each
+    /// layer's weights, scaled by Softplus' derivative (the logistic function) at the values'
+    /// pre-activations. Exact, and differentiable in the weights with one backward pass; where
+    /// central differences evaluate four shifted copies of each point, this is two matrix products
+    /// a layer and no Softplus.
+    pub fn forward_with_jacobian(&self, x: &Tensor, nj: i64) -> (Tensor, Tensor) {
+        let din = x.size()[1];
+        let act = |z: Tensor, t: Tensor| {
+            let slope = z.narrow(0, 0, nj).sigmoid().unsqueeze(0);
+            (z.softplus(), t * slope)
+        };
+        // The directions after the first layer: its weights' columns, [in, nj, width].
+        let w = self.first.ws.tr();
+        let width = w.size()[1];
+        let t = w.unsqueeze(1).expand([din, nj, width], false);
+        let (mut h, mut t) = act(self.first.forward(x), t);
+        for (a, b) in &self.blocks {
+            let (ha, ta) = act(a.forward(&h), t.matmul(&a.ws.tr()));
+            let r = b.forward(&ha);
+            let tr = ta.matmul(&b.ws.tr());
+            (h, t) = act(r + &h, tr + &t);
+        }
+        let y = self.last.forward(&h);
+        let jt = t.matmul(&self.last.ws.tr()); // [in, nj, out]
+        (y, jt.permute([1, 2, 0]))
+    }
+}
+
 impl Module for ResMlp {
     fn forward(&self, x: &Tensor) -> Tensor {
         self.last.forward(&self.hidden(x))
@@ -217,22 +247,12 @@ impl Module for ResMlp {
 /// 1e-3, all four shifted batches in one evaluation). Differentiable in `f`'s weights with one backward
 /// pass, where the autograd Jacobian (`create_graph`) needs a double backward.
 pub fn central_jacobian(f: impl Fn(&Tensor) -> Tensor, u: &Tensor) -> Tensor {
-    central_from(&f(&central_points(u)), u.size()[0])
-}
-
-/// The four shifted copies of `u` `[N, 2]` that [`central_jacobian`] evaluates, as one batch
-/// `[4N, 2]` (for callers that send them through a map together with other points).
-pub fn central_points(u: &Tensor) -> Tensor {
     let e = 1e-3f32;
     let dev = u.device();
     let ex = Tensor::from_slice(&[e, 0.0]).to_device(dev);
     let ey = Tensor::from_slice(&[0.0, e]).to_device(dev);
-    Tensor::cat(&[u + &ex, u - &ex, u + &ey, u - &ey], 0)
-}
-
-/// The Jacobian `[N, m, 2]` from a map's values `y` `[4N, m]` at [`central_points`] of `n` points.
-pub fn central_from(y: &Tensor, n: i64) -> Tensor {
-    let e = 1e-3f32;
+    let n = u.size()[0];
+    let y = f(&Tensor::cat(&[u + &ex, u - &ex, u + &ey, u - &ey], 0));
     let dx = (y.narrow(0, 0, n) - y.narrow(0, n, n)) / (2.0 * e as f64);
     let dy = (y.narrow(0, 2 * n, n) - y.narrow(0, 3 * n, n)) / (2.0 * e as f64);
     Tensor::stack(&[dx, dy], 2)

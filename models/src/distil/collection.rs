@@ -102,7 +102,7 @@ pub fn distil_collection(
         {
             // This member's points through its h in one pass (see `OnePass`).
             let mut pass = OnePass::default();
-            let jac_part = s.jacobian_by_differences.then(|| pass.add_jacobian(&u));
+            let jac_part = s.jacobian_forward_mode.then(|| pass.add_jacobian(&u));
             let key = (!p.keypoint_uv_a.is_empty()).then(|| pass.add(ku.shallow_clone()));
             let seam_draw = seam.draw(s.batch_seam as usize, &mut rng, &mut pass);
             let out = pass.run(h);

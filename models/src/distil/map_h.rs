@@ -60,13 +60,36 @@ impl MapH {
     /// so the cones map to the cones exactly (a penalty at the reference's weight 1e6 dominates Adam's
     /// step sizes and all but stops the match term: measured on a bent blob, mean error 0.070 vs 0.025).
     pub fn raw(&self, x: &Tensor) -> Tensor {
-        let mut phi = Tensor::ones([x.size()[0]], (Kind::Float, x.device()));
-        for c in CORNERS {
-            let d =
-                (x.select(1, 0) - c[0] as f64).square() + (x.select(1, 1) - c[1] as f64).square();
-            phi = phi * d;
-        }
+        let (_, phi) = corner_factors(x);
         self.mlp.forward(x) * (phi / 16.0).unsqueeze(1) + x
+    }
+
+    /// [`MapH::raw`] at `x` `[N, 2]`, and J_h `[nj, 2 (output), 2 (input)]` at its first `nj`
+    /// rows (forward mode, [`ResMlp::forward_with_jacobian`]): J = I + (MLP ⊗ ∇φ + φ J_MLP) / 16.
+    pub fn raw_with_jacobian(&self, x: &Tensor, nj: i64) -> (Tensor, Tensor) {
+        let (d, phi) = corner_factors(x);
+        let (m, jm) = self.mlp.forward_with_jacobian(x, nj);
+        let raw = &m * (&phi / 16.0).unsqueeze(1) + x;
+        // ∇φ = Σ_k 2 (x − c_k) Π_{j≠k} d_j at the Jacobian rows.
+        let d: Vec<Tensor> = d.iter().map(|t| t.narrow(0, 0, nj)).collect();
+        let xj = x.narrow(0, 0, nj);
+        let mut grad = Tensor::zeros([nj, 2], (Kind::Float, x.device()));
+        for (k, c) in CORNERS.iter().enumerate() {
+            let others = (0..4)
+                .filter(|&j| j != k)
+                .map(|j| &d[j])
+                .fold(None::<Tensor>, |p, t| Some(p.map_or(t.shallow_clone(), |p| p * t)));
+            let at = Tensor::from_slice(c).to_device(x.device());
+            if let Some(others) = others {
+                grad = grad + (&xj - at) * 2.0 * others.unsqueeze(1);
+            }
+        }
+        let eye = Tensor::eye(2, (Kind::Float, x.device())).unsqueeze(0);
+        let j = eye
+            + (m.narrow(0, 0, nj).unsqueeze(2) * grad.unsqueeze(1)
+                + phi.narrow(0, 0, nj).view([-1, 1, 1]) * jm)
+                / 16.0;
+        (raw, j)
     }
 
     /// det J_h at each point (central differences), for plain arrays.
@@ -171,6 +194,18 @@ impl MapH {
         crate::weights_from_bytes(&mut h.vs, bytes)?;
         Ok(h)
     }
+}
+
+/// The squared distances `[N]` of points `x` `[N, 2]` to the four corners, and their product φ.
+fn corner_factors(x: &Tensor) -> (Vec<Tensor>, Tensor) {
+    let mut phi = Tensor::ones([x.size()[0]], (Kind::Float, x.device()));
+    let mut d = Vec::with_capacity(4);
+    for c in CORNERS {
+        let dk = (x.select(1, 0) - c[0] as f64).square() + (x.select(1, 1) - c[1] as f64).square();
+        phi = phi * &dk;
+        d.push(dk);
+    }
+    (d, phi)
 }
 
 /// J_h at `u` `[N, 2, 2]` by central differences of h (step 1e-3): differentiable in the weights with

@@ -117,7 +117,7 @@ pub fn distil_from(
         opt.set_lr(lr);
         // Draw the step's points (in the seeded stream's order: matches, samples of A, seam), then
         // send them all through h in one pass.
-        let fd = s.jacobian_by_differences;
+        let forward = s.jacobian_forward_mode;
         let mut pass = OnePass::default();
         let match_part = (n_matches > 0).then(|| {
             let sel: Vec<i64> = pick_indices(s.batch_matches as usize, active.len(), &mut rng)
@@ -137,8 +137,8 @@ pub fn distil_from(
             dev,
         );
         let smooth = s.w_smooth > 0.0;
-        let jac_u = fd.then(|| pass.add_jacobian(&u));
-        let jac_nb = (fd && smooth).then(|| pass.add_jacobian(&u_nb));
+        let jac_u = forward.then(|| pass.add_jacobian(&u));
+        let jac_nb = (forward && smooth).then(|| pass.add_jacobian(&u_nb));
         let key_part = keypoints
             .as_ref()
             .map(|(ku, kq)| (pass.add(ku.shallow_clone()), kq));
@@ -324,6 +324,22 @@ mod tests {
                 (a - b).abs() < 2e-3 * a.abs().max(1.0),
                 "autograd {exact:?} vs differences {fd:?}"
             );
+        }
+        // Forward mode (the training step's Jacobian) is exact: at the first rows of a batch whose
+        // other rows (here a corner and an inner point) get values only, equal to `raw`'s.
+        let more = uv_tensor(&[[0.1, -0.4], [0.7, 0.2], [1.0, -1.0], [-0.5, 0.3]], Device::Cpu);
+        let (values, jac) = h.raw_with_jacobian(&more, 2);
+        assert_eq!(jac.size(), [2, 2, 2]);
+        let forward = v(&jac);
+        for (a, b) in exact.iter().zip(&forward) {
+            assert!(
+                (a - b).abs() < 1e-5 * a.abs().max(1.0),
+                "autograd {exact:?} vs forward mode {forward:?}"
+            );
+        }
+        let plain = v(&h.raw(&more));
+        for (a, b) in plain.iter().zip(&v(&values)) {
+            assert!((a - b).abs() < 1e-6, "raw {plain:?} vs {values:?}");
         }
     }
 }

@@ -38,9 +38,12 @@ pub struct DistilSettings {
     /// Weight of the keypoint term (user landmarks: every keypoint every step, never filtered).
     #[serde(default = "default_w_keypoint")]
     pub w_keypoint: f64,
-    /// J_h for the fold and smoothness terms by central differences (one backward pass) instead of
-    /// autograd with `create_graph` (a double backward).
-    pub jacobian_by_differences: bool,
+    /// J_h for the fold and smoothness terms in forward mode, in the step's one pass of h (one
+    /// backward pass; [`crate::ResMlp::forward_with_jacobian`]) instead of autograd with
+    /// `create_graph` (a double backward). Maps saved before 2026-12-22 name it
+    /// `jacobian_by_differences` (central differences then: the same Jacobian to ~1e-4).
+    #[serde(alias = "jacobian_by_differences")]
+    pub jacobian_forward_mode: bool,
     /// Barycentric perturbation (std) of the smoothness neighbours.
     pub smooth_eps: f64,
     /// Fractions of training at which the worst matches are dropped (empty: no filtering).
@@ -75,7 +78,7 @@ impl Default for DistilSettings {
             w_dirichlet: 0.0,
             distortion_energy: crate::Energy::Iso,
             w_keypoint: default_w_keypoint(),
-            jacobian_by_differences: true,
+            jacobian_forward_mode: true,
             smooth_eps: 0.1,
             filter_at: vec![0.2, 0.4, 0.6, 0.8],
             filter_drop: 0.2,

@@ -99,58 +99,74 @@ impl Seam {
     }
 }
 
-/// A part of a [`OnePass`]: the index of its points.
-pub(super) struct Part(usize);
-
-/// Points for [`composed_from`] in a [`OnePass`]: the central differences' shifted copies and the
-/// points themselves.
-pub(super) struct JacobianPart {
-    shifted: Part,
-    centre: Part,
-    n: i64,
+/// A part of a [`OnePass`]: where its points are.
+pub(super) enum Part {
+    /// The `i`-th part with Jacobians.
+    Jacobian(usize),
+    /// The `i`-th part of values only.
+    Plain(usize),
 }
+
+/// Points at which [`composed_from`] needs h and J_h, in a [`OnePass`].
+pub(super) struct JacobianPart(usize);
 
 /// The points of one training step that go through h, in one forward (and backward) pass. A step
-/// needs h at up to eight small point sets (the matches, the central differences around the samples
-/// and the samples, each seam side and its quarter turn); on CPU cores a step of h is bound by the
-/// number of libtorch operations, not their size, so the sets are concatenated, evaluated once and
-/// split again (h is row-wise: the same values as separate passes).
+/// needs h at up to seven small point sets (the matches, the fold term's samples with J_h there,
+/// each seam side and its quarter turn); on CPU cores a step of h is bound by the number of
+/// libtorch operations more than by their size, so the sets are concatenated, evaluated once
+/// (those with Jacobians first, [`MapH::raw_with_jacobian`]) and split again.
 #[derive(Default)]
 pub(super) struct OnePass {
-    parts: Vec<Tensor>,
+    with_jacobian: Vec<Tensor>,
+    plain: Vec<Tensor>,
 }
 
-/// h's raw values (before folding) at each part of a [`OnePass`].
-pub(super) struct Outputs(Vec<Tensor>);
+/// h's raw values (before folding) at each part of a [`OnePass`], and J_h at the parts that asked.
+pub(super) struct Outputs {
+    values: Vec<Tensor>,
+    jacobians: Vec<Tensor>,
+}
 
 impl OnePass {
     pub(super) fn add(&mut self, x: Tensor) -> Part {
-        self.parts.push(x);
-        Part(self.parts.len() - 1)
+        self.plain.push(x);
+        Part::Plain(self.plain.len() - 1)
     }
 
-    /// The points [`composed_from`] needs at `u` `[N, 2]`.
+    /// Points `u` `[N, 2]` where [`composed_from`] needs h and J_h.
     pub(super) fn add_jacobian(&mut self, u: &Tensor) -> JacobianPart {
-        JacobianPart {
-            shifted: self.add(crate::central_points(u)),
-            centre: self.add(u.shallow_clone()),
-            n: u.size()[0],
-        }
+        self.with_jacobian.push(u.shallow_clone());
+        JacobianPart(self.with_jacobian.len() - 1)
     }
 
     pub(super) fn run(self, h: &MapH) -> Outputs {
-        if self.parts.is_empty() {
-            return Outputs(Vec::new());
+        let parts: Vec<&Tensor> = self.with_jacobian.iter().chain(&self.plain).collect();
+        if parts.is_empty() {
+            return Outputs {
+                values: Vec::new(),
+                jacobians: Vec::new(),
+            };
         }
-        let sizes: Vec<i64> = self.parts.iter().map(|t| t.size()[0]).collect();
-        let y = h.raw(&Tensor::cat(&self.parts, 0));
-        Outputs(y.split_with_sizes(&sizes, 0))
+        let sizes: Vec<i64> = parts.iter().map(|t| t.size()[0]).collect();
+        let jac_sizes = &sizes[..self.with_jacobian.len()];
+        let (y, j) = h.raw_with_jacobian(&Tensor::cat(&parts, 0), jac_sizes.iter().sum());
+        Outputs {
+            values: y.split_with_sizes(&sizes, 0),
+            jacobians: if jac_sizes.is_empty() {
+                Vec::new()
+            } else {
+                j.split_with_sizes(jac_sizes, 0)
+            },
+        }
     }
 }
 
 impl Outputs {
     pub(super) fn get(&self, p: &Part) -> &Tensor {
-        &self.0[p.0]
+        match p {
+            Part::Jacobian(i) => &self.values[*i],
+            Part::Plain(i) => &self.values[self.jacobians.len() + i],
+        }
     }
 }
 
@@ -248,14 +264,15 @@ pub(super) fn psi_of(composed: &Tensor, pinv_a: &Tensor, tri_a: &Tensor) -> Tens
 }
 
 /// The Jacobian of f_B ∘ fold ∘ h on A's square, J_{f_B}(h(u)) · R · J_h(u) `[N, 3, 2]`, and
-/// det J_h `[N]`, at points `u`: J_h by central differences in one pass of h, or by autograd.
+/// det J_h `[N]`, at points `u`: J_h in forward mode ([`MapH::raw_with_jacobian`]), or by
+/// autograd (a double backward in training).
 pub(super) fn composed_jacobian(
     h: &MapH,
     p: &MapProblem,
     u: &Tensor,
-    fd: bool,
+    forward: bool,
 ) -> Result<(Tensor, Tensor), ModelError> {
-    if fd {
+    if forward {
         let mut pass = OnePass::default();
         let part = pass.add_jacobian(u);
         let out = pass.run(h);
@@ -270,15 +287,15 @@ pub(super) fn composed_jacobian(
     compose(p, jh, &raw, h.device())
 }
 
-/// [`composed_jacobian`] by central differences, from h's values at `part` of a [`OnePass`].
+/// [`composed_jacobian`] from h and J_h at `part` of a [`OnePass`].
 pub(super) fn composed_from(
     p: &MapProblem,
     out: &Outputs,
     part: &JacobianPart,
     dev: Device,
 ) -> Result<(Tensor, Tensor), ModelError> {
-    let jh = crate::central_from(out.get(&part.shifted), part.n);
-    compose(p, jh, &out.get(&part.centre).detach(), dev)
+    let raw = out.get(&Part::Jacobian(part.0)).detach();
+    compose(p, out.jacobians[part.0].shallow_clone(), &raw, dev)
 }
 
 /// J_{f_B}(h(u)) · R · J_h and det J_h from J_h `[N, 2, 2]` and h's raw values at u (no gradient).

@@ -407,7 +407,7 @@ pub(crate) enum Command {
         /// No match filtering (for comparison).
         #[arg(long)]
         no_filter: bool,
-        /// J_h by autograd (double backward) instead of central differences.
+        /// J_h by autograd (double backward) instead of in forward mode.
         #[arg(long)]
         autograd_jacobian: bool,
         /// Loss weights (defaults: the measured ones, see DistilSettings).

@@ -825,7 +825,7 @@ pub(crate) fn map_cmd(
     s.distil = semmap_models::distil::DistilSettings {
         iterations,
         seed,
-        jacobian_by_differences: !autograd_jacobian,
+        jacobian_forward_mode: !autograd_jacobian,
         ..Default::default()
     };
     if no_filter {

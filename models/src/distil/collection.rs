@@ -108,7 +108,7 @@ pub fn distil_collection(
             let out = pass.run(h);
             let (a, det) = match &jac_part {
                 Some(part) => composed_from(p, &out, part, dev)?,
-                None => composed_jacobian(h, p, &u, false)?,
+                None => composed_jacobian_autograd(h, p, &u)?,
             };
             loss = loss + fold_term(&det) * s.w_fold;
             if let Some(part) = key {

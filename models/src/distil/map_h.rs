@@ -75,14 +75,10 @@ impl MapH {
         let xj = x.narrow(0, 0, nj);
         let mut grad = Tensor::zeros([nj, 2], (Kind::Float, x.device()));
         for (k, c) in CORNERS.iter().enumerate() {
-            let others = (0..4)
-                .filter(|&j| j != k)
-                .map(|j| &d[j])
-                .fold(None::<Tensor>, |p, t| Some(p.map_or(t.shallow_clone(), |p| p * t)));
+            let o: Vec<usize> = (0..4).filter(|&j| j != k).collect();
+            let others = &d[o[0]] * &d[o[1]] * &d[o[2]];
             let at = Tensor::from_slice(c).to_device(x.device());
-            if let Some(others) = others {
-                grad = grad + (&xj - at) * 2.0 * others.unsqueeze(1);
-            }
+            grad = grad + (&xj - at) * 2.0 * others.unsqueeze(1);
         }
         let eye = Tensor::eye(2, (Kind::Float, x.device())).unsqueeze(0);
         let j = eye

@@ -154,7 +154,7 @@ pub fn distil_from(
         let psi = |part: &Option<JacobianPart>, at: &Tensor| -> Result<_, ModelError> {
             let (c, det) = match part {
                 Some(part) => composed_from(p, &out, part, dev)?,
-                None => composed_jacobian(&h, p, at, false)?,
+                None => composed_jacobian_autograd(&h, p, at)?,
             };
             Ok((psi_of(&c, pinv_a, &tri_a), det))
         };
@@ -327,7 +327,10 @@ mod tests {
         }
         // Forward mode (the training step's Jacobian) is exact: at the first rows of a batch whose
         // other rows (here a corner and an inner point) get values only, equal to `raw`'s.
-        let more = uv_tensor(&[[0.1, -0.4], [0.7, 0.2], [1.0, -1.0], [-0.5, 0.3]], Device::Cpu);
+        let more = uv_tensor(
+            &[[0.1, -0.4], [0.7, 0.2], [1.0, -1.0], [-0.5, 0.3]],
+            Device::Cpu,
+        );
         let (values, jac) = h.raw_with_jacobian(&more, 2);
         assert_eq!(jac.size(), [2, 2, 2]);
         let forward = v(&jac);

@@ -264,20 +264,13 @@ pub(super) fn psi_of(composed: &Tensor, pinv_a: &Tensor, tri_a: &Tensor) -> Tens
 }
 
 /// The Jacobian of f_B ∘ fold ∘ h on A's square, J_{f_B}(h(u)) · R · J_h(u) `[N, 3, 2]`, and
-/// det J_h `[N]`, at points `u`: J_h in forward mode ([`MapH::raw_with_jacobian`]), or by
-/// autograd (a double backward in training).
-pub(super) fn composed_jacobian(
+/// det J_h `[N]`, at points `u`, with J_h by autograd (a double backward in training; the
+/// steps' default is [`composed_from`] a [`OnePass`], in forward mode).
+pub(super) fn composed_jacobian_autograd(
     h: &MapH,
     p: &MapProblem,
     u: &Tensor,
-    forward: bool,
 ) -> Result<(Tensor, Tensor), ModelError> {
-    if forward {
-        let mut pass = OnePass::default();
-        let part = pass.add_jacobian(u);
-        let out = pass.run(h);
-        return composed_from(p, &out, &part, h.device());
-    }
     let ug = u.detach().set_requires_grad(true);
     let jh = batch_jacobian(&h.raw(&ug), &ug)?;
     let raw = {
@@ -287,7 +280,8 @@ pub(super) fn composed_jacobian(
     compose(p, jh, &raw, h.device())
 }
 
-/// [`composed_jacobian`] from h and J_h at `part` of a [`OnePass`].
+/// The composed Jacobian and det J_h (as [`composed_jacobian_autograd`]) from h and J_h at `part`
+/// of a [`OnePass`].
 pub(super) fn composed_from(
     p: &MapProblem,
     out: &Outputs,

@@ -328,12 +328,14 @@ impl MatchPlan {
         progress: Progress,
     ) -> Result<MatchSet, PairError> {
         let (p, t) = self.settings.views;
-        // The orientation's model is opened only where the orientation is searched with it.
         let mut match_vit = match self.match_model {
             Some((p, spec)) => Some(semmap_onnx::Vit::load(&p, spec, threads)?),
             None => None,
         };
-        let mut vit = semmap_onnx::Vit::load(&self.model_path, self.spec, threads)?;
+        // The orientation's model: opened where it orients or matches, not for views turned by
+        // landmarks that all go through `--match-model`.
+        let (path, spec) = (self.model_path, self.spec);
+        let open = move || semmap_onnx::Vit::load(&path, spec, threads);
         progress(Event::Start {
             stage: Stage::Matches,
             steps: p * t,
@@ -347,7 +349,7 @@ impl MatchPlan {
         };
         let set = match turn_b {
             None => crate::matching::fuzzy_matches_shared(
-                &mut vit,
+                &mut open()?,
                 match_vit.as_mut(),
                 a,
                 b,
@@ -357,7 +359,10 @@ impl MatchPlan {
                 step,
             )?,
             Some(t) => crate::matching::fuzzy_matches_turned(
-                match_vit.as_mut().unwrap_or(&mut vit),
+                &mut match match_vit {
+                    Some(v) => v,
+                    None => open()?,
+                },
                 a,
                 b,
                 &self.settings,

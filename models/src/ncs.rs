@@ -10,7 +10,11 @@
 //! - h: a ReLU MLP `channels → width → (one residual block) → 3` on the features sampled bilinearly
 //!   at the patch UV l_i(q) ∈ [−1, 1]²; its output is an offset in the frame F = [n, ∂u, n × ∂u] of
 //!   the coarse surface (eq. 5.5, J by central differences), blended over the patches with
-//!   w_i = 1 − max(|u|, |v|).
+//!   w_i = 1 − max(|u|, |v|). What is blended is each patch's whole point g_c(x_i) + s F(x_i) h_i
+//!   at the point's global UV x_i *in that patch's chart*: where charts reach across a side of the
+//!   square, x_i is the point's copy on the far side (the plane the square's copies tile), where
+//!   g_c continues smoothly, so each patch is one smooth function across a seam and the blend at
+//!   a side point and at its partner is the same sum (the caller gives the copies: `PatchHit::at`).
 //! - s: the detail scale (1 for a fit; `semmap ncs edit` changes it): 0 is the coarse surface.
 //!
 //! Training (eqs. 5.6, 5.7): squared error to the true point, each sample through the patch it was
@@ -156,7 +160,8 @@ impl Default for NcsSettings {
 }
 
 /// Training samples as plain arrays, `per_patch` of them for each patch in patch order: the
-/// patch's UV (in [−1, 1]²), the global UV and the true 3D point.
+/// patch's UV (in [−1, 1]²), the global UV in the patch's chart (past the square's sides where the
+/// chart reaches across them) and the true 3D point.
 #[derive(Clone, Debug, Default)]
 pub struct NcsData {
     pub per_patch: usize,
@@ -178,14 +183,16 @@ pub struct NcsFitReport {
 /// Named weight arrays: (name, shape, values row major).
 pub type NamedWeights = Vec<(String, Vec<i64>, Vec<f32>)>;
 
-/// One point to decode through one patch: the point's index, the patch, the patch UV there and the
-/// blend weight (1 − max(|u|, |v|)).
+/// One point to decode through one patch: the point's index, the patch, the patch UV there, the
+/// blend weight (1 − max(|u|, |v|)) and the point's global UV in the patch's chart (the point
+/// itself, or its copy across a side of the square).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PatchHit {
     pub point: u32,
     pub patch: u32,
     pub uv: [f32; 2],
     pub weight: f32,
+    pub at: [f32; 2],
 }
 
 #[derive(Debug)]
@@ -534,16 +541,15 @@ impl Ncs {
         Ok(out)
     }
 
-    /// The surface at `q` (global UVs), the fine offsets blended over `hits` (a point without
-    /// hits gets the coarse surface), scaled by `detail_scale`.
+    /// The surface at `q` (global UVs): over `hits`, the blend of each patch's point
+    /// g_c(at) + s F(at) h(uv) with s = `detail_scale` (a point without hits gets the coarse
+    /// surface at q). Hits at the point itself (`at` = q) share its coarse point and frame, so
+    /// that only the hits across a side pay for a coarse evaluation of their own.
     pub fn decode(&self, q: &[[f32; 2]], hits: &[PatchHit]) -> Result<Vec<[f32; 3]>, ModelError> {
         let _g = tch::no_grad_guard();
         let dev = self.device();
         let n = q.len();
         let p = self.config.patches as usize;
-        // Offsets summed per point, and the weights.
-        let mut acc = vec![[0f64; 3]; n];
-        let mut wsum = vec![0f64; n];
         let mut by_patch: Vec<Vec<usize>> = vec![Vec::new(); p];
         for (h, hit) in hits.iter().enumerate() {
             let (pt, pa) = (hit.point as usize, hit.patch as usize);
@@ -554,6 +560,8 @@ impl Ncs {
             }
             by_patch[pa].push(h);
         }
+        // Each hit's fine offset (frame coordinates).
+        let mut off = vec![[0f32; 3]; hits.len()];
         if self.detail_scale != 0.0 {
             for chunk in (0..p).collect::<Vec<_>>().chunks(32) {
                 let ids: Vec<i64> = chunk.iter().map(|&i| i as i64).collect();
@@ -564,36 +572,76 @@ impl Ncs {
                         continue;
                     }
                     let uv: Vec<[f32; 2]> = list.iter().map(|&h| hits[h].uv).collect();
-                    let off = self.offsets(
+                    let o = self.offsets(
                         &feat.narrow(0, j as i64, 1),
                         &uv_tensor(&uv, dev).unsqueeze(0),
                     );
-                    for (&h, o) in list.iter().zip(to_points(&off.reshape([-1, 3]))?) {
-                        let hit = hits[h];
-                        let w = hit.weight.max(0.0) as f64;
-                        let a = &mut acc[hit.point as usize];
-                        for c in 0..3 {
-                            a[c] += w * o[c] as f64;
-                        }
-                        wsum[hit.point as usize] += w;
+                    for (&h, o) in list.iter().zip(to_points(&o.reshape([-1, 3]))?) {
+                        off[h] = o;
                     }
                 }
             }
         }
-        let off: Vec<f32> = acc
+        let s = self.detail_scale;
+        // Per point: the weighted offsets of its own hits (frame coordinates) and their weight;
+        // the weighted whole points of the hits across a side, and all the weight.
+        let mut own = vec![([0f64; 3], 0f64); n];
+        let mut across = vec![[0f64; 3]; n];
+        let mut wsum = vec![0f64; n];
+        let mut far: Vec<usize> = Vec::new();
+        for (h, hit) in hits.iter().enumerate() {
+            let (pt, w) = (hit.point as usize, hit.weight.max(0.0) as f64);
+            wsum[pt] += w;
+            if hit.at == q[pt] {
+                let a = &mut own[pt];
+                for c in 0..3 {
+                    a.0[c] += w * off[h][c] as f64;
+                }
+                a.1 += w;
+            } else {
+                far.push(h);
+            }
+        }
+        for chunk in far.chunks(65536) {
+            let at: Vec<[f32; 2]> = chunk.iter().map(|&h| hits[h].at).collect();
+            let o: Vec<f32> = chunk
+                .iter()
+                .flat_map(|&h| off[h].map(|x| (x as f64 * s) as f32))
+                .collect();
+            let (pc, frame) = self.coarse_frame(&uv_tensor(&at, dev));
+            let o = Tensor::from_slice(&o).reshape([-1, 3, 1]).to_device(dev);
+            let pts = to_points(&(pc + frame.matmul(&o).squeeze_dim(2)))?;
+            for (&h, x) in chunk.iter().zip(pts) {
+                let hit = hits[h];
+                let w = hit.weight.max(0.0) as f64;
+                let a = &mut across[hit.point as usize];
+                for c in 0..3 {
+                    a[c] += w * x[c] as f64;
+                }
+            }
+        }
+        let own_off: Vec<f32> = own
             .iter()
-            .zip(&wsum)
-            .flat_map(|(a, &w)| {
-                let s = if w > 0.0 { self.detail_scale / w } else { 0.0 };
-                a.map(|x| (x * s) as f32)
+            .flat_map(|(a, w)| {
+                let k = if *w > 0.0 { s / w } else { 0.0 };
+                a.map(|x| (x * k) as f32)
             })
             .collect();
         let mut out = Vec::with_capacity(n);
-        for (qc, oc) in q.chunks(65536).zip(off.chunks(65536 * 3)) {
+        for (qc, oc) in q.chunks(65536).zip(own_off.chunks(65536 * 3)) {
             let t = uv_tensor(qc, dev);
             let o = Tensor::from_slice(oc).reshape([-1, 3, 1]).to_device(dev);
             let (pc, frame) = self.coarse_frame(&t);
             out.extend(to_points(&(pc + frame.matmul(&o).squeeze_dim(2)))?);
+        }
+        // Blend in the hits across a side: (W_own · own point + Σ w · far point) / W.
+        for (i, x) in out.iter_mut().enumerate() {
+            let (wo, w) = (own[i].1, wsum[i]);
+            if w > wo && w > 0.0 {
+                for c in 0..3 {
+                    x[c] = ((wo * x[c] as f64 + across[i][c]) / w) as f32;
+                }
+            }
         }
         Ok(out)
     }
@@ -753,6 +801,7 @@ mod tests {
                 patch: (i / d.per_patch) as u32,
                 uv: d.patch_uv[i],
                 weight: 1.0,
+                at: d.global_uv[i],
             })
             .collect();
         let err = |pts: &[[f32; 3]]| {

@@ -366,8 +366,22 @@ fn ncs_fits_decodes_edits_transfers_and_evaluates_spot() {
         "5000",
         "--json",
         &p("e.json"),
+        "--error-map",
+        &p("err.png"),
     ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(String::from_utf8_lossy(&r.stdout).contains("error map:"));
+    // The error map: the square twice (distance, normals), 512² each, side by side.
+    let png = image::open(p("err.png")).expect("error map png");
+    assert_eq!((png.width(), png.height()), (2 * 512 + 8, 512));
+    // A mesh in place of a model has no square to paint: refused, naming it, nothing written.
+    let r = run(&["ncs", "eval", spot, spot, "--error-map", &p("no.png")]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("spot.obj") && err.contains("--error-map"),
+        "{err}"
+    );
+    assert!(!dir.path().join("no.png").exists());
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(p("e.json")).expect("json")).expect("parse");
     let (full, coarse) = (

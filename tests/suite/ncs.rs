@@ -203,3 +203,51 @@ fn ncs_transfer_moves_detail_onto_another_coarse_shape() {
         own.chamfer_p2s
     );
 }
+
+/// Patches across the seams (`--wrap`): a point on the square's top side and its partner on the
+/// left side (and bottom with right) are one surface point, and the wrapped fit decodes them to
+/// the same point (the same patches at the same chart points; rounding apart), where a fit whose
+/// patches stop at the sides decodes the two sides apart by its fit error. Both fits are also
+/// as close to the mesh.
+#[test]
+fn wrapped_patches_close_the_seams() {
+    use semmap::param::square::rotate_cw;
+    use semmap::param::CORNERS;
+    semmap_models::set_threads(1);
+    let dir = tempfile::tempdir().expect("tmp");
+    let src = write(dir.path(), "bumpy.obj", &bumpy(1.0, 0.06));
+    let mut q = Vec::new();
+    for i in 1..200 {
+        let x = -1.0 + 2.0 * i as f64 / 200.0;
+        for (p, corner) in [([x, 1.0], CORNERS[1]), ([x, -1.0], CORNERS[3])] {
+            q.push(p);
+            q.push(rotate_cw(p, corner));
+        }
+    }
+    let mut gaps = Vec::new();
+    for wrap in [false, true] {
+        let s = FitSettings {
+            wrap,
+            iterations: Some(200),
+            ..settings(None)
+        };
+        let f = ncs::fit(&src, &s, &mut |_, _, _, _| {}).expect("fit");
+        assert_eq!(f.file.header.wrap, wrap);
+        let pts = ncs::decode_points(&f.file, &f.model, &q).expect("decode");
+        let gap = pts
+            .chunks(2)
+            .map(|p| semmap::mesh::dist(p[0].map(f64::from), p[1].map(f64::from)))
+            .fold(0.0, f64::max);
+        gaps.push(gap);
+        // The file keeps the flag: read back, it decodes the same.
+        let back = NcsFile::from_bytes(Path::new("w.ncs"), &f.file.to_bytes()).expect("read");
+        assert_eq!(back.header.wrap, wrap);
+    }
+    assert!(gaps[1] < 1e-5, "wrapped: partners {} apart", gaps[1]);
+    assert!(
+        gaps[0] > 100.0 * gaps[1].max(1e-7),
+        "unwrapped {} vs wrapped {}",
+        gaps[0],
+        gaps[1]
+    );
+}

@@ -539,6 +539,10 @@ pub(crate) enum NcsCommand {
         /// trained for all the time) — the baseline NCS is measured against.
         #[arg(long)]
         plain: bool,
+        /// Patches reach across the square's sides (the seams): no crease along a seam, but the
+        /// coarse MLP must hold the layout past the sides too (docs/BENCHMARKS.md).
+        #[arg(long)]
+        wrap: bool,
         /// Weights in the file: fp32 or fp16.
         #[arg(long, value_enum, default_value_t = PrecisionArg::Fp32)]
         precision: PrecisionArg,
@@ -591,6 +595,10 @@ pub(crate) enum NcsCommand {
         /// Also write the measures as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Also write a picture of the global square (PNG), each pixel coloured by how far the
+        /// decoded surface there lies from MESH: where on the square a fit misses.
+        #[arg(long)]
+        error_map: Option<PathBuf>,
     },
 }
 

@@ -26,6 +26,7 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
             map,
             side,
             plain,
+            wrap,
             precision,
             device,
             seed,
@@ -47,6 +48,7 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
                     PrecisionArg::Fp16 => ncs::Precision::Fp16,
                 },
                 plain,
+                wrap,
                 ..Default::default()
             };
             s.train.seed = seed;
@@ -158,6 +160,7 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
             resolution,
             samples,
             json,
+            error_map,
         } => {
             let is_model = model
                 .extension()
@@ -165,9 +168,32 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
             let text = if is_model {
                 let r = ncs::evaluate(&model, &mesh, resolution, samples)?;
                 print_eval(&model, &mesh, &r);
+                if let Some(png) = &error_map {
+                    let e = ncs::error_map(&model, &mesh, 512)?;
+                    e.write_png(png)?;
+                    println!(
+                        "error map: {:.2} % of the square more than 1 % of the box off ({:.2} % within 0.15 of a corner, {:.2} % along a side), at most {:.4} at ({:.3}, {:.3}); normals off by over 30° on {:.2} % ({:.2} % within 0.15 of a corner, {:.2} % along a side); wrote {}",
+                        e.missed_percent,
+                        e.missed_at_corners_percent,
+                        e.missed_at_sides_percent,
+                        e.max,
+                        e.max_at[0],
+                        e.max_at[1],
+                        e.creased_percent,
+                        e.creased_at_corners_percent,
+                        e.creased_at_sides_percent,
+                        png.display()
+                    );
+                }
                 serde_json::to_string_pretty(&r)?
             } else {
                 // A mesh in place of a model: the same measures, for a simplified or compressed copy.
+                if error_map.is_some() {
+                    anyhow::bail!(
+                        "{}: --error-map needs an .ncs model (a mesh has no global square)",
+                        model.display()
+                    );
+                }
                 let r = ncs::compare_meshes(&model, &mesh, samples)?;
                 println!(
                     "{} against {} ({} samples, ×10³ of the unit box): point-to-surface Chamfer {:.3}, point-to-point {:.3}, normals {:.2}°; {} faces, {} bytes",

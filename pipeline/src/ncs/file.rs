@@ -72,6 +72,10 @@ pub struct Header {
     pub cones: [u32; 3],
     /// Whether decoding grid triangles are flipped to keep the source's orientation.
     pub flip: bool,
+    /// Whether the patches reach across the square's sides (fits from 2026-12-22 on; files without
+    /// the key were fitted with patches stopping at the sides, and decode so).
+    #[serde(default)]
+    pub wrap: bool,
     /// The pair map the global parametrization was aligned through (`ncs fit --map`): fits
     /// through one map share A's square, whatever their cones.
     #[serde(default, skip_serializing_if = "Option::is_none")]

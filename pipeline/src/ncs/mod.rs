@@ -14,13 +14,19 @@
 //!   a disk). Seeds are drawn until every sample is inside some patch's |l|∞ ≤ 0.75, so that
 //!   overlapping patches blend with weight ≥ 0.25 everywhere; ρ is set for the parameter budget
 //!   (the patch count) by a few trial covers.
-//! - Samples: per patch, points uniform in the patch's square (clipped to the global square) with
-//!   their true point s(q): the samples lie on the exact surface, so the thesis' subdivision of
-//!   small meshes (to have dense vertices to sample) is not needed.
+//! - Patches reach across the square's sides (`Header::wrap`): a chart is affine on the plane that
+//!   the square's turned copies tile (`param::tiles`), where the layout continues (a point past a
+//!   side is the surface point its fold back into the square is), and the coarse MLP is evaluated
+//!   at the chart's own point there (`semmap_models::ncs`): a seam is inside patches as any other
+//!   curve is, and a side point and its partner blend the same patch points (patches that stopped
+//!   at the sides, as fits before this did, left a crease along every seam).
+//! - Samples: per patch, points uniform in the patch's square with their true point s(q): the
+//!   samples lie on the exact surface, so the thesis' subdivision of small meshes (to have dense
+//!   vertices to sample) is not needed.
 //! - Decoding: a regular grid of the global square, each point blended over the patches whose
-//!   square holds it; the square's sides glued as the layout pairs them (top with left about a,
-//!   bottom with right about c): a closed mesh for a closed input. Paired side points are decoded
-//!   through different patches and merged to their mean.
+//!   square holds it or one of its copies across the sides; the square's sides glued as the layout
+//!   pairs them (top with left about a, bottom with right about c): a closed mesh for a closed
+//!   input. Paired side points are decoded separately and merged to their mean.
 
 pub mod align;
 pub mod file;
@@ -99,45 +105,106 @@ impl Patch {
     }
 }
 
-/// Buckets of the global square listing the patches whose square reaches them.
+/// Buckets of the plane around the global square, [−1 − m, 1 + m]² with m how far the patches'
+/// squares reach past its sides, listing the patches whose square reaches them.
 struct PatchIndex {
     n: usize,
+    margin: f64,
+    wrap: bool,
     cells: Vec<Vec<u32>>,
 }
 
 impl PatchIndex {
-    fn new(patches: &[Patch], n: usize) -> Self {
-        let mut cells = vec![Vec::new(); n * n];
+    fn new(patches: &[Patch], n: usize, wrap: bool) -> Self {
+        let margin = if wrap {
+            patches
+                .iter()
+                .map(|p| {
+                    let (lo, hi) = p.bbox();
+                    [-lo[0], -lo[1], hi[0], hi[1]]
+                        .into_iter()
+                        .fold(0.0f64, f64::max)
+                        - 1.0
+                })
+                .fold(0.0f64, f64::max)
+                .min(1.0)
+        } else {
+            0.0
+        };
+        let mut index = PatchIndex {
+            n,
+            margin,
+            wrap,
+            cells: vec![Vec::new(); n * n],
+        };
         for (i, p) in patches.iter().enumerate() {
             let (lo, hi) = p.bbox();
-            let (x0, y0) = (Self::cell(lo[0], n), Self::cell(lo[1], n));
-            let (x1, y1) = (Self::cell(hi[0], n), Self::cell(hi[1], n));
+            let (x0, y0) = (index.cell(lo[0]), index.cell(lo[1]));
+            let (x1, y1) = (index.cell(hi[0]), index.cell(hi[1]));
             for y in y0..=y1 {
                 for x in x0..=x1 {
-                    cells[y * n + x].push(i as u32);
+                    index.cells[y * n + x].push(i as u32);
                 }
             }
         }
-        PatchIndex { n, cells }
+        index
     }
 
-    fn cell(x: f64, n: usize) -> usize {
-        (((x + 1.0) / 2.0 * n as f64).floor().max(0.0) as usize).min(n - 1)
+    fn cell(&self, x: f64) -> usize {
+        let span = 2.0 + 2.0 * self.margin;
+        (((x + 1.0 + self.margin) / span * self.n as f64)
+            .floor()
+            .max(0.0) as usize)
+            .min(self.n - 1)
     }
 
-    /// Patches at `q` with the local UV and the blend weight 1 − max(|u|, |v|) > 0.
-    fn hits<'a>(
-        &'a self,
-        patches: &'a [Patch],
-        q: [f64; 2],
-    ) -> impl Iterator<Item = (u32, [f64; 2], f64)> + 'a {
-        let c = Self::cell(q[1], self.n) * self.n + Self::cell(q[0], self.n);
-        self.cells[c].iter().filter_map(move |&i| {
-            let l = patches[i as usize].local(q);
-            let w = 1.0 - l[0].abs().max(l[1].abs());
-            (w > 0.0).then_some((i, l, w))
-        })
+    /// Patches at square point `q` (at `q` itself, and where the patches wrap, at its copies
+    /// across the square's sides within the margin) with the local UV, the blend weight
+    /// 1 − max(|u|, |v|) > 0 and the copy of `q` in the patch's chart.
+    fn hits(&self, patches: &[Patch], q: [f64; 2]) -> Vec<(u32, [f64; 2], f64, [f64; 2])> {
+        let reach = 1.0 + self.margin;
+        let mut out = Vec::new();
+        let mut at = |c: [f64; 2]| {
+            let cell = self.cell(c[1]) * self.n + self.cell(c[0]);
+            for &i in &self.cells[cell] {
+                let l = patches[i as usize].local(c);
+                let w = 1.0 - l[0].abs().max(l[1].abs());
+                if w > 0.0 {
+                    out.push((i, l, w, c));
+                }
+            }
+        };
+        at(q);
+        if self.wrap && q[0].abs().max(q[1].abs()) > 1.0 - self.margin {
+            let mut seen: Vec<[f64; 2]> = vec![q];
+            for c in crate::param::tiles::copies_near(q, q) {
+                // Each copy once (not q itself, nor, at a cone, the copies that coincide).
+                let same = |s: &[f64; 2]| (c[0] - s[0]).abs().max((c[1] - s[1]).abs()) <= 1e-12;
+                if c[0].abs().max(c[1].abs()) < reach && !seen.iter().any(same) {
+                    seen.push(c);
+                    at(c);
+                }
+            }
+        }
+        out
     }
+}
+
+/// The cell of `x` ∈ [−1, 1] among `n` (clamped).
+fn square_cell(x: f64, n: usize) -> usize {
+    (((x + 1.0) / 2.0 * n as f64).floor().max(0.0) as usize).min(n - 1)
+}
+
+/// The surface point at plane point `q` of a layout on the square: at `q` inside the square,
+/// else (where `wrap`) at `q` folded back in.
+fn position_wrapped(mesh: &Mesh, param: &SquareParam, q: [f64; 2], wrap: bool) -> Option<[f64; 3]> {
+    if q[0].abs() <= 1.0 && q[1].abs() <= 1.0 {
+        return param.position(mesh, q);
+    }
+    if !wrap {
+        return None;
+    }
+    param.position(mesh, crate::param::tiles::fold(q).0)
 }
 
 /// Settings of `semmap ncs fit`.
@@ -162,6 +229,10 @@ pub struct FitSettings {
     /// No patches: the coarse MLP alone, widened to the parameter budget (a plain MLP surface of
     /// the same size, the baseline), trained for all the time.
     pub plain: bool,
+    /// Patches reach across the square's sides ([`Header::wrap`]): no crease along the seams, but
+    /// the coarse MLP must then hold the layout past the sides too (measured: docs/BENCHMARKS.md,
+    /// "Where a fit misses, and patches across the seams"), so it is not the default.
+    pub wrap: bool,
 }
 
 impl Default for FitSettings {
@@ -183,6 +254,7 @@ impl Default for FitSettings {
             precision: Precision::Fp32,
             train: NcsSettings::default(),
             plain: false,
+            wrap: false,
         }
     }
 }
@@ -222,6 +294,8 @@ pub struct Prepared {
     pub flip: bool,
     /// The map the layout was aligned through (`FitSettings::align`).
     pub aligned: Option<Aligned>,
+    /// The patches reach across the square's sides ([`Header::wrap`]).
+    pub wrap: bool,
 }
 
 /// Load, check, normalize and lay out MESH; cover it with patches for `config`'s budget; sample.
@@ -279,14 +353,15 @@ pub fn prepare(path: &Path, s: &FitSettings) -> Result<Prepared, NcsError> {
     let area = mesh.area();
     // A patch covers a square of side 2 · 0.75 · ρ; random seeds overlap about 1.6×.
     let mut radius = (1.6 * area / (target as f64 * 2.25)).sqrt();
-    let mut best = cover(&mesh, &param, &cover_pts, radius, 5);
+    let wrap = s.wrap && !s.plain;
+    let mut best = cover(&mesh, &param, &cover_pts, radius, 5, wrap);
     for _ in 0..4 {
         let found = best.0.len();
         if (found as f64 - target as f64).abs() <= 0.03 * target as f64 {
             break;
         }
         radius *= (found as f64 / target as f64).sqrt();
-        best = cover(&mesh, &param, &cover_pts, radius, 5);
+        best = cover(&mesh, &param, &cover_pts, radius, 5, wrap);
     }
     let (mut patches, halved) = best;
     // The file stores the charts in f32: train on exactly those.
@@ -298,7 +373,9 @@ pub fn prepare(path: &Path, s: &FitSettings) -> Result<Prepared, NcsError> {
         "ncs: {} patches (target {target}) of radius {radius:.4}, {halved} halved",
         patches.len()
     );
-    let data = samples(&mesh, &param, &patches, s.per_patch, s.train.seed);
+    let defects = layout_defects(&mesh, &param, 512);
+    tracing::info!("ncs: layout defects {defects:?}");
+    let data = samples(&mesh, &param, &patches, s.per_patch, s.train.seed, wrap);
     Ok(Prepared {
         path: path.to_path_buf(),
         mesh,
@@ -310,6 +387,7 @@ pub fn prepare(path: &Path, s: &FitSettings) -> Result<Prepared, NcsError> {
         data,
         flip,
         aligned,
+        wrap,
     })
 }
 
@@ -386,12 +464,13 @@ fn cover(
     pts: &[([f64; 2], [f64; 3])],
     radius: f64,
     seed: u64,
+    wrap: bool,
 ) -> (Vec<Patch>, usize) {
     use rand::{Rng, SeedableRng};
     let n = 256usize;
     let mut buckets = vec![Vec::<u32>::new(); n * n];
     for (i, (q, _)) in pts.iter().enumerate() {
-        buckets[PatchIndex::cell(q[1], n) * n + PatchIndex::cell(q[0], n)].push(i as u32);
+        buckets[square_cell(q[1], n) * n + square_cell(q[0], n)].push(i as u32);
     }
     let mut covered = vec![false; pts.len()];
     let mut left: Vec<u32> = (0..pts.len() as u32).collect();
@@ -421,11 +500,8 @@ fn cover(
             for i in 0..5 {
                 for j in 0..5 {
                     let l = [-1.0 + 0.5 * i as f64, -1.0 + 0.5 * j as f64];
-                    let g = patch.global(l);
-                    if g[0].abs() <= 1.0 && g[1].abs() <= 1.0 {
-                        if let Some(x) = param.position(mesh, g) {
-                            far = far.max(mesh::dist(x, p3));
-                        }
+                    if let Some(x) = position_wrapped(mesh, param, patch.global(l), wrap) {
+                        far = far.max(mesh::dist(x, p3));
                     }
                 }
             }
@@ -437,8 +513,8 @@ fn cover(
             halved += 1;
         }
         let (lo, hi) = patch.bbox();
-        let (x0, y0) = (PatchIndex::cell(lo[0], n), PatchIndex::cell(lo[1], n));
-        let (x1, y1) = (PatchIndex::cell(hi[0], n), PatchIndex::cell(hi[1], n));
+        let (x0, y0) = (square_cell(lo[0], n), square_cell(lo[1], n));
+        let (x1, y1) = (square_cell(hi[0], n), square_cell(hi[1], n));
         for y in y0..=y1 {
             for x in x0..=x1 {
                 for &i in &buckets[y * n + x] {
@@ -456,8 +532,16 @@ fn cover(
     (patches, halved)
 }
 
-/// `per` samples a patch, uniform in its square clipped to the global square, on the exact surface.
-fn samples(mesh: &Mesh, param: &SquareParam, patches: &[Patch], per: usize, seed: u64) -> NcsData {
+/// `per` samples a patch, uniform in its square (clipped to the global square unless `wrap`), on
+/// the exact surface.
+fn samples(
+    mesh: &Mesh,
+    param: &SquareParam,
+    patches: &[Patch],
+    per: usize,
+    seed: u64,
+    wrap: bool,
+) -> NcsData {
     use rand::{Rng, SeedableRng};
     type Sample = ([f32; 2], [f32; 2], [f32; 3]);
     let per_patch: Vec<Vec<Sample>> = patches
@@ -473,10 +557,7 @@ fn samples(mesh: &Mesh, param: &SquareParam, patches: &[Patch], per: usize, seed
                 tries += 1;
                 let l = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
                 let q = p.global(l);
-                if q[0].abs() > 1.0 || q[1].abs() > 1.0 {
-                    continue;
-                }
-                if let Some(x) = param.position(mesh, q) {
+                if let Some(x) = position_wrapped(mesh, param, q, wrap) {
                     out.push((
                         [l[0] as f32, l[1] as f32],
                         [q[0] as f32, q[1] as f32],
@@ -619,6 +700,7 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
                 patch: (i / prep.data.per_patch) as u32,
                 uv: prep.data.patch_uv[i],
                 weight: 1.0,
+                at: prep.data.global_uv[i],
             })
             .collect()
     };
@@ -666,6 +748,7 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
         scale: prep.norm.scale,
         cones: prep.param.cut.cones.as_array(),
         flip: prep.flip,
+        wrap: prep.wrap,
         aligned: prep.aligned.clone(),
         source: path
             .file_name()
@@ -862,24 +945,30 @@ pub fn decode_points(
     model: &Ncs,
     q: &[[f64; 2]],
 ) -> Result<Vec<[f32; 3]>, NcsError> {
-    let index = PatchIndex::new(&file.patches, 128);
+    let index = PatchIndex::new(&file.patches, 128, file.header.wrap);
+    let qf: Vec<[f32; 2]> = q.iter().map(|p| [p[0] as f32, p[1] as f32]).collect();
+    let qf = &qf;
     let hits: Vec<PatchHit> = q
         .par_iter()
         .enumerate()
         .flat_map_iter(|(k, &p)| {
             index
                 .hits(&file.patches, p)
-                .map(move |(i, l, w)| PatchHit {
+                .into_iter()
+                .map(move |(i, l, w, at)| PatchHit {
                     point: k as u32,
                     patch: i,
                     uv: [l[0] as f32, l[1] as f32],
                     weight: w as f32,
+                    at: if at == p {
+                        qf[k]
+                    } else {
+                        [at[0] as f32, at[1] as f32]
+                    },
                 })
-                .collect::<Vec<_>>()
         })
         .collect();
-    let qf: Vec<[f32; 2]> = q.iter().map(|p| [p[0] as f32, p[1] as f32]).collect();
-    Ok(model.decode(&qf, &hits)?)
+    Ok(model.decode(qf, &hits)?)
 }
 
 /// `semmap ncs edit`: the detail scaled by `scale` (> 1 enhances, < 1 smooths, 1 is the identity).
@@ -1119,4 +1208,286 @@ pub fn evaluate(
         parameters: model.parameters(),
         bytes: file.to_bytes().len(),
     })
+}
+
+/// Where a global parametrization is not a continuous map of the square onto the surface, on an
+/// `n × n` grid of the square: grid points no triangle holds, and neighbouring grid points whose
+/// surface points lie far apart (a tear: the layout's triangles there are not neighbours on the
+/// mesh), each also counted near the cones' corners.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LayoutDefects {
+    pub grid: usize,
+    /// Grid points outside every triangle (the surface there is unknown).
+    pub uncovered: usize,
+    /// Neighbouring grid points (both covered) more than `JUMP` of the unit box apart.
+    pub jumps: usize,
+    /// Of those, within 0.15 of a corner of the square (in UV).
+    pub uncovered_at_corners: usize,
+    pub jumps_at_corners: usize,
+}
+
+/// A step between neighbouring grid points longer than this (unit box) is a tear.
+const JUMP: f64 = 0.05;
+
+pub fn layout_defects(mesh: &Mesh, param: &SquareParam, n: usize) -> LayoutDefects {
+    let at = |i: usize| -1.0 + (i as f64 + 0.5) * 2.0 / n as f64;
+    let pts: Vec<Option<[f64; 3]>> = (0..n * n)
+        .into_par_iter()
+        .map(|k| param.position(mesh, [at(k % n), at(k / n)]))
+        .collect();
+    let near_corner = |k: usize| {
+        let q = [at(k % n), at(k / n)];
+        CORNERS
+            .iter()
+            .any(|c| (q[0] - c[0]).abs().max((q[1] - c[1]).abs()) < 0.15)
+    };
+    let mut d = LayoutDefects {
+        grid: n,
+        ..Default::default()
+    };
+    for k in 0..n * n {
+        let Some(p) = pts[k] else {
+            d.uncovered += 1;
+            d.uncovered_at_corners += near_corner(k) as usize;
+            continue;
+        };
+        let (x, y) = (k % n, k / n);
+        for nb in [(x + 1 < n).then(|| k + 1), (y + 1 < n).then(|| k + n)]
+            .into_iter()
+            .flatten()
+        {
+            if let Some(q) = pts[nb] {
+                if mesh::dist(p, q) > JUMP {
+                    d.jumps += 1;
+                    d.jumps_at_corners += near_corner(k) as usize;
+                }
+            }
+        }
+    }
+    d
+}
+
+/// How far the decoded surface lies from a mesh over the global square ([`error_map`]).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ErrorMap {
+    /// Grid side: `distance` is row-major over the centres of an `n × n` grid of [−1, 1]², from
+    /// (−1, −1), in units of the model's unit box.
+    pub n: usize,
+    #[serde(skip)]
+    pub distance: Vec<f64>,
+    /// The angle (degrees, 0–90) between the decoded surface's normal (from the grid) and the
+    /// mesh's at the closest point: creases and craters that stay near the surface.
+    #[serde(skip)]
+    pub normal_degrees: Vec<f64>,
+    /// Share of the square (%) where that angle is over `CREASE` degrees, and of that share the
+    /// part near a corner and along a side (as for the misses).
+    pub creased_percent: f64,
+    pub creased_at_corners_percent: f64,
+    pub creased_at_sides_percent: f64,
+    /// Share of the square (%) where the surface is more than `MISS` off, and of that share the
+    /// part within 0.15 of a corner (the cones) and within 0.02 of a side (the seams).
+    pub missed_percent: f64,
+    pub missed_at_corners_percent: f64,
+    pub missed_at_sides_percent: f64,
+    /// The largest distance, and where on the square.
+    pub max: f64,
+    pub max_at: [f64; 2],
+}
+
+/// Off by more than this (unit box) is a miss of the error map.
+const MISS: f64 = 0.01;
+/// A normal off by more than this (degrees) is a crease of the error map.
+const CREASE: f64 = 30.0;
+
+/// The decoded surface's distance to `mesh_path`'s surface (normalized by the model's unit box)
+/// at the centres of an `n × n` grid of the global square.
+pub fn error_map(path: &Path, mesh_path: &Path, n: usize) -> Result<ErrorMap, NcsError> {
+    let (file, model) = load(path)?;
+    let (mut truth, _) = mesh::io::load_mesh(mesh_path)?;
+    truth.transform(file.header.centre, file.header.scale);
+    let n = n.max(2);
+    let at = |i: usize| -1.0 + (i as f64 + 0.5) * 2.0 / n as f64;
+    let q: Vec<[f64; 2]> = (0..n * n).map(|k| [at(k % n), at(k / n)]).collect();
+    let pts = decode_points(&file, &model, &q)?;
+    let cp = mesh::closest::ClosestPoint::new(&truth);
+    let normals = truth.face_normals();
+    let pd: Vec<[f64; 3]> = pts.iter().map(|p| p.map(|c| c as f64)).collect();
+    let (distance, normal_degrees): (Vec<f64>, Vec<f64>) = (0..n * n)
+        .into_par_iter()
+        .map(|k| {
+            let Some((sp, d)) = cp.query(pd[k]) else {
+                return (f64::INFINITY, 90.0);
+            };
+            // The decoded normal from the grid neighbours (one-sided at the square's sides); the
+            // angle to the mesh's at the closest point, either way round.
+            let (x, y) = (k % n, k / n);
+            let du = mesh::sub(
+                pd[y * n + (x + 1).min(n - 1)],
+                pd[y * n + x.saturating_sub(1)],
+            );
+            let dv = mesh::sub(
+                pd[(y + 1).min(n - 1) * n + x],
+                pd[y.saturating_sub(1) * n + x],
+            );
+            let c = mesh::cross(du, dv);
+            let len = mesh::dot(c, c).sqrt();
+            let angle = match sp {
+                SurfacePoint::Face { f, .. } if len > 0.0 => {
+                    (mesh::dot(c, normals[f as usize]).abs() / len)
+                        .clamp(0.0, 1.0)
+                        .acos()
+                        .to_degrees()
+                }
+                _ => 0.0,
+            };
+            (d, angle)
+        })
+        .unzip();
+    // 0: inside, 1: near a corner, 2: along a side.
+    let region = |p: [f64; 2]| {
+        if CORNERS
+            .iter()
+            .any(|c| (p[0] - c[0]).abs().max((p[1] - c[1]).abs()) < 0.15)
+        {
+            1
+        } else if p[0].abs().max(p[1].abs()) > 0.98 {
+            2
+        } else {
+            0
+        }
+    };
+    let (mut missed, mut creased) = ([0usize; 3], [0usize; 3]);
+    let (mut max, mut max_at) = (0.0f64, [0.0; 2]);
+    for (k, (&d, &a)) in distance.iter().zip(&normal_degrees).enumerate() {
+        if d > max {
+            (max, max_at) = (d, q[k]);
+        }
+        let r = region(q[k]);
+        missed[r] += (d > MISS) as usize;
+        creased[r] += (a > CREASE) as usize;
+    }
+    let pc = |x: usize| 100.0 * x as f64 / (n * n) as f64;
+    let all = |c: [usize; 3]| pc(c[0] + c[1] + c[2]);
+    Ok(ErrorMap {
+        n,
+        distance,
+        normal_degrees,
+        creased_percent: all(creased),
+        creased_at_corners_percent: pc(creased[1]),
+        creased_at_sides_percent: pc(creased[2]),
+        missed_percent: all(missed),
+        missed_at_corners_percent: pc(missed[1]),
+        missed_at_sides_percent: pc(missed[2]),
+        max,
+        max_at,
+    })
+}
+
+impl ErrorMap {
+    /// The map as a picture, the square twice side by side (v up): left the distance, log colour
+    /// from 10⁻⁴ (dark blue) to 10⁻² (yellow) of the unit box, misses red; right the normal's
+    /// angle from 0 (dark blue) to `CREASE` (yellow), creases red.
+    pub fn write_png(&self, path: &Path) -> Result<(), NcsError> {
+        let n = self.n as u32;
+        let ramp = |t: f64| {
+            let t = t.clamp(0.0, 1.0) as f32;
+            let c = |a: f32, b: f32| (255.0 * (a + (b - a) * t)) as u8;
+            image::Rgb([c(0.05, 0.95), c(0.05, 0.85), c(0.35, 0.1)])
+        };
+        let img = image::RgbImage::from_fn(2 * n + 8, n, |x, y| {
+            let row = ((n - 1 - y) * n) as usize;
+            if x < n {
+                let d = self.distance[row + x as usize];
+                if d > MISS {
+                    return image::Rgb([220, 30, 30]);
+                }
+                ramp((d.max(1e-4).log10() + 4.0) / 2.0)
+            } else if x >= n + 8 {
+                let a = self.normal_degrees[row + (x - n - 8) as usize];
+                if a > CREASE {
+                    return image::Rgb([220, 30, 30]);
+                }
+                ramp(a / CREASE)
+            } else {
+                image::Rgb([255, 255, 255])
+            }
+        });
+        img.save(path).map_err(|e| {
+            NcsError::Invalid(format!(
+                "{}: cannot write the error map: {e}",
+                path.display()
+            ))
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::param::square::rotate_cw;
+
+    /// Patches wrap across the seams: a point on the square's top side and its partner on the
+    /// left side (one surface point) are decoded through the same patches at the same patch UVs,
+    /// and so are a bottom-side point and its partner on the right; patches stopping at the sides
+    /// give the two different sets. Random charts of a fixed seed, some reaching past the sides.
+    #[test]
+    fn paired_side_points_share_their_patches() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let patches: Vec<Patch> = (0..1500)
+            .map(|_| {
+                let centre = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+                let (a, s) = (rng.random_range(0.0..6.3f64), rng.random_range(4.0..12.0));
+                let e = rng.random_range(0.7..1.4);
+                Patch {
+                    centre,
+                    m: [
+                        [s * a.cos(), -s * a.sin()],
+                        [e * s * a.sin(), e * s * a.cos()],
+                    ],
+                }
+            })
+            .collect();
+        let key = |h: &[(u32, [f64; 2], f64, [f64; 2])]| {
+            let mut k: Vec<(u32, i64, i64)> = h
+                .iter()
+                .map(|&(i, l, _, _)| (i, (l[0] * 1e9).round() as i64, (l[1] * 1e9).round() as i64))
+                .collect();
+            k.sort_unstable();
+            k
+        };
+        for wrap in [true, false] {
+            let index = PatchIndex::new(&patches, 64, wrap);
+            let (mut same, mut pairs) = (0, 0);
+            for i in 0..=40 {
+                let x = -1.0 + 2.0 * i as f64 / 40.0;
+                for (p, corner) in [([x, 1.0], CORNERS[1]), ([x, -1.0], CORNERS[3])] {
+                    let partner = rotate_cw(p, corner);
+                    let (a, b) = (index.hits(&patches, p), index.hits(&patches, partner));
+                    if a.is_empty() && b.is_empty() {
+                        continue;
+                    }
+                    pairs += 1;
+                    same += (key(&a) == key(&b)) as usize;
+                    // And through the same point of each chart (so the same patch point).
+                    if wrap {
+                        for &(i, l, _, at) in &a {
+                            let other = b.iter().find(|h| {
+                                h.0 == i && (h.1[0] - l[0]).abs().max((h.1[1] - l[1]).abs()) < 1e-9
+                            });
+                            let d =
+                                other.map(|h| (h.3[0] - at[0]).abs().max((h.3[1] - at[1]).abs()));
+                            assert!(d.is_some_and(|d| d < 1e-9), "patch {i} at {p:?}: {d:?}");
+                        }
+                    }
+                }
+            }
+            assert!(pairs > 70, "{pairs} of 82 side points have patches");
+            if wrap {
+                assert_eq!(same, pairs, "wrapped: partners share their patches");
+            } else {
+                assert!(same < pairs / 2, "unwrapped: {same} of {pairs} pairs alike");
+            }
+        }
+    }
 }

@@ -32,17 +32,53 @@ impl Key {
         self.0.update(bytes);
         self
     }
-    /// The file's contents (a changed file is a new key even with the same name and time).
+    /// The file's contents, by their SHA-256 ([`file_digest`]: a file is read once a process
+    /// while its size and modification time stay the same).
     pub fn add_file(&mut self, path: &Path) -> Result<&mut Self, MeshError> {
-        let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Ok(self.add(&bytes))
+        let d = file_digest(path)?;
+        Ok(self.add(&d))
     }
     pub fn hex(&self) -> String {
         hex(&self.0.clone().finalize()[..12])
     }
+}
+
+/// The SHA-256 of a file's bytes, remembered for the process by the file's absolute path, size and
+/// modification time: the ViT's model file (88 MB, about half a second to hash on one core) is
+/// hashed for the matching stage's key and for the shared views' key of every pair of a batch. A
+/// file rewritten in place gets a new time (or size), so it is read again.
+pub fn file_digest(path: &Path) -> Result<[u8; 32], MeshError> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    type Stamp = (u64, Option<std::time::SystemTime>);
+    type Seen = HashMap<PathBuf, (Stamp, [u8; 32])>;
+    static SEEN: OnceLock<Mutex<Seen>> = OnceLock::new();
+    let io = |source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    let stamp: Stamp = (meta.len(), meta.modified().ok());
+    let name = absolute(path);
+    let seen = SEEN.get_or_init(Default::default);
+    // A poisoned lock only means another thread panicked while holding it: the map is still whole.
+    let known = |m: &Seen| m.get(&name).filter(|(s, _)| *s == stamp).map(|(_, d)| *d);
+    if let Some(d) = known(&seen.lock().unwrap_or_else(|e| e.into_inner())) {
+        return Ok(d);
+    }
+    let bytes = std::fs::read(path).map_err(io)?;
+    let d: [u8; 32] = Sha256::digest(&bytes).into();
+    // Remembered only where the file did not change while it was read.
+    if std::fs::metadata(path)
+        .map(|m| (m.len(), m.modified().ok()))
+        .ok()
+        == Some(stamp)
+    {
+        seen.lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(name, (stamp, d));
+    }
+    Ok(d)
 }
 
 /// `p` made absolute (as given where that fails): how the cache and a batch name a shared file.
@@ -264,5 +300,39 @@ mod tests {
         std::fs::remove_file(dir.path().join("cache").join(format!("s-{}.json", k.hex())))
             .expect("rm");
         assert!(c.get_json::<Vec<i32>>("s", &k).is_none());
+    }
+
+    /// A file's key follows its contents though its digest is remembered: rewritten in place with
+    /// the same size (and a later time) it is read again; unchanged it keys the same.
+    #[test]
+    fn a_rewritten_file_is_a_new_key() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let p = dir.path().join("model.onnx");
+        let key = |p: &Path| {
+            let mut k = Key::new("t");
+            k.add_file(p).expect("readable");
+            k.hex()
+        };
+        std::fs::write(&p, b"weights-1").expect("write");
+        let first = key(&p);
+        assert_eq!(first, key(&p));
+        let t = std::fs::metadata(&p)
+            .and_then(|m| m.modified())
+            .expect("time");
+        std::fs::write(&p, b"weights-2").expect("rewrite");
+        let f = std::fs::File::options().write(true).open(&p).expect("open");
+        f.set_modified(t + std::time::Duration::from_secs(2))
+            .expect("touch");
+        drop(f);
+        let second = key(&p);
+        assert_ne!(first, second);
+        // The same bytes under another name key the same (the key is the contents, not the name).
+        let q = dir.path().join("copy.onnx");
+        std::fs::write(&q, b"weights-2").expect("copy");
+        assert_eq!(second, key(&q));
+        assert!(matches!(
+            Key::new("t").add_file(&dir.path().join("gone.onnx")),
+            Err(MeshError::Io { .. })
+        ));
     }
 }

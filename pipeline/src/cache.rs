@@ -32,9 +32,21 @@ impl Key {
         self.0.update(bytes);
         self
     }
-    /// The file's contents, by their SHA-256 ([`file_digest`]: a file is read once a process
-    /// while its size and modification time stay the same).
+    /// The file's contents (a changed file is a new key even with the same name and time). The
+    /// saved map checks its input meshes by keys made so ([`crate::pair::file_hash`]): this must
+    /// stay as it is for maps already written to load.
     pub fn add_file(&mut self, path: &Path) -> Result<&mut Self, MeshError> {
+        let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(self.add(&bytes))
+    }
+    /// The file's contents by their SHA-256 ([`file_digest`]: a file is read once a process
+    /// while its size and modification time stay the same), for the large files the stage keys
+    /// name on every pair (the ViT's model). Another key than [`Key::add_file`]'s for the same
+    /// file: only cache entries are keyed so.
+    pub fn add_file_digest(&mut self, path: &Path) -> Result<&mut Self, MeshError> {
         let d = file_digest(path)?;
         Ok(self.add(&d))
     }
@@ -302,15 +314,15 @@ mod tests {
         assert!(c.get_json::<Vec<i32>>("s", &k).is_none());
     }
 
-    /// A file's key follows its contents though its digest is remembered: rewritten in place with
-    /// the same size (and a later time) it is read again; unchanged it keys the same.
+    /// A file's digest key follows its contents though the digest is remembered: rewritten in
+    /// place with the same size (and a later time) it is read again; unchanged it keys the same.
     #[test]
     fn a_rewritten_file_is_a_new_key() {
         let dir = tempfile::tempdir().expect("tmp");
         let p = dir.path().join("model.onnx");
         let key = |p: &Path| {
             let mut k = Key::new("t");
-            k.add_file(p).expect("readable");
+            k.add_file_digest(p).expect("readable");
             k.hex()
         };
         std::fs::write(&p, b"weights-1").expect("write");
@@ -331,8 +343,15 @@ mod tests {
         std::fs::write(&q, b"weights-2").expect("copy");
         assert_eq!(second, key(&q));
         assert!(matches!(
-            Key::new("t").add_file(&dir.path().join("gone.onnx")),
+            Key::new("t").add_file_digest(&dir.path().join("gone.onnx")),
             Err(MeshError::Io { .. })
         ));
+        // The contents key is another one, and stays what saved maps were checked by.
+        let mut k = Key::new("t");
+        k.add_file(&q).expect("readable");
+        let mut by_bytes = Key::new("t");
+        by_bytes.add(b"weights-2");
+        assert_eq!(k.hex(), by_bytes.hex());
+        assert_ne!(k.hex(), second);
     }
 }

@@ -284,10 +284,10 @@ impl MatchPlan {
         let mut k = Key::new("matches");
         k.add(hash_a.as_bytes())
             .add(hash_b.as_bytes())
-            .add_file(&self.model_path)?;
+            .add_file_digest(&self.model_path)?;
         k.add(format!("{:?}", self.spec).as_bytes());
         if let Some((p, spec)) = &self.match_model {
-            k.add_file(p)?.add(format!("{spec:?}").as_bytes());
+            k.add_file_digest(p)?.add(format!("{spec:?}").as_bytes());
         }
         k.add(format!("{:?}", self.settings).as_bytes())
             .add(format!("{:?}", self.up).as_bytes());
@@ -311,7 +311,7 @@ impl MatchPlan {
     pub fn views_key(&self, shape_a: &str) -> Result<String, PairError> {
         let (path, spec) = self.matching_model();
         let mut k = Key::new("views");
-        k.add(shape_a.as_bytes()).add_file(path)?;
+        k.add(shape_a.as_bytes()).add_file_digest(path)?;
         k.add(format!("{spec:?}").as_bytes());
         Ok(k.hex())
     }

@@ -115,10 +115,12 @@ def main():
         t = time.time()
         line = run([sm, "ncs", "fit", mesh, "--minutes", args.minutes, "--out", o / f"{name}.ncs", *flags])
         fits[name] = {"seconds": time.time() - t, "line": line.strip()}
-    r1 = subprocess.run([sm, "ncs", "transfer", str(o / "s.ncs"), "--onto", str(o / "t.ncs"), "--out",
-                         str(o / "transfer.ncs")], capture_output=True, text=True)
+    # T* carries S's pattern at its size in S's units (the warp moves it, it does not scale it),
+    # so the transfers keep the detail's size (`--keep-size`; T's box is 1.3× S's).
+    r1 = subprocess.run([sm, "ncs", "transfer", str(o / "s.ncs"), "--onto", str(o / "t.ncs"), "--keep-size",
+                         "--out", str(o / "transfer.ncs")], capture_output=True, text=True)
     r0 = subprocess.run([sm, "ncs", "transfer", str(o / "s_own.ncs"), "--onto", str(o / "t_own.ncs"),
-                         "--out", str(o / "unaligned.ncs")], capture_output=True, text=True)
+                         "--keep-size", "--out", str(o / "unaligned.ncs")], capture_output=True, text=True)
     if r1.returncode or r0.returncode:
         sys.exit(r1.stderr + r0.stderr)
 

@@ -44,8 +44,15 @@ pub struct NcsConfig {
     pub blocks: usize,
     /// Widths of the coarse MLP's two hidden layers.
     pub coarse: [i64; 2],
-    /// Fourier features of the coarse MLP's input: sin/cos(2^k π q) for k < this (0: q alone).
+    /// Fourier features of the coarse MLP's input: sin/cos(2^k π q) for k < this (0: q alone);
+    /// with `coarse_orbifold`, the invariant features up to frequency 2^this · π/2.
     pub coarse_frequencies: usize,
+    /// The coarse MLP's inputs are invariant under the quarter turns that pair the square's sides
+    /// ([`orbifold_features`]): the coarse surface is one continuous function on the sphere the
+    /// square's layout folds into, across the seams and past the sides. Files written before the
+    /// key existed have plain Fourier features (false).
+    #[serde(default)]
+    pub coarse_orbifold: bool,
     /// Width of the fine MLP.
     pub fine: i64,
 }
@@ -63,13 +70,22 @@ impl NcsConfig {
             // Two octaves of Fourier features: the plain 2 → 128 → 64 → 3 MLP of the thesis
             // fits a bumpy sphere's layout to 0.13 (unit box) in 2,000 steps, with them 0.037.
             coarse_frequencies: 2,
+            // Inputs invariant under the seams' quarter turns (2026-12-22): on spot's transfer
+            // case the coarse surface alone misses S by 7.8e-3 instead of 11.8e-3 in the same
+            // steps, the full fit 0.34 instead of 0.48 (docs/BENCHMARKS.md).
+            coarse_orbifold: true,
             fine: 16,
         }
     }
 
     /// Inputs of the coarse MLP.
     pub fn coarse_inputs(&self) -> i64 {
-        2 + 4 * self.coarse_frequencies as i64
+        if self.coarse_orbifold {
+            let k = 1i64 << self.coarse_frequencies.min(32);
+            k * (k + 1)
+        } else {
+            2 + 4 * self.coarse_frequencies as i64
+        }
     }
 
     /// Parameters outside the patch codes.
@@ -108,7 +124,7 @@ impl NcsConfig {
             && within(self.code_size, 1, 1024)
             && self.blocks <= 10
             && self.coarse.iter().all(|&w| within(w, 1, 65_536))
-            && self.coarse_frequencies <= 32
+            && self.coarse_frequencies <= if self.coarse_orbifold { 6 } else { 32 }
             && within(self.fine, 1, 65_536)
             && self.resolution() <= 4096
             && self.channels * self.resolution() * self.resolution() <= 1 << 25;
@@ -201,11 +217,47 @@ struct Coarse {
     l2: nn::Linear,
     l3: nn::Linear,
     frequencies: usize,
+    /// [`orbifold_features`]' frequency matrix, when the inputs are invariant.
+    orbifold: Option<Tensor>,
+}
+
+/// The frequency matrix of [`orbifold_features`] up to `k`: `[2, 2F]`, F = k (k + 1), the columns
+/// m and R m for every m = (i, j), 1 ≤ i ≤ k, 0 ≤ j ≤ k (one m of each orbit of the quarter turn R).
+fn orbifold_frequencies(k: i64) -> Tensor {
+    let mut cols: Vec<[f32; 2]> = Vec::new();
+    for i in 1..=k {
+        for j in 0..=k {
+            cols.push([i as f32, j as f32]);
+            cols.push([-(j as f32), i as f32]);
+        }
+    }
+    let f = cols.len() as i64;
+    Tensor::from_slice(cols.as_flattened())
+        .reshape([f, 2])
+        .transpose(0, 1)
+        .contiguous()
+}
+
+/// Features of q invariant under the group the square's seams generate (the quarter turn R about
+/// a = (−1, 1) and the translations by 4ℤ², which give the turn about c = (1, −1) and the half
+/// turn about the root): Σ over the four turns of cos(π/2 · Rᵏm · (q − a)) = 2 cos(π/2 m·u) +
+/// 2 cos(π/2 (Rm)·u), u = q − a (the sines cancel: R² = −1), for the frequencies of
+/// [`orbifold_frequencies`].
+fn orbifold_features(q: &Tensor, freq: &Tensor) -> Tensor {
+    let a = Tensor::from_slice(&[-1.0f32, 1.0]).to_device(q.device());
+    let ang = (q - a).matmul(freq) * std::f64::consts::FRAC_PI_2;
+    let n = q.size()[0];
+    ang.cos()
+        .reshape([n, -1, 2])
+        .sum_dim_intlist(2, false, Kind::Float)
 }
 
 impl Module for Coarse {
     fn forward(&self, q: &Tensor) -> Tensor {
-        let x = crate::fourier_features(q, self.frequencies);
+        let x = match &self.orbifold {
+            Some(freq) => orbifold_features(q, freq),
+            None => crate::fourier_features(q, self.frequencies),
+        };
         self.l3
             .forward(&self.l2.forward(&self.l1.forward(&x).softplus()).softplus())
     }
@@ -273,6 +325,9 @@ impl Ncs {
             l2: nn::linear(&c / "l2", a, b, Default::default()),
             l3: nn::linear(&c / "l3", b, 3, small),
             frequencies: config.coarse_frequencies,
+            orbifold: config
+                .coarse_orbifold
+                .then(|| orbifold_frequencies(1 << config.coarse_frequencies).to_device(device)),
         };
         let fp = root.set_group(1);
         let ch = config.channels;
@@ -745,6 +800,7 @@ mod tests {
             blocks: 3,
             coarse: [32, 16],
             coarse_frequencies: 1,
+            coarse_orbifold: false,
             fine: 16,
         };
         let mut d = NcsData {
@@ -769,6 +825,51 @@ mod tests {
             }
         }
         (config, d)
+    }
+
+    /// The orbifold features are the same at every copy of a point: turned about a or c by
+    /// quarter turns, about the root (1, 1) by a half turn, moved by (4, 0) or (0, 4).
+    #[test]
+    fn orbifold_features_are_invariant_under_the_seams_group() {
+        let freq = orbifold_frequencies(4);
+        assert_eq!(freq.size(), [2, 40]);
+        let pts = [[0.3f32, -0.7], [0.95, 0.99], [-0.2, 0.1], [-1.0, 0.4]];
+        let turn = |p: [f32; 2], c: [f32; 2], k: u8| -> [f32; 2] {
+            let mut d = [p[0] - c[0], p[1] - c[1]];
+            for _ in 0..k {
+                d = [-d[1], d[0]];
+            }
+            [d[0] + c[0], d[1] + c[1]]
+        };
+        let f = |p: [f32; 2]| -> Vec<f32> {
+            let t = Tensor::from_slice(&p).reshape([1, 2]);
+            Vec::<f32>::try_from(orbifold_features(&t, &freq).reshape([-1])).expect("features")
+        };
+        for p in pts {
+            let base = f(p);
+            assert_eq!(base.len(), 20);
+            let copies = [
+                turn(p, [-1.0, 1.0], 1),
+                turn(p, [-1.0, 1.0], 3),
+                turn(p, [1.0, -1.0], 1),
+                turn(p, [1.0, -1.0], 2),
+                turn(p, [1.0, 1.0], 2),
+                [p[0] + 4.0, p[1]],
+                [p[0], p[1] - 4.0],
+            ];
+            for c in copies {
+                let g = f(c);
+                let d = base
+                    .iter()
+                    .zip(&g)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f32::max);
+                assert!(d < 1e-4, "{p:?} and its copy {c:?} differ by {d}");
+            }
+            // And not constant: another point differs.
+            let other = f([p[0] * 0.5, p[1] + 0.3]);
+            assert!(base.iter().zip(&other).any(|(a, b)| (a - b).abs() > 1e-2));
+        }
     }
 
     #[test]

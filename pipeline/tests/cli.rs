@@ -347,6 +347,7 @@ fn ncs_fits_decodes_edits_transfers_and_evaluates_spot() {
         &p("x2.ncs"),
         "--onto",
         &p("spot.ncs"),
+        "--keep-size",
         "--out",
         &p("t.ncs"),
     ]);
@@ -354,6 +355,12 @@ fn ncs_fits_decodes_edits_transfers_and_evaluates_spot() {
     assert!(
         String::from_utf8_lossy(&r.stderr).is_empty(),
         "same cones, no warning"
+    );
+    // Onto the same mesh the kept size is the edited one.
+    assert!(
+        String::from_utf8_lossy(&r.stdout).contains("detail scale 2.000, its size"),
+        "{}",
+        String::from_utf8_lossy(&r.stdout)
     );
     let r = run(&[
         "ncs",

@@ -29,6 +29,7 @@ fn settings(cones: Option<[u32; 3]>) -> FitSettings {
             blocks: 2,
             coarse: [32, 32],
             coarse_frequencies: 1,
+            coarse_orbifold: true,
             fine: 16,
         },
         iterations: Some(400),
@@ -188,7 +189,7 @@ fn ncs_transfer_moves_detail_onto_another_coarse_shape() {
     let fe =
         ncs::fit(&ellipsoid, &settings(Some(cones)), &mut |_, _, _, _| {}).expect("fit ellipsoid");
     assert_eq!(fe.file.header.cones, cones);
-    let (t, warnings) = ncs::transfer(&fs.file, &fe.file).expect("transfer");
+    let (t, warnings) = ncs::transfer(&fs.file, &fe.file, ncs::DetailSize::Box).expect("transfer");
     assert!(warnings.is_empty(), "{warnings:?}");
     let tp = dir.path().join("t.ncs");
     let ep = dir.path().join("e.ncs");
@@ -202,6 +203,46 @@ fn ncs_transfer_moves_detail_onto_another_coarse_shape() {
         moved.chamfer_p2s,
         own.chamfer_p2s
     );
+
+    // Onto a target twice as large in its units (its normalization halved): `Keep` moves every
+    // decoded point off the coarse surface by as much as the source's detail does in the source's
+    // units, `Box` by twice as much (as much against the box).
+    let offsets = |file: &NcsFile| -> Vec<f64> {
+        let mut m = ncs::model_of(file).expect("model");
+        let full = ncs::decode(file, &m, 24, false).expect("decode");
+        m.detail_scale = 0.0;
+        let coarse = ncs::decode(file, &m, 24, false).expect("decode coarse");
+        full.vertices
+            .iter()
+            .zip(&coarse.vertices)
+            .map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>().sqrt())
+            .collect()
+    };
+    let own_detail = offsets(&fs.file);
+    let mut big = fe.file.clone();
+    big.header.scale *= 0.5;
+    for (size, want) in [
+        (ncs::DetailSize::Keep, 1.0),
+        (
+            ncs::DetailSize::Box,
+            2.0 * fs.file.header.scale / fe.file.header.scale,
+        ),
+    ] {
+        let (t, _) = ncs::transfer(&fs.file, &big, size).expect("transfer");
+        let mut r: Vec<f64> = offsets(&t)
+            .iter()
+            .zip(&own_detail)
+            .filter(|(_, b)| **b > 1e-4)
+            .map(|(a, b)| a / b)
+            .collect();
+        assert!(r.len() > 300, "{} points with detail", r.len());
+        r.sort_by(f64::total_cmp);
+        let median = r[r.len() / 2];
+        assert!(
+            (median / want - 1.0).abs() < 1e-3,
+            "{size:?}: detail {median}× the source's, want {want}"
+        );
+    }
 }
 
 /// Patches across the seams (`--wrap`): a point on the square's top side and its partner on the

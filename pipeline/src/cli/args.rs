@@ -487,6 +487,13 @@ pub(crate) enum Command {
     },
 }
 
+/// What the coarse MLP of an NCS takes as input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub(crate) enum CoarseFeatures {
+    Orbifold,
+    Fourier,
+}
+
 #[derive(Subcommand)]
 pub(crate) enum NcsCommand {
     /// Fit an NCS to MESH (closed, genus 0) and write it to OUT (.ncs).
@@ -543,6 +550,11 @@ pub(crate) enum NcsCommand {
         /// coarse MLP must hold the layout past the sides too (docs/BENCHMARKS.md).
         #[arg(long)]
         wrap: bool,
+        /// The coarse MLP's inputs: `orbifold`, features invariant under the quarter turns that
+        /// pair the square's sides (a coarse surface continuous across the seams); `fourier`,
+        /// sin/cos of the global UV (the fits before 2026-12-22).
+        #[arg(long, value_enum, default_value_t = CoarseFeatures::Orbifold)]
+        coarse_features: CoarseFeatures,
         /// Weights in the file: fp32 or fp16.
         #[arg(long, value_enum, default_value_t = PrecisionArg::Fp32)]
         precision: PrecisionArg,
@@ -579,6 +591,10 @@ pub(crate) enum NcsCommand {
         src: PathBuf,
         #[arg(long)]
         onto: PathBuf,
+        /// Keep the detail's size in the meshes' own units (for two meshes in the same units)
+        /// instead of its size against the bounding box.
+        #[arg(long)]
+        keep_size: bool,
         #[arg(long)]
         out: PathBuf,
     },

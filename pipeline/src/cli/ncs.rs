@@ -27,6 +27,7 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
             side,
             plain,
             wrap,
+            coarse_features,
             precision,
             device,
             seed,
@@ -59,6 +60,7 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
             s.sizes.blocks = blocks;
             s.sizes.code_size = code_size;
             s.sizes.coarse_frequencies = coarse_frequencies;
+            s.sizes.coarse_orbifold = coarse_features == CoarseFeatures::Orbifold;
             let bar = progress_bar(false, 1, &step_template("ncs"));
             let mut stage = String::new();
             let f = ncs::fit(&mesh, &s, &mut |what, i, n, loss| {
@@ -137,10 +139,20 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
                 out.display()
             );
         }
-        NcsCommand::Transfer { src, onto, out } => {
+        NcsCommand::Transfer {
+            src,
+            onto,
+            keep_size,
+            out,
+        } => {
             let s = ncs::NcsFile::read(&src)?;
             let t = ncs::NcsFile::read(&onto)?;
-            let (m, warnings) = ncs::transfer(&s, &t)?;
+            let size = if keep_size {
+                ncs::DetailSize::Keep
+            } else {
+                ncs::DetailSize::Box
+            };
+            let (m, warnings) = ncs::transfer(&s, &t, size)?;
             for w in &warnings {
                 eprintln!("warning: {w}");
             }
@@ -148,9 +160,15 @@ pub(crate) fn ncs_cmd(what: NcsCommand) -> Result<ExitCode> {
             ncs::model_of(&m).context("the transferred model")?;
             ncs::save(&m, &out)?;
             println!(
-                "{}'s detail on {}'s coarse shape; wrote {}",
+                "{}'s detail on {}'s coarse shape (detail scale {:.3}{}); wrote {}",
                 src.display(),
                 onto.display(),
+                m.header.detail_scale,
+                if keep_size {
+                    ", its size in the meshes' units kept"
+                } else {
+                    ""
+                },
                 out.display()
             );
         }

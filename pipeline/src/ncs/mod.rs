@@ -627,14 +627,16 @@ pub fn fit(path: &Path, s: &FitSettings, progress: Progress) -> Result<Fitted, N
     let config = if s.plain {
         // No CNN; two hidden layers of width w: (inputs + 1) w + (w + 1) w + 3 w + 3 and the
         // (unused) fine MLP's parameters ≈ the budget.
+        // The plain peer is the surface stage's network: Fourier features of the UV.
         let base = NcsConfig {
             patches: 0,
             blocks: 0,
             coarse: [0, 0],
+            coarse_orbifold: false,
             ..s.sizes
         };
         let left = (s.params - base.shared_parameters()) as f64;
-        let b = s.sizes.coarse_inputs() as f64 + 5.0;
+        let b = base.coarse_inputs() as f64 + 5.0;
         let w = ((-b + (b * b + 4.0 * (left - 3.0).max(0.0)).sqrt()) / 2.0).max(4.0) as i64;
         NcsConfig {
             coarse: [w, w],
@@ -999,11 +1001,28 @@ fn same_layout_warnings(src: &NcsFile, tgt: &NcsFile, warnings: &mut Vec<String>
     }
 }
 
+/// How large the transferred detail is on the target.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DetailSize {
+    /// As large against TGT's bounding box as against SRC's (the thesis; whatever the meshes'
+    /// units).
+    #[default]
+    Box,
+    /// As large in the meshes' own units as on SRC: the detail scale times the ratio of the two
+    /// unit-box normalizations (for meshes in the same units, e.g. a pattern moved onto a
+    /// stretched copy).
+    Keep,
+}
+
 /// `semmap ncs transfer`: SRC's detail (patches, codes, CNN, fine MLP) on TGT's coarse shape, in
-/// TGT's coordinates. The global parametrizations must be aligned: both fitted through one pair
-/// map (`FitSettings::align`, the way between two shapes), or the same cones on meshes of one
-/// connectivity; what speaks against it is returned as warnings.
-pub fn transfer(src: &NcsFile, tgt: &NcsFile) -> Result<(NcsFile, Vec<String>), NcsError> {
+/// TGT's coordinates, its size as `size` says. The global parametrizations must be aligned: both
+/// fitted through one pair map (`FitSettings::align`, the way between two shapes), or the same
+/// cones on meshes of one connectivity; what speaks against it is returned as warnings.
+pub fn transfer(
+    src: &NcsFile,
+    tgt: &NcsFile,
+    size: DetailSize,
+) -> Result<(NcsFile, Vec<String>), NcsError> {
     let mut warnings = Vec::new();
     match (&src.header.aligned, &tgt.header.aligned) {
         (Some(a), Some(b)) if a.map == b.map => {
@@ -1041,6 +1060,18 @@ pub fn transfer(src: &NcsFile, tgt: &NcsFile) -> Result<(NcsFile, Vec<String>), 
     }
     out.header.centre = tgt.header.centre;
     out.header.scale = tgt.header.scale;
+    if size == DetailSize::Keep {
+        // SRC's offsets are in SRC's unit box (its units × src.scale); in TGT's they are that
+        // length times tgt.scale / src.scale.
+        let k = tgt.header.scale / src.header.scale;
+        if !(k.is_finite() && k > 0.0) {
+            return Err(NcsError::Invalid(format!(
+                "the normalizations ({} and {}) give no size ratio",
+                src.header.scale, tgt.header.scale
+            )));
+        }
+        out.header.detail_scale *= k;
+    }
     out.header.flip = tgt.header.flip;
     out.header.source = format!("{} detail on {}", src.header.source, tgt.header.source);
     out.header.aligned = tgt.header.aligned.clone();

@@ -217,8 +217,9 @@ struct Coarse {
     l2: nn::Linear,
     l3: nn::Linear,
     frequencies: usize,
-    /// [`orbifold_features`]' frequency matrix, when the inputs are invariant.
-    orbifold: Option<Tensor>,
+    /// [`orbifold_features`]' centre a and frequency matrix, when the inputs are invariant (made
+    /// once, not at every forward pass).
+    orbifold: Option<(Tensor, Tensor)>,
 }
 
 /// The frequency matrix of [`orbifold_features`] up to `k`: `[2, 2F]`, F = k (k + 1), the columns
@@ -238,13 +239,17 @@ fn orbifold_frequencies(k: i64) -> Tensor {
         .contiguous()
 }
 
+/// The centre a = (−1, 1) of [`orbifold_features`]' turn, as a tensor on `device`.
+fn orbifold_centre(device: Device) -> Tensor {
+    Tensor::from_slice(&[-1.0f32, 1.0]).to_device(device)
+}
+
 /// Features of q invariant under the group the square's seams generate (the quarter turn R about
 /// a = (−1, 1) and the translations by 4ℤ², which give the turn about c = (1, −1) and the half
-/// turn about the root): Σ over the four turns of cos(π/2 · Rᵏm · (q − a)) = 2 cos(π/2 m·u) +
-/// 2 cos(π/2 (Rm)·u), u = q − a (the sines cancel: R² = −1), for the frequencies of
-/// [`orbifold_frequencies`].
-fn orbifold_features(q: &Tensor, freq: &Tensor) -> Tensor {
-    let a = Tensor::from_slice(&[-1.0f32, 1.0]).to_device(q.device());
+/// turn about the root): half the sum over the four turns of cos(π/2 · Rᵏm · (q − a)), that is
+/// cos(π/2 m·u) + cos(π/2 (Rm)·u), u = q − a (the sines cancel: R² = −1), for the frequencies of
+/// [`orbifold_frequencies`]; `a` from [`orbifold_centre`].
+fn orbifold_features(q: &Tensor, a: &Tensor, freq: &Tensor) -> Tensor {
     let ang = (q - a).matmul(freq) * std::f64::consts::FRAC_PI_2;
     let n = q.size()[0];
     ang.cos()
@@ -255,7 +260,7 @@ fn orbifold_features(q: &Tensor, freq: &Tensor) -> Tensor {
 impl Module for Coarse {
     fn forward(&self, q: &Tensor) -> Tensor {
         let x = match &self.orbifold {
-            Some(freq) => orbifold_features(q, freq),
+            Some((a, freq)) => orbifold_features(q, a, freq),
             None => crate::fourier_features(q, self.frequencies),
         };
         self.l3
@@ -325,9 +330,12 @@ impl Ncs {
             l2: nn::linear(&c / "l2", a, b, Default::default()),
             l3: nn::linear(&c / "l3", b, 3, small),
             frequencies: config.coarse_frequencies,
-            orbifold: config
-                .coarse_orbifold
-                .then(|| orbifold_frequencies(1 << config.coarse_frequencies).to_device(device)),
+            orbifold: config.coarse_orbifold.then(|| {
+                (
+                    orbifold_centre(device),
+                    orbifold_frequencies(1 << config.coarse_frequencies).to_device(device),
+                )
+            }),
         };
         let fp = root.set_group(1);
         let ch = config.channels;
@@ -843,7 +851,8 @@ mod tests {
         };
         let f = |p: [f32; 2]| -> Vec<f32> {
             let t = Tensor::from_slice(&p).reshape([1, 2]);
-            Vec::<f32>::try_from(orbifold_features(&t, &freq).reshape([-1])).expect("features")
+            let a = orbifold_centre(Device::Cpu);
+            Vec::<f32>::try_from(orbifold_features(&t, &a, &freq).reshape([-1])).expect("features")
         };
         for p in pts {
             let base = f(p);

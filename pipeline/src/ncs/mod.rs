@@ -1260,18 +1260,25 @@ pub struct LayoutDefects {
 /// A step between neighbouring grid points longer than this (unit box) is a tear.
 const JUMP: f64 = 0.05;
 
+/// The centre of cell `i` of `n` across [−1, 1]: the grids of [`layout_defects`] and
+/// [`error_map`].
+fn grid_centre(i: usize, n: usize) -> f64 {
+    -1.0 + (i as f64 + 0.5) * 2.0 / n as f64
+}
+
+/// Within 0.15 of a corner of the square (a cone), in UV.
+fn near_corner(q: [f64; 2]) -> bool {
+    CORNERS
+        .iter()
+        .any(|c| (q[0] - c[0]).abs().max((q[1] - c[1]).abs()) < 0.15)
+}
+
 pub fn layout_defects(mesh: &Mesh, param: &SquareParam, n: usize) -> LayoutDefects {
-    let at = |i: usize| -1.0 + (i as f64 + 0.5) * 2.0 / n as f64;
+    let uv = |k: usize| [grid_centre(k % n, n), grid_centre(k / n, n)];
     let pts: Vec<Option<[f64; 3]>> = (0..n * n)
         .into_par_iter()
-        .map(|k| param.position(mesh, [at(k % n), at(k / n)]))
+        .map(|k| param.position(mesh, uv(k)))
         .collect();
-    let near_corner = |k: usize| {
-        let q = [at(k % n), at(k / n)];
-        CORNERS
-            .iter()
-            .any(|c| (q[0] - c[0]).abs().max((q[1] - c[1]).abs()) < 0.15)
-    };
     let mut d = LayoutDefects {
         grid: n,
         ..Default::default()
@@ -1279,7 +1286,7 @@ pub fn layout_defects(mesh: &Mesh, param: &SquareParam, n: usize) -> LayoutDefec
     for k in 0..n * n {
         let Some(p) = pts[k] else {
             d.uncovered += 1;
-            d.uncovered_at_corners += near_corner(k) as usize;
+            d.uncovered_at_corners += near_corner(uv(k)) as usize;
             continue;
         };
         let (x, y) = (k % n, k / n);
@@ -1290,7 +1297,7 @@ pub fn layout_defects(mesh: &Mesh, param: &SquareParam, n: usize) -> LayoutDefec
             if let Some(q) = pts[nb] {
                 if mesh::dist(p, q) > JUMP {
                     d.jumps += 1;
-                    d.jumps_at_corners += near_corner(k) as usize;
+                    d.jumps_at_corners += near_corner(uv(k)) as usize;
                 }
             }
         }
@@ -1337,8 +1344,9 @@ pub fn error_map(path: &Path, mesh_path: &Path, n: usize) -> Result<ErrorMap, Nc
     let (mut truth, _) = mesh::io::load_mesh(mesh_path)?;
     truth.transform(file.header.centre, file.header.scale);
     let n = n.max(2);
-    let at = |i: usize| -1.0 + (i as f64 + 0.5) * 2.0 / n as f64;
-    let q: Vec<[f64; 2]> = (0..n * n).map(|k| [at(k % n), at(k / n)]).collect();
+    let q: Vec<[f64; 2]> = (0..n * n)
+        .map(|k| [grid_centre(k % n, n), grid_centre(k / n, n)])
+        .collect();
     let pts = decode_points(&file, &model, &q)?;
     let cp = mesh::closest::ClosestPoint::new(&truth);
     let normals = truth.face_normals();
@@ -1376,10 +1384,7 @@ pub fn error_map(path: &Path, mesh_path: &Path, n: usize) -> Result<ErrorMap, Nc
         .unzip();
     // 0: inside, 1: near a corner, 2: along a side.
     let region = |p: [f64; 2]| {
-        if CORNERS
-            .iter()
-            .any(|c| (p[0] - c[0]).abs().max((p[1] - c[1]).abs()) < 0.15)
-        {
+        if near_corner(p) {
             1
         } else if p[0].abs().max(p[1].abs()) > 0.98 {
             2

@@ -81,6 +81,93 @@ fn check_alignment(vit: &mut Vit, m: &Mesh, name: &str) {
     }
 }
 
+/// The alignment's mirror-averaged descriptors (`align_mirror`) are what they claim:
+/// a view's mirror image gets the view's descriptors and saliency mirrored left to right, patch for
+/// patch, and a lopsided view's own differ from its mirror's at the same patch (so the average is
+/// not the identity, and not a mirror of the wrong axis).
+#[test]
+fn mirror_averaged_descriptors_mirror_with_the_image() {
+    use semmap::features::{features, mirror_averaged, mirror_image};
+    use semmap_onnx::Purpose;
+    let mut vit = vit();
+    let spot = load_mesh(&repo_root().join("examples/spot.obj"))
+        .expect("spot")
+        .0;
+    let ren = semmap::renders::renderer(
+        &spot,
+        RenderSettings {
+            size: 224,
+            ..Default::default()
+        },
+    )
+    .expect("renderer");
+    // Spot from the side (head to one side) and three-quarters.
+    let views = semmap::orient::ring_views(12, &[0.0]);
+    let shown = ren.render_all(&[views[3], views[1]], |_| {});
+    let mirrored: Vec<_> = shown.iter().map(mirror_image).collect();
+    let f = mirror_averaged(
+        &mut vit,
+        &shown.iter().collect::<Vec<_>>(),
+        Purpose::Alignment,
+        2,
+    )
+    .expect("features");
+    let g = mirror_averaged(
+        &mut vit,
+        &mirrored.iter().collect::<Vec<_>>(),
+        Purpose::Alignment,
+        2,
+    )
+    .expect("features");
+    let own = features(
+        &mut vit,
+        &shown.iter().collect::<Vec<_>>(),
+        Purpose::Alignment,
+        2,
+    )
+    .expect("features");
+    for (k, ((x, y), o)) in f.iter().zip(&g).zip(&own).enumerate() {
+        let (n, d) = (x.grid, x.dim);
+        let mirror = |i: usize| (i / n) * n + (n - 1 - i % n);
+        let scale = x.desc.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
+        let (mut worst, mut own_gap) = (0.0f32, 0.0f32);
+        for i in 0..n * n {
+            for c in 0..d {
+                worst = worst.max((x.desc[i * d + c] - y.desc[mirror(i) * d + c]).abs());
+                own_gap = own_gap.max((o.desc[i * d + c] - x.desc[i * d + c]).abs());
+            }
+        }
+        eprintln!("view {k}: mirrored difference {worst:.2e}, own against averaged {own_gap:.2e}, scale {scale:.2}");
+        assert!(
+            worst <= 1e-3 * scale,
+            "view {k}: {worst} against scale {scale}"
+        );
+        assert!(
+            own_gap >= 0.05 * scale,
+            "view {k}: the average is the view's own"
+        );
+        let (sx, sy) = (
+            x.saliency.as_ref().expect("saliency"),
+            y.saliency.as_ref().expect("saliency"),
+        );
+        for i in 0..n * n {
+            assert!(
+                (sx[i] - sy[mirror(i)]).abs() <= 1e-3,
+                "view {k}: saliency at {i}"
+            );
+        }
+    }
+    // And the heading they decide: spot turned by 97° is turned back (the shift search alone).
+    let s = MatchSettings {
+        refine_degrees: vec![],
+        align_mirror: true,
+        ..settings()
+    };
+    let (copy, _) = shuffled(&spot, 5);
+    let al = align(&mut vit, &spot, &rotated(&copy, -97.0), &s).expect("align");
+    assert_eq!(al.shift, 3, "scores {:?}", al.scores);
+}
+
 #[test]
 fn alignment_recovers_every_heading() {
     let mut vit = vit();

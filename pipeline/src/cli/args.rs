@@ -952,6 +952,13 @@ pub(crate) struct MatchOpts {
     /// Alignment render size.
     #[arg(long, default_value_t = 224)]
     pub(crate) align_size: u32,
+    /// Decide B's heading on mirror-averaged descriptors: each alignment render's patch
+    /// descriptors averaged with its left–right mirror image's at the mirrored patch, so that a
+    /// heading half a turn wrong gains nothing from where the ViT's keys encode a patch's place in
+    /// the image. Measured (docs/BENCHMARKS.md): it fixes some front/back confusions and makes
+    /// others, so not the default; try it where a map comes out front to back.
+    #[arg(long)]
+    pub(crate) align_mirror: bool,
     #[arg(long, value_enum, default_value_t = Lights::Colored)]
     pub(crate) lights: Lights,
     /// Up axis of both shapes (+y, -y, +z, -z, +x, -x, or auto: one axis for both, estimated from

@@ -903,6 +903,7 @@ pub(crate) fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSet
         align_size: o.align_size,
         gbuffer_mask: o.gbuffer_mask,
         align_gbuffer_mask: !o.align_pca_mask,
+        align_mirror: o.align_mirror,
         skip_alignment: o.no_align,
         ..Default::default()
     };

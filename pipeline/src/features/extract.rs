@@ -38,12 +38,12 @@ pub(crate) fn describe(
 ) -> Result<Described, MatchError> {
     let p = vit.spec().patch_size;
     let rendered = ren.render_all(views, |_| {});
-    let f = features(
-        vit,
-        &rendered.iter().collect::<Vec<_>>(),
-        Purpose::Alignment,
-        s.batch,
-    )?;
+    let refs: Vec<&RenderedView> = rendered.iter().collect();
+    let f = if s.align_mirror {
+        mirror_averaged(vit, &refs, Purpose::Alignment, s.batch)?
+    } else {
+        features(vit, &refs, Purpose::Alignment, s.batch)?
+    };
     Ok(rendered
         .iter()
         .zip(f)
@@ -52,6 +52,58 @@ pub(crate) fn describe(
             (f, m)
         })
         .collect())
+}
+
+/// Features of rendered views, each patch's descriptor (and saliency) the mean of its own and of
+/// the mirrored patch's in the view's left–right mirror image. Whatever a descriptor owes to the
+/// patch's horizontal place in the image is then the same at x and at the mirrored x (DinoV2's keys
+/// carry their position: a heading half a turn wrong, which draws B's head where A's tail is, pairs
+/// patches by place — docs/BENCHMARKS.md); what it owes to the content stays. The features of a
+/// view's mirror image are these, mirrored.
+pub fn mirror_averaged(
+    vit: &mut Vit,
+    views: &[&RenderedView],
+    purpose: Purpose,
+    batch: usize,
+) -> Result<Vec<PatchFeatures>, OnnxError> {
+    let mirrored: Vec<RenderedView> = views.iter().map(|v| mirror_image(v)).collect();
+    let mut f = features(vit, views, purpose, batch)?;
+    let g = features(vit, &mirrored.iter().collect::<Vec<_>>(), purpose, batch)?;
+    for (x, y) in f.iter_mut().zip(&g) {
+        average_mirrored(x, y);
+    }
+    Ok(f)
+}
+
+/// A render's left–right mirror image (the G-buffer is not mirrored: only the pixels are read).
+pub fn mirror_image(v: &RenderedView) -> RenderedView {
+    let n = v.gbuffer.size as usize;
+    let mut rgb = v.rgb.clone();
+    for row in rgb.chunks_mut(n) {
+        row.reverse();
+    }
+    RenderedView {
+        view: v.view,
+        rgb,
+        gbuffer: v.gbuffer.clone(),
+    }
+}
+
+/// `x` becomes the mean of itself and `y` (the mirror image's features) at the mirrored patch.
+pub(crate) fn average_mirrored(x: &mut PatchFeatures, y: &PatchFeatures) {
+    let (g, d) = (x.grid, x.dim);
+    let mirror = |i: usize| (i / g) * g + (g - 1 - i % g);
+    for i in 0..g * g {
+        let j = mirror(i);
+        for k in 0..d {
+            x.desc[i * d + k] = 0.5 * (x.desc[i * d + k] + y.desc[j * d + k]);
+        }
+    }
+    if let (Some(sx), Some(sy)) = (x.saliency.as_mut(), y.saliency.as_ref()) {
+        for i in 0..g * g {
+            sx[i] = 0.5 * (sx[i] + sy[mirror(i)]);
+        }
+    }
 }
 
 pub(crate) fn best_buddies(

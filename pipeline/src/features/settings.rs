@@ -28,6 +28,14 @@ pub struct MatchSettings {
     pub align_gbuffer_mask: bool,
     /// Offsets (degrees) tried around the winning heading; kept when they raise the best-buddy count.
     pub refine_degrees: Vec<f32>,
+    /// Decide B's heading (within the chosen up pair) on mirror-averaged descriptors
+    /// ([`crate::features::mirror_averaged`]): each alignment view's patch descriptors averaged
+    /// with its left–right mirror image's at the mirrored patch, so that a heading half a turn
+    /// wrong, which draws B's head where A's tail is, gains nothing from where DinoV2's keys encode
+    /// a patch's place in the image. The up search keeps the renders' own descriptors; 48 ViT
+    /// images more. Off by default: measured (docs/BENCHMARKS.md, "Mirror-averaged descriptors for
+    /// the heading"), it changes which half-turn ties are lost more than how many.
+    pub align_mirror: bool,
     /// How ring pairings are scored in the orientation search.
     pub orient_score: OrientScore,
     /// Candidates (distinct relative rotations, best first) re-scored over views from all around;
@@ -64,6 +72,7 @@ impl Default for MatchSettings {
             gbuffer_mask: false,
             align_gbuffer_mask: true,
             refine_degrees: vec![-10.0, 10.0],
+            align_mirror: false,
             orient_score: OrientScore::Count,
             orient_verify: 1,
             orient_verify_views: (4, 3),

@@ -10,8 +10,8 @@ use semmap_render::{rot_y, Mat3, RenderSettings, View};
 use super::estimate::UpEstimate;
 use super::policy::{Up, UpChoice};
 use crate::features::{
-    best_buddies, describe, nearest_both_ways, normalized, pair_settings, Described, MatchError,
-    MatchSettings, OrientScore, ORIENT_SCORES,
+    average_mirrored, best_buddies, describe, nearest_both_ways, normalized, pair_settings,
+    Described, MatchError, MatchSettings, OrientScore, ORIENT_SCORES,
 };
 use crate::mesh::UpAxis;
 use crate::renders::renderer_rotated;
@@ -204,6 +204,40 @@ fn ring(
     })
 }
 
+/// `r` with mirror-averaged descriptors ([`crate::features::mirror_averaged`]): the views rendered
+/// again, only their mirror images through the ViT.
+fn mirrored_ring(
+    vit: &mut Vit,
+    m: &Mesh,
+    r: &Ring,
+    rs: RenderSettings,
+    views: &[View],
+    s: &MatchSettings,
+) -> Result<Ring, MatchError> {
+    let mirrored: Vec<_> = renderer_rotated(m, &r.rotation, rs)?
+        .render_all(views, |_| {})
+        .iter()
+        .map(crate::features::mirror_image)
+        .collect();
+    let g = crate::features::features(
+        vit,
+        &mirrored.iter().collect::<Vec<_>>(),
+        semmap_onnx::Purpose::Alignment,
+        s.batch,
+    )?;
+    let mut d = r.views.clone();
+    for ((f, _), y) in d.iter_mut().zip(&g) {
+        average_mirrored(f, y);
+    }
+    let unit = d.iter().map(|(f, mask)| normalized(f, mask).0).collect();
+    Ok(Ring {
+        axis: r.axis,
+        rotation: r.rotation,
+        views: d,
+        unit,
+    })
+}
+
 /// Best-buddy count between two images' normalised foreground descriptors.
 fn mutual_count(a: &Mat<f32>, b: &Mat<f32>) -> usize {
     if a.nrows() == 0 || b.nrows() == 0 {
@@ -286,6 +320,14 @@ pub fn orient(
     let (up, estimates) = up.resolve(a, b);
     let up = &up;
     let rs = align_settings(a, b, s)?;
+    // The up search and its verification on the renders' own descriptors; the mirror-averaged
+    // ones (`align_mirror`) decide the heading within the chosen up pair.
+    let full = s;
+    let plain = MatchSettings {
+        align_mirror: false,
+        ..s.clone()
+    };
+    let s = &plain;
     let views = ring_views(s.align_views, &s.align_elevations);
     let cands = |fixed: &Option<Up>| -> Result<Vec<UpAxis>, MatchError> {
         match fixed {
@@ -445,16 +487,28 @@ pub fn orient(
         scores[i][j] = best(x);
     }
     let (ra, rb) = (&rings_a[ia], &rings_b[ib]);
-    // The heading within the chosen up pair is decided (and refined) on best-buddy counts.
+    // The heading within the chosen up pair is decided (and refined) on best-buddy counts, of the
+    // mirror-averaged descriptors where set.
+    let (heading_views, heading_counts) = if full.align_mirror {
+        let ma = mirrored_ring(vit, a, ra, rs, &views, full)?;
+        let mb = mirrored_ring(vit, b, rb, rs, &views, full)?;
+        let c = ring_shift_scores(&ma, &mb, n_views)[0]
+            .iter()
+            .map(|&c| c as usize)
+            .collect();
+        (ma.views, c)
+    } else {
+        (ra.views.clone(), counts[k].clone())
+    };
     let alignment = finish_alignment(
         vit,
-        &ra.views,
-        counts[k].clone(),
+        &heading_views,
+        heading_counts,
         b,
         &rb.rotation,
         rs,
         &views,
-        s,
+        full,
     )?;
     let rotation_b = semmap_render::matmul(&rot_y(alignment.degrees), &rb.rotation);
     let verify = shortlist

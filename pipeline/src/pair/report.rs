@@ -177,6 +177,8 @@ pub struct SettingsReport {
     pub views: String,
     pub size: u32,
     pub align_size: u32,
+    /// Whether B's heading was decided on mirror-averaged descriptors (`--align-mirror`).
+    pub align_mirror: bool,
     pub up: UpChoice,
     pub cones: ConeSettings,
     pub layout: LayoutSettings,
@@ -379,6 +381,7 @@ impl PairReport {
                 views: format!("{}x{}", s.matching.views.0, s.matching.views.1),
                 size: s.matching.render.size,
                 align_size: s.matching.align_size,
+                align_mirror: s.matching.align_mirror,
                 up: s.up.clone(),
                 cones: s.cones.clone(),
                 layout: s.layout.clone(),

@@ -19,20 +19,25 @@ pub(crate) fn bench_align(
 ) -> Result<ExitCode> {
     let variants_arg = variants;
     let ds = semmap::bench::Dataset::open(dir)?;
-    // SIZE:pca|gbuffer[:refine][:eE1/E2/…]
-    let variants: Vec<(u32, bool, bool, Vec<f32>)> = variants
+    // SIZE:pca|gbuffer[:refine][:mirror][:eE1/E2/…]
+    let variants: Vec<(u32, bool, bool, Vec<f32>, bool)> = variants
         .split(',')
         .map(|v| {
             let t: Vec<&str> = v.split(':').collect();
-            let bad =
-                || anyhow::anyhow!("variant {v}: expected SIZE:pca|gbuffer[:refine][:eDEG/DEG…]");
-            if t.len() < 2 || t.len() > 4 || !matches!(t[1], "pca" | "gbuffer") {
+            let bad = || {
+                anyhow::anyhow!(
+                    "variant {v}: expected SIZE:pca|gbuffer[:refine][:mirror][:eDEG/DEG…]"
+                )
+            };
+            if t.len() < 2 || t.len() > 5 || !matches!(t[1], "pca" | "gbuffer") {
                 return Err(bad());
             }
-            let (mut refine, mut elev) = (false, vec![0.0f32]);
+            let (mut refine, mut elev, mut mirror) = (false, vec![0.0f32], false);
             for x in &t[2..] {
                 if *x == "refine" {
                     refine = true;
+                } else if *x == "mirror" {
+                    mirror = true;
                 } else if let Some(e) = x.strip_prefix('e') {
                     elev = e
                         .split('/')
@@ -47,6 +52,7 @@ pub(crate) fn bench_align(
                 t[1] == "gbuffer",
                 refine,
                 elev,
+                mirror,
             ))
         })
         .collect::<Result<_>>()?;
@@ -68,13 +74,14 @@ pub(crate) fn bench_align(
         let gb = semmap::eval::load_vts(&ds.corres(nb), b.vertices.len())?;
         let gt = semmap::bench::gt_heading(&a, &b, &ga, &gb);
         let mut row = format!("{:<44} {:>7.0}", format!("{na} → {nb}"), gt);
-        for (k, (size, gbuf, refine, elev)) in variants.iter().enumerate() {
+        for (k, (size, gbuf, refine, elev, mirror)) in variants.iter().enumerate() {
             let (size, gbuf, refine) = (*size, *gbuf, *refine);
             let s = semmap::matching::MatchSettings {
                 align_elevations: elev.clone(),
                 align_size: size,
                 align_gbuffer_mask: gbuf,
                 refine_degrees: if refine { vec![-10.0, 10.0] } else { vec![] },
+                align_mirror: *mirror,
                 ..Default::default()
             };
             let al = semmap::orient::align(&mut vit, &a, &b, &s)?;

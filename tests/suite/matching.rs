@@ -87,7 +87,7 @@ fn check_alignment(vit: &mut Vit, m: &Mesh, name: &str) {
 /// not the identity, and not a mirror of the wrong axis).
 #[test]
 fn mirror_averaged_descriptors_mirror_with_the_image() {
-    use semmap::features::{features, mirror_averaged, mirror_image};
+    use semmap::features::{features, mirror_averaged};
     use semmap_onnx::Purpose;
     let mut vit = vit();
     let spot = load_mesh(&repo_root().join("examples/spot.obj"))
@@ -104,7 +104,17 @@ fn mirror_averaged_descriptors_mirror_with_the_image() {
     // Spot from the side (head to one side) and three-quarters.
     let views = semmap::orient::ring_views(12, &[0.0]);
     let shown = ren.render_all(&[views[3], views[1]], |_| {});
-    let mirrored: Vec<_> = shown.iter().map(mirror_image).collect();
+    // Each render's left–right mirror image (only the pixels: the ViT reads no more).
+    let mirrored: Vec<_> = shown
+        .iter()
+        .map(|v| {
+            let mut m = v.clone();
+            m.rgb
+                .chunks_mut(v.gbuffer.size as usize)
+                .for_each(|row| row.reverse());
+            m
+        })
+        .collect();
     let f = mirror_averaged(
         &mut vit,
         &shown.iter().collect::<Vec<_>>(),

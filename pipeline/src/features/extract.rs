@@ -14,11 +14,35 @@ pub fn features(
     purpose: Purpose,
     batch: usize,
 ) -> Result<Vec<PatchFeatures>, OnnxError> {
+    features_of(vit, views, purpose, batch, false)
+}
+
+/// [`features`] of the views' pixels as they are, or (`mirrored`) of their left–right mirror
+/// images (each row read backwards).
+fn features_of(
+    vit: &mut Vit,
+    views: &[&RenderedView],
+    purpose: Purpose,
+    batch: usize,
+    mirrored: bool,
+) -> Result<Vec<PatchFeatures>, OnnxError> {
     let mut out = Vec::with_capacity(views.len());
     for chunk in views.chunks(batch.max(1)) {
         let bytes: Vec<Vec<u8>> = chunk
             .iter()
-            .map(|v| v.rgb.iter().flatten().copied().collect())
+            .map(|v| {
+                if mirrored {
+                    let n = (v.gbuffer.size as usize).max(1);
+                    v.rgb
+                        .chunks(n)
+                        .flat_map(|row| row.iter().rev())
+                        .flatten()
+                        .copied()
+                        .collect()
+                } else {
+                    v.rgb.iter().flatten().copied().collect()
+                }
+            })
             .collect();
         let refs: Vec<&[u8]> = bytes.iter().map(|b| b.as_slice()).collect();
         let size = chunk[0].gbuffer.size as usize;
@@ -66,31 +90,29 @@ pub fn mirror_averaged(
     purpose: Purpose,
     batch: usize,
 ) -> Result<Vec<PatchFeatures>, OnnxError> {
-    let mirrored: Vec<RenderedView> = views.iter().map(|v| mirror_image(v)).collect();
     let mut f = features(vit, views, purpose, batch)?;
-    let g = features(vit, &mirrored.iter().collect::<Vec<_>>(), purpose, batch)?;
-    for (x, y) in f.iter_mut().zip(&g) {
-        average_mirrored(x, y);
-    }
+    average_with_mirrors(vit, views, &mut f, purpose, batch)?;
     Ok(f)
 }
 
-/// A render's left–right mirror image (the G-buffer is not mirrored: only the pixels are read).
-pub fn mirror_image(v: &RenderedView) -> RenderedView {
-    let n = v.gbuffer.size as usize;
-    let mut rgb = v.rgb.clone();
-    for row in rgb.chunks_mut(n) {
-        row.reverse();
+/// `own` (the views' own features, one per view) become [`mirror_averaged`]'s: only the mirror
+/// images go through the ViT.
+pub(crate) fn average_with_mirrors<'a>(
+    vit: &mut Vit,
+    views: &[&RenderedView],
+    own: impl IntoIterator<Item = &'a mut PatchFeatures>,
+    purpose: Purpose,
+    batch: usize,
+) -> Result<(), OnnxError> {
+    let g = features_of(vit, views, purpose, batch, true)?;
+    for (x, y) in own.into_iter().zip(&g) {
+        average_mirrored(x, y);
     }
-    RenderedView {
-        view: v.view,
-        rgb,
-        gbuffer: v.gbuffer.clone(),
-    }
+    Ok(())
 }
 
 /// `x` becomes the mean of itself and `y` (the mirror image's features) at the mirrored patch.
-pub(crate) fn average_mirrored(x: &mut PatchFeatures, y: &PatchFeatures) {
+fn average_mirrored(x: &mut PatchFeatures, y: &PatchFeatures) {
     let (g, d) = (x.grid, x.dim);
     let mirror = |i: usize| (i / g) * g + (g - 1 - i % g);
     for i in 0..g * g {

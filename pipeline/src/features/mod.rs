@@ -9,8 +9,8 @@ mod lift;
 mod patches;
 mod settings;
 
-pub(crate) use extract::{average_mirrored, best_buddies, describe, Described};
-pub use extract::{features, mirror_averaged, mirror_image};
+pub(crate) use extract::{average_with_mirrors, best_buddies, describe, Described};
+pub use extract::{features, mirror_averaged};
 pub use foreground::{gbuffer_foreground, iou, pca_foreground};
 pub use lift::lift_patch;
 pub use patches::{match_patches, PatchMatches};

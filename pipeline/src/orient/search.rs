@@ -10,7 +10,7 @@ use semmap_render::{rot_y, Mat3, RenderSettings, View};
 use super::estimate::UpEstimate;
 use super::policy::{Up, UpChoice};
 use crate::features::{
-    average_mirrored, best_buddies, describe, nearest_both_ways, normalized, pair_settings,
+    average_with_mirrors, best_buddies, describe, nearest_both_ways, normalized, pair_settings,
     Described, MatchError, MatchSettings, OrientScore, ORIENT_SCORES,
 };
 use crate::mesh::UpAxis;
@@ -214,21 +214,15 @@ fn mirrored_ring(
     views: &[View],
     s: &MatchSettings,
 ) -> Result<Ring, MatchError> {
-    let mirrored: Vec<_> = renderer_rotated(m, &r.rotation, rs)?
-        .render_all(views, |_| {})
-        .iter()
-        .map(crate::features::mirror_image)
-        .collect();
-    let g = crate::features::features(
+    let rendered = renderer_rotated(m, &r.rotation, rs)?.render_all(views, |_| {});
+    let mut d = r.views.clone();
+    average_with_mirrors(
         vit,
-        &mirrored.iter().collect::<Vec<_>>(),
+        &rendered.iter().collect::<Vec<_>>(),
+        d.iter_mut().map(|(f, _)| f),
         semmap_onnx::Purpose::Alignment,
         s.batch,
     )?;
-    let mut d = r.views.clone();
-    for ((f, _), y) in d.iter_mut().zip(&g) {
-        average_mirrored(f, y);
-    }
     let unit = d.iter().map(|(f, mask)| normalized(f, mask).0).collect();
     Ok(Ring {
         axis: r.axis,

@@ -28,6 +28,7 @@ pub mod refine;
 pub mod register;
 pub mod renders;
 pub mod surfaces;
+pub mod untangle;
 
 pub use semmap_mesh as mesh;
 pub use semmap_mesh::geodesic;

@@ -40,6 +40,9 @@ pub struct MapResult {
     pub inverse_residual_max: f64,
     pub inverse_failures: usize,
     pub training: DistilReport,
+    /// The tables untangled ([`crate::untangle`]; A → B, B → A): the metrics above are those of
+    /// the tables as untangled. `None`: the tables are h's own.
+    pub untangled: Option<[crate::untangle::Untangled; 2]>,
 }
 
 /// The cover triangle and barycentrics at `uv`, pulling points a hair outside the square
@@ -291,6 +294,7 @@ pub fn map_pair(
             inverse_residual_max: res.iter().copied().fold(0.0f32, f32::max) as f64,
             inverse_failures: res.iter().filter(|&&r| r > 1e-4).count(),
             training,
+            untangled: None,
         },
     ))
 }

@@ -2115,3 +2115,75 @@ fn batch_runs_as_a_slurm_job_array_and_collects() {
     assert_eq!(again[2]["status"], "failed");
     assert_eq!(again[0]["confidence"], rows[0]["confidence"]);
 }
+
+/// `semmap untangle` on a twisted table of a bumpy sphere onto a finer copy: the tables written
+/// fold far fewer of the source's triangles (by `semmap eval`, FORMATS' Inv) and collapse none; a
+/// table of the wrong length is refused with its file named, nothing written.
+#[test]
+fn untangle_unfolds_a_twisted_table() {
+    use semmap::mesh::{shapes, ClosestPoint, SurfacePoint};
+    let dir = tempfile::tempdir().expect("tmp");
+    let (src, dst) = (shapes::blob(3), shapes::blob(4));
+    let (pa, pb) = (dir.path().join("a.obj"), dir.path().join("b.obj"));
+    semmap::mesh::save_obj(&pa, &src, None).expect("a");
+    semmap::mesh::save_obj(&pb, &dst, None).expect("b");
+    // Each vertex turned about z by an angle that swings with its height: a shear that folds.
+    let closest = ClosestPoint::new(&dst);
+    let table: Vec<semmap::mesh::FacePoint> = src
+        .vertices
+        .iter()
+        .map(|&[x, y, z]| {
+            let t = 0.25 * (25.0 * z).sin();
+            let q = [x * t.cos() - y * t.sin(), x * t.sin() + y * t.cos(), z];
+            match closest.query(q) {
+                Some((SurfacePoint::Face { f, bary }, _)) => {
+                    semmap::mesh::FacePoint { face: f, bary }
+                }
+                other => panic!("closest {other:?}"),
+            }
+        })
+        .collect();
+    let ab = dir.path().join("twisted.txt");
+    semmap::metrics::write_table(&ab, &table).expect("table");
+    let s = |p: &Path| p.to_str().expect("path").to_string();
+    let out = dir.path().join("out");
+    let r = run(&[
+        "untangle",
+        &s(&pa),
+        &s(&pb),
+        "--a-to-b",
+        &s(&ab),
+        "--out",
+        &s(&out),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let rec: serde_json::Value = serde_json::from_slice(&r.stdout).expect("json");
+    let eval = |t: &Path| -> serde_json::Value {
+        let r = run(&["eval", &s(&pa), &s(&pb), "--a-to-b", &s(t)]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        serde_json::from_slice(&r.stdout).expect("eval json")
+    };
+    let (before, after) = (eval(&ab), eval(&out.join("a_to_b.txt")));
+    let inv = |j: &serde_json::Value| j["inv_percent"].as_f64().expect("inv");
+    assert!(inv(&before) > 2.0, "{before}");
+    assert!(inv(&after) < inv(&before) / 5.0, "{before} -> {after}");
+    assert_eq!(after["collapsed_percent"].as_f64(), Some(0.0), "{after}");
+    assert_eq!(rec[0]["inv_after"].as_f64(), Some(inv(&after)), "{rec}");
+    // A table with a line missing.
+    let short = dir.path().join("short.txt");
+    let text = std::fs::read_to_string(&ab).expect("read");
+    std::fs::write(&short, text.lines().skip(1).collect::<Vec<_>>().join("\n")).expect("write");
+    let out2 = dir.path().join("out2");
+    let r = run(&[
+        "untangle",
+        &s(&pa),
+        &s(&pb),
+        "--a-to-b",
+        &s(&short),
+        "--out",
+        &s(&out2),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("short.txt"), "{err}");
+    assert!(!out2.exists());
+}

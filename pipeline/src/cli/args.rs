@@ -54,6 +54,10 @@ pub(crate) struct PairArgs {
     /// which also give the cones), then the refinement.
     #[arg(long, requires = "landmarks")]
     pub(crate) no_vit: bool,
+    /// Write the vertex tables as h gives them, without untangling them where A's triangles laid
+    /// onto B through the table face against B (FORMATS' Inv; semmap::untangle).
+    #[arg(long)]
+    pub(crate) no_untangle: bool,
     /// Weight of h's isometric distortion term (symmetric Dirichlet of the composed map, each
     /// sample capped at 10; default 0).
     #[arg(long, value_name = "W")]
@@ -439,6 +443,34 @@ pub(crate) enum Command {
         /// Write the images here instead of standard output.
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Untangle map tables (ours with --no-untangle, or another tool's, FORMATS.md format): where
+    /// A's triangles laid onto B through the table face against B (FORMATS' Inv), their corners'
+    /// images are moved on B (semmap::untangle, as `semmap A B` does by default). Writes
+    /// DIR/a_to_b.txt (and DIR/b_to_a.txt, B's triangles onto A) and prints the records as JSON.
+    Untangle {
+        a: PathBuf,
+        b: PathBuf,
+        /// A → B table (`f b0 b1 b2` per vertex of A).
+        #[arg(long)]
+        a_to_b: PathBuf,
+        /// B → A table.
+        #[arg(long)]
+        b_to_a: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        /// Most sweeps.
+        #[arg(long, default_value_t = semmap::untangle::UntangleSettings::default().sweeps)]
+        sweeps: usize,
+        /// Rings of B's faces a vertex's new image may lie on.
+        #[arg(long, default_value_t = semmap::untangle::UntangleSettings::default().rings)]
+        rings: usize,
+        /// Hinge margin on the chord triangles' cosines.
+        #[arg(long, default_value_t = semmap::untangle::UntangleSettings::default().margin)]
+        margin: f64,
+        /// Face centroids within this many times the neighbours' spread are candidates.
+        #[arg(long, default_value_t = semmap::untangle::UntangleSettings::default().reach)]
+        reach: f64,
     },
     /// Metrics of a map given as tables (ours or another tool's, FORMATS.md format): Acc against
     /// ground truth, Inv, and Bij when both directions are given. Prints one JSON object.

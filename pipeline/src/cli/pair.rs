@@ -25,6 +25,7 @@ pub(crate) fn pair_settings(p: &PairArgs, inputs: &PairInputs) -> Result<PairSet
         refine: p.refine.settings(p.seed),
         repair: p.repair.pair(),
         max_faces: (p.max_faces > 0).then_some(p.max_faces),
+        untangle: (!p.no_untangle).then(semmap::untangle::UntangleSettings::default),
         landmarks_only: p.no_vit,
         ..matching_part(&p.matching, &inputs.a, &inputs.b)?
     })

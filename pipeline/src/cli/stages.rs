@@ -445,6 +445,37 @@ pub(crate) fn eval_cmd(
     Ok(ExitCode::SUCCESS)
 }
 
+pub(crate) fn untangle_cmd(
+    a_path: &Path,
+    b_path: &Path,
+    ab: &Path,
+    ba: Option<&Path>,
+    out: &Path,
+    s: &semmap::untangle::UntangleSettings,
+) -> Result<ExitCode> {
+    let a = load_checked(a_path)?;
+    let b = load_checked(b_path)?;
+    let mut tables = vec![(
+        semmap::metrics::read_table(ab, a.vertices.len(), &b)?,
+        "a_to_b.txt",
+    )];
+    if let Some(p) = ba {
+        tables.push((
+            semmap::metrics::read_table(p, b.vertices.len(), &a)?,
+            "b_to_a.txt",
+        ));
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut records = Vec::new();
+    for (i, (table, name)) in tables.iter_mut().enumerate() {
+        let (src, dst) = if i == 0 { (&a, &b) } else { (&b, &a) };
+        records.push(semmap::untangle::untangle(src, dst, table, s));
+        semmap::metrics::write_table(&out.join(name), table)?;
+    }
+    println!("{}", serde_json::to_string(&records)?);
+    Ok(ExitCode::SUCCESS)
+}
+
 pub(crate) fn apply_cmd(dir: &Path, points: &Path, out: Option<&Path>) -> Result<ExitCode> {
     let map = semmap::pair::SavedMap::load(dir)?;
     let pts = semmap::metrics::read_points(points, &map.repaired[0].file)?;

@@ -131,6 +131,9 @@ pub struct PairSettings {
     /// (meshoptimizer, [`mesh::repair::decimate`]); the tables are still made at every vertex of
     /// its file, through h from the vertex's closest point on the decimated surface. `None`: never.
     pub max_faces: Option<usize>,
+    /// The vertex tables untangled where A's triangles laid onto B through them face against B
+    /// ([`crate::untangle`]); `None`: the tables are h's own (`--no-untangle`).
+    pub untangle: Option<crate::untangle::UntangleSettings>,
 }
 
 /// [`PairSettings::max_faces`] by default: the size the stages were tuned and measured at (the
@@ -161,6 +164,7 @@ impl PairSettings {
                 Some(RepairSettings::default()),
             ],
             max_faces: Some(MAX_FACES),
+            untangle: Some(crate::untangle::UntangleSettings::default()),
         }
     }
 }
@@ -865,6 +869,10 @@ pub fn map_stage(
             )
         }
     };
+    let mut map = map;
+    if let Some(us) = &s.untangle {
+        crate::untangle::untangle_map(a, b, &mut map, us);
+    }
     Ok(MapStage {
         pick,
         pa,

@@ -248,6 +248,10 @@ pub struct MetricsReport {
     pub inverse_failures: usize,
     pub layout_sd_mean: [f64; 2],
     pub acc_x100: Option<ErrorStats>,
+    /// What untangling the tables did, A → B then B → A ([`crate::untangle`]); absent with
+    /// `--no-untangle`. The metrics above are those of the tables written.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub untangled: Option<[crate::untangle::Untangled; 2]>,
 }
 
 /// The geometric refinement ([`crate::refine`]) in the report.
@@ -426,6 +430,7 @@ impl PairReport {
                 inverse_failures: r.inverse_failures,
                 layout_sd_mean: [p.stage.pa.report.sd_mean, p.stage.pb.report.sd_mean],
                 acc_x100: p.acc,
+                untangled: r.untangled.clone(),
             },
             refine: p.stage.refined.as_ref().map(|x| RefineReport {
                 settings: p.s.refine.clone().unwrap_or_default(),

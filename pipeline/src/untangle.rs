@@ -10,16 +10,18 @@
 //! 4.2 → 4.0 and 4.2 %, the count unchanged through training): h is one smooth MLP over the
 //! square and cannot move single vertices. So the table is repaired where it is written.
 //!
-//! Each sweep visits the vertices of the inverted triangles in order (Gauss–Seidel) and tries, for
-//! each, points of B near its neighbours' images: the closest points on B (within a few rings of
-//! the faces where the vertex and its neighbours land) to the vertex's image moved toward its
-//! neighbours' mean by 1, ½ and ¼ of the way, and the centroids of those faces no farther from the
-//! mean than the farthest neighbour. A candidate is taken when it lowers the vertex's triangles'
-//! hinge energy Σ max(0, m − cos θ) (θ: a chord normal against the sum of B's normals at its
-//! corners, as [`crate::metrics::inv`] compares them) without inverting or collapsing more of them; the best
-//! candidate wins. Sweeps stop when nothing moves. Vertices move within their neighbourhood's
-//! image, so Acc (measured on landmarks spread over the whole shape) does not change; report.json
-//! lists how many moved and how far.
+//! Each sweep visits the vertices of the inverted (or collapsed) triangles in order
+//! (Gauss–Seidel) and tries, for each, points of B near its neighbours' images: the closest points
+//! on B (within [`UntangleSettings::rings`] rings of the faces where the vertex and its neighbours
+//! land) to the vertex's image moved toward its neighbours' mean by 1, ½ and ¼ of the way and
+//! toward each neighbour's image by 0.3 and 0.6, and the centroids of those faces within
+//! [`UntangleSettings::reach`] times the neighbours' spread of their mean. A candidate is taken
+//! when it lowers the vertex's triangles' hinge energy Σ max(0, m − cos θ) (θ: a chord normal
+//! against the sum of B's normals at its corners, as [`crate::metrics::inv`] compares them)
+//! without inverting or collapsing more of them; the best candidate wins. Sweeps stop when nothing
+//! moves. On the benchmark pairs Acc changes by −0.07 to +0.15 (×100/√area) and Bij grows by about
+//! half (docs/BENCHMARKS.md, "Untangling the tables"); report.json lists how many vertices moved
+//! and how far.
 //!
 //! Written by hand: no crate untangles a map between two surfaces; the pieces (closest point on a
 //! triangle, the meshes' adjacency) are the mesh crate's.
@@ -37,7 +39,7 @@ pub struct UntangleSettings {
     /// energy (a little above 0, so that a triangle is not left on the edge of inverting).
     pub margin: f64,
     /// Rings of B's faces around where a vertex and its neighbours land that its new image may
-    /// lie on.
+    /// lie on (rings 2 and reach 1 → rings 3 and reach 2: TOSCA's mean Inv 0.32 → 0.27 %).
     pub rings: usize,
     /// Face centroids are candidates up to this many times the farthest neighbour's distance from
     /// the neighbours' mean.

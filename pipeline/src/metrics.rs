@@ -7,7 +7,7 @@ use std::path::Path;
 
 use rayon::prelude::*;
 
-use crate::mesh::{cross, dot, sub, Mesh, MeshError, SurfacePoint};
+use crate::mesh::{cross, dot, sub, Mesh, MeshError, SurfacePoint, Vec3};
 
 pub use crate::mesh::FacePoint;
 
@@ -124,10 +124,8 @@ pub fn inv(a: &Mesh, b: &Mesh, a_to_b: &[FacePoint]) -> (f64, f64) {
         .par_iter()
         .map(|f| {
             let q = f.map(|v| a_to_b[v as usize].position(b));
-            let n = cross(sub(q[1], q[0]), sub(q[2], q[0]));
-            let reference = f.iter().fold([0.0; 3], |acc, &v| {
-                crate::mesh::add(acc, normals[a_to_b[v as usize].face as usize])
-            });
+            let (n, reference) =
+                chord_and_reference(q, f.map(|v| a_to_b[v as usize].face), &normals);
             let d = dot(n, reference);
             if dot(n, n) < 1e-30 {
                 (0, 1)
@@ -138,6 +136,21 @@ pub fn inv(a: &Mesh, b: &Mesh, a_to_b: &[FacePoint]) -> (f64, f64) {
         .reduce(|| (0, 0), |x, y| (x.0 + y.0, x.1 + y.1));
     let n = a.faces.len().max(1) as f64;
     (100.0 * inv as f64 / n, 100.0 * collapsed as f64 / n)
+}
+
+/// What [`inv`] compares for one triangle of A: the normal of its chord triangle (corner images
+/// `q`, in the face's order, unnormalized) and the sum of B's unit normals `normals` at the faces
+/// `landing` where its corners land.
+pub(crate) fn chord_and_reference(
+    q: [Vec3; 3],
+    landing: [u32; 3],
+    normals: &[Vec3],
+) -> (Vec3, Vec3) {
+    let n = cross(sub(q[1], q[0]), sub(q[2], q[0]));
+    let reference = landing.iter().fold([0.0; 3], |acc, &f| {
+        crate::mesh::add(acc, normals[f as usize])
+    });
+    (n, reference)
 }
 
 /// Bij of a pair of tables (faces checked by [`read_table`]): each vertex of A to B, back through the

@@ -27,7 +27,7 @@
 //! triangle, the meshes' adjacency) are the mesh crate's.
 
 use crate::mesh::topology::Topology;
-use crate::mesh::{add, closest::closest_on_triangle, cross, dist, dot, scale3, sub, FacePoint};
+use crate::mesh::{add, closest::closest_on_triangle, dist, dot, scale3, sub, FacePoint};
 use crate::mesh::{Mesh, Vec3};
 
 /// How the tables are untangled.
@@ -94,10 +94,11 @@ impl Work<'_> {
     fn face(&self, table: &[FacePoint], f: usize) -> (f64, bool, bool) {
         let c = self.src.faces[f];
         let q = c.map(|v| self.pos[v as usize]);
-        let n = cross(sub(q[1], q[0]), sub(q[2], q[0]));
-        let r = c.iter().fold([0.0; 3], |acc, &v| {
-            add(acc, self.normals[table[v as usize].face as usize])
-        });
+        let (n, r) = crate::metrics::chord_and_reference(
+            q,
+            c.map(|v| table[v as usize].face),
+            &self.normals,
+        );
         let len = (dot(n, n) * dot(r, r)).sqrt();
         // Collapsed, or so nearly (sine of the corner angle under 1e-6) that rounding the table
         // could collapse it.
@@ -243,18 +244,18 @@ pub fn untangle(
                 }
             }
             let (keep_pos, keep_point) = (w.pos[v], table[v]);
-            let mut best: Option<(f64, FacePoint)> = None;
+            let mut best: Option<(f64, Vec3, FacePoint)> = None;
             for &(q, p) in &candidates {
                 w.pos[v] = q;
                 table[v] = p;
                 let (e, inv, col) = w.energy(table, v);
                 if inv <= inv0 && col <= col0 && e < e0 - 1e-12 && best.is_none_or(|b| e < b.0) {
-                    best = Some((e, p));
+                    best = Some((e, q, p));
                 }
             }
             match best {
-                Some((_, p)) => {
-                    w.pos[v] = p.position(dst);
+                Some((_, q, p)) => {
+                    w.pos[v] = q;
                     table[v] = p;
                     moved += 1;
                 }

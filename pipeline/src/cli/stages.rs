@@ -455,22 +455,18 @@ pub(crate) fn untangle_cmd(
 ) -> Result<ExitCode> {
     let a = load_checked(a_path)?;
     let b = load_checked(b_path)?;
-    let mut tables = vec![(
-        semmap::metrics::read_table(ab, a.vertices.len(), &b)?,
-        "a_to_b.txt",
-    )];
-    if let Some(p) = ba {
-        tables.push((
-            semmap::metrics::read_table(p, b.vertices.len(), &a)?,
-            "b_to_a.txt",
-        ));
-    }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let mut records = Vec::new();
-    for (i, (table, name)) in tables.iter_mut().enumerate() {
-        let (src, dst) = if i == 0 { (&a, &b) } else { (&b, &a) };
-        records.push(semmap::untangle::untangle(src, dst, table, s));
-        semmap::metrics::write_table(&out.join(name), table)?;
+    // Both tables read (and checked) before anything is written.
+    let mut a_to_b = semmap::metrics::read_table(ab, a.vertices.len(), &b)?;
+    let mut b_to_a = match ba {
+        Some(p) => Some(semmap::metrics::read_table(p, b.vertices.len(), &a)?),
+        None => None,
+    };
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    let mut records = vec![semmap::untangle::untangle(&a, &b, &mut a_to_b, s)];
+    semmap::metrics::write_table(&out.join("a_to_b.txt"), &a_to_b)?;
+    if let Some(t) = &mut b_to_a {
+        records.push(semmap::untangle::untangle(&b, &a, t, s));
+        semmap::metrics::write_table(&out.join("b_to_a.txt"), t)?;
     }
     println!("{}", serde_json::to_string(&records)?);
     Ok(ExitCode::SUCCESS)

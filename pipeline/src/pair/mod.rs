@@ -830,7 +830,7 @@ pub fn map_stage(
     progress(Event::Finish { stage: Stage::Map });
     let t_map = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let (h, map, refined) = match &s.refine {
+    let (h, mut map, refined) = match &s.refine {
         None => (h, map, None),
         Some(rs) => {
             progress(Event::Start {
@@ -869,7 +869,6 @@ pub fn map_stage(
             )
         }
     };
-    let mut map = map;
     if let Some(us) = &s.untangle {
         crate::untangle::untangle_map(a, b, &mut map, us);
     }

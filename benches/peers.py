@@ -142,7 +142,8 @@ def main():
                 )
                 if ev.returncode == 0:
                     e = json.loads(ev.stdout.strip().splitlines()[-1])
-                    r.update(acc=e["acc_x100"]["mean"], inv=e["inv_percent"], collapsed=e["collapsed_percent"], bij=e["bij"])
+                    r.update(acc=e["acc_x100"]["mean"], inv=e["inv_percent"], collapsed=e["collapsed_percent"], bij=e["bij"],
+                             area_log2_std=e["area_distortion"]["log2_std"], area_within_2x=e["area_distortion"]["within_2x_percent"])
                 else:
                     r["ok"] = False
                     r["error"] = ev.stderr.strip()[-300:]
@@ -155,13 +156,13 @@ def main():
                 r["up"] = [o.get("up_a"), o.get("up_b")]
                 r["confidence"] = rep.get("confidence")
             row[m] = r
-            print(f"{row['pair']:<44} {m:<8} " + (f"Acc {r['acc']:6.1f}  Inv {r['inv']:5.2f}%  Bij {r['bij']:.4f}  {wall:6.1f} s  {rss:6.0f} MiB" if "acc" in r else f"failed: {r.get('error', '')[-120:]!r}"), flush=True)
+            print(f"{row['pair']:<44} {m:<8} " + (f"Acc {r['acc']:6.1f}  Inv {r['inv']:5.2f}%  Bij {r['bij']:.4f}  area sd log2 {r['area_log2_std']:.2f} within 2x {r['area_within_2x']:5.1f}%  {wall:6.1f} s  {rss:6.0f} MiB" if "acc" in r else f"failed: {r.get('error', '')[-120:]!r}"), flush=True)
         rows.append(row)
         (args.out / f"{name}.json").write_text(json.dumps(rows, indent=1, ensure_ascii=False))
     (args.out / f"{name}.json").write_text(json.dumps(rows, indent=1, ensure_ascii=False))
     # Summary table.
-    print(f"\n| {name} | " + " | ".join(f"{m} Acc mean / median" for m in methods) + " | " + " | ".join(f"{m} Inv %" for m in methods) + " | ours s (median) | ours peak MiB (max) |")
-    print("|---" * (2 * len(methods) + 3) + "|")
+    print(f"\n| {name} | " + " | ".join(f"{m} Acc mean / median" for m in methods) + " | " + " | ".join(f"{m} Inv %" for m in methods) + " | " + " | ".join(f"{m} area sd log2 (median)" for m in methods) + " | ours s (median) | ours peak MiB (max) |")
+    print("|---" * (3 * len(methods) + 3) + "|")
     cell = []
     for m in methods:
         acc = [r[m]["acc"] for r in rows if "acc" in r.get(m, {})]
@@ -169,6 +170,9 @@ def main():
     for m in methods:
         inv = [r[m]["inv"] for r in rows if "inv" in r.get(m, {})]
         cell.append(f"{statistics.mean(inv):.2f}" if inv else "-")
+    for m in methods:
+        sd = [r[m]["area_log2_std"] for r in rows if "area_log2_std" in r.get(m, {})]
+        cell.append(f"{statistics.median(sd):.2f}" if sd else "-")
     ours = [r["ours"] for r in rows if r.get("ours", {}).get("ok")]
     secs = statistics.median([o["seconds"] for o in ours]) if ours else float("nan")
     rss = max([o["peak_rss_mib"] for o in ours], default=float("nan"))

@@ -36,6 +36,9 @@ pub struct MapResult {
     /// Mean distance, ÷ √area(A), from each vertex of A to its round trip A → B → A through the
     /// tables ([`crate::metrics::bij`], as `semmap eval` computes it).
     pub bij: f64,
+    /// How unevenly the table A → B stretches A's triangles onto B
+    /// ([`crate::metrics::area_distortion`], as `semmap eval` computes it).
+    pub area_distortion: crate::metrics::AreaDistortion,
     /// Largest residual of the inverse map on B's vertices (UV units), and how many exceed 1e-4.
     pub inverse_residual_max: f64,
     pub inverse_failures: usize,
@@ -282,6 +285,7 @@ pub fn map_pair(
         .count();
     let (inv_percent, collapsed_percent) = crate::metrics::inv(a, b, &a_to_b);
     let bij = crate::metrics::bij(a, b, &a_to_b, &b_to_a);
+    let area_distortion = crate::metrics::area_distortion(a, b, &a_to_b);
     Ok((
         h,
         MapResult {
@@ -291,6 +295,7 @@ pub fn map_pair(
             collapsed_percent,
             inv_jacobian_percent: 100.0 * inverted_jacobian as f64 / a.faces.len().max(1) as f64,
             bij,
+            area_distortion,
             inverse_residual_max: res.iter().copied().fold(0.0f32, f32::max) as f64,
             inverse_failures: res.iter().filter(|&&r| r > 1e-4).count(),
             training,

@@ -153,6 +153,59 @@ pub(crate) fn chord_and_reference(
     (n, reference)
 }
 
+/// Local area distortion of a table: how unevenly A's triangles are stretched onto B. For each
+/// triangle of A, `r` = (area of its chord triangle on B, the images of its corners, ÷ area(B)) ÷
+/// (its area ÷ area(A)): 1 where the map keeps the share of area, 2 where it doubles it. Statistics
+/// of log2 r weighted by A's areas (a triangle's share of the surface, not its count, so meshes of
+/// different resolution compare), r clamped to [2^-10, 2^10] so a collapsed image counts as a
+/// thousandfold shrink rather than −∞.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct AreaDistortion {
+    /// Area-weighted standard deviation of log2 r: the spread (0 for a map that scales every
+    /// triangle alike; 1 ≈ a factor of two either way is typical).
+    pub log2_std: f64,
+    /// Area-weighted mean of |log2 r|.
+    pub log2_mean_abs: f64,
+    /// Percent of A's area whose image keeps its share within a factor of two (|log2 r| ≤ 1).
+    pub within_2x_percent: f64,
+}
+
+/// [`AreaDistortion`] of the table `a_to_b` (faces checked by [`read_table`]).
+pub fn area_distortion(a: &Mesh, b: &Mesh, a_to_b: &[FacePoint]) -> AreaDistortion {
+    let (sa, sb) = (a.area().max(1e-300), b.area().max(1e-300));
+    // (weight, log2 r) per face, in face order; sums below in that order: thread-count independent.
+    let wl: Vec<(f64, f64)> = a
+        .faces
+        .par_iter()
+        .enumerate()
+        .map(|(f, tri)| {
+            let q = tri.map(|v| a_to_b[v as usize].position(b));
+            let n = cross(sub(q[1], q[0]), sub(q[2], q[0]));
+            let image = 0.5 * dot(n, n).sqrt() / sb;
+            let w = a.face_area(f) / sa;
+            let r = if w > 0.0 { image / w } else { 1.0 };
+            (w, r.clamp(2f64.powi(-10), 2f64.powi(10)).log2())
+        })
+        .collect();
+    let total: f64 = wl.iter().map(|x| x.0).sum::<f64>().max(1e-300);
+    let mean = wl.iter().map(|&(w, l)| w * l).sum::<f64>() / total;
+    let var = wl
+        .iter()
+        .map(|&(w, l)| w * (l - mean) * (l - mean))
+        .sum::<f64>()
+        / total;
+    AreaDistortion {
+        log2_std: var.sqrt(),
+        log2_mean_abs: wl.iter().map(|&(w, l)| w * l.abs()).sum::<f64>() / total,
+        within_2x_percent: 100.0
+            * wl.iter()
+                .filter(|x| x.1.abs() <= 1.0)
+                .map(|x| x.0)
+                .sum::<f64>()
+            / total,
+    }
+}
+
 /// Bij of a pair of tables (faces checked by [`read_table`]): each vertex of A to B, back through the
 /// barycentric blend of its B face's corner images, the distance to where it started ÷ √area(A),
 /// mean (Euclidean, like the map's own Bij).
@@ -240,6 +293,35 @@ mod tests {
         flipped.faces.iter_mut().for_each(|f| f.swap(1, 2));
         let id_flipped = vertex_images(&flipped);
         assert!(inv(&m, &flipped, &id_flipped).0 > 99.0);
+    }
+
+    #[test]
+    fn area_distortion_is_zero_for_similarities_and_large_for_collapse_or_stretch() {
+        let m = shapes::blob(3);
+        let id = vertex_images(&m);
+        let d = area_distortion(&m, &m, &id);
+        assert!(d.log2_std < 1e-9 && d.log2_mean_abs < 1e-9, "{d:?}");
+        assert!((d.within_2x_percent - 100.0).abs() < 1e-9);
+        // Onto a copy scaled by 5: each triangle keeps its share of the area.
+        let mut big = m.clone();
+        big.vertices
+            .iter_mut()
+            .for_each(|v| *v = crate::mesh::scale3(*v, 5.0));
+        let d = area_distortion(&m, &big, &id);
+        assert!(d.log2_std < 1e-9 && d.log2_mean_abs < 1e-9, "{d:?}");
+        // Onto a copy stretched 4x along x: triangles facing x keep their area, the others grow,
+        // so the shares spread.
+        let mut stretched = m.clone();
+        stretched.vertices.iter_mut().for_each(|v| v[0] *= 4.0);
+        let d = area_distortion(&m, &stretched, &id);
+        assert!(d.log2_std > 0.3 && d.within_2x_percent < 100.0, "{d:?}");
+        // Every vertex to one point: every image collapsed, a thousandfold shrink, none within 2x.
+        let one = vec![id[0]; id.len()];
+        let d = area_distortion(&m, &m, &one);
+        assert!(
+            (d.log2_mean_abs - 10.0).abs() < 1e-9 && d.within_2x_percent == 0.0,
+            "{d:?}"
+        );
     }
 
     #[test]

@@ -297,6 +297,7 @@ pub fn untangle_map(a: &Mesh, b: &Mesh, map: &mut crate::map::MapResult, s: &Unt
     map.inv_percent = inv;
     map.collapsed_percent = collapsed;
     map.bij = crate::metrics::bij(a, b, &map.a_to_b, &map.b_to_a);
+    map.area_distortion = crate::metrics::area_distortion(a, b, &map.a_to_b);
     map.untangled = Some([ab, ba]);
 }
 

@@ -577,13 +577,13 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
         assert!(out.join(f).is_file(), "{f}");
     }
     check_report_page(&out, &spot);
-    // `semmap eval` on the tables written gives report.json's Inv and Bij (one implementation).
+    // `semmap eval` on the tables written gives report.json's Inv, Bij and area distortion (one implementation).
     let table = |n: &str| out.join(n).to_str().expect("path").to_string();
     let (ab, ba) = (table("a_to_b.txt"), table("b_to_a.txt"));
     let r = run(&["eval", s, s, "--a-to-b", &ab, "--b-to-a", &ba]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let ev: serde_json::Value = serde_json::from_slice(&r.stdout).expect("eval json");
-    for k in ["inv_percent", "collapsed_percent", "bij"] {
+    for k in ["inv_percent", "collapsed_percent", "bij", "area_distortion"] {
         assert_eq!(
             ev[k], rep["metrics"][k],
             "{k}: eval {ev} vs report {}",

@@ -438,9 +438,10 @@ pub(crate) fn eval_cmd(
     let bij = b_to_a
         .as_ref()
         .map(|t| semmap::metrics::bij(&a, &b, &a_to_b, t));
+    let area = semmap::metrics::area_distortion(&a, &b, &a_to_b);
     println!(
         "{}",
-        serde_json::json!({ "acc_x100": acc, "inv_percent": inv, "collapsed_percent": collapsed, "bij": bij })
+        serde_json::json!({ "acc_x100": acc, "inv_percent": inv, "collapsed_percent": collapsed, "bij": bij, "area_distortion": area })
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -245,6 +245,8 @@ pub struct MetricsReport {
     /// Percent of A's triangles where the continuous map reverses orientation (det J_h ≤ 0).
     pub inv_jacobian_percent: f64,
     pub bij: f64,
+    /// Local area distortion of the table A → B ([`crate::metrics::area_distortion`]).
+    pub area_distortion: crate::metrics::AreaDistortion,
     pub inverse_failures: usize,
     pub layout_sd_mean: [f64; 2],
     pub acc_x100: Option<ErrorStats>,
@@ -427,6 +429,7 @@ impl PairReport {
                 collapsed_percent: r.collapsed_percent,
                 inv_jacobian_percent: r.inv_jacobian_percent,
                 bij: r.bij,
+                area_distortion: r.area_distortion,
                 inverse_failures: r.inverse_failures,
                 layout_sd_mean: [p.stage.pa.report.sd_mean, p.stage.pb.report.sd_mean],
                 acc_x100: p.acc,

@@ -3,14 +3,21 @@
 use std::process::ExitCode;
 
 use anyhow::Result;
-use clap::Parser;
 
 mod cli;
 
 use cli::*;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    // Parsed in two steps so that `semmap batch --slurm` can hand its tasks the pair options
+    // exactly as given (which of them came from the command line).
+    let matches = <Cli as clap::CommandFactory>::command().get_matches();
+    let cli =
+        <Cli as clap::FromArgMatches>::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    let pair_options = matches
+        .subcommand_matches("batch")
+        .map(pair_options_given)
+        .unwrap_or_default();
     let level = match cli.verbose {
         0 => "warn",
         1 => "info",
@@ -25,7 +32,7 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let result = match cli.command {
-        Some(c) => run(c),
+        Some(c) => run(c, pair_options),
         None => match (&cli.pair.a, &cli.pair.b) {
             (Some(_), Some(_)) => pair_cmd(&cli.pair),
             _ => {
@@ -52,7 +59,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cmd: Command) -> Result<ExitCode> {
+fn run(cmd: Command, pair_options: Vec<String>) -> Result<ExitCode> {
     match cmd {
         Command::Check {
             meshes,
@@ -161,6 +168,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 }),
                 wait,
                 collect,
+                pair_options,
             },
         ),
         Command::Param {

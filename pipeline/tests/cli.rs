@@ -2035,7 +2035,10 @@ fn batch_runs_as_a_slurm_job_array_and_collects() {
         .find(|l| l.starts_with("exec "))
         .expect("exec line");
     assert!(
-        exec.contains("--refine-k 20") && !exec.contains("--slurm") && !exec.contains("--wait"),
+        exec.contains("--refine-k=20")
+            && exec.contains("--up=+y")
+            && !exec.contains("--slurm")
+            && !exec.contains("--wait"),
         "{exec}"
     );
     let logs = std::fs::read_dir(out.join("slurm"))

@@ -240,49 +240,56 @@ pub(crate) struct BatchArgs {
     pub(crate) slurm: Option<semmap::batch::SlurmOptions>,
     pub(crate) wait: bool,
     pub(crate) collect: Option<std::path::PathBuf>,
+    /// The pair options as given, for the Slurm tasks ([`pair_options_given`]).
+    pub(crate) pair_options: Vec<String>,
 }
 
-/// The options of this `semmap batch` command line that every pair takes (what a Slurm task is
-/// given): the arguments after `batch` without the list and batch's own options.
-fn pair_options_given(list: &std::path::Path) -> Vec<String> {
-    let own_valued = [
-        "--out",
-        "--jobs",
-        "--only",
-        "--partition",
-        "--time",
-        "--cpus",
-        "--collect",
-        "--threads",
-    ];
-    let own_flags = ["--slurm", "--wait", "--quiet"];
-    let args: Vec<String> = std::env::args().collect();
-    let start = args
-        .iter()
-        .position(|a| a == "batch")
-        .map_or(args.len(), |i| i + 1);
-    let list = list.to_string_lossy();
+/// The pair options given on a `semmap batch` command line (`batch`, the batch subcommand's
+/// matches), as arguments for `semmap batch LIST --only N` (what a Slurm task is given): every
+/// option of [`PairArgs`] whose value came from the command line, as clap parsed it, but the ones
+/// the task sets itself (`--out`, `--threads`, `--quiet`) and the positional A and B. One value is
+/// written `--name=value`, so a value that starts with `-` (`--up=-y`) stays a value; several
+/// joined by the option's delimiter where it has one.
+pub(crate) fn pair_options_given(batch: &clap::ArgMatches) -> Vec<String> {
+    use clap::{parser::ValueSource, ArgAction, Args};
+    let own = ["out", "threads", "quiet"];
+    let mut cmd = PairArgs::augment_args(clap::Command::new("pair"));
+    cmd.build();
     let mut out = Vec::new();
-    let mut skip_value = false;
-    let mut list_seen = false;
-    for a in &args[start..] {
-        if std::mem::take(&mut skip_value) {
-            continue;
-        }
-        if own_flags.contains(&a.as_str())
-            || own_valued.iter().any(|o| a.starts_with(&format!("{o}=")))
+    for arg in cmd.get_arguments() {
+        let id = arg.get_id().as_str();
+        if arg.is_positional()
+            || own.contains(&id)
+            || batch.value_source(id) != Some(ValueSource::CommandLine)
         {
             continue;
         }
-        if own_valued.contains(&a.as_str()) {
-            skip_value = true;
-            continue;
+        let name = match (arg.get_long(), arg.get_short()) {
+            (Some(l), _) => format!("--{l}"),
+            (None, Some(c)) => format!("-{c}"),
+            (None, None) => continue,
+        };
+        match arg.get_action() {
+            ArgAction::Count => {
+                out.extend(std::iter::repeat_n(name, usize::from(batch.get_count(id))))
+            }
+            a if !a.takes_values() => out.push(name),
+            _ => {
+                for occurrence in batch.get_raw_occurrences(id).into_iter().flatten() {
+                    let values: Vec<String> = occurrence
+                        .map(|v| v.to_string_lossy().into_owned())
+                        .collect();
+                    match (values.as_slice(), arg.get_value_delimiter()) {
+                        ([v], _) => out.push(format!("{name}={v}")),
+                        (_, Some(d)) => out.push(format!("{name}={}", values.join(&d.to_string()))),
+                        _ => {
+                            out.push(name.clone());
+                            out.extend(values);
+                        }
+                    }
+                }
+            }
         }
-        if !list_seen && *a == *list {
-            list_seen = true;
-            continue;
-        }
-        out.push(a.clone());
     }
     out
 }
@@ -375,7 +382,7 @@ pub(crate) fn batch_cmd(p: &PairArgs, b: BatchArgs) -> Result<ExitCode> {
     }
     if let Some(o) = &b.slurm {
         let exe = std::env::current_exe()?;
-        let id = batch::submit_slurm(&pairs, &exe, &p.out, &pair_options_given(list), o, b.wait)?;
+        let id = batch::submit_slurm(&pairs, &exe, &p.out, &b.pair_options, o, b.wait)?;
         println!(
             "submitted {} pairs as Slurm job array {id} (script {d}/slurm/job.sh, logs {d}/slurm/)",
             pairs.len(),
@@ -451,4 +458,69 @@ pub(crate) fn batch_cmd(p: &PairArgs, b: BatchArgs) -> Result<ExitCode> {
     )?;
     bar.finish_and_clear();
     batch_summary(&p.out, &rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    fn forwarded(argv: &[&str]) -> Vec<String> {
+        let m = Cli::command().try_get_matches_from(argv).expect("parses");
+        pair_options_given(m.subcommand_matches("batch").expect("batch"))
+    }
+
+    /// A Slurm task gets the pair options as clap read them, none of batch's own, and parses them
+    /// back to the same options (the `--only N` command line a task runs forwards the same again).
+    #[test]
+    fn slurm_tasks_get_the_pair_options_as_given() {
+        let given = forwarded(&[
+            "semmap",
+            "batch",
+            "list.txt",
+            "--slurm",
+            "--cpus",
+            "1",
+            "--wait",
+            "--out",
+            "o",
+            "--iterations",
+            "40",
+            "--up=-y",
+            "--no-cache",
+            "--quiet",
+            "--threads",
+            "3",
+            "--partition",
+            "p",
+            "--time=30:00",
+            "--seed",
+            "7",
+            "-v",
+        ]);
+        let mut sorted = given.clone();
+        sorted.sort();
+        assert_eq!(
+            sorted,
+            ["--iterations=40", "--no-cache", "--seed=7", "--up=-y"],
+            "only the pair options given, none of batch's own: {given:?}"
+        );
+        // The task's own command line: the same options again.
+        let mut task = vec![
+            "semmap",
+            "batch",
+            "list.txt",
+            "--only",
+            "2",
+            "--out",
+            "o",
+            "--threads",
+            "1",
+            "--quiet",
+        ];
+        task.extend(given.iter().map(String::as_str));
+        assert_eq!(forwarded(&task), given);
+        // Defaults are not forwarded: a task's defaults are the same binary's.
+        assert!(forwarded(&["semmap", "batch", "list.txt", "--slurm"]).is_empty());
+    }
 }

@@ -72,7 +72,8 @@ pub fn fuzzy_matches_shared(
     let (a, b) = (a.as_ref(), b.as_ref());
     let (alignment, orientation, rot_a, rot_b) = if s.skip_alignment {
         let (up, _) = up.resolve(a, b);
-        (None, None, fixed_up(&up.a)?, fixed_up(&up.b)?)
+        let rot_b = semmap_render::matmul(&semmap_render::rot_y(s.turn_b), &fixed_up(&up.b)?);
+        (None, None, fixed_up(&up.a)?, rot_b)
     } else {
         let o = orient(vit, a, b, s, up)?;
         (

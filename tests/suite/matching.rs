@@ -283,6 +283,70 @@ fn a_second_model_matches_while_the_first_orients() {
     assert!(em < 5.0 && em < 1.5 * ep, "median {em} against {ep}");
 }
 
+/// `turn_b` turns B beyond the heading the alignment finds (the heading used is the one found plus
+/// the turn, B's rotation with it), and beyond B as given where the alignment is skipped: spot's
+/// matches onto a copy of itself turned half a turn land where they should with the turn only.
+#[test]
+fn turn_b_turns_b_beyond_the_heading_found() {
+    let mut vit = vit();
+    let spot = load_mesh(&repo_root().join("examples/spot.obj"))
+        .expect("spot")
+        .0;
+    let (copy, perm) = shuffled(&spot, 13);
+    let s = MatchSettings {
+        refine_degrees: vec![],
+        ..settings()
+    };
+    let b = rotated(&copy, 90.0);
+    let plain = semmap::orient::orient(&mut vit, &spot, &b, &s, &upright()).expect("orient");
+    let turned_s = MatchSettings {
+        turn_b: 180.0,
+        ..s.clone()
+    };
+    let turned =
+        semmap::orient::orient(&mut vit, &spot, &b, &turned_s, &upright()).expect("orient");
+    assert_eq!(plain.alignment.shift, 9);
+    assert_eq!(turned.alignment.scores, plain.alignment.scores);
+    assert!(
+        (turned.alignment.degrees - (plain.alignment.degrees + 180.0).rem_euclid(360.0)).abs()
+            < 1e-3,
+        "{} against {}",
+        turned.alignment.degrees,
+        plain.alignment.degrees
+    );
+    let want = semmap_render::matmul(&rot_y(180.0), &plain.rotation_b);
+    for i in 0..3 {
+        for j in 0..3 {
+            assert!((turned.rotation_b[i][j] - want[i][j]).abs() < 1e-5);
+        }
+    }
+    // No alignment: B is taken as given, then turned.
+    let half = rotated(&copy, 180.0);
+    let skip = MatchSettings {
+        skip_alignment: true,
+        ..s
+    };
+    let matched = |vit: &mut Vit, s: &MatchSettings| {
+        let set = fuzzy_matches(vit, &spot, &half, s, &upright(), |_, _, _| {}).expect("matches");
+        median_self_error(&spot, &half, &perm, &set.matches)
+    };
+    let as_given = matched(&mut vit, &skip);
+    let back = matched(
+        &mut vit,
+        &MatchSettings {
+            turn_b: 180.0,
+            ..skip
+        },
+    );
+    eprintln!(
+        "half-turned spot, no alignment: median {as_given:.2} as given, {back:.2} turned back"
+    );
+    assert!(
+        back < 5.0 && as_given > 3.0 * back,
+        "{as_given} as given, {back} turned back"
+    );
+}
+
 #[test]
 fn self_matches_land_near_the_truth() {
     let mut vit = vit();

@@ -991,6 +991,16 @@ pub(crate) struct MatchOpts {
     /// others, so not the default; try it where a map comes out front to back.
     #[arg(long)]
     pub(crate) align_mirror: bool,
+    /// Turn B about its up axis by DEG beyond the heading the alignment finds (with --no-align:
+    /// beyond B as given), e.g. 180 where a map comes out front to back (summary.png shows both
+    /// shapes at the heading used; report.json's orientation.alignment.degrees is it).
+    #[arg(
+        long,
+        value_name = "DEG",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
+    pub(crate) turn_b: f32,
     #[arg(long, value_enum, default_value_t = Lights::Colored)]
     pub(crate) lights: Lights,
     /// Up axis of both shapes (+y, -y, +z, -z, +x, -x, or auto: one axis for both, estimated from

@@ -918,6 +918,11 @@ pub(crate) fn map_cmd(
 
 pub(crate) fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSettings> {
     let views = parse_grid(&o.views)?;
+    anyhow::ensure!(
+        o.turn_b.is_finite(),
+        "--turn-b {}: give B's extra turn in degrees, e.g. 180",
+        o.turn_b
+    );
     let settings = semmap::matching::MatchSettings {
         render: semmap_render::RenderSettings {
             size: o.size,
@@ -933,6 +938,7 @@ pub(crate) fn match_settings(o: &MatchOpts) -> Result<semmap::matching::MatchSet
         align_gbuffer_mask: !o.align_pca_mask,
         align_mirror: o.align_mirror,
         skip_alignment: o.no_align,
+        turn_b: o.turn_b,
         ..Default::default()
     };
     Ok(settings)

@@ -46,6 +46,10 @@ pub struct MatchSettings {
     pub orient_verify_views: (usize, usize),
     /// Skip the alignment (the shapes are already aligned about the up axis).
     pub skip_alignment: bool,
+    /// Degrees B is turned about its up axis beyond the heading the alignment found (or beyond its
+    /// up rotation where the alignment is skipped): 180 for a map that came out front to back,
+    /// whose heading search took the half-turn of two near-tied peaks. 0 by default.
+    pub turn_b: f32,
     /// Views per ONNX run (alignment: images per run; matching: this many views of both shapes).
     /// 2 (4 images of 224²) runs about 20% faster per image than 1 (`semmap bench vit`).
     pub batch: usize,
@@ -77,6 +81,7 @@ impl Default for MatchSettings {
             orient_verify: 1,
             orient_verify_views: (4, 3),
             skip_alignment: false,
+            turn_b: 0.0,
             batch: 2,
             smooth: [0, 0],
         }

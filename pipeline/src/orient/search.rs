@@ -22,7 +22,8 @@ use crate::Mesh;
 pub struct Alignment {
     /// Best cyclic shift of B's views against A's.
     pub shift: usize,
-    /// B is rotated by `degrees = shift · 360° / views + offset` about y before matching.
+    /// B is rotated by `degrees = shift · 360° / views + offset` (+ [`MatchSettings::turn_b`])
+    /// about y before matching.
     pub degrees: f32,
     /// Refinement finer than the view step (one of `MatchSettings::refine_degrees`, or 0).
     pub offset: f32,
@@ -494,7 +495,7 @@ pub fn orient(
     } else {
         (ra.views.clone(), counts[k].clone())
     };
-    let alignment = finish_alignment(
+    let mut alignment = finish_alignment(
         vit,
         &heading_views,
         heading_counts,
@@ -504,6 +505,8 @@ pub fn orient(
         &views,
         full,
     )?;
+    // The user's turn beyond the heading found (`MatchSettings::turn_b`) is part of the heading used.
+    alignment.degrees = (alignment.degrees + full.turn_b).rem_euclid(360.0);
     let rotation_b = semmap_render::matmul(&rot_y(alignment.degrees), &rb.rotation);
     let verify = shortlist
         .iter()

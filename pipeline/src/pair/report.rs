@@ -64,6 +64,9 @@ pub struct PairReport {
     pub cache: CacheReport,
     pub fuzzy_matches: usize,
     pub kept_matches: usize,
+    /// The semantic map's mean L1 distance (3D, B in its unit box) from h's image of each kept
+    /// fuzzy match's A end to its B end, at the end of its training (before any refinement).
+    pub kept_match_error: f64,
     pub alignment: Option<Alignment>,
     pub orientation: Option<Orientation>,
     pub cones: ConesReport,
@@ -179,6 +182,8 @@ pub struct SettingsReport {
     pub align_size: u32,
     /// Whether B's heading was decided on mirror-averaged descriptors (`--align-mirror`).
     pub align_mirror: bool,
+    /// Degrees B was turned beyond the heading the alignment found (`--turn-b`).
+    pub turn_b: f32,
     pub up: UpChoice,
     pub cones: ConeSettings,
     pub layout: LayoutSettings,
@@ -388,6 +393,7 @@ impl PairReport {
                 size: s.matching.render.size,
                 align_size: s.matching.align_size,
                 align_mirror: s.matching.align_mirror,
+                turn_b: s.matching.turn_b,
                 up: s.up.clone(),
                 cones: s.cones.clone(),
                 layout: s.layout.clone(),
@@ -414,6 +420,13 @@ impl PairReport {
                 .refined
                 .as_ref()
                 .map_or(r.training.matches_kept, |x| x.before.training.matches_kept),
+            kept_match_error: p
+                .stage
+                .refined
+                .as_ref()
+                .map_or(r.training.final_match_error, |x| {
+                    x.before.training.final_match_error
+                }),
             alignment: p.set.alignment.clone(),
             orientation: p.set.orientation.clone(),
             cones: ConesReport {
@@ -545,7 +558,7 @@ pub fn low_confidence_message(
             );
         }
         format!(
-            "the map is likely wrong (confidence {confidence:.2} < {LOW_CONFIDENCE}): the fuzzy matches do not agree on one map{turned}; try --landmarks with four or five corresponding points (they fix the orientation and hold in the map), or the up axes (--up-a, --up-b), and check the heading in summary.png"
+            "the map is likely wrong (confidence {confidence:.2} < {LOW_CONFIDENCE}): the fuzzy matches do not agree on one map{turned}; try --landmarks with four or five corresponding points (they fix the orientation and hold in the map), or the up axes (--up-a, --up-b); where summary.png shows B facing the other way, --turn-b 180 (B half a turn from the heading found)"
         )
     })
 }

@@ -118,6 +118,78 @@ pub fn laplace_basis(mesh: &Mesh, k: usize) -> Result<SpectralBasis, GeodesicErr
     })
 }
 
+/// Which spectral point signature [`signature`] computes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Signature {
+    /// Heat kernel signature (Sun et al. 2009): `Σ_i exp(−λ_i t) φ_i(x)²` at times log-spaced from
+    /// `4 ln 10 / λ_k` to `4 ln 10 / λ_1`, each divided by its mass-weighted mean over the surface
+    /// (the heat trace's share), so that it reads as "more or less than the average point".
+    Heat,
+    /// Wave kernel signature (Aubry et al. 2011): `Σ_i φ_i(x)² g_e(λ_i) / Σ_i g_e(λ_i)`, `g_e` a
+    /// Gaussian in log λ about energies evenly spread over `[log λ_1, log λ_k]`, width 7 steps.
+    Wave,
+}
+
+/// A point signature per vertex (`#V × scales`) from the basis: intrinsic, so unchanged by how the
+/// shape is posed, and comparable between shapes of unit area. The first (constant) eigenpair is
+/// left out.
+pub fn signature(basis: &SpectralBasis, kind: Signature, scales: usize) -> Mat<f64> {
+    let n = basis.vectors.nrows();
+    let k = basis.values.len();
+    let scales = scales.max(1);
+    if k < 3 || n == 0 {
+        return Mat::zeros(n, scales);
+    }
+    let lam: Vec<f64> = basis.values[1..].iter().map(|v| v.max(1e-12)).collect();
+    let (lo, hi) = (lam[0], lam[lam.len() - 1]);
+    let at = |s: usize| {
+        if scales == 1 {
+            0.5
+        } else {
+            s as f64 / (scales - 1) as f64
+        }
+    };
+    // Weights of each eigenfunction at each scale.
+    let weights: Vec<Vec<f64>> = (0..scales)
+        .map(|s| match kind {
+            Signature::Heat => {
+                let (t0, t1) = ((4.0 * 10f64.ln() / hi).ln(), (4.0 * 10f64.ln() / lo).ln());
+                let t = (t0 + (t1 - t0) * at(s)).exp();
+                lam.iter().map(|l| (-l * t).exp()).collect()
+            }
+            Signature::Wave => {
+                let (e0, e1) = (lo.ln(), hi.ln());
+                let step = (e1 - e0) / scales as f64;
+                let sigma = 7.0 * step;
+                let e = e0 + (e1 - e0) * at(s);
+                let g: Vec<f64> = lam
+                    .iter()
+                    .map(|l| (-(e - l.ln()).powi(2) / (2.0 * sigma * sigma)).exp())
+                    .collect();
+                let total: f64 = g.iter().sum::<f64>().max(f64::MIN_POSITIVE);
+                g.into_iter().map(|w| w / total).collect()
+            }
+        })
+        .collect();
+    let mut out = Mat::from_fn(n, scales, |i, s| {
+        weights[s]
+            .iter()
+            .enumerate()
+            .map(|(j, w)| w * basis.vectors[(i, j + 1)].powi(2))
+            .sum::<f64>()
+    });
+    if kind == Signature::Heat {
+        let total: f64 = basis.mass.iter().sum::<f64>().max(f64::MIN_POSITIVE);
+        for s in 0..scales {
+            let mean = (0..n).map(|i| basis.mass[i] * out[(i, s)]).sum::<f64>() / total;
+            if mean > 0.0 {
+                out.col_mut(s).iter_mut().for_each(|v| *v /= mean);
+            }
+        }
+    }
+    out
+}
+
 /// Subspace iterations at most, and the relative change of the `k` Ritz values that stops them.
 const MAX_ITERATIONS: usize = 100;
 const TOLERANCE: f64 = 1e-9;
@@ -178,6 +250,56 @@ mod tests {
                 let want = if p == q { 1.0 } else { 0.0 };
                 assert!((d - want).abs() < 1e-8, "<φ{p}, φ{q}>_M = {d}");
             }
+        }
+    }
+
+    /// On the sphere with whole eigenspaces in the basis every point has the same signature (the
+    /// sum of φ² over an eigenspace is constant); on a cigar the tips are hotter than the waist
+    /// (heat stays where there is less surface around) at every time, and the two ends alike.
+    #[test]
+    fn signatures_see_the_shape_not_the_point() {
+        let m = shapes::icosphere(4);
+        let b = laplace_basis(&m, 16).expect("basis");
+        for kind in [Signature::Heat, Signature::Wave] {
+            let s = signature(&b, kind, 8);
+            for c in 0..8 {
+                let col: Vec<f64> = (0..m.vertices.len()).map(|i| s[(i, c)]).collect();
+                let (lo, hi) = col
+                    .iter()
+                    .fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+                assert!(
+                    lo > 0.0 && (hi - lo) < 0.05 * hi,
+                    "{kind:?} scale {c}: {lo}..{hi}"
+                );
+            }
+        }
+        let mut cigar = shapes::icosphere(4);
+        for v in &mut cigar.vertices {
+            v[0] *= 4.0;
+        }
+        let b = laplace_basis(&cigar, 30).expect("basis");
+        let s = signature(&b, Signature::Heat, 6);
+        let pick = |x: f64| {
+            (0..cigar.vertices.len())
+                .min_by(|&i, &j| {
+                    let d =
+                        |k: usize| (cigar.vertices[k][0] - x).abs() + cigar.vertices[k][1].abs();
+                    d(i).total_cmp(&d(j))
+                })
+                .expect("vertices")
+        };
+        let (tip, other, waist) = (pick(4.0), pick(-4.0), pick(0.0));
+        for c in 0..6 {
+            assert!(
+                s[(tip, c)] > 1.5 * s[(waist, c)],
+                "scale {c}: tip {} waist {}",
+                s[(tip, c)],
+                s[(waist, c)]
+            );
+            assert!(
+                (s[(tip, c)] - s[(other, c)]).abs() < 0.05 * s[(tip, c)],
+                "scale {c}"
+            );
         }
     }
 }

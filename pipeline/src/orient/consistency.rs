@@ -162,6 +162,69 @@ pub fn consistency(a: &Mesh, b: &Mesh, matches: &[Correspondence]) -> Consistenc
     }
 }
 
+/// How well the matches agree with an intrinsic point signature ([`crate::mesh::spectral::signature`]
+/// of each shape, `#V × scales`): per scale, the rank correlation (Spearman) over the matches of
+/// the signature at the A end with the one at the B end, averaged over the scales. In [−1, 1]: near
+/// 1 where matched points are alike in how the surface lies around them (tip with tip, waist with
+/// waist), near 0 for matches at random. Issue 20's question of a half-turned heading: it pairs
+/// A's head with B's rump, which the ViT may find alike in image position but the geometry does
+/// not.
+pub fn signature_agreement(
+    a: &Mesh,
+    sig_a: &faer::Mat<f64>,
+    b: &Mesh,
+    sig_b: &faer::Mat<f64>,
+    matches: &[Correspondence],
+) -> f64 {
+    let scales = sig_a.ncols().min(sig_b.ncols());
+    if matches.len() < 3 || scales == 0 {
+        return 0.0;
+    }
+    let at = |m: &Mesh, s: &faer::Mat<f64>, p: &crate::matching::FacePoint, c: usize| {
+        m.faces.get(p.face as usize).map_or(0.0, |f| {
+            (0..3)
+                .map(|k| p.bary[k] * s[(f[k] as usize, c)])
+                .sum::<f64>()
+        })
+    };
+    let per_scale: Vec<f64> = (0..scales)
+        .into_par_iter()
+        .map(|c| {
+            let xa: Vec<f64> = matches.iter().map(|m| at(a, sig_a, &m.a, c)).collect();
+            let xb: Vec<f64> = matches.iter().map(|m| at(b, sig_b, &m.b, c)).collect();
+            pearson(&ranks(&xa), &ranks(&xb))
+        })
+        .collect();
+    per_scale.iter().sum::<f64>() / scales as f64
+}
+
+/// Ranks 0..n of the values (ties in input order; the signatures are continuous).
+fn ranks(x: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..x.len()).collect();
+    order.sort_by(|&i, &j| x[i].total_cmp(&x[j]));
+    let mut r = vec![0.0; x.len()];
+    for (k, &i) in order.iter().enumerate() {
+        r[i] = k as f64;
+    }
+    r
+}
+
+fn pearson(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().max(1) as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx) * (a - mx);
+        syy += (b - my) * (b - my);
+    }
+    if sxx > 0.0 && syy > 0.0 {
+        sxy / (sxx * syy).sqrt()
+    } else {
+        0.0
+    }
+}
+
 /// sign(det M)·σ₃/σ₁ of the least-squares affine map M from A's match ends to B's
 /// (M = C·Σ⁻¹: C the cross-covariance, Σ the covariance of A's ends).
 fn global_handedness(ends: &[(Vec3, Vec3, Vec3, Vec3)]) -> f64 {
@@ -261,5 +324,34 @@ mod tests {
         }
         let rot_in = consistency(&m, &inward, &matches_by(&m, turn));
         assert!(rot_in.handedness > 0.5, "{rot_in:?}");
+    }
+
+    /// An egg with a long end and a short one: matched to itself point for point its signatures
+    /// agree; matched half a turn round (long end onto short end, as a half-turned heading pairs
+    /// head with rump) much less.
+    #[test]
+    fn signatures_tell_a_half_turn_from_the_right_map() {
+        let sphere = crate::mesh::shapes::icosphere(4);
+        let same = matches_by(&sphere, |p| p);
+        let turned = matches_by(&sphere, |p| [-p[0], p[1], -p[2]]);
+        let mut egg = sphere.clone();
+        for v in &mut egg.vertices {
+            v[0] *= if v[0] > 0.0 { 4.0 } else { 1.5 };
+        }
+        let basis = crate::mesh::spectral::laplace_basis(&egg, 40).expect("basis");
+        for kind in [
+            crate::mesh::spectral::Signature::Heat,
+            crate::mesh::spectral::Signature::Wave,
+        ] {
+            let sig = crate::mesh::spectral::signature(&basis, kind, 12);
+            let right = signature_agreement(&egg, &sig, &egg, &sig, &same);
+            let half = signature_agreement(&egg, &sig, &egg, &sig, &turned);
+            eprintln!("{kind:?}: right {right:.3}, half-turn {half:.3}");
+            // Both ends are hotter than the waist, so the half-turn keeps some rank agreement.
+            assert!(
+                right > 0.95 && half < right - 0.3,
+                "{kind:?}: {right} {half}"
+            );
+        }
     }
 }

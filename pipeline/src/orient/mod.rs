@@ -8,7 +8,7 @@ pub mod estimate;
 mod policy;
 mod search;
 
-pub use consistency::{consistency, Consistency};
+pub use consistency::{consistency, signature_agreement, Consistency};
 pub use estimate::UpEstimate;
 pub use policy::{Up, UpChoice};
 pub(crate) use search::fixed_up;

@@ -25,6 +25,10 @@ struct Hypothesis {
     /// Mean cosine similarity of the matched descriptors.
     similarity: f64,
     consistency: semmap::orient::Consistency,
+    /// Rank agreement of the matches with each shape's heat / wave kernel signature
+    /// ([`semmap::orient::signature_agreement`]).
+    heat: f64,
+    wave: f64,
     /// Median and mean match error (×100/√area(B)).
     median: f64,
     mean: f64,
@@ -60,8 +64,8 @@ pub(crate) fn bench_heading(
         ..Default::default()
     };
     println!(
-        "{:<44} {:>5} {:>6} | {:>44} {:>44} {:>44}",
-        "pair", "GT°", "margin", "pick: err° local global coh n sim med", "half-turn", "rival"
+        "{:<44} {:>5} {:>6} | {:>48} {:>48} {:>48}",
+        "pair", "GT°", "margin", "pick: err° local coh heat wave n sim med", "half-turn", "rival"
     );
     let mut rows = Vec::new();
     for (na, nb) in ds.first(limit) {
@@ -72,6 +76,22 @@ pub(crate) fn bench_heading(
         let ga = semmap::eval::load_vts(&ds.corres(&na), a.vertices.len())?;
         let gb = semmap::eval::load_vts(&ds.corres(&nb), b.vertices.len())?;
         let gt = semmap::bench::gt_heading(&a, &b, &ga, &gb);
+        let signatures = |m: &semmap::Mesh| -> Result<[faer::Mat<f64>; 2]> {
+            let basis = semmap::mesh::spectral::laplace_basis(m, 100)?;
+            Ok([
+                semmap::mesh::spectral::signature(
+                    &basis,
+                    semmap::mesh::spectral::Signature::Heat,
+                    16,
+                ),
+                semmap::mesh::spectral::signature(
+                    &basis,
+                    semmap::mesh::spectral::Signature::Wave,
+                    16,
+                ),
+            ])
+        };
+        let (sig_a, sig_b) = (signatures(&a)?, signatures(&b)?);
         let al = semmap::orient::align(&mut vit, &a, &b, &align)?;
         let n = al.scores.len();
         let step = 360.0 / n as f64;
@@ -131,24 +151,27 @@ pub(crate) fn bench_heading(
                 similarity: m.iter().map(|c| c.similarity as f64).sum::<f64>()
                     / m.len().max(1) as f64,
                 consistency: hand,
+                heat: semmap::orient::signature_agreement(&a, &sig_a[0], &b, &sig_b[0], &m),
+                wave: semmap::orient::signature_agreement(&a, &sig_a[1], &b, &sig_b[1], &m),
                 median: st.median,
                 mean: st.mean,
             });
         }
         let cell = |h: &Hypothesis| {
             format!(
-                "{:>4.0} {:>+6.3} {:>+6.3} {:>5.3} {:>5} {:>5.3} {:>5.1}",
+                "{:>4.0} {:>+6.3} {:>5.3} {:>+5.2} {:>+5.2} {:>5} {:>5.3} {:>5.1}",
                 h.error,
                 h.consistency.handedness,
-                h.consistency.global_handedness,
                 h.consistency.coherence,
+                h.heat,
+                h.wave,
                 h.matches,
                 h.similarity,
                 h.median
             )
         };
         println!(
-            "{:<44} {:>5.0} {:>6.3} | {:>44} {:>44} {:>44}",
+            "{:<44} {:>5.0} {:>6.3} | {:>48} {:>48} {:>48}",
             format!("{na} → {nb}"),
             gt,
             al.margin,
@@ -186,6 +209,13 @@ pub(crate) fn bench_heading(
             })
             .unwrap_or(0)
     };
+    let most = |f: fn(&Hypothesis) -> f64| {
+        move |r: &Row| {
+            (0..r.hypotheses.len())
+                .max_by(|&x, &y| f(&r.hypotheses[x]).total_cmp(&f(&r.hypotheses[y])))
+                .unwrap_or(0)
+        }
+    };
     let total = rows.len();
     let pick_best = rows.iter().filter(|r| !better(r, 1, 0)).count();
     let hand_pick_flip = rows
@@ -202,9 +232,12 @@ pub(crate) fn bench_heading(
     };
     println!(
         "pick within 30°: {}/{total}; most coherent hypothesis within 30°: {}/{total}; \
+         highest heat agreement: {}/{total}; highest wave agreement: {}/{total}; \
          pick's matches better than the half-turn's: {pick_best}/{total}; coherence orders pick and half-turn as their errors do: {hand_pick_flip}/{total}",
         within(&|_| 0),
         within(&picked),
+        within(&most(|h| h.heat)),
+        within(&most(|h| h.wave)),
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -367,6 +367,12 @@ impl PairReport {
         };
         let [ra, rb] = p.repaired;
         let (s, r, pick) = (p.s, &p.stage.map, &p.stage.pick);
+        // The semantic map's training (before any refinement).
+        let semantic = p
+            .stage
+            .refined
+            .as_ref()
+            .map_or(&r.training, |x| &x.before.training);
         let said = |level: Level| {
             p.messages
                 .iter()
@@ -415,18 +421,8 @@ impl PairReport {
             cache: p.cache,
             fuzzy_matches: p.set.matches.len(),
             // The fuzzy matches the semantic map kept (before any refinement).
-            kept_matches: p
-                .stage
-                .refined
-                .as_ref()
-                .map_or(r.training.matches_kept, |x| x.before.training.matches_kept),
-            kept_match_error: p
-                .stage
-                .refined
-                .as_ref()
-                .map_or(r.training.final_match_error, |x| {
-                    x.before.training.final_match_error
-                }),
+            kept_matches: semantic.matches_kept,
+            kept_match_error: semantic.final_match_error,
             alignment: p.set.alignment.clone(),
             orientation: p.set.orientation.clone(),
             cones: ConesReport {

@@ -199,16 +199,6 @@ pub(crate) fn bench_heading(
     }
     // How often the coherence ranks the hypotheses as their match errors do.
     let better = |r: &Row, x: usize, y: usize| r.hypotheses[x].median < r.hypotheses[y].median;
-    let picked = |r: &Row| {
-        (0..r.hypotheses.len())
-            .max_by(|&x, &y| {
-                r.hypotheses[x]
-                    .consistency
-                    .coherence
-                    .total_cmp(&r.hypotheses[y].consistency.coherence)
-            })
-            .unwrap_or(0)
-    };
     let most = |f: fn(&Hypothesis) -> f64| {
         move |r: &Row| {
             (0..r.hypotheses.len())
@@ -235,7 +225,7 @@ pub(crate) fn bench_heading(
          highest heat agreement: {}/{total}; highest wave agreement: {}/{total}; \
          pick's matches better than the half-turn's: {pick_best}/{total}; coherence orders pick and half-turn as their errors do: {hand_pick_flip}/{total}",
         within(&|_| 0),
-        within(&picked),
+        within(&most(|h| h.consistency.coherence)),
         within(&most(|h| h.heat)),
         within(&most(|h| h.wave)),
     );

@@ -39,12 +39,38 @@ impl FacePoint {
         self.surface_point().position(mesh)
     }
 
+    /// The value at this point of a quantity given per vertex of `mesh` ([`blend`] over its face's
+    /// corners). The face must be one of `mesh`'s, as for [`FacePoint::position`].
+    pub fn blend<const N: usize>(
+        &self,
+        mesh: &crate::Mesh,
+        value: impl Fn(usize) -> [f64; N],
+    ) -> [f64; N] {
+        blend(mesh.faces[self.face as usize], self.bary, value)
+    }
+
     /// The corner with the largest barycentric (the vertex the point is nearest in barycentrics).
     pub fn nearest_corner(&self) -> usize {
         (0..3)
             .max_by(|&x, &y| self.bary[x].total_cmp(&self.bary[y]))
             .unwrap_or(0)
     }
+}
+
+/// Σₖ `bary[k]` · `value(corners[k])`: a per-vertex quantity (a normal, a colour, a layout UV, a
+/// column of a signature) at the point of barycentrics `bary` in the face of vertices `corners`.
+pub fn blend<const N: usize>(
+    corners: [u32; 3],
+    bary: [f64; 3],
+    value: impl Fn(usize) -> [f64; N],
+) -> [f64; N] {
+    let mut out = [0.0; N];
+    for (&v, &w) in corners.iter().zip(&bary) {
+        for (o, x) in out.iter_mut().zip(value(v as usize)) {
+            *o += w * x;
+        }
+    }
+    out
 }
 
 impl From<FacePoint> for SurfacePoint {
@@ -223,5 +249,21 @@ mod tests {
             decode(b"SEMMAPM0xxxxxxxx"),
             Err(CodecError::BadMagic)
         ));
+    }
+
+    #[test]
+    fn blend_of_vertex_positions_is_the_position() {
+        let m = crate::shapes::icosphere(1);
+        let p = FacePoint::new(5, [0.2, 0.3, 0.5]);
+        let q = p.blend(&m, |v| m.vertices[v]);
+        let r = p.position(&m);
+        assert!(
+            (0..3).all(|k| (q[k] - r[k]).abs() < 1e-12),
+            "{q:?} vs {r:?}"
+        );
+        // One corner's weight alone gives that corner's value.
+        let f = m.faces[5];
+        let uv = blend(f, [0.0, 1.0, 0.0], |v| [v as f64, -(v as f64)]);
+        assert_eq!(uv, [f[1] as f64, -(f[1] as f64)]);
     }
 }

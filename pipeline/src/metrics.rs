@@ -217,13 +217,7 @@ pub fn bij(a: &Mesh, b: &Mesh, a_to_b: &[FacePoint], b_to_a: &[FacePoint]) -> f6
         .map(|v| {
             let im = a_to_b[v];
             // Back through the barycentric blend of the three corner vertices' images.
-            let f = b.faces[im.face as usize];
-            let back = (0..3).fold([0.0; 3], |acc, k| {
-                crate::mesh::add(
-                    acc,
-                    crate::mesh::scale3(b_to_a[f[k] as usize].position(a), im.bary[k]),
-                )
-            });
+            let back = im.blend(b, |w| b_to_a[w].position(a));
             crate::mesh::dist(back, a.vertices[v]) / sa
         })
         .collect();

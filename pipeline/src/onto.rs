@@ -32,6 +32,7 @@ use semmap_models::surface::PlSurface;
 
 use crate::flatten::{analytic_grid_uvs, analytic_mesh};
 use crate::landmarks::LandmarkError;
+use crate::mesh::correspondence::blend;
 use crate::mesh::io::{save_obj, save_ply, write_atomic};
 use crate::mesh::topology::NONE;
 use crate::mesh::{ClosestPoint, FacePoint, Mesh, MeshError, SurfacePoint};
@@ -302,8 +303,7 @@ fn f32uv(u: Uv) -> [f32; 2] {
 
 /// The point at `bary` in face `f` of `cut`, from per-cut-vertex `uv`.
 fn in_face(cut: &CutMesh, uv: &[Uv], f: u32, bary: [f64; 3]) -> Uv {
-    let t = cut.faces[f as usize].map(|v| uv[v as usize]);
-    [0, 1].map(|i| (0..3).map(|k| bary[k] * t[k][i]).sum())
+    blend(cut.faces[f as usize], bary, |v| uv[v])
 }
 
 /// The face of [`analytic_mesh`] (`n` cells a side) that holds (u, v), and the point's barycentrics
@@ -349,9 +349,7 @@ pub fn write(m: &OntoMap, out: &Path) -> Result<(), OntoError> {
         .b_to_a
         .iter()
         .map(|p| {
-            let f = m.mesh.faces[p.face as usize];
-            let n: [f64; 3] =
-                [0, 1, 2].map(|c| (0..3).map(|k| p.bary[k] * normals[f[k] as usize][c]).sum());
+            let n = p.blend(&m.mesh, |v| normals[v]);
             let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(1e-12);
             n.map(|x| ((0.5 + 0.5 * x / l) * 255.0).round().clamp(0.0, 255.0) as u8)
         })

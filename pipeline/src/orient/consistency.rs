@@ -54,14 +54,7 @@ fn signed_volume(m: &Mesh) -> f64 {
 
 /// Interpolated unit vertex normal at a match end.
 fn normal_at(normals: &[Vec3], m: &Mesh, p: &crate::matching::FacePoint) -> Vec3 {
-    let f = m.faces[p.face as usize];
-    let mut n = [0.0; 3];
-    for (k, &v) in f.iter().enumerate() {
-        for (d, nd) in n.iter_mut().enumerate() {
-            *nd += p.bary[k] * normals[v as usize][d];
-        }
-    }
-    normalize(n)
+    normalize(p.blend(m, |v| normals[v]))
 }
 
 /// Two unit tangent vectors (t1, t2) with t1 × t2 = n.
@@ -181,10 +174,8 @@ pub fn signature_agreement(
         return 0.0;
     }
     let at = |m: &Mesh, s: &faer::Mat<f64>, p: &crate::matching::FacePoint, c: usize| {
-        m.faces.get(p.face as usize).map_or(0.0, |f| {
-            (0..3)
-                .map(|k| p.bary[k] * s[(f[k] as usize, c)])
-                .sum::<f64>()
+        m.faces.get(p.face as usize).map_or(0.0, |&f| {
+            crate::mesh::correspondence::blend(f, p.bary, |v| [s[(v, c)]])[0]
         })
     };
     let per_scale: Vec<f64> = (0..scales)

@@ -17,17 +17,7 @@ pub fn transfer_colors(
         .iter()
         .map(|v| [0, 1, 2].map(|k| (v[k] - lo[k]) / (hi[k] - lo[k]).max(1e-12)))
         .collect();
-    let col_b = b_to_a
-        .iter()
-        .map(|im| {
-            let f = a.faces[im.face as usize];
-            [0, 1, 2].map(|k| {
-                (0..3)
-                    .map(|c| im.bary[c] * col_a[f[c] as usize][k])
-                    .sum::<f64>()
-            })
-        })
-        .collect();
+    let col_b = b_to_a.iter().map(|im| im.blend(a, |v| col_a[v])).collect();
     (col_a, col_b)
 }
 

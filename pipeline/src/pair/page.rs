@@ -92,8 +92,7 @@ impl Frame {
 
 /// The place in the layout (not folded into the square) of a point of the stages' surface.
 fn layout_uv(p: &SquareParam, fp: FacePoint) -> [f64; 2] {
-    let t = p.cut.faces[fp.face as usize].map(|v| p.uv[v as usize]);
-    [0, 1].map(|i| (0..3).map(|k| fp.bary[k] * t[k][i]).sum())
+    crate::mesh::correspondence::blend(p.cut.faces[fp.face as usize], fp.bary, |v| p.uv[v])
 }
 
 /// A triangle's longest side in the layout.

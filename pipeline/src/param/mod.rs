@@ -244,8 +244,8 @@ impl SquareParam {
 
     /// UV of the point at `bary` in input face `f`.
     pub fn uv_in_face(&self, f: u32, bary: [f64; 3]) -> Uv {
-        let t = self.cut.faces[f as usize].map(|v| self.uv[v as usize]);
-        let p = [0, 1].map(|i| bary[0] * t[0][i] + bary[1] * t[1][i] + bary[2] * t[2][i]);
+        let p =
+            crate::mesh::correspondence::blend(self.cut.faces[f as usize], bary, |v| self.uv[v]);
         self.into_square(p)
     }
 

@@ -826,6 +826,25 @@ pub(crate) enum Bench {
         /// Only the alignment's pick (its matches' consistency, for the confidence).
         #[arg(long)]
         pick_only: bool,
+        /// Elevations (degrees) of the rings whose descriptors are spread onto each surface for
+        /// the lifted judge (`semmap::orient::lifted`), 12 headings each.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            default_value = "0,30"
+        )]
+        lift_elevations: Vec<f32>,
+        /// Surface points kept per shape for the lifted judge.
+        #[arg(long, default_value_t = 2000)]
+        lift_samples: usize,
+        /// Distance scale of the lifted judge's agreement (unit box).
+        #[arg(long, default_value_t = 0.1)]
+        lift_sigma: f64,
+        /// The lifted judge reads the model's matching output (e.g. keys9) instead of its
+        /// alignment output (keys11).
+        #[arg(long)]
+        lift_matching_output: bool,
     },
     /// Up-axis estimates (`--up-a auto`, `--up auto`): every shape of the datasets, the estimated
     /// up axis against the dataset's; then, over each dataset's pairs, the estimate both shapes

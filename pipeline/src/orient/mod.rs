@@ -5,6 +5,7 @@
 
 mod consistency;
 pub mod estimate;
+pub mod lifted;
 mod policy;
 mod search;
 
@@ -13,5 +14,6 @@ pub use estimate::UpEstimate;
 pub use policy::{Up, UpChoice};
 pub(crate) use search::fixed_up;
 pub use search::{
-    align, orient, ring_views, rotation_angle, Alignment, Alternative, Orientation, SAME_UP_MARGIN,
+    align, align_settings, orient, ring_views, rotation_angle, Alignment, Alternative, Orientation,
+    SAME_UP_MARGIN,
 };

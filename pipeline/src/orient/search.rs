@@ -33,8 +33,8 @@ pub struct Alignment {
     pub margin: f64,
 }
 
-/// The alignment settings with one field of view for both shapes (and any rotation of B).
-fn align_settings(a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<RenderSettings, MatchError> {
+/// The alignment renders' settings with one field of view for both shapes (and any rotation of B).
+pub fn align_settings(a: &Mesh, b: &Mesh, s: &MatchSettings) -> Result<RenderSettings, MatchError> {
     Ok(pair_settings(
         a,
         b,

@@ -29,6 +29,8 @@ struct Hypothesis {
     /// ([`semmap::orient::signature_agreement`]).
     heat: f64,
     wave: f64,
+    /// [`semmap::orient::lifted::heading_agreement`] of the surfaces' descriptor buddies.
+    lifted: f64,
     /// Median and mean match error (×100/√area(B)).
     median: f64,
     mean: f64,
@@ -40,9 +42,24 @@ struct Row {
     gt_degrees: f64,
     margin: f64,
     scores: Vec<usize>,
+    /// The heading the lifted descriptors' agreement is highest at (5° steps) and its error.
+    lifted_degrees: f64,
+    lifted_error: f64,
+    lifted_buddies: usize,
+    /// The agreement at every 5°.
+    lifted_curve: Vec<f64>,
     hypotheses: Vec<Hypothesis>,
 }
 
+/// The lifted judge's settings (`semmap::orient::lifted`).
+pub(crate) struct Lift {
+    pub(crate) elevations: Vec<f32>,
+    pub(crate) samples: usize,
+    pub(crate) sigma: f64,
+    pub(crate) purpose: semmap_onnx::Purpose,
+}
+
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn bench_heading(
     dir: &Path,
     up: UpAxis,
@@ -51,6 +68,7 @@ pub(crate) fn bench_heading(
     sample: usize,
     out: Option<&Path>,
     pick_only: bool,
+    lift: &Lift,
 ) -> Result<ExitCode> {
     let ds = semmap::bench::Dataset::open(dir)?;
     let grid = parse_grid(views)?;
@@ -64,8 +82,14 @@ pub(crate) fn bench_heading(
         ..Default::default()
     };
     println!(
-        "{:<44} {:>5} {:>6} | {:>48} {:>48} {:>48}",
-        "pair", "GT°", "margin", "pick: err° local coh heat wave n sim med", "half-turn", "rival"
+        "{:<44} {:>5} {:>6} {:>9} | {:>54} {:>54} {:>54}",
+        "pair",
+        "GT°",
+        "margin",
+        "lift° err",
+        "pick: err° local coh heat wave lift n sim med",
+        "half-turn",
+        "rival"
     );
     let mut rows = Vec::new();
     for (na, nb) in ds.first(limit) {
@@ -93,6 +117,40 @@ pub(crate) fn bench_heading(
         };
         let (sig_a, sig_b) = (signatures(&a)?, signatures(&b)?);
         let al = semmap::orient::align(&mut vit, &a, &b, &align)?;
+        let (sa, sb, buddies) = {
+            use semmap::orient::lifted::*;
+            let rs = semmap::orient::align_settings(&a, &b, &align)?;
+            let views = semmap::orient::ring_views(align.align_views, &lift.elevations);
+            let sa = surface_descriptors(
+                &mut vit,
+                &a,
+                &semmap_render::IDENTITY,
+                rs,
+                &views,
+                lift.purpose,
+                align.batch,
+                lift.samples,
+            )?;
+            let sb = surface_descriptors(
+                &mut vit,
+                &b,
+                &semmap_render::IDENTITY,
+                rs,
+                &views,
+                lift.purpose,
+                align.batch,
+                lift.samples,
+            )?;
+            let buddies = surface_buddies(&sa, &sb);
+            (sa, sb, buddies)
+        };
+        let lifted_at = |deg: f64| {
+            semmap::orient::lifted::heading_agreement(&sa, &sb, &buddies, deg, lift.sigma)
+        };
+        let lifted_degrees = (0..72)
+            .map(|k| k as f64 * 5.0)
+            .max_by(|&x, &y| lifted_at(x).total_cmp(&lifted_at(y)))
+            .unwrap_or(0.0);
         let n = al.scores.len();
         let step = 360.0 / n as f64;
         let shift_of = |deg: f64| ((deg / step).round() as usize) % n;
@@ -153,28 +211,32 @@ pub(crate) fn bench_heading(
                 consistency: hand,
                 heat: semmap::orient::signature_agreement(&a, &sig_a[0], &b, &sig_b[0], &m),
                 wave: semmap::orient::signature_agreement(&a, &sig_a[1], &b, &sig_b[1], &m),
+                lifted: lifted_at(degrees),
                 median: st.median,
                 mean: st.mean,
             });
         }
         let cell = |h: &Hypothesis| {
             format!(
-                "{:>4.0} {:>+6.3} {:>5.3} {:>+5.2} {:>+5.2} {:>5} {:>5.3} {:>5.1}",
+                "{:>4.0} {:>+6.3} {:>5.3} {:>+5.2} {:>+5.2} {:>5.3} {:>5} {:>5.3} {:>5.1}",
                 h.error,
                 h.consistency.handedness,
                 h.consistency.coherence,
                 h.heat,
                 h.wave,
+                h.lifted,
                 h.matches,
                 h.similarity,
                 h.median
             )
         };
         println!(
-            "{:<44} {:>5.0} {:>6.3} | {:>48} {:>48} {:>48}",
+            "{:<44} {:>5.0} {:>6.3} {:>4.0} {:>4.0} | {:>54} {:>54} {:>54}",
             format!("{na} → {nb}"),
             gt,
             al.margin,
+            lifted_degrees,
+            semmap::bench::angle_diff(lifted_degrees, gt),
             cell(&hyps[0]),
             hyps.get(1).map_or(String::new(), cell),
             hyps.get(2).map_or(String::new(), cell)
@@ -184,6 +246,10 @@ pub(crate) fn bench_heading(
             gt_degrees: gt,
             margin: al.margin,
             scores: al.scores.clone(),
+            lifted_degrees,
+            lifted_error: semmap::bench::angle_diff(lifted_degrees, gt),
+            lifted_buddies: buddies.len(),
+            lifted_curve: (0..72).map(|k| lifted_at(k as f64 * 5.0)).collect(),
             hypotheses: hyps,
         });
     }
@@ -223,11 +289,14 @@ pub(crate) fn bench_heading(
     println!(
         "pick within 30°: {}/{total}; most coherent hypothesis within 30°: {}/{total}; \
          highest heat agreement: {}/{total}; highest wave agreement: {}/{total}; \
+         highest lifted agreement: {}/{total}; the lifted judge's own heading: {}/{total}; \
          pick's matches better than the half-turn's: {pick_best}/{total}; coherence orders pick and half-turn as their errors do: {hand_pick_flip}/{total}",
         within(&|_| 0),
         within(&most(|h| h.consistency.coherence)),
         within(&most(|h| h.heat)),
         within(&most(|h| h.wave)),
+        within(&most(|h| h.lifted)),
+        rows.iter().filter(|r| r.lifted_error <= 30.0).count(),
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -14,7 +14,7 @@ use anyhow::Result;
 use semmap::mesh::{self, shapes};
 
 use super::*;
-use heading::bench_heading;
+use heading::{bench_heading, Lift};
 use matches::{bench_cones, bench_matches};
 use orient::{bench_align, bench_orient, bench_up};
 use param::bench_param;
@@ -104,6 +104,10 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             sample,
             out,
             pick_only,
+            lift_elevations,
+            lift_samples,
+            lift_sigma,
+            lift_matching_output,
         } => bench_heading(
             &dataset,
             up,
@@ -112,6 +116,16 @@ pub(crate) fn run_bench(what: Bench) -> Result<ExitCode> {
             sample,
             out.as_deref(),
             pick_only,
+            &Lift {
+                elevations: lift_elevations,
+                samples: lift_samples,
+                sigma: lift_sigma,
+                purpose: if lift_matching_output {
+                    semmap_onnx::Purpose::Matching
+                } else {
+                    semmap_onnx::Purpose::Alignment
+                },
+            },
         ),
         Bench::Up {
             datasets,

@@ -544,6 +544,14 @@ fn pair_end_to_end_on_spot_and_bad_input_first() {
     let conf = rep["confidence"].as_f64().expect("confidence");
     assert!((0.0..=1.0).contains(&conf), "{rep}");
     assert!(rep["match_consistency"]["coherence"].is_f64(), "{rep}");
+    // The matching views went through the int8 copy set-up made (the default), the orientation
+    // through the default model.
+    assert!(
+        rep["settings"]["match_model"]
+            .as_str()
+            .is_some_and(|m| m.ends_with(semmap::pair::INT8_COPY)),
+        "{rep}"
+    );
     // The geometric refinement ran (ZoomOut's vertex pairs both ways: one per vertex of each
     // shape) and kept the semantic map's metrics beside its own.
     assert_eq!(

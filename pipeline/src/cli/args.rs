@@ -989,10 +989,12 @@ pub(crate) struct MatchOpts {
     /// Descriptor output used for matching (overrides the spec), e.g. keys9 or keys11.
     #[arg(long)]
     pub(crate) match_output: Option<String>,
-    /// A second ViT ONNX model for the matching views only, e.g. .models/dinov2_vits14_int8.onnx
-    /// (its spec: <model>.json beside it); the orientation search keeps --model.
-    #[arg(long)]
-    pub(crate) match_model: Option<PathBuf>,
+    /// The ViT of the 400 matching views (the orientation search keeps --model): `int8`, the int8
+    /// copy of the default model that scripts/setup.sh makes (where --model is not given and the
+    /// copy is there; else --model); `same`, --model; or an ONNX file (its spec: <model>.json
+    /// beside it).
+    #[arg(long, default_value = "int8")]
+    pub(crate) match_model: semmap::pair::MatchModel,
     /// Matching views: headings x tilts.
     #[arg(long, default_value = "20x10")]
     pub(crate) views: String,

@@ -313,6 +313,19 @@ pub(crate) fn doctor() -> Result<ExitCode> {
         model_path.display(),
         outs.join(", ")
     );
+    let int8 = model_path.with_file_name(semmap::pair::INT8_COPY);
+    if int8.exists() {
+        semmap_onnx::OnnxModel::load(&int8, 0)?;
+        println!(
+            "int8 ViT    ok  {} (the matching views' default)",
+            int8.display()
+        );
+    } else {
+        println!(
+            "int8 ViT    missing: {} (scripts/setup.sh makes it; the matching views go through the default ViT instead, ~1.3x slower)",
+            int8.display()
+        );
+    }
     let gpu = semmap_onnx::accelerated_providers()?;
     println!(
         "onnxruntime providers: CPU{} ({})",

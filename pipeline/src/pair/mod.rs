@@ -99,10 +99,9 @@ pub struct PairSettings {
     pub model_spec: Option<PathBuf>,
     /// Descriptor output used for matching, overriding the spec's.
     pub match_output: Option<String>,
-    /// A second ViT ONNX model for the matching views only (e.g. the int8 copy): the orientation
-    /// search keeps `model`, whose headings the copy's small changes can tip. Its spec is
-    /// `<model>.json` beside it, or the built-in DinoV2 spec; `None`: `model` for both.
-    pub match_model: Option<PathBuf>,
+    /// The model of the matching views ([`MatchModel`]; by default the int8 copy of the default
+    /// ViT): the orientation search keeps `model`, whose headings the copy's small changes can tip.
+    pub match_model: MatchModel,
     /// Which up axes are fixed, estimated or searched ([`UpChoice::for_files`] by default).
     pub up: UpChoice,
     /// Renders, views, the orientation search and matching.
@@ -149,7 +148,7 @@ impl PairSettings {
             model: None,
             model_spec: None,
             match_output: None,
-            match_model: None,
+            match_model: MatchModel::default(),
             up: UpChoice::for_files(a, b),
             matching: MatchSettings::default(),
             cones: ConeSettings::default(),
@@ -229,6 +228,57 @@ pub enum Event<'a> {
     },
 }
 
+/// The model the 400 matching views go through (the orientation's renders always go through
+/// [`PairSettings::model`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum MatchModel {
+    /// The int8 copy of the default ViT that scripts/setup.sh makes beside it
+    /// (`dinov2_vits14_int8.onnx`), where `model` is the default and the copy is there; `model`
+    /// otherwise. Its matches are as good as the fp32 model's on all three benchmark datasets, the
+    /// matching stage ~0.75× the time (docs/BENCHMARKS.md).
+    #[default]
+    Int8Copy,
+    /// `model` for the matching views too.
+    Same,
+    /// This ONNX model (its spec `<model>.json` beside it, or the built-in DinoV2 spec).
+    Path(PathBuf),
+}
+
+impl std::str::FromStr for MatchModel {
+    type Err = std::convert::Infallible;
+    /// `int8` (the default), `same`, or a path.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Ok(match s {
+            "int8" => MatchModel::Int8Copy,
+            "same" => MatchModel::Same,
+            p => MatchModel::Path(PathBuf::from(p)),
+        })
+    }
+}
+
+/// File name of the int8 copy of the default ViT, beside it ([`MatchModel::Int8Copy`]).
+pub const INT8_COPY: &str = "dinov2_vits14_int8.onnx";
+
+impl PairSettings {
+    /// The model file the matching views go through where it is not the orientation's model
+    /// (`None`: that model for both).
+    pub fn matching_model_path(&self) -> Result<Option<PathBuf>, PairError> {
+        let model = match &self.model {
+            Some(p) => p.clone(),
+            None => semmap_onnx::default_model_path()?,
+        };
+        Ok(match &self.match_model {
+            MatchModel::Same => None,
+            MatchModel::Path(p) => Some(p.clone()).filter(|p| *p != model),
+            MatchModel::Int8Copy => self
+                .model
+                .is_none()
+                .then(|| model.with_file_name(INT8_COPY))
+                .filter(|p| p.exists()),
+        })
+    }
+}
+
 /// A progress callback.
 pub type Progress<'a> = &'a mut dyn FnMut(Event);
 
@@ -258,12 +308,12 @@ impl MatchPlan {
             &model_path,
             s.model_spec.as_deref(),
         )?);
-        let match_model = match &s.match_model {
-            Some(p) if *p != model_path => Some((
-                p.clone(),
-                with_output(semmap_onnx::ModelSpec::for_model(p, None)?),
-            )),
-            _ => None,
+        let match_model = match s.matching_model_path()? {
+            Some(p) => {
+                let spec = with_output(semmap_onnx::ModelSpec::for_model(&p, None)?);
+                Some((p, spec))
+            }
+            None => None,
         };
         Ok(MatchPlan {
             model_path,
@@ -1356,4 +1406,36 @@ pub fn run_loaded(
         repair: s.repair.clone(),
         started,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_matching_model_by_default_is_the_int8_copy_of_the_default_model_only() {
+        let a = Path::new("a.obj");
+        let mut s = PairSettings::for_files(a, a);
+        assert_eq!(s.match_model, MatchModel::Int8Copy);
+        assert_eq!("int8".parse(), Ok(MatchModel::Int8Copy));
+        assert_eq!("same".parse(), Ok(MatchModel::Same));
+        assert_eq!("m.onnx".parse(), Ok(MatchModel::Path("m.onnx".into())));
+        // With the default model: the copy beside it where it is there (scripts/setup.sh makes it).
+        let default = semmap_onnx::default_model_path().expect("default model configured");
+        let copy = default.with_file_name(INT8_COPY);
+        assert_eq!(
+            s.matching_model_path().expect("resolves"),
+            copy.exists().then_some(copy.clone())
+        );
+        // A model of the user's own: the matching views go through it too.
+        s.model = Some("mine.onnx".into());
+        assert_eq!(s.matching_model_path().expect("resolves"), None);
+        s.match_model = MatchModel::Path("mine.onnx".into());
+        assert_eq!(s.matching_model_path().expect("resolves"), None);
+        s.match_model = MatchModel::Path(copy.clone());
+        assert_eq!(s.matching_model_path().expect("resolves"), Some(copy));
+        s.model = None;
+        s.match_model = MatchModel::Same;
+        assert_eq!(s.matching_model_path().expect("resolves"), None);
+    }
 }

@@ -173,7 +173,8 @@ impl FileCones {
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct SettingsReport {
     pub model: String,
-    /// The matching views' model where it is not `model` (`--match-model`).
+    /// The matching views' model where it is not `model` (by default the int8 copy of the default
+    /// model; `--match-model`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub match_model: Option<String>,
     /// Matching views, headings x tilts.
@@ -394,7 +395,11 @@ impl PairReport {
                     .map_or("default (DinoV2 ViT-S/14)".to_string(), |m| {
                         m.display().to_string()
                     }),
-                match_model: s.match_model.as_ref().map(|m| m.display().to_string()),
+                match_model: s
+                    .matching_model_path()
+                    .ok()
+                    .flatten()
+                    .map(|m| m.display().to_string()),
                 views: format!("{}x{}", s.matching.views.0, s.matching.views.1),
                 size: s.matching.render.size,
                 align_size: s.matching.align_size,

@@ -228,7 +228,7 @@ fn median_self_error(
 fn a_second_model_matches_while_the_first_orients() {
     // The int8 copy scripts/setup.sh makes, for the matching views only (`--match-model`).
     let p = default_model_path().expect("default model");
-    let q = p.with_file_name("dinov2_vits14_int8.onnx");
+    let q = semmap::pair::int8_copy_path(&p);
     let spec = ModelSpec::for_model(&q, None).expect("int8 spec");
     let mut int8 = Vit::load(&q, spec, 0).expect("load the int8 ViT");
     let mut fp32 = vit();

@@ -313,7 +313,7 @@ pub(crate) fn doctor() -> Result<ExitCode> {
         model_path.display(),
         outs.join(", ")
     );
-    let int8 = model_path.with_file_name(semmap::pair::INT8_COPY);
+    let int8 = semmap::pair::int8_copy_path(&model_path);
     if int8.exists() {
         semmap_onnx::OnnxModel::load(&int8, 0)?;
         println!(

@@ -8,11 +8,10 @@
 //! any heading, and a heading is scored by how close it brings them ([`heading_agreement`]).
 
 use faer::Mat;
-use rayon::prelude::*;
 use semmap_onnx::{Purpose, Vit};
 use semmap_render::{Mat3, RenderSettings, RenderedView, View, NO_FACE};
 
-use crate::features::{features, MatchError};
+use crate::features::{features, nearest_both_ways, MatchError};
 use crate::renders::{render_geometry, renderer_rotated};
 use crate::Mesh;
 
@@ -105,22 +104,7 @@ pub fn surface_buddies(a: &SurfaceDescriptors, b: &SurfaceDescriptors) -> Vec<(u
     let ma = Mat::<f32>::from_fn(na, d, |i, k| a.desc[i * d + k]);
     let mb = Mat::<f32>::from_fn(nb, d, |j, k| b.desc[j * d + k]);
     let s = &ma * mb.transpose();
-    let best_of_a: Vec<usize> = (0..na)
-        .into_par_iter()
-        .map(|i| {
-            (0..nb)
-                .max_by(|&x, &y| s[(i, x)].total_cmp(&s[(i, y)]))
-                .unwrap_or(0)
-        })
-        .collect();
-    let best_of_b: Vec<usize> = (0..nb)
-        .into_par_iter()
-        .map(|j| {
-            (0..na)
-                .max_by(|&x, &y| s[(x, j)].total_cmp(&s[(y, j)]))
-                .unwrap_or(0)
-        })
-        .collect();
+    let (best_of_a, best_of_b) = nearest_both_ways(&s);
     (0..na)
         .filter(|&i| best_of_b[best_of_a[i]] == i)
         .map(|i| (i, best_of_a[i], s[(i, best_of_a[i])]))

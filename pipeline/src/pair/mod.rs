@@ -259,6 +259,11 @@ impl std::str::FromStr for MatchModel {
 /// File name of the int8 copy of the default ViT, beside it ([`MatchModel::Int8Copy`]).
 pub const INT8_COPY: &str = "dinov2_vits14_int8.onnx";
 
+/// Where scripts/setup.sh puts the int8 copy of the default model `default_model`.
+pub fn int8_copy_path(default_model: &Path) -> PathBuf {
+    default_model.with_file_name(INT8_COPY)
+}
+
 impl PairSettings {
     /// The model file the matching views go through where it is not the orientation's model
     /// (`None`: that model for both).
@@ -273,7 +278,7 @@ impl PairSettings {
             MatchModel::Int8Copy => self
                 .model
                 .is_none()
-                .then(|| model.with_file_name(INT8_COPY))
+                .then(|| int8_copy_path(&model))
                 .filter(|p| p.exists()),
         })
     }
@@ -1422,7 +1427,7 @@ mod tests {
         assert_eq!("m.onnx".parse(), Ok(MatchModel::Path("m.onnx".into())));
         // With the default model: the copy beside it where it is there (scripts/setup.sh makes it).
         let default = semmap_onnx::default_model_path().expect("default model configured");
-        let copy = default.with_file_name(INT8_COPY);
+        let copy = int8_copy_path(&default);
         assert_eq!(
             s.matching_model_path().expect("resolves"),
             copy.exists().then_some(copy.clone())

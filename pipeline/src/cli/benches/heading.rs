@@ -117,40 +117,32 @@ pub(crate) fn bench_heading(
         };
         let (sig_a, sig_b) = (signatures(&a)?, signatures(&b)?);
         let al = semmap::orient::align(&mut vit, &a, &b, &align)?;
-        let (sa, sb, buddies) = {
-            use semmap::orient::lifted::*;
+        let (sa, sb) = {
             let rs = semmap::orient::align_settings(&a, &b, &align)?;
             let views = semmap::orient::ring_views(align.align_views, &lift.elevations);
-            let sa = surface_descriptors(
-                &mut vit,
-                &a,
-                &semmap_render::IDENTITY,
-                rs,
-                &views,
-                lift.purpose,
-                align.batch,
-                lift.samples,
-            )?;
-            let sb = surface_descriptors(
-                &mut vit,
-                &b,
-                &semmap_render::IDENTITY,
-                rs,
-                &views,
-                lift.purpose,
-                align.batch,
-                lift.samples,
-            )?;
-            let buddies = surface_buddies(&sa, &sb);
-            (sa, sb, buddies)
+            let mut describe = |m: &semmap::Mesh| {
+                semmap::orient::lifted::surface_descriptors(
+                    &mut vit,
+                    m,
+                    &semmap_render::IDENTITY,
+                    rs,
+                    &views,
+                    lift.purpose,
+                    align.batch,
+                    lift.samples,
+                )
+            };
+            (describe(&a)?, describe(&b)?)
         };
+        let buddies = semmap::orient::lifted::surface_buddies(&sa, &sb);
         let lifted_at = |deg: f64| {
             semmap::orient::lifted::heading_agreement(&sa, &sb, &buddies, deg, lift.sigma)
         };
-        let lifted_degrees = (0..72)
-            .map(|k| k as f64 * 5.0)
-            .max_by(|&x, &y| lifted_at(x).total_cmp(&lifted_at(y)))
-            .unwrap_or(0.0);
+        // The agreement every 5°, and the heading it is highest at.
+        let lifted_curve: Vec<f64> = (0..72).map(|k| lifted_at(k as f64 * 5.0)).collect();
+        let lifted_degrees = (0..lifted_curve.len())
+            .max_by(|&x, &y| lifted_curve[x].total_cmp(&lifted_curve[y]))
+            .map_or(0.0, |k| k as f64 * 5.0);
         let n = al.scores.len();
         let step = 360.0 / n as f64;
         let shift_of = |deg: f64| ((deg / step).round() as usize) % n;
@@ -249,7 +241,7 @@ pub(crate) fn bench_heading(
             lifted_degrees,
             lifted_error: semmap::bench::angle_diff(lifted_degrees, gt),
             lifted_buddies: buddies.len(),
-            lifted_curve: (0..72).map(|k| lifted_at(k as f64 * 5.0)).collect(),
+            lifted_curve,
             hypotheses: hyps,
         });
     }
